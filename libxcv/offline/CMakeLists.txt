@@ -4,6 +4,8 @@ find_package(NLopt REQUIRED)
 find_package(Ceres REQUIRED)
 
 add_library(xcv_offline
+  src/h5_util.cc
+  src/h5_tree.cc
   src/log.cc
   src/common_goal.cc
   src/mlp_trainer.cc

@@ -13,21 +13,34 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "h5_util.h"
 #include "xcv/kinematics.h"
 
 namespace xcv::offline {
 namespace {
+
+using h5::H5Handle;
+using h5::File;
+using h5::Group;
+using h5::Dataset;
+using h5::Space;
+using h5::Type;
+using h5::Plist;
+using h5::Attribute;
+using h5::SilenceHdf5Errors;
+using h5::Hdf5Detail;
+using h5::IoError;
+using h5::WriteStringAttribute;
+using h5::WriteIntAttribute;
+using h5::CreateGroup;
+using h5::WriteArray;
+using h5::WriteFileAtomically;
 
 // ---------------------------------------------------------------------------------------------
 // Schema constants.
 
 constexpr const char* kCycles = "cycles";
 constexpr const char* kTruth = "truth";
-// Datasets of at least this many elements are chunked, shuffled and gzip-compressed.
-constexpr hsize_t kCompressMinElements = 4096;
-constexpr unsigned kGzipLevel = 4;
-// Target chunk size in elements (128 KiB of float64).
-constexpr hsize_t kChunkElements = 16384;
 
 const std::set<std::string>& CycleMembers() {
   static const std::set<std::string> names = {
@@ -64,87 +77,9 @@ Status Invalid(std::string message) {
 Status NotFound(std::string message) {
   return Status::Error(StatusCode::kNotFound, std::move(message));
 }
-Status IoError(std::string message) {
-  return Status::Error(StatusCode::kIoError, std::move(message));
-}
 
 // ---------------------------------------------------------------------------------------------
 // HDF5 plumbing.
-
-// Owns one HDF5 identifier and closes it with the matching H5?close.
-class H5Handle {
- public:
-  using Closer = herr_t (*)(hid_t);
-  H5Handle() noexcept = default;
-  H5Handle(hid_t id, Closer closer) noexcept : id_(id), closer_(closer) {}
-  H5Handle(H5Handle&& other) noexcept : id_(other.id_), closer_(other.closer_) {
-    other.id_ = H5I_INVALID_HID;
-  }
-  H5Handle& operator=(H5Handle&& other) noexcept {
-    if (this != &other) {
-      Close();
-      id_ = other.id_;
-      closer_ = other.closer_;
-      other.id_ = H5I_INVALID_HID;
-    }
-    return *this;
-  }
-  H5Handle(const H5Handle&) = delete;
-  H5Handle& operator=(const H5Handle&) = delete;
-  ~H5Handle() { Close(); }
-
-  hid_t get() const noexcept { return id_; }
-  bool valid() const noexcept { return id_ >= 0; }
-  // Closes now; false if closing failed (for a file: flushing it failed).
-  bool Close() noexcept {
-    if (id_ < 0) return true;
-    const herr_t r = closer_(id_);
-    id_ = H5I_INVALID_HID;
-    return r >= 0;
-  }
-
- private:
-  hid_t id_ = H5I_INVALID_HID;
-  Closer closer_ = nullptr;
-};
-
-H5Handle File(hid_t id) { return H5Handle(id, H5Fclose); }
-H5Handle Group(hid_t id) { return H5Handle(id, H5Gclose); }
-H5Handle Dataset(hid_t id) { return H5Handle(id, H5Dclose); }
-H5Handle Space(hid_t id) { return H5Handle(id, H5Sclose); }
-H5Handle Type(hid_t id) { return H5Handle(id, H5Tclose); }
-H5Handle Plist(hid_t id) { return H5Handle(id, H5Pclose); }
-H5Handle Attribute(hid_t id) { return H5Handle(id, H5Aclose); }
-
-// Silences HDF5's automatic error printing for its lifetime and restores it afterwards.
-class SilenceHdf5Errors {
- public:
-  SilenceHdf5Errors() noexcept {
-    H5Eget_auto2(H5E_DEFAULT, &func_, &data_);
-    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-  }
-  ~SilenceHdf5Errors() { H5Eset_auto2(H5E_DEFAULT, func_, data_); }
-  SilenceHdf5Errors(const SilenceHdf5Errors&) = delete;
-  SilenceHdf5Errors& operator=(const SilenceHdf5Errors&) = delete;
-
- private:
-  H5E_auto2_t func_ = nullptr;
-  void* data_ = nullptr;
-};
-
-herr_t InnermostError(unsigned n, const H5E_error2_t* err, void* data) {
-  if (n == 0 && err != nullptr && err->desc != nullptr) {
-    *static_cast<std::string*>(data) = err->desc;
-  }
-  return 0;
-}
-
-// " (HDF5: <innermost error description>)" of the current error stack, or "".
-std::string Hdf5Detail() {
-  std::string desc;
-  H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, InnermostError, &desc);
-  return desc.empty() ? std::string() : " (HDF5: " + desc + ")";
-}
 
 // Exists: 1, absent: 0, error: -1 (e.g. an intermediate path component is missing).
 int LinkExists(hid_t loc, const std::string& name) {
@@ -712,90 +647,6 @@ Status ValidateLog(const LogFile& log, const MachineConfig* machine,
 // ---------------------------------------------------------------------------------------------
 // Writing.
 
-Status WriteStringAttribute(hid_t obj, const char* name, const std::string& value,
-                            const std::string& field) {
-  // Fixed-length, null-padded UTF-8: no global heap, so the bytes depend on the value only.
-  H5Handle type = Type(H5Tcopy(H5T_C_S1));
-  H5Handle space = Space(H5Screate(H5S_SCALAR));
-  const std::size_t size = value.empty() ? 1 : value.size();
-  std::string buf = value;
-  buf.resize(size, '\0');
-  if (!type.valid() || !space.valid() || H5Tset_size(type.get(), size) < 0 ||
-      H5Tset_strpad(type.get(), H5T_STR_NULLPAD) < 0 ||
-      H5Tset_cset(type.get(), H5T_CSET_UTF8) < 0) {
-    return IoError(field + ": cannot make string type" + Hdf5Detail());
-  }
-  H5Handle attr =
-      Attribute(H5Acreate2(obj, name, type.get(), space.get(), H5P_DEFAULT, H5P_DEFAULT));
-  if (!attr.valid() || H5Awrite(attr.get(), type.get(), buf.data()) < 0) {
-    return IoError(field + ": cannot write attribute" + Hdf5Detail());
-  }
-  return Status::Ok();
-}
-
-Status WriteIntAttribute(hid_t obj, const char* name, long long value, hid_t file_type,
-                         const std::string& field) {
-  H5Handle space = Space(H5Screate(H5S_SCALAR));
-  if (!space.valid()) return IoError(field + ": cannot make dataspace" + Hdf5Detail());
-  H5Handle attr =
-      Attribute(H5Acreate2(obj, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT));
-  if (!attr.valid() || H5Awrite(attr.get(), H5T_NATIVE_LLONG, &value) < 0) {
-    return IoError(field + ": cannot write attribute" + Hdf5Detail());
-  }
-  return Status::Ok();
-}
-
-// Group creation property list without time stamps (and, if asked, with link creation order).
-Status MakeGcpl(bool track_order, H5Handle* gcpl) {
-  *gcpl = Plist(H5Pcreate(H5P_GROUP_CREATE));
-  if (!gcpl->valid() || H5Pset_obj_track_times(gcpl->get(), false) < 0 ||
-      (track_order && H5Pset_link_creation_order(
-                          gcpl->get(), H5P_CRT_ORDER_TRACKED | H5P_CRT_ORDER_INDEXED) < 0)) {
-    return IoError("cannot make group properties" + Hdf5Detail());
-  }
-  return Status::Ok();
-}
-
-Status CreateGroup(hid_t loc, const std::string& name, bool track_order, const std::string& field,
-                   H5Handle* group) {
-  H5Handle gcpl;
-  XCV_RETURN_IF_ERROR(MakeGcpl(track_order, &gcpl));
-  *group = Group(H5Gcreate2(loc, name.c_str(), H5P_DEFAULT, gcpl.get(), H5P_DEFAULT));
-  if (!group->valid()) return IoError(field + ": cannot create group" + Hdf5Detail());
-  return Status::Ok();
-}
-
-// Writes `data` (C order, dims[0] x dims[1] if rank 2) as dataset `name`; absent if dims[0] == 0.
-Status WriteArray(hid_t loc, const char* name, hid_t file_type, hid_t mem_type, const void* data,
-                  int rank, hsize_t rows, hsize_t cols, const std::string& field) {
-  if (rows == 0) return Status::Ok();
-  const hsize_t dims[2] = {rows, cols};
-  const hsize_t elements = rank == 1 ? rows : rows * cols;
-  H5Handle space = Space(H5Screate_simple(rank, dims, nullptr));
-  H5Handle dcpl = Plist(H5Pcreate(H5P_DATASET_CREATE));
-  if (!space.valid() || !dcpl.valid() || H5Pset_obj_track_times(dcpl.get(), false) < 0) {
-    return IoError(field + ": cannot make dataset properties" + Hdf5Detail());
-  }
-  if (elements >= kCompressMinElements) {
-    const hsize_t per_row = rank == 1 ? 1 : cols;
-    hsize_t chunk_rows = kChunkElements / per_row;
-    if (chunk_rows < 1) chunk_rows = 1;
-    if (chunk_rows > rows) chunk_rows = rows;
-    const hsize_t chunk[2] = {chunk_rows, cols};
-    if (H5Pset_chunk(dcpl.get(), rank, chunk) < 0 || H5Pset_shuffle(dcpl.get()) < 0 ||
-        H5Pset_deflate(dcpl.get(), kGzipLevel) < 0) {
-      return IoError(field + ": cannot set up gzip compression" + Hdf5Detail());
-    }
-  }
-  H5Handle dset =
-      Dataset(H5Dcreate2(loc, name, file_type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT));
-  if (!dset.valid() || H5Dwrite(dset.get(), mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0) {
-    return IoError(field + ": cannot write dataset" + Hdf5Detail());
-  }
-  if (!dset.Close()) return IoError(field + ": cannot write dataset" + Hdf5Detail());
-  return Status::Ok();
-}
-
 Status WriteVector(hid_t loc, const char* name, const std::vector<double>& v,
                    const std::string& field) {
   return WriteArray(loc, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, v.data(), 1, v.size(), 1, field);
@@ -853,40 +704,14 @@ Status WriteCycle(hid_t cycles, const LogCycle& c) {
   return Status::Ok();
 }
 
-// Writes the whole file at `tmp` and closes it. Messages carry no file prefix.
-Status WriteHdf5(const std::string& tmp, const LogFile& log) {
-  if (H5Zfilter_avail(H5Z_FILTER_DEFLATE) <= 0 || H5Zfilter_avail(H5Z_FILTER_SHUFFLE) <= 0) {
-    return Status::Error(StatusCode::kUnsupported,
-                         "the HDF5 library lacks the gzip (deflate) or shuffle filter");
-  }
-  H5Handle fcpl = Plist(H5Pcreate(H5P_FILE_CREATE));
-  H5Handle fapl = Plist(H5Pcreate(H5P_FILE_ACCESS));
-  if (!fcpl.valid() || !fapl.valid() || H5Pset_obj_track_times(fcpl.get(), false) < 0 ||
-      H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_EARLIEST, H5F_LIBVER_V18) < 0 ||
-      H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG) < 0) {
-    return IoError("cannot make file properties" + Hdf5Detail());
-  }
-  H5Handle file = File(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()));
-  if (!file.valid()) return IoError("cannot create temporary file " + tmp + Hdf5Detail());
-  const hid_t f = file.get();
+// Writes the content of the log into the open (temporary) file.
+Status WriteContent(hid_t f, const LogFile& log) {
   XCV_RETURN_IF_ERROR(WriteStringAttribute(f, "schema", kLogSchema, "schema"));
   XCV_RETURN_IF_ERROR(WriteIntAttribute(f, "version", kLogVersion, H5T_STD_I32LE, "version"));
   XCV_RETURN_IF_ERROR(WriteStringAttribute(f, "machine", log.machine, "machine"));
-  {
-    H5Handle cycles;
-    XCV_RETURN_IF_ERROR(CreateGroup(f, kCycles, true, kCycles, &cycles));
-    for (const LogCycle& c : log.cycles) XCV_RETURN_IF_ERROR(WriteCycle(cycles.get(), c));
-  }
-  if (!file.Close()) return IoError("cannot close temporary file " + tmp + Hdf5Detail());
-  return Status::Ok();
-}
-
-Status SyncFile(const std::string& path) {
-  const int fd = ::open(path.c_str(), O_RDONLY);
-  if (fd < 0) return IoError("cannot reopen " + path + ": " + std::strerror(errno));
-  const bool synced = ::fsync(fd) == 0;
-  ::close(fd);
-  if (!synced) return IoError("cannot sync " + path + ": " + std::strerror(errno));
+  H5Handle cycles;
+  XCV_RETURN_IF_ERROR(CreateGroup(f, kCycles, true, kCycles, &cycles));
+  for (const LogCycle& c : log.cycles) XCV_RETURN_IF_ERROR(WriteCycle(cycles.get(), c));
   return Status::Ok();
 }
 
@@ -897,23 +722,7 @@ Status WriteLogImpl(const std::string& path, const LogFile& log, const MachineCo
     if (!options.IsValid(&why)) return Invalid(path + ": options: " + why);
   }
   XCV_RETURN_IF_ERROR(ValidateLog(log, machine, options).WithContext(path));
-  const std::string tmp = path + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
-  Status status;
-  {
-    SilenceHdf5Errors silence;
-    status = WriteHdf5(tmp, log);
-  }
-  if (status.ok()) status = SyncFile(tmp);
-  if (!status.ok()) {
-    std::remove(tmp.c_str());
-    return status.WithContext(path);
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const int err = errno;
-    std::remove(tmp.c_str());
-    return IoError(path + ": cannot rename temporary file into place: " + std::strerror(err));
-  }
-  return Status::Ok();
+  return WriteFileAtomically(path, [&log](hid_t f) { return WriteContent(f, log); });
 }
 
 }  // namespace
