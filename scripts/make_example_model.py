@@ -1,6 +1,18 @@
 #!/usr/bin/python3
 """Write a demo trajectory-model draft (models/example_draft.json) until the real trainer exists.
 
+models/example.json (xcv-model v2) is then built from the draft by `xcv-model build`, which adds
+the machine config, the paper's flat-ground force threshold 1.5e5 N (the draft has none; a
+"force_threshold" object in the draft would be used instead), dynamics from the machine config's
+mass priors (DynamicsParamsFromPriors: NOT identified, no friction; the model's provenance says
+so), default observer and planner settings, provenance and test vectors. Either run
+
+  build/release/tools/xcv-model build --draft models/example_draft.json \
+      --machine data/machine_dx380lc.json -o models/example.json
+
+or pass --xcv-model build/release/tools/xcv-model to this script to do it after the fit
+(--skip-fit rebuilds the model from the existing draft without PyTorch).
+
 HONESTY NOTE: the draft is fitted to an analytic synthetic dig family defined in this script,
 not to expert data. It exists so the runtime's rollout demo can draw a plausible dig.
 
@@ -191,10 +203,23 @@ def main():
     ap.add_argument("--train-stride", type=int, default=2,
                     help="use every N-th time step of each task for training (the rollout "
                          "check always uses all 801); 2 keeps tensors small enough to be fast")
+    ap.add_argument("--xcv-model", metavar="BIN",
+                    help="xcv-model binary: after writing the draft, build the model file from it")
+    ap.add_argument("--model-output", default=xp.repo_path("models", "example.json"),
+                    help="model file that --xcv-model writes")
+    ap.add_argument("--machine", default=xp.repo_path("data", "machine_dx380lc.json"),
+                    help="machine config for --xcv-model")
+    ap.add_argument("--skip-fit", action="store_true",
+                    help="do not fit; only build the model from the existing draft (--xcv-model)")
     ap.add_argument("--seed", type=int, default=7, help="torch seed")
     ap.add_argument("--threads", type=int, default=1,
                     help="torch threads (1 keeps the result bit-reproducible)")
     args = ap.parse_args()
+    if args.skip_fit:
+        if not args.xcv_model:
+            ap.error("--skip-fit needs --xcv-model")
+        build_model(args)
+        return
 
     xp.tune_malloc()
     import torch
@@ -316,6 +341,17 @@ def main():
     if args.plot:
         save_plot(args.plot, per, mlp, t)
         print("wrote %s" % xp.rel_to_root(args.plot))
+    if args.xcv_model:
+        build_model(args)
+
+
+def build_model(args):
+    """Runs `xcv-model build` on the draft (model file xcv-model v2, prior dynamics)."""
+    import subprocess
+    cmd = [args.xcv_model, "build", "--draft", args.output, "--machine", args.machine,
+           "-o", args.model_output]
+    print("running: %s" % " ".join(cmd))
+    subprocess.run(cmd, check=True)
 
 
 def save_plot(path, per, mlp, t):

@@ -52,8 +52,21 @@ xcv_add_lib_test(dataset_test xcv::sim sim/dataset_test.cc)
 xcv_add_lib_test(terrain_features_test xcv::sim runtime/terrain_features_test.cc)
 xcv_add_lib_test(common_goal_test xcv::offline offline/common_goal_test.cc)
 xcv_add_lib_test(mlp_trainer_test xcv::offline offline/mlp_trainer_test.cc)
+xcv_add_lib_test(dig_task_test xcv::sim runtime/dig_task_test.cc)
+xcv_add_lib_test(train_test xcv::offline offline/train_test.cc)
+xcv_add_lib_test(planner_test xcv::sim runtime/planner_test.cc)
 xcv_add_test(momentum_observer_test runtime/momentum_observer_test.cc)
+
+# Bucket angle of Sec. III-C (issue 6).
+xcv_add_test(bucket_angle_test runtime/bucket_angle_test.cc)
 xcv_add_lib_test(dynamics_test xcv::sim sim/dynamics_test.cc)
 xcv_add_lib_test(identify_test xcv::sim offline/identify_test.cc)
+xcv_add_lib_test(force_trace_test xcv::sim offline/force_trace_test.cc)
+
+# Export (issue 6): the library, and programs built against a header xcv-export generates.
+xcv_add_lib_test(export_test xcv::offline offline/export_test.cc)
+if(TARGET xcv-export)
+  add_subdirectory(export_header)
+endif()
 
 add_subdirectory(consumer)

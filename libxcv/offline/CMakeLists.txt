@@ -4,14 +4,18 @@ find_package(NLopt REQUIRED)
 find_package(Ceres REQUIRED)
 
 add_library(xcv_offline
+  src/text_util.cc
   src/h5_util.cc
   src/h5_tree.cc
   src/log.cc
   src/common_goal.cc
   src/mlp_trainer.cc
   src/model_draft.cc
+  src/export.cc
   src/rollout_report.cc
   src/identify.cc
+  src/force_trace.cc
+  src/train.cc
 )
 add_library(xcv::offline ALIAS xcv_offline)
 target_include_directories(xcv_offline PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -28,10 +28,15 @@ add_library(xcv_runtime
   src/mlp.cc
   src/trajectory_model.cc
   src/model_file.cc
+  src/model_data.cc
+  src/planner_params.cc
   src/joint_plan.cc
   src/terrain_features.cc
+  src/dig_task.cc
+  src/planner.cc
   src/dynamics.cc
   src/momentum_observer.cc
+  src/bucket_angle.cc
 )
 add_library(xcv::runtime ALIAS xcv_runtime)
 set_target_properties(xcv_runtime PROPERTIES OUTPUT_NAME xcv EXPORT_NAME runtime

@@ -34,6 +34,11 @@ Model MakeModel() {
   m.trajectory.goal_radius = 4.2;
   m.trajectory.task_range = TaskRange{0.0, 0.5, 0.5, 1.5};
   m.trajectory.start_model.coefficients << 8.8, 1.0, 0.2, 0.0, 2.5, -1.0;
+  m.trajectory.force_threshold.coefficients << 1.5e5, -1.2e5, 2.0e4;
+  m.trajectory.force_threshold.min = 6.0e4;
+  m.dynamics =
+      DynamicsParamsFromPriors(m.machine, Vec3(2000.0, 1500.0, 800.0), Vec3(1500.0, 1000.0, 500.0));
+  m.planner.retreat_factor = 2.5;
   m.provenance = Provenance{"model_file_test", "0", "2026-01-01T00:00:00Z", "test", ""};
   st = ComputeTestVectors(&m, 3);
   EXPECT_TRUE(st.ok()) << st.ToString();
@@ -80,7 +85,93 @@ TEST_F(ModelFileTest, RoundTripReproducesTheModel) {
   EXPECT_EQ(back.machine.name, model_.machine.name);
   EXPECT_EQ(back.mlp_vectors.size(), 27u);
   EXPECT_EQ(back.rollout_vector.positions.size(), 9u);  // steps 0, 100, ..., 800
+  EXPECT_EQ(back.force_threshold_vectors.size(), 11u);  // 3 x 3 grid + 2 outside
+  EXPECT_EQ(back.observer_vector.size(), 8u);
+  EXPECT_EQ(back.trajectory.force_threshold.coefficients,
+            model_.trajectory.force_threshold.coefficients);
+  EXPECT_EQ(back.trajectory.force_threshold.min, 6.0e4);
+  EXPECT_EQ(back.dynamics.p, model_.dynamics.p);
+  EXPECT_EQ(back.dynamics.provenance.method, "mass priors");
+  EXPECT_EQ(back.observer.gain, model_.observer.gain);
+  EXPECT_EQ(back.observer.max_pressure, model_.observer.max_pressure);
+  EXPECT_EQ(back.planner.retreat_factor, 2.5);
+  EXPECT_TRUE(back.planner.modulation);
+  EXPECT_EQ(back.planner.max_sensor_age, 0.05);
   EXPECT_EQ(SerializeModel(back), text_);
+  EXPECT_EQ(ModelPayloadDigest(back), AsJson(text_)["digest"]["value"].get<std::string>());
+  EXPECT_TRUE(VerifyModel(back).ok());
+}
+
+TEST_F(ModelFileTest, TestVectorsCoverEverySection) {
+  // The observer vector starts the observer and then sees real external-force estimates.
+  const auto& obs = model_.observer_vector;
+  EXPECT_EQ(obs[0].f_ext, Vec3::Zero());
+  EXPECT_GT(obs.back().f_ext.head<2>().norm(), 1e3);
+  for (std::size_t i = 1; i < obs.size(); ++i) EXPECT_GT(obs[i].time, obs[i - 1].time);
+  // The two force-threshold points outside the range: one hits the floor, one does not.
+  const auto& f = model_.force_threshold_vectors;
+  const ForceThresholdTestVector& low = f[f.size() - 2];
+  const ForceThresholdTestVector& high = f[f.size() - 1];
+  EXPECT_EQ(model_.trajectory.force_threshold.Predict(low.task), low.threshold);
+  EXPECT_EQ(high.threshold, 6.0e4);  // 1.5e5 - 1.8e5 + 7e4 < floor
+  EXPECT_GT(low.threshold, 6.0e4);
+}
+
+TEST(ForceThresholdModel, DefaultIsThePapersFlatGroundConstantWithAFloor) {
+  ForceThresholdModel f;
+  EXPECT_EQ(f.Predict(TaskParams{0.0, 1.0}), 1.5e5);
+  EXPECT_EQ(f.Predict(TaskParams{0.4, 0.2}), 1.5e5);
+  EXPECT_TRUE(f.IsValid(nullptr));
+  f.coefficients << 1.5e5, -2.0e5, 0.0;  // 1.0e5 N at 0.25 rad
+  EXPECT_DOUBLE_EQ(f.Predict(TaskParams{0.25, 1.0}), 1.0e5);
+  EXPECT_EQ(f.Predict(TaskParams{2.0, 1.0}), f.min);
+  std::string why;
+  f.min = 0.0;
+  EXPECT_FALSE(f.IsValid(&why));
+  EXPECT_NE(why.find("min"), std::string::npos);
+  f.min = 1.0;
+  f.coefficients(2) = std::nan("");
+  EXPECT_FALSE(f.IsValid(&why));
+  EXPECT_NE(why.find("coefficients"), std::string::npos);
+}
+
+TEST(PlannerParams, DefaultsAndChecks) {
+  PlannerParams p;
+  EXPECT_TRUE(p.modulation);
+  EXPECT_EQ(p.retreat_factor, 2.0);
+  EXPECT_EQ(p.max_sensor_age, 0.05);
+  EXPECT_TRUE(p.IsValid(nullptr));
+  std::string why;
+  p.retreat_factor = 1.0;
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_EQ(why.rfind("retreat_factor", 0), 0u) << why;
+  p = PlannerParams();
+  p.max_sensor_age = 0.0;
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_EQ(why.rfind("max_sensor_age", 0), 0u) << why;
+  p.max_sensor_age = std::nan("");
+  EXPECT_FALSE(p.IsValid(nullptr));
+  PlannerParams back;
+  p = PlannerParams();
+  p.modulation = false;
+  ASSERT_TRUE(ParsePlannerParams(PlannerParamsToJson(p), "planner", &back).ok());
+  EXPECT_FALSE(back.modulation);
+  EXPECT_EQ(back.retreat_factor, p.retreat_factor);
+}
+
+TEST(MomentumObserverOptionsJson, RoundTripAndNamedErrors) {
+  MomentumObserverOptions o;
+  o.gain = Vec3(10.0, 12.0, 14.0);
+  o.max_pressure = 4.0e7;
+  MomentumObserverOptions back;
+  ASSERT_TRUE(ParseMomentumObserverOptions(MomentumObserverOptionsToJson(o), "obs", &back).ok());
+  EXPECT_EQ(back.gain, o.gain);
+  EXPECT_EQ(back.max_pressure, o.max_pressure);
+  Json j = MomentumObserverOptionsToJson(o);
+  j["max_dt"] = 0.001;
+  const Status st = ParseMomentumObserverOptions(j, "obs", &back);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(st.message().rfind("obs.max_dt", 0), 0u) << st.ToString();
 }
 
 TEST_F(ModelFileTest, WriteIsAtomicAndKeepsTheOldFileOnFailure) {
@@ -115,8 +206,11 @@ TEST_F(ModelFileTest, TruncatedFile) {
 
 TEST_F(ModelFileTest, WrongFormatOrVersion) {
   Json j = AsJson(text_);
-  j["version"] = 2;
-  ExpectRejected(DumpJson(j), StatusCode::kUnsupported, "version: 2 is not supported");
+  j["version"] = 3;
+  ExpectRejected(DumpJson(j), StatusCode::kUnsupported, "version: 3 is not supported");
+  j["version"] = 1;  // the first format: told to re-export
+  ExpectRejected(DumpJson(j), StatusCode::kUnsupported, "version: 1 is the first model format");
+  ExpectRejected(DumpJson(j), StatusCode::kUnsupported, "re-export the model with xcv-export");
   j = AsJson(text_);
   j["format"] = "xcv-log";
   ExpectRejected(DumpJson(j), StatusCode::kUnsupported, "format");
@@ -171,6 +265,147 @@ TEST_F(ModelFileTest, TestVectorsThatNoLongerMatch) {
   j = AsJson(text_);
   j["payload"]["trajectory"]["dmp"]["alpha_y"] = 24.0;  // the rollout vector catches DMP edits
   ExpectRejected(Resign(j), StatusCode::kCorrupt, "payload.test_vectors.rollout.positions[1]");
+}
+
+TEST_F(ModelFileTest, BadForceThreshold) {
+  Json j = AsJson(text_);
+  j["payload"]["trajectory"]["force_threshold"]["min"] = 0.0;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.trajectory.force_threshold.min: must be finite and > 0");
+  j = AsJson(text_);
+  j["payload"]["trajectory"]["force_threshold"]["coefficients"] = {1.5e5, 0.0};
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.trajectory.force_threshold.coefficients");
+  j = AsJson(text_);
+  j["payload"]["trajectory"].erase("force_threshold");
+  ExpectRejected(Resign(j), StatusCode::kNotFound, "payload.trajectory.force_threshold: missing");
+  j = AsJson(text_);
+  j["payload"]["trajectory"]["force_threshold"]["scale"] = 1.0;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.trajectory.force_threshold.scale: unknown field");
+  // A changed coefficient is caught by the force-threshold test vectors.
+  j = AsJson(text_);
+  j["payload"]["trajectory"]["force_threshold"]["coefficients"][0] = 1.4e5;
+  ExpectRejected(Resign(j), StatusCode::kCorrupt, "payload.test_vectors.force_threshold[0]");
+  j = AsJson(text_);
+  j["payload"]["test_vectors"]["force_threshold"][4]["threshold"] = 1.0e5;
+  ExpectRejected(Resign(j), StatusCode::kCorrupt,
+                 "payload.test_vectors.force_threshold[4].threshold: the threshold model gives");
+  j = AsJson(text_);
+  j["payload"]["test_vectors"]["force_threshold"] = Json::array();
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.test_vectors.force_threshold: empty");
+}
+
+TEST_F(ModelFileTest, BadDynamics) {
+  Json j = AsJson(text_);
+  j["payload"]["dynamics"]["parameters"].erase("arm.j");
+  ExpectRejected(Resign(j), StatusCode::kNotFound, "payload.dynamics: parameters.arm.j: missing");
+  j = AsJson(text_);
+  j["payload"]["dynamics"]["boom_length"] = 6.0;  // folded with another boom
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.dynamics: boom_length");
+  j = AsJson(text_);
+  j["payload"]["dynamics"]["parameters"]["boom.j"] = -1.0;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.dynamics: ");
+  j = AsJson(text_);
+  j["payload"]["dynamics"]["format"] = "xcv-model";
+  ExpectRejected(Resign(j), StatusCode::kUnsupported, "payload.dynamics: format");
+  j = AsJson(text_);
+  j["payload"].erase("dynamics");
+  ExpectRejected(Resign(j), StatusCode::kNotFound, "payload.dynamics: missing");
+  // Other friction: the observer test vectors no longer match.
+  j = AsJson(text_);
+  j["payload"]["dynamics"]["parameters"]["arm.fv"] = 900.0;
+  ExpectRejected(Resign(j), StatusCode::kCorrupt, "payload.test_vectors.observer[");
+}
+
+TEST_F(ModelFileTest, BadObserverOptions) {
+  Json j = AsJson(text_);
+  j["payload"]["observer"]["gain"] = {20.0, 200.0, 20.0};  // gain * max_dt > 1
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.observer.gain");
+  j = AsJson(text_);
+  j["payload"]["observer"]["period"] = 0.02;  // not the DMP step
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.observer.period: 0.02 s differs from the DMP step");
+  j = AsJson(text_);
+  j["payload"]["observer"].erase("max_pressure");
+  ExpectRejected(Resign(j), StatusCode::kNotFound, "payload.observer.max_pressure: missing");
+  j = AsJson(text_);
+  j["payload"]["observer"]["bandwidth"] = 3.0;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.observer.bandwidth: unknown field");
+  j = AsJson(text_);
+  j["payload"]["observer"]["gain"][1] = 15.0;  // valid, but the observer vector disagrees
+  ExpectRejected(Resign(j), StatusCode::kCorrupt, "payload.test_vectors.observer[");
+}
+
+TEST_F(ModelFileTest, BadPlannerParams) {
+  Json j = AsJson(text_);
+  j["payload"]["planner"]["retreat_factor"] = 0.5;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.planner.retreat_factor: must be finite and > 1");
+  j = AsJson(text_);
+  j["payload"]["planner"]["max_sensor_age"] = 2.0;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.planner.max_sensor_age");
+  j = AsJson(text_);
+  j["payload"]["planner"]["max_sensor_age"] = 0.005;  // shorter than one step
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.planner.max_sensor_age: 0.0050000000000000001 s is shorter than one "
+                 "DMP step");
+  j = AsJson(text_);
+  j["payload"]["planner"]["modulation"] = 1;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.planner.modulation");
+  j = AsJson(text_);
+  j["payload"]["planner"].erase("modulation");
+  ExpectRejected(Resign(j), StatusCode::kNotFound, "payload.planner.modulation: missing");
+  j = AsJson(text_);
+  j["payload"]["planner"]["hold_time"] = 1.0;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.planner.hold_time: unknown field");
+  j = AsJson(text_);
+  j["payload"].erase("planner");
+  ExpectRejected(Resign(j), StatusCode::kNotFound, "payload.planner: missing");
+}
+
+TEST_F(ModelFileTest, BadObserverTestVectors) {
+  Json j = AsJson(text_);
+  double& f = j["payload"]["test_vectors"]["observer"][3]["f_ext"][1].get_ref<double&>();
+  f *= 1.0 + 1e-6;
+  ExpectRejected(Resign(j), StatusCode::kCorrupt,
+                 "payload.test_vectors.observer[3].f_ext[1]: the observer gives");
+  j = AsJson(text_);
+  j["payload"]["test_vectors"]["observer"][5]["time"] = 0.0;  // time goes back
+  ExpectRejected(Resign(j), StatusCode::kCorrupt,
+                 "payload.test_vectors.observer[5]: the observer rejects the sample "
+                 "(time_went_backwards)");
+  j = AsJson(text_);
+  j["payload"]["test_vectors"]["observer"][2]["pressure"] = {1.0, 2.0};
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.test_vectors.observer[2].pressure: expected an array of 6 numbers");
+  j = AsJson(text_);
+  j["payload"]["test_vectors"]["observer"] = Json::array();
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.test_vectors.observer: empty");
+  j = AsJson(text_);
+  j["payload"]["test_vectors"].erase("observer");
+  ExpectRejected(Resign(j), StatusCode::kNotFound, "payload.test_vectors.observer: missing");
+}
+
+TEST_F(ModelFileTest, VerifyModelChecksInMemoryModels) {
+  EXPECT_TRUE(VerifyModel(model_).ok());
+  Model m = model_;
+  m.planner.retreat_factor = 0.0;
+  Status st = VerifyModel(m);
+  EXPECT_NE(st.message().find("payload.planner.retreat_factor"), std::string::npos) << st.message();
+  m = model_;
+  m.machine.bucket.width = -1.0;
+  st = VerifyModel(m);
+  EXPECT_NE(st.message().find("payload.machine"), std::string::npos) << st.message();
+  m = model_;
+  m.trajectory.force_threshold.coefficients(1) = 0.0;  // stale vectors
+  EXPECT_EQ(VerifyModel(m).code(), StatusCode::kCorrupt);
+  m = model_;
+  m.dynamics = DynamicsParams();
+  EXPECT_FALSE(ComputeTestVectors(&m).ok());
 }
 
 TEST_F(ModelFileTest, BadMachineConfigIsNamed) {

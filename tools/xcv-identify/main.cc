@@ -1,12 +1,17 @@
 // xcv-identify: identify the 15 base parameters of the front's dynamics from excitation logs
 // (weighted least squares, then Ceres with a robust loss and bounds) and write the
 // dynamics-parameter file the momentum observer uses, plus a JSON report.
+// `xcv-identify replay` runs the momentum observer with such a file over dig logs and writes the
+// estimated force per cycle into a derived HDF5 file (xcv/offline/force_trace.h).
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <string>
 #include <vector>
 
 #include <CLI/CLI.hpp>
 
+#include "xcv/offline/force_trace.h"
 #include "xcv/offline/identify.h"
 
 namespace {
@@ -14,6 +19,49 @@ namespace {
 int Fail(const std::string& msg) {
   std::fprintf(stderr, "xcv-identify: error: %s\n", msg.c_str());
   return 1;
+}
+
+// Per-cycle table of a replay, and the means over the cycles with truth.
+void PrintReplaySummary(const xcv::offline::ReplayResult& r) {
+  std::printf("\n%-32s %6s %5s %4s %9s %9s %9s %9s %9s\n", "cycle", "N", "rej", "gap", "peak kN",
+              "|F| rms%", "dir rms", "dir max", "payload%");
+  double mag = 0.0, dir = 0.0, pay = 0.0, mag_max = 0.0, dir_max = 0.0;
+  int with_truth = 0, weighed = 0;
+  for (std::size_t i = 0; i < r.cycles.size(); ++i) {
+    const xcv::offline::ReplayCycleReport& c = r.cycles[i];
+    const xcv::offline::ForceTraceErrors& e = c.errors;
+    std::printf("%-32s %6d %5d %4d", c.name.c_str(), c.samples, c.rejected, c.gaps);
+    if (c.has_truth) {
+      std::printf(" %9.1f %9.2f %9.2f %9.2f", e.peak_force / 1e3, e.magnitude_percent,
+                  e.direction_rms_deg, e.direction_max_deg);
+      mag += e.magnitude_percent;
+      dir += e.direction_rms_deg;
+      mag_max = std::max(mag_max, e.magnitude_percent);
+      dir_max = std::max(dir_max, e.direction_rms_deg);
+      ++with_truth;
+    } else {
+      std::printf(" %9s %9s %9s %9s", "-", "-", "-", "-");
+    }
+    if (e.has_payload_truth) {
+      std::printf(" %+9.2f\n", e.payload_percent);
+      pay += std::abs(e.payload_percent);
+      ++weighed;
+    } else if (r.traces[i].payload.weighed) {
+      std::printf(" %6.0f kg\n", r.traces[i].payload.mass);
+    } else {
+      std::printf(" %9s\n", "-");
+    }
+  }
+  if (with_truth > 0) {
+    std::printf(
+        "mean over %d cycles with truth: |F| RMS error %.2f %% of peak (max %.2f), direction RMS "
+        "%.2f deg (max %.2f)",
+        with_truth, mag / with_truth, mag_max, dir / with_truth, dir_max);
+    if (weighed > 0) std::printf(", payload |error| %.2f %% of rated", pay / weighed);
+    std::printf("\n");
+  }
+  std::printf("replay %.1f ms for %zu cycles, %.2f s in all\n", 1e3 * r.replay_seconds,
+              r.cycles.size(), r.total_seconds);
 }
 
 }  // namespace
@@ -91,7 +139,75 @@ int main(int argc, char** argv) {
   app.add_option("--created", req.provenance.created,
                  "provenance time stamp (ISO 8601 UTC; default: now)");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
+
+  // --- replay mode ---
+  CLI::App* replay = app.add_subcommand(
+      "replay",
+      "Replay the momentum observer (eq. 7) with an identified xcv-dynamics file over the dig\n"
+      "cycles of xcv-log files and write the estimated force per cycle (time, f_ext = (Fx, Fy,\n"
+      "moment), F_xcv, observer status, payload at the final held pose) to a derived HDF5 file\n"
+      "(xcv-force-trace v1, docs/log_schema.md). Excitation cycles are skipped. Where a log\n"
+      "has truth/soil_force, the per-cycle magnitude and direction errors are printed.\n"
+      "On any failure nothing is written and the exit code is 1.");
+  xcv::offline::ReplayRequest rr;
+  rr.machine_path = "data/machine_dx380lc.json";
+  rr.dynamics_path = "models/dynamics.json";
+  rr.output = "out/forces.h5";
+  xcv::offline::ReplayOptions& ro = rr.options;
+  double bandwidth = ro.observer.gain(0) / (2.0 * 3.14159265358979323846);
+  bool replay_angle_rates = false;
+  replay->add_option("logs", rr.logs, "dig log files (xcv-log v1) or directories of *.h5 logs")
+      ->required();
+  replay->add_option("--dynamics", rr.dynamics_path, "dynamics-parameter file (xcv-dynamics v1)")
+      ->capture_default_str();
+  replay->add_option("--machine", rr.machine_path, "machine config (JSON)")->capture_default_str();
+  replay->add_option("-o,--output", rr.output, "force-trace file to write (\"\" for none)")
+      ->capture_default_str();
+  replay
+      ->add_option("--bandwidth", bandwidth,
+                   "observer bandwidth K0 / 2 pi [Hz], the same for every joint")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  replay
+      ->add_option("--max-dt", ro.observer.max_dt,
+                   "largest accepted time step [s]; longer gaps restart the observer")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  replay
+      ->add_option("--payload-window", ro.payload_window,
+                   "samples averaged for the payload at the final held pose")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 512));
+  replay
+      ->add_option("--payload-settle", ro.payload_settle,
+                   "wait after the last moving sample before weighing [s]")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  replay->add_flag("--angle-rates", replay_angle_rates,
+                   "rates from central differences of the logged angles even if the log has "
+                   "gyro rates");
+  replay->add_option("--created", rr.provenance.created,
+                     "provenance time stamp (ISO 8601 UTC; default: now)");
+  replay->add_flag("-q,--quiet", quiet, "no progress lines");
+  app.require_subcommand(0, 1);
   CLI11_PARSE(app, argc, argv);
+
+  if (*replay) {
+    ro.observer.gain.setConstant(2.0 * 3.14159265358979323846 * bandwidth);
+    ro.use_logged_rates = !replay_angle_rates;
+    rr.provenance.tool = "xcv-identify replay";
+    rr.provenance.tool_version = XCV_VERSION;
+    if (!quiet) {
+      rr.progress = [](const std::string& line) {
+        std::printf("xcv-identify replay: %s\n", line.c_str());
+      };
+    }
+    xcv::offline::ReplayResult result;
+    const xcv::Status st = xcv::offline::RunReplay(rr, &result);
+    if (!st.ok()) return Fail(st.ToString() + " (no force-trace file written)");
+    if (!quiet) PrintReplaySummary(result);
+    return 0;
+  }
 
   if (!xcv::offline::ParseRobustLoss(loss, &o.loss)) return Fail("--loss: unknown " + loss);
   o.use_measured_rates = !angle_rates;

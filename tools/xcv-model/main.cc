@@ -19,9 +19,10 @@ void PrintSummary(const std::string& path, const xcv::Model& m) {
   const auto& t = m.trajectory;
   constexpr double kDeg = 57.29577951308232;
   std::printf(
-      "%s: ok (format xcv-model %d, digest and %zu MLP test vectors and the rollout "
-      "test vector verified)\n",
-      path.c_str(), xcv::kModelVersion, m.mlp_vectors.size());
+      "%s: ok (format xcv-model %d; digest, %zu MLP, 1 rollout, %zu force-threshold and %zu "
+      "observer test vectors verified)\n",
+      path.c_str(), xcv::kModelVersion, m.mlp_vectors.size(), m.force_threshold_vectors.size(),
+      m.observer_vector.size());
   std::printf("  machine      %s\n", m.machine.name.c_str());
   std::printf(
       "  dmp          tau %.3g s, dt %.3g s (%d steps), alpha_y %.4g, beta_y %.4g, "
@@ -35,6 +36,17 @@ void PrintSummary(const std::string& path, const xcv::Model& m) {
               t.task_range.depth_max);
   std::printf("  mlp          3-64-16-2, activations %s/%s/linear\n",
               xcv::ActivationName(t.mlp.act1), xcv::ActivationName(t.mlp.act2));
+  const auto& f = t.force_threshold;
+  std::printf("  threshold    F_th = max(%.4g, %.4g + %.4g slope + %.4g depth) N\n", f.min,
+              f.coefficients(0), f.coefficients(1), f.coefficients(2));
+  std::printf("  dynamics     %s (%s %s)\n", m.dynamics.provenance.method.c_str(),
+              m.dynamics.provenance.tool.c_str(), m.dynamics.provenance.created.c_str());
+  std::printf("  observer     gain %.4g/%.4g/%.4g 1/s, period %.3g s, max_dt %.3g s\n",
+              m.observer.gain(0), m.observer.gain(1), m.observer.gain(2), m.observer.period,
+              m.observer.max_dt);
+  std::printf("  planner      modulation %s, retreat above %.3g x F_th, sensor age <= %.3g s\n",
+              m.planner.modulation ? "on" : "off", m.planner.retreat_factor,
+              m.planner.max_sensor_age);
   std::printf("  provenance   %s %s, %s\n", m.provenance.tool.c_str(),
               m.provenance.tool_version.c_str(), m.provenance.created.c_str());
   std::printf("  description  %s\n", m.provenance.description.c_str());
@@ -44,10 +56,12 @@ void PrintSummary(const std::string& path, const xcv::Model& m) {
 
 int main(int argc, char** argv) {
   CLI::App app{
-      "xcv-model: inspect and build xcv trajectory model files (JSON, format xcv-model v1).\n"
+      "xcv-model: inspect and build xcv model files (JSON, format xcv-model v2).\n"
       "A model file holds the machine config, DMP constants, common goal, shaping network,\n"
-      "start-point model, provenance, a sha256 digest and test vectors that every loader\n"
-      "re-computes."};
+      "start-point and force-threshold models, dynamics parameters, observer and planner\n"
+      "settings, provenance, a sha256 digest and test vectors that every loader re-computes.\n"
+      "`build` gives a draft the machine's mass-prior dynamics; xcv-export puts identified\n"
+      "ones in."};
   app.set_version_flag("--version", std::string("xcv-model ") + XCV_VERSION);
   app.require_subcommand(1);
 

@@ -83,7 +83,8 @@ void H5Tree::AddIntVector(const std::string& path, std::vector<long long> values
 
 namespace {
 
-Status WriteNode(hid_t loc, const std::string& path, const std::map<std::string, H5Tree::Node>& groups,
+Status WriteNode(hid_t loc, const std::string& path,
+                 const std::map<std::string, H5Tree::Node>& groups,
                  const std::map<std::string, H5Tree::Array>& datasets) {
   const H5Tree::Node& node = groups.at(path);
   for (const auto& [name, value] : node.attributes) {
@@ -138,8 +139,9 @@ Status WriteNode(hid_t loc, const std::string& path, const std::map<std::string,
 }  // namespace
 
 Status H5Tree::Write(const std::string& path) const {
-  return h5::WriteFileAtomically(path,
-                                 [this](hid_t f) { return WriteNode(f, "", groups_, datasets_); });
+  return h5::WriteFileAtomically(
+      path, [this](hid_t f) { return WriteNode(f, "", groups_, datasets_); },
+      /*track_root_order=*/true);
 }
 
 }  // namespace xcv::offline

@@ -1,6 +1,8 @@
 #include "h5_util.h"
+#include "text_util.h"
 
 #include <cerrno>
+#include <climits>
 #include <cstdio>
 #include <cstring>
 #include <utility>
@@ -135,7 +137,8 @@ Status WriteDoubleAttribute(hid_t obj, const char* name, double value, const std
 
 namespace {
 
-Status WriteTemporary(const std::string& tmp, const std::function<Status(hid_t)>& fill) {
+Status WriteTemporary(const std::string& tmp, const std::function<Status(hid_t)>& fill,
+                      bool track_root_order) {
   if (H5Zfilter_avail(H5Z_FILTER_DEFLATE) <= 0 || H5Zfilter_avail(H5Z_FILTER_SHUFFLE) <= 0) {
     return Status::Error(StatusCode::kUnsupported,
                          "the HDF5 library lacks the gzip (deflate) or shuffle filter");
@@ -143,6 +146,8 @@ Status WriteTemporary(const std::string& tmp, const std::function<Status(hid_t)>
   H5Handle fcpl = Plist(H5Pcreate(H5P_FILE_CREATE));
   H5Handle fapl = Plist(H5Pcreate(H5P_FILE_ACCESS));
   if (!fcpl.valid() || !fapl.valid() || H5Pset_obj_track_times(fcpl.get(), false) < 0 ||
+      (track_root_order &&
+       H5Pset_link_creation_order(fcpl.get(), H5P_CRT_ORDER_TRACKED | H5P_CRT_ORDER_INDEXED) < 0) ||
       H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_EARLIEST, H5F_LIBVER_V18) < 0 ||
       H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG) < 0) {
     return IoError("cannot make file properties" + Hdf5Detail());
@@ -156,12 +161,13 @@ Status WriteTemporary(const std::string& tmp, const std::function<Status(hid_t)>
 
 }  // namespace
 
-Status WriteFileAtomically(const std::string& path, const std::function<Status(hid_t)>& fill) {
+Status WriteFileAtomically(const std::string& path, const std::function<Status(hid_t)>& fill,
+                           bool track_root_order) {
   const std::string tmp = path + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
   Status status;
   {
     SilenceHdf5Errors silence;
-    status = WriteTemporary(tmp, fill);
+    status = WriteTemporary(tmp, fill, track_root_order);
   }
   if (status.ok()) status = SyncFile(tmp);
   if (!status.ok()) {
@@ -172,6 +178,262 @@ Status WriteFileAtomically(const std::string& path, const std::function<Status(h
     const int err = errno;
     std::remove(tmp.c_str());
     return IoError(path + ": cannot rename temporary file into place: " + std::strerror(err));
+  }
+  return Status::Ok();
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reading (moved from log.cc; messages unchanged).
+
+namespace {
+
+std::string Str(std::size_t v) { return std::to_string(static_cast<unsigned long long>(v)); }
+
+}  // namespace
+
+// Exists: 1, absent: 0, error: -1 (e.g. an intermediate path component is missing).
+int LinkExists(hid_t loc, const std::string& name) {
+  const htri_t r = H5Lexists(loc, name.c_str(), H5P_DEFAULT);
+  return r > 0 ? 1 : (r == 0 ? 0 : -1);
+}
+
+std::string DescribeType(hid_t type) {
+  const std::size_t bits = 8 * H5Tget_size(type);
+  switch (H5Tget_class(type)) {
+    case H5T_INTEGER:
+      return (H5Tget_sign(type) == H5T_SGN_NONE ? "uint" : "int") + Str(bits);
+    case H5T_FLOAT:
+      return "float" + Str(bits);
+    case H5T_STRING:
+      return "string";
+    case H5T_COMPOUND:
+      return "compound";
+    case H5T_ENUM:
+      return "enum";
+    case H5T_ARRAY:
+      return "array";
+    default:
+      return "non-numeric";
+  }
+}
+
+// Names of the members of `group` in creation order if it is tracked, else in name order.
+Status ListMembers(hid_t group, const std::string& field, std::vector<std::string>* names) {
+  names->clear();
+  H5G_info_t info;
+  if (H5Gget_info(group, &info) < 0) return IoError(field + ": cannot list members" + Hdf5Detail());
+  H5_index_t index = H5_INDEX_NAME;
+  {
+    H5Handle gcpl = Plist(H5Gget_create_plist(group));
+    unsigned flags = 0;
+    if (gcpl.valid() && H5Pget_link_creation_order(gcpl.get(), &flags) >= 0 &&
+        (flags & H5P_CRT_ORDER_INDEXED) != 0) {
+      index = H5_INDEX_CRT_ORDER;
+    }
+  }
+  for (hsize_t i = 0; i < info.nlinks; ++i) {
+    const ssize_t n =
+        H5Lget_name_by_idx(group, ".", index, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
+    if (n < 0) return IoError(field + ": cannot list members" + Hdf5Detail());
+    std::string name(static_cast<std::size_t>(n) + 1, '\0');
+    if (H5Lget_name_by_idx(group, ".", index, H5_ITER_INC, i, name.data(), name.size(),
+                           H5P_DEFAULT) < 0) {
+      return IoError(field + ": cannot list members" + Hdf5Detail());
+    }
+    name.resize(static_cast<std::size_t>(n));
+    names->push_back(std::move(name));
+  }
+  return Status::Ok();
+}
+
+// Opens attribute `name` of `obj`; `*attr` stays invalid if it is absent and not required.
+Status OpenAttribute(hid_t obj, const std::string& field, const char* name, bool required,
+                     H5Handle* attr) {
+  const htri_t exists = H5Aexists(obj, name);
+  if (exists < 0) return IoError(field + ": cannot query attribute" + Hdf5Detail());
+  if (exists == 0) {
+    return required ? NotFound(field + ": missing attribute") : Status::Ok();
+  }
+  *attr = Attribute(H5Aopen(obj, name, H5P_DEFAULT));
+  if (!attr->valid()) return IoError(field + ": cannot open attribute" + Hdf5Detail());
+  H5Handle space = Space(H5Aget_space(attr->get()));
+  if (!space.valid() || H5Sget_simple_extent_npoints(space.get()) != 1) {
+    return Invalid(field + ": expected a single value");
+  }
+  return Status::Ok();
+}
+
+// Reads string attribute `name` (fixed or variable length). `field` names it in messages.
+Status ReadStringAttribute(hid_t obj, const std::string& field, const char* name, bool required,
+                           std::optional<std::string>* out) {
+  out->reset();
+  H5Handle attr;
+  XCV_RETURN_IF_ERROR(OpenAttribute(obj, field, name, required, &attr));
+  if (!attr.valid()) return Status::Ok();
+  H5Handle ftype = Type(H5Aget_type(attr.get()));
+  if (!ftype.valid()) return IoError(field + ": cannot read attribute type" + Hdf5Detail());
+  if (H5Tget_class(ftype.get()) != H5T_STRING) {
+    return Invalid(field + ": dtype " + DescribeType(ftype.get()) + ", expected a string");
+  }
+  const htri_t is_vlen = H5Tis_variable_str(ftype.get());
+  if (is_vlen < 0) return IoError(field + ": cannot read attribute type" + Hdf5Detail());
+  if (is_vlen > 0) {
+    H5Handle mtype = Type(H5Tcopy(H5T_C_S1));
+    if (!mtype.valid() || H5Tset_size(mtype.get(), H5T_VARIABLE) < 0 ||
+        H5Tset_cset(mtype.get(), H5Tget_cset(ftype.get())) < 0) {
+      return IoError(field + ": cannot make string type" + Hdf5Detail());
+    }
+    char* value = nullptr;
+    if (H5Aread(attr.get(), mtype.get(), &value) < 0) {
+      return IoError(field + ": cannot read attribute" + Hdf5Detail());
+    }
+    *out = std::string(value != nullptr ? value : "");
+    H5free_memory(value);
+    return Status::Ok();
+  }
+  const std::size_t size = H5Tget_size(ftype.get());
+  H5Handle mtype = Type(H5Tcopy(ftype.get()));
+  std::string buf(size + 1, '\0');
+  if (!mtype.valid() || H5Aread(attr.get(), mtype.get(), buf.data()) < 0) {
+    return IoError(field + ": cannot read attribute" + Hdf5Detail());
+  }
+  buf.resize(std::strlen(buf.c_str()));
+  if (H5Tget_strpad(ftype.get()) == H5T_STR_SPACEPAD) {
+    while (!buf.empty() && buf.back() == ' ') buf.pop_back();
+  }
+  *out = std::move(buf);
+  return Status::Ok();
+}
+
+Status ReadIntAttribute(hid_t obj, const std::string& field, const char* name, bool required,
+                        std::optional<long long>* out) {
+  out->reset();
+  H5Handle attr;
+  XCV_RETURN_IF_ERROR(OpenAttribute(obj, field, name, required, &attr));
+  if (!attr.valid()) return Status::Ok();
+  H5Handle ftype = Type(H5Aget_type(attr.get()));
+  if (!ftype.valid()) return IoError(field + ": cannot read attribute type" + Hdf5Detail());
+  if (H5Tget_class(ftype.get()) != H5T_INTEGER) {
+    return Invalid(field + ": dtype " + DescribeType(ftype.get()) + ", expected an integer");
+  }
+  if (H5Tget_sign(ftype.get()) == H5T_SGN_NONE && H5Tget_size(ftype.get()) >= 8) {
+    unsigned long long u = 0;
+    if (H5Aread(attr.get(), H5T_NATIVE_ULLONG, &u) < 0) {
+      return IoError(field + ": cannot read attribute" + Hdf5Detail());
+    }
+    if (u > static_cast<unsigned long long>(LLONG_MAX)) {
+      return Invalid(field + ": " + std::to_string(u) + " does not fit a signed 64-bit integer");
+    }
+    *out = static_cast<long long>(u);
+    return Status::Ok();
+  }
+  long long v = 0;
+  if (H5Aread(attr.get(), H5T_NATIVE_LLONG, &v) < 0) {
+    return IoError(field + ": cannot read attribute" + Hdf5Detail());
+  }
+  *out = v;
+  return Status::Ok();
+}
+
+Status ReadDoubleAttribute(hid_t obj, const std::string& field, const char* name, bool required,
+                           std::optional<double>* out) {
+  out->reset();
+  H5Handle attr;
+  XCV_RETURN_IF_ERROR(OpenAttribute(obj, field, name, required, &attr));
+  if (!attr.valid()) return Status::Ok();
+  H5Handle ftype = Type(H5Aget_type(attr.get()));
+  if (!ftype.valid()) return IoError(field + ": cannot read attribute type" + Hdf5Detail());
+  const H5T_class_t cls = H5Tget_class(ftype.get());
+  if (cls != H5T_FLOAT && cls != H5T_INTEGER) {
+    return Invalid(field + ": dtype " + DescribeType(ftype.get()) + ", expected a number");
+  }
+  double v = 0.0;
+  if (H5Aread(attr.get(), H5T_NATIVE_DOUBLE, &v) < 0) {
+    return IoError(field + ": cannot read attribute" + Hdf5Detail());
+  }
+  *out = v;
+  return Status::Ok();
+}
+
+Status OpenArray(hid_t group, const std::string& field, const char* name, Element element, int rank,
+                 hsize_t cols, bool required, const char* row_symbol, H5Handle* dset,
+                 hsize_t* rows) {
+  *rows = 0;
+  const int exists = LinkExists(group, name);
+  if (exists < 0) return IoError(field + ": cannot query dataset" + Hdf5Detail());
+  if (exists == 0) return required ? NotFound(field + ": missing dataset") : Status::Ok();
+  *dset = Dataset(H5Dopen2(group, name, H5P_DEFAULT));
+  if (!dset->valid()) return Invalid(field + ": not a dataset");
+
+  H5Handle type = Type(H5Dget_type(dset->get()));
+  if (!type.valid()) return IoError(field + ": cannot read dtype" + Hdf5Detail());
+  const H5T_class_t cls = H5Tget_class(type.get());
+  const std::size_t size = H5Tget_size(type.get());
+  const H5T_sign_t sign = H5Tget_sign(type.get());
+  bool type_ok = false;
+  const char* expected_type = "float64";
+  switch (element) {
+    case Element::kFloat64:
+      type_ok = cls == H5T_FLOAT && size == 8;
+      break;
+    case Element::kUint8:
+      type_ok = cls == H5T_INTEGER && size == 1 && sign == H5T_SGN_NONE;
+      expected_type = "uint8";
+      break;
+    case Element::kInt64:
+      type_ok = cls == H5T_INTEGER && size == 8 && sign == H5T_SGN_2;
+      expected_type = "int64";
+      break;
+  }
+  if (!type_ok) {
+    return Invalid(field + ": dtype " + DescribeType(type.get()) + ", expected " + expected_type);
+  }
+
+  H5Handle space = Space(H5Dget_space(dset->get()));
+  if (!space.valid()) return IoError(field + ": cannot read shape" + Hdf5Detail());
+  const int ndims = H5Sget_simple_extent_ndims(space.get());
+  const std::string symbol = row_symbol;
+  const std::string expected =
+      rank == 1 ? "[" + symbol + "]" : "[" + symbol + "," + Str(cols) + "]";
+  if (ndims != rank) {
+    return Invalid(field + ": rank " + std::to_string(ndims) + ", expected " + expected);
+  }
+  hsize_t dims[2] = {0, 0};
+  H5Sget_simple_extent_dims(space.get(), dims, nullptr);
+  if (rank == 2 && dims[1] != cols) {
+    return Invalid(field + ": shape [" + Str(dims[0]) + "," + Str(dims[1]) + "], expected " +
+                   expected);
+  }
+  *rows = dims[0];
+  return Status::Ok();
+}
+
+Status ReadAll(hid_t dset, hid_t mem_type, void* buf, const std::string& field) {
+  if (H5Dread(dset, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf) < 0) {
+    return IoError(field + ": cannot read dataset" + Hdf5Detail());
+  }
+  return Status::Ok();
+}
+
+// Opens `path` read-only after telling a missing file from one that is not HDF5.
+Status OpenFileForReading(const std::string& path, H5Handle* file) {
+  struct stat st;
+  if (::stat(path.c_str(), &st) != 0) {
+    return Status::Error(errno == ENOENT ? StatusCode::kNotFound : StatusCode::kIoError,
+                         path + ": cannot open: " + std::strerror(errno));
+  }
+  if (!S_ISREG(st.st_mode)) return IoError(path + ": not a regular file");
+  if (::access(path.c_str(), R_OK) != 0) {
+    return IoError(path + ": cannot open: " + std::strerror(errno));
+  }
+  const htri_t is_hdf5 = H5Fis_hdf5(path.c_str());
+  if (is_hdf5 <= 0) {
+    return Status::Error(StatusCode::kParseError, path + ": not an HDF5 file" + Hdf5Detail());
+  }
+  *file = File(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
+  if (!file->valid()) {
+    return Status::Error(StatusCode::kParseError,
+                         path + ": cannot open as HDF5 (truncated or corrupt)" + Hdf5Detail());
   }
   return Status::Ok();
 }

@@ -4,7 +4,9 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
+#include <vector>
 
 #include <hdf5.h>
 
@@ -104,7 +106,51 @@ Status WriteArray(hid_t loc, const char* name, hid_t file_type, hid_t mem_type, 
 // Creates a new HDF5 file at "<path>.tmp.<pid>" (no time stamps, HDF5 1.8 format), lets `fill`
 // write its content, closes and syncs it and renames it to `path`. On any error the file at
 // `path` is left as it was and no temporary remains. HDF5's error printing is silenced while
-// it runs. Messages are prefixed with `path`.
-Status WriteFileAtomically(const std::string& path, const std::function<Status(hid_t file)>& fill);
+// it runs. Messages are prefixed with `path`. `track_root_order`: the root group lists its
+// members in creation order (derived files); off for logs, whose bytes must stay as they are.
+Status WriteFileAtomically(const std::string& path, const std::function<Status(hid_t file)>& fill,
+                           bool track_root_order = false);
+
+// --- reading ---------------------------------------------------------------------------------
+
+// Opens `path` read-only after telling a missing file (kNotFound) from one that is not HDF5
+// (kParseError). Messages are prefixed with `path`.
+Status OpenFileForReading(const std::string& path, H5Handle* file);
+
+// Exists: 1, absent: 0, error: -1 (e.g. an intermediate path component is missing).
+int LinkExists(hid_t loc, const std::string& name);
+
+// "float64", "int32", "uint8", "string", ... for messages.
+std::string DescribeType(hid_t type);
+
+// Names of the members of `group` in creation order if it is tracked, else in name order.
+Status ListMembers(hid_t group, const std::string& field, std::vector<std::string>* names);
+
+// Opens attribute `name` of `obj`; `*attr` stays invalid if it is absent and not required
+// (kNotFound "<field>: missing attribute" if it is required). It must hold a single value.
+Status OpenAttribute(hid_t obj, const std::string& field, const char* name, bool required,
+                     H5Handle* attr);
+
+// Scalar attributes; `*out` is nullopt if absent and not required. A string attribute may be
+// fixed or variable length; an integer one any integer type that fits int64; a double one any
+// float or integer type. `field` names it in messages.
+Status ReadStringAttribute(hid_t obj, const std::string& field, const char* name, bool required,
+                           std::optional<std::string>* out);
+Status ReadIntAttribute(hid_t obj, const std::string& field, const char* name, bool required,
+                        std::optional<long long>* out);
+Status ReadDoubleAttribute(hid_t obj, const std::string& field, const char* name, bool required,
+                           std::optional<double>* out);
+
+enum class Element { kFloat64, kUint8, kInt64 };
+
+// Opens dataset `name` of `group` and checks its dtype, rank and (for rank 2) column count.
+// `*dset` stays invalid if it is absent and not required. `*rows` receives dims[0].
+// `row_symbol` names the row count in messages ("expected [N,3]").
+Status OpenArray(hid_t group, const std::string& field, const char* name, Element element, int rank,
+                 hsize_t cols, bool required, const char* row_symbol, H5Handle* dset,
+                 hsize_t* rows);
+
+// Reads the whole dataset into `buf` as `mem_type`.
+Status ReadAll(hid_t dset, hid_t mem_type, void* buf, const std::string& field);
 
 }  // namespace xcv::offline::h5

@@ -19,7 +19,10 @@
 
 #include "xcv/kinematics.h"
 #include "xcv/momentum_observer.h"
+#include "xcv/offline/model_draft.h"
 #include "xcv/sha256.h"
+
+#include "text_util.h"
 
 #ifndef XCV_VERSION
 #define XCV_VERSION "unknown"
@@ -34,33 +37,7 @@ constexpr int kRaw = 18;
 constexpr const char* kReportFormat = "xcv-identify-report";
 constexpr int kReportVersion = 1;
 
-std::string Format(const char* fmt, ...) __attribute__((format(printf, 1, 2)));
-std::string Format(const char* fmt, ...) {
-  char buf[1024];
-  va_list args;
-  va_start(args, fmt);
-  std::vsnprintf(buf, sizeof(buf), fmt, args);
-  va_end(args);
-  return buf;
-}
-
-double Seconds() {
-  using Clock = std::chrono::steady_clock;
-  return std::chrono::duration<double>(Clock::now().time_since_epoch()).count();
-}
-
-std::string UtcNow() {
-  const std::time_t now = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&now, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof(buf), "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
-
 bool Finite(double v) { return std::isfinite(v); }
-
-Status Invalid(const std::string& msg) { return Status::Error(StatusCode::kInvalidArgument, msg); }
 
 std::string JoinNames(const std::vector<std::string>& v) {
   std::string s;
@@ -397,27 +374,8 @@ void InterpolateLinear(const std::vector<double>& t, const Eigen::Ref<const Eige
 Status LoadIdentifyData(const std::vector<std::string>& inputs, const MachineConfig& machine,
                         IdentifyData* out) {
   namespace fs = std::filesystem;
-  if (inputs.empty()) return Status::Error(StatusCode::kNotFound, "no log file given");
   std::vector<std::string> files;
-  for (const std::string& in : inputs) {
-    std::error_code ec;
-    if (fs::is_directory(in, ec)) {
-      std::vector<std::string> found;
-      for (const fs::directory_entry& e : fs::directory_iterator(in, ec)) {
-        if (e.is_regular_file(ec) && e.path().extension() == ".h5") found.push_back(e.path());
-      }
-      if (ec) return Status::Error(StatusCode::kIoError, in + ": cannot list the directory");
-      std::sort(found.begin(), found.end());
-      if (found.empty()) {
-        return Status::Error(StatusCode::kNotFound, in + ": directory holds no .h5 log file");
-      }
-      files.insert(files.end(), found.begin(), found.end());
-    } else if (fs::exists(in, ec)) {
-      files.push_back(in);
-    } else {
-      return Status::Error(StatusCode::kNotFound, in + ": no such file or directory");
-    }
-  }
+  XCV_RETURN_IF_ERROR(ExpandLogInputs(inputs, &files));
   IdentifyData data;
   std::string listing;
   std::vector<std::string> summary;
@@ -1210,10 +1168,7 @@ Status RunIdentify(const IdentifyRequest& req, IdentifyResult* result) {
   }
   auto write = [&](const std::string& path, const std::function<Status()>& fn) -> Status {
     if (path.empty()) return Status::Ok();
-    const fs::path parent = fs::path(path).parent_path();
-    std::error_code ec;
-    if (!parent.empty()) fs::create_directories(parent, ec);
-    if (ec) return Status::Error(StatusCode::kIoError, parent.string() + ": cannot create");
+    XCV_RETURN_IF_ERROR(MakeParentDirectories(path));
     XCV_RETURN_IF_ERROR(fn());
     say("wrote " + path);
     return Status::Ok();

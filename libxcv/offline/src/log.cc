@@ -1,10 +1,12 @@
 #include "xcv/offline/log.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <climits>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <set>
 #include <utility>
 
@@ -14,6 +16,7 @@
 #include <unistd.h>
 
 #include "h5_util.h"
+#include "text_util.h"
 #include "xcv/kinematics.h"
 
 namespace xcv::offline {
@@ -35,6 +38,11 @@ using h5::WriteIntAttribute;
 using h5::CreateGroup;
 using h5::WriteArray;
 using h5::WriteFileAtomically;
+using h5::LinkExists;
+using h5::ListMembers;
+using h5::ReadStringAttribute;
+using h5::ReadIntAttribute;
+using h5::ReadAll;
 
 // ---------------------------------------------------------------------------------------------
 // Schema constants.
@@ -71,70 +79,9 @@ std::string CycleContext(const std::string& id) {
   return "cycle " + (id.empty() ? std::string("<empty id>") : id) + ": ";
 }
 
-Status Invalid(std::string message) {
-  return Status::Error(StatusCode::kInvalidArgument, std::move(message));
-}
-Status NotFound(std::string message) {
-  return Status::Error(StatusCode::kNotFound, std::move(message));
-}
 
 // ---------------------------------------------------------------------------------------------
 // HDF5 plumbing.
-
-// Exists: 1, absent: 0, error: -1 (e.g. an intermediate path component is missing).
-int LinkExists(hid_t loc, const std::string& name) {
-  const htri_t r = H5Lexists(loc, name.c_str(), H5P_DEFAULT);
-  return r > 0 ? 1 : (r == 0 ? 0 : -1);
-}
-
-std::string DescribeType(hid_t type) {
-  const std::size_t bits = 8 * H5Tget_size(type);
-  switch (H5Tget_class(type)) {
-    case H5T_INTEGER:
-      return (H5Tget_sign(type) == H5T_SGN_NONE ? "uint" : "int") + Str(bits);
-    case H5T_FLOAT:
-      return "float" + Str(bits);
-    case H5T_STRING:
-      return "string";
-    case H5T_COMPOUND:
-      return "compound";
-    case H5T_ENUM:
-      return "enum";
-    case H5T_ARRAY:
-      return "array";
-    default:
-      return "non-numeric";
-  }
-}
-
-// Names of the members of `group` in creation order if it is tracked, else in name order.
-Status ListMembers(hid_t group, const std::string& field, std::vector<std::string>* names) {
-  names->clear();
-  H5G_info_t info;
-  if (H5Gget_info(group, &info) < 0) return IoError(field + ": cannot list members" + Hdf5Detail());
-  H5_index_t index = H5_INDEX_NAME;
-  {
-    H5Handle gcpl = Plist(H5Gget_create_plist(group));
-    unsigned flags = 0;
-    if (gcpl.valid() && H5Pget_link_creation_order(gcpl.get(), &flags) >= 0 &&
-        (flags & H5P_CRT_ORDER_INDEXED) != 0) {
-      index = H5_INDEX_CRT_ORDER;
-    }
-  }
-  for (hsize_t i = 0; i < info.nlinks; ++i) {
-    const ssize_t n =
-        H5Lget_name_by_idx(group, ".", index, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
-    if (n < 0) return IoError(field + ": cannot list members" + Hdf5Detail());
-    std::string name(static_cast<std::size_t>(n) + 1, '\0');
-    if (H5Lget_name_by_idx(group, ".", index, H5_ITER_INC, i, name.data(), name.size(),
-                           H5P_DEFAULT) < 0) {
-      return IoError(field + ": cannot list members" + Hdf5Detail());
-    }
-    name.resize(static_cast<std::size_t>(n));
-    names->push_back(std::move(name));
-  }
-  return Status::Ok();
-}
 
 Status CheckKnownMembers(hid_t group, const std::string& ctx, const std::string& prefix,
                          const std::set<std::string>& allowed) {
@@ -148,147 +95,16 @@ Status CheckKnownMembers(hid_t group, const std::string& ctx, const std::string&
   return Status::Ok();
 }
 
-// Opens attribute `name` of `obj`; `*attr` stays invalid if it is absent and not required.
-Status OpenAttribute(hid_t obj, const std::string& field, const char* name, bool required,
-                     H5Handle* attr) {
-  const htri_t exists = H5Aexists(obj, name);
-  if (exists < 0) return IoError(field + ": cannot query attribute" + Hdf5Detail());
-  if (exists == 0) {
-    return required ? NotFound(field + ": missing attribute") : Status::Ok();
-  }
-  *attr = Attribute(H5Aopen(obj, name, H5P_DEFAULT));
-  if (!attr->valid()) return IoError(field + ": cannot open attribute" + Hdf5Detail());
-  H5Handle space = Space(H5Aget_space(attr->get()));
-  if (!space.valid() || H5Sget_simple_extent_npoints(space.get()) != 1) {
-    return Invalid(field + ": expected a single value");
-  }
-  return Status::Ok();
-}
+using h5::Element;
 
-// Reads string attribute `name` (fixed or variable length). `field` names it in messages.
-Status ReadStringAttribute(hid_t obj, const std::string& field, const char* name, bool required,
-                           std::optional<std::string>* out) {
-  out->reset();
-  H5Handle attr;
-  XCV_RETURN_IF_ERROR(OpenAttribute(obj, field, name, required, &attr));
-  if (!attr.valid()) return Status::Ok();
-  H5Handle ftype = Type(H5Aget_type(attr.get()));
-  if (!ftype.valid()) return IoError(field + ": cannot read attribute type" + Hdf5Detail());
-  if (H5Tget_class(ftype.get()) != H5T_STRING) {
-    return Invalid(field + ": dtype " + DescribeType(ftype.get()) + ", expected a string");
-  }
-  const htri_t is_vlen = H5Tis_variable_str(ftype.get());
-  if (is_vlen < 0) return IoError(field + ": cannot read attribute type" + Hdf5Detail());
-  if (is_vlen > 0) {
-    H5Handle mtype = Type(H5Tcopy(H5T_C_S1));
-    if (!mtype.valid() || H5Tset_size(mtype.get(), H5T_VARIABLE) < 0 ||
-        H5Tset_cset(mtype.get(), H5Tget_cset(ftype.get())) < 0) {
-      return IoError(field + ": cannot make string type" + Hdf5Detail());
-    }
-    char* value = nullptr;
-    if (H5Aread(attr.get(), mtype.get(), &value) < 0) {
-      return IoError(field + ": cannot read attribute" + Hdf5Detail());
-    }
-    *out = std::string(value != nullptr ? value : "");
-    H5free_memory(value);
-    return Status::Ok();
-  }
-  const std::size_t size = H5Tget_size(ftype.get());
-  H5Handle mtype = Type(H5Tcopy(ftype.get()));
-  std::string buf(size + 1, '\0');
-  if (!mtype.valid() || H5Aread(attr.get(), mtype.get(), buf.data()) < 0) {
-    return IoError(field + ": cannot read attribute" + Hdf5Detail());
-  }
-  buf.resize(std::strlen(buf.c_str()));
-  if (H5Tget_strpad(ftype.get()) == H5T_STR_SPACEPAD) {
-    while (!buf.empty() && buf.back() == ' ') buf.pop_back();
-  }
-  *out = std::move(buf);
-  return Status::Ok();
-}
-
-Status ReadIntAttribute(hid_t obj, const std::string& field, const char* name, bool required,
-                        std::optional<long long>* out) {
-  out->reset();
-  H5Handle attr;
-  XCV_RETURN_IF_ERROR(OpenAttribute(obj, field, name, required, &attr));
-  if (!attr.valid()) return Status::Ok();
-  H5Handle ftype = Type(H5Aget_type(attr.get()));
-  if (!ftype.valid()) return IoError(field + ": cannot read attribute type" + Hdf5Detail());
-  if (H5Tget_class(ftype.get()) != H5T_INTEGER) {
-    return Invalid(field + ": dtype " + DescribeType(ftype.get()) + ", expected an integer");
-  }
-  if (H5Tget_sign(ftype.get()) == H5T_SGN_NONE && H5Tget_size(ftype.get()) >= 8) {
-    unsigned long long u = 0;
-    if (H5Aread(attr.get(), H5T_NATIVE_ULLONG, &u) < 0) {
-      return IoError(field + ": cannot read attribute" + Hdf5Detail());
-    }
-    if (u > static_cast<unsigned long long>(LLONG_MAX)) {
-      return Invalid(field + ": " + std::to_string(u) + " does not fit a signed 64-bit integer");
-    }
-    *out = static_cast<long long>(u);
-    return Status::Ok();
-  }
-  long long v = 0;
-  if (H5Aread(attr.get(), H5T_NATIVE_LLONG, &v) < 0) {
-    return IoError(field + ": cannot read attribute" + Hdf5Detail());
-  }
-  *out = v;
-  return Status::Ok();
-}
-
-enum class Element { kFloat64, kUint8 };
-
-// Opens dataset `name` of `group` and checks its dtype, rank and (for rank 2) column count.
-// `*dset` stays invalid if it is absent and not required. `*rows` receives dims[0].
+// h5::OpenArray with the symbol of the row count in messages: M for the scan, K for the terrain
+// profile, else N.
 Status OpenArray(hid_t group, const std::string& field, const char* name, Element element, int rank,
                  hsize_t cols, bool required, H5Handle* dset, hsize_t* rows) {
-  // Symbol of the row count in messages: M for the scan, K for the terrain profile, else N.
-  const std::string row_symbol = std::strncmp(name, "terrain_scan", 12) == 0      ? "M"
-                                 : std::strncmp(name, "terrain_profile", 15) == 0 ? "K"
-                                                                                  : "N";
-  *rows = 0;
-  const int exists = LinkExists(group, name);
-  if (exists < 0) return IoError(field + ": cannot query dataset" + Hdf5Detail());
-  if (exists == 0) return required ? NotFound(field + ": missing dataset") : Status::Ok();
-  *dset = Dataset(H5Dopen2(group, name, H5P_DEFAULT));
-  if (!dset->valid()) return Invalid(field + ": not a dataset");
-
-  H5Handle type = Type(H5Dget_type(dset->get()));
-  if (!type.valid()) return IoError(field + ": cannot read dtype" + Hdf5Detail());
-  const H5T_class_t cls = H5Tget_class(type.get());
-  const std::size_t size = H5Tget_size(type.get());
-  const bool type_ok = element == Element::kFloat64 ? (cls == H5T_FLOAT && size == 8)
-                                                    : (cls == H5T_INTEGER && size == 1 &&
-                                                       H5Tget_sign(type.get()) == H5T_SGN_NONE);
-  if (!type_ok) {
-    return Invalid(field + ": dtype " + DescribeType(type.get()) + ", expected " +
-                   (element == Element::kFloat64 ? "float64" : "uint8"));
-  }
-
-  H5Handle space = Space(H5Dget_space(dset->get()));
-  if (!space.valid()) return IoError(field + ": cannot read shape" + Hdf5Detail());
-  const int ndims = H5Sget_simple_extent_ndims(space.get());
-  const std::string expected =
-      rank == 1 ? "[" + row_symbol + "]" : "[" + row_symbol + "," + Str(cols) + "]";
-  if (ndims != rank) {
-    return Invalid(field + ": rank " + std::to_string(ndims) + ", expected " + expected);
-  }
-  hsize_t dims[2] = {0, 0};
-  H5Sget_simple_extent_dims(space.get(), dims, nullptr);
-  if (rank == 2 && dims[1] != cols) {
-    return Invalid(field + ": shape [" + Str(dims[0]) + "," + Str(dims[1]) + "], expected " +
-                   expected);
-  }
-  *rows = dims[0];
-  return Status::Ok();
-}
-
-Status ReadAll(hid_t dset, hid_t mem_type, void* buf, const std::string& field) {
-  if (H5Dread(dset, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf) < 0) {
-    return IoError(field + ": cannot read dataset" + Hdf5Detail());
-  }
-  return Status::Ok();
+  const char* row_symbol = std::strncmp(name, "terrain_scan", 12) == 0      ? "M"
+                           : std::strncmp(name, "terrain_profile", 15) == 0 ? "K"
+                                                                            : "N";
+  return h5::OpenArray(group, field, name, element, rank, cols, required, row_symbol, dset, rows);
 }
 
 Status ReadVector(hid_t group, const std::string& ctx, const std::string& prefix, const char* name,
@@ -333,29 +149,6 @@ Status ReadRing(hid_t group, const std::string& ctx, std::vector<std::uint8_t>* 
 
 // ---------------------------------------------------------------------------------------------
 // Reading.
-
-// Opens `path` read-only after telling a missing file from one that is not HDF5.
-Status OpenLogFile(const std::string& path, H5Handle* file) {
-  struct stat st;
-  if (::stat(path.c_str(), &st) != 0) {
-    return Status::Error(errno == ENOENT ? StatusCode::kNotFound : StatusCode::kIoError,
-                         path + ": cannot open: " + std::strerror(errno));
-  }
-  if (!S_ISREG(st.st_mode)) return IoError(path + ": not a regular file");
-  if (::access(path.c_str(), R_OK) != 0) {
-    return IoError(path + ": cannot open: " + std::strerror(errno));
-  }
-  const htri_t is_hdf5 = H5Fis_hdf5(path.c_str());
-  if (is_hdf5 <= 0) {
-    return Status::Error(StatusCode::kParseError, path + ": not an HDF5 file" + Hdf5Detail());
-  }
-  *file = File(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
-  if (!file->valid()) {
-    return Status::Error(StatusCode::kParseError,
-                         path + ": cannot open as HDF5 (truncated or corrupt)" + Hdf5Detail());
-  }
-  return Status::Ok();
-}
 
 // Checks the root attributes and opens /cycles. Messages carry no file prefix.
 Status OpenRoot(hid_t file, std::string* machine, H5Handle* cycles) {
@@ -730,6 +523,31 @@ Status WriteLogImpl(const std::string& path, const LogFile& log, const MachineCo
 // ---------------------------------------------------------------------------------------------
 // Public API.
 
+Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::string>* files) {
+  namespace fs = std::filesystem;
+  if (inputs.empty()) return NotFound("no log file given");
+  std::vector<std::string> out;
+  for (const std::string& in : inputs) {
+    std::error_code ec;
+    if (fs::is_directory(in, ec)) {
+      std::vector<std::string> found;
+      for (const fs::directory_entry& e : fs::directory_iterator(in, ec)) {
+        if (e.is_regular_file(ec) && e.path().extension() == ".h5") found.push_back(e.path());
+      }
+      if (ec) return IoError(in + ": cannot list the directory");
+      std::sort(found.begin(), found.end());
+      if (found.empty()) return NotFound(in + ": directory holds no .h5 log file");
+      out.insert(out.end(), found.begin(), found.end());
+    } else if (fs::exists(in, ec)) {
+      out.push_back(in);
+    } else {
+      return NotFound(in + ": no such file or directory");
+    }
+  }
+  *files = std::move(out);
+  return Status::Ok();
+}
+
 bool LogTruth::empty() const noexcept {
   return soil_force.rows() == 0 && joint_torque.rows() == 0 && external_torque.rows() == 0 &&
          bucket_soil_mass.empty() && terrain_profile_x.empty() && terrain_profile_y.empty();
@@ -766,7 +584,7 @@ Status ReadLog(const std::string& path, const MachineConfig& machine, LogFile* o
   if (!options.IsValid(&why)) return Invalid(path + ": options: " + why);
   SilenceHdf5Errors silence;
   H5Handle file;
-  XCV_RETURN_IF_ERROR(OpenLogFile(path, &file));
+  XCV_RETURN_IF_ERROR(h5::OpenFileForReading(path, &file));
   LogFile log;
   H5Handle cycles;
   XCV_RETURN_IF_ERROR(OpenRoot(file.get(), &log.machine, &cycles).WithContext(path));
@@ -790,7 +608,7 @@ Status ReadLogCycle(const std::string& path, const std::string& id, const Machin
   if (!options.IsValid(&why)) return Invalid(path + ": options: " + why);
   SilenceHdf5Errors silence;
   H5Handle file;
-  XCV_RETURN_IF_ERROR(OpenLogFile(path, &file));
+  XCV_RETURN_IF_ERROR(h5::OpenFileForReading(path, &file));
   std::string machine_name;
   H5Handle cycles;
   XCV_RETURN_IF_ERROR(OpenRoot(file.get(), &machine_name, &cycles).WithContext(path));
@@ -804,7 +622,7 @@ Status ListLogCycles(const std::string& path, std::vector<LogCycleInfo>* cycles,
                      std::string* machine) {
   SilenceHdf5Errors silence;
   H5Handle file;
-  XCV_RETURN_IF_ERROR(OpenLogFile(path, &file));
+  XCV_RETURN_IF_ERROR(h5::OpenFileForReading(path, &file));
   std::string machine_name;
   H5Handle group;
   XCV_RETURN_IF_ERROR(OpenRoot(file.get(), &machine_name, &group).WithContext(path));

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <ctime>
+#include <filesystem>
 
 #include "xcv/sha256.h"
 
@@ -16,14 +17,27 @@ std::string UtcNow() {
   return buf;
 }
 
+void SetPriorDynamics(const MachineConfig& machine, Model* model) {
+  model->dynamics = DynamicsParamsFromPriors(machine);
+  DynamicsProvenance& p = model->dynamics.provenance;
+  p.tool = model->provenance.tool;
+  p.tool_version = model->provenance.tool_version;
+  p.created = model->provenance.created;
+  p.description += "; NOT identified, no friction: replace with identified parameters (xcv-export)";
+  model->observer = MomentumObserverOptions();
+  model->observer.period = model->trajectory.dmp.dt;
+  model->provenance.description += kPriorDynamicsNote;
+}
+
 Status ModelFromDraft(const std::string& draft_text, const std::string& source,
                       const MachineConfig& machine, Model* out) {
   Json draft;
   XCV_RETURN_IF_ERROR(ParseJson(draft_text, source, &draft));
   Status st = [&]() -> Status {
-    XCV_RETURN_IF_ERROR(CheckKnownKeys(draft, "",
-                                       {"format", "description", "dmp", "goal", "task_range",
-                                        "start_model", "mlp", "fit_report", "generator"}));
+    XCV_RETURN_IF_ERROR(
+        CheckKnownKeys(draft, "",
+                       {"format", "description", "dmp", "goal", "task_range", "start_model",
+                        "force_threshold", "mlp", "planner", "fit_report", "generator"}));
     std::string format, description;
     XCV_RETURN_IF_ERROR(GetString(draft, "", "format", &format));
     if (format != "xcv-model-draft") {
@@ -54,7 +68,20 @@ Status ModelFromDraft(const std::string& draft_text, const std::string& source,
     }
     // Fit statistics of the start model are for the draft's reader, not part of the model.
     traj["start_model"].erase("rms_residual_m");
+    const bool has_force = draft.contains("force_threshold");
+    if (has_force) {
+      const Json* v = nullptr;
+      XCV_RETURN_IF_ERROR(GetObject(draft, "", "force_threshold", &v));
+      traj["force_threshold"] = *v;
+    } else {
+      traj["force_threshold"] = TrajectoryModelToJson(TrajectoryModel())["force_threshold"];
+    }
     Model m;
+    if (draft.contains("planner")) {
+      const Json* v = nullptr;
+      XCV_RETURN_IF_ERROR(GetObject(draft, "", "planner", &v));
+      XCV_RETURN_IF_ERROR(ParsePlannerParams(*v, "planner", &m.planner));
+    }
     XCV_RETURN_IF_ERROR(ParseTrajectoryModel(traj, "", &m.trajectory));
     if (steps >= 0 && steps != m.trajectory.dmp.NominalSteps()) {
       return Status::Error(StatusCode::kInvalidArgument,
@@ -65,13 +92,27 @@ Status ModelFromDraft(const std::string& draft_text, const std::string& source,
     m.provenance.tool = "xcv-model build";
     m.provenance.tool_version = XCV_VERSION;
     m.provenance.created = UtcNow();
-    m.provenance.description = description;
+    m.provenance.description =
+        description + " Force threshold: " +
+        (has_force ? std::string("from the draft.")
+                   : std::string("the paper's flat-ground constant 1.5e5 N (floor 5e4 N), "
+                                 "not learned."));
+    SetPriorDynamics(machine, &m);
     m.provenance.training_data_digest = "sha256:" + Sha256Hex(draft_text);
     XCV_RETURN_IF_ERROR(ComputeTestVectors(&m));
     *out = std::move(m);
     return Status::Ok();
   }();
   return st.WithContext(source);
+}
+
+Status MakeParentDirectories(const std::string& path) {
+  namespace fs = std::filesystem;
+  const fs::path parent = fs::path(path).parent_path();
+  std::error_code ec;
+  if (!parent.empty()) fs::create_directories(parent, ec);
+  if (ec) return Status::Error(StatusCode::kIoError, parent.string() + ": cannot create");
+  return Status::Ok();
 }
 
 }  // namespace xcv::offline

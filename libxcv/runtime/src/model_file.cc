@@ -2,14 +2,35 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <memory>
 
+#include "xcv/kinematics.h"
 #include "xcv/sha256.h"
 
 namespace xcv {
 namespace {
 
 constexpr int kRolloutEvery = 100;
+constexpr int kObserverSamples = 8;
+
+Status Invalid(const std::string& field, const std::string& what) {
+  return Status::Error(StatusCode::kInvalidArgument, field + ": " + what);
+}
+
+Status Corrupt(const std::string& field, const std::string& what) {
+  return Status::Error(StatusCode::kCorrupt, field + ": " + what);
+}
+
+std::string Index(const std::string& path, std::size_t i) {
+  return path + "[" + std::to_string(i) + "]";
+}
+
+std::string Num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.17g", v);
+  return buf;
+}
 
 Json ProvenanceToJson(const Provenance& p) {
   return Json{{"tool", p.tool},
@@ -29,39 +50,62 @@ Status ParseProvenance(const Json& j, const std::string& path, Provenance* p) {
   return GetString(j, path, "training_data_digest", &p->training_data_digest);
 }
 
+Json Array(const double* v, std::size_t n) {
+  Json a = Json::array();
+  for (std::size_t i = 0; i < n; ++i) a.push_back(v[i]);
+  return a;
+}
+
 Json TestVectorsToJson(const Model& m) {
   Json mlp = Json::array();
   for (const auto& v : m.mlp_vectors) {
-    mlp.push_back(Json{{"input", {v.input[0], v.input[1], v.input[2]}},
-                       {"output", {v.output[0], v.output[1]}}});
+    mlp.push_back(Json{{"input", Array(v.input.data(), 3)}, {"output", Array(v.output.data(), 2)}});
   }
   const RolloutTestVector& r = m.rollout_vector;
   Json positions = Json::array();
-  for (const Vec2& p : r.positions) positions.push_back({p.x(), p.y()});
+  for (const Vec2& p : r.positions) positions.push_back(Array(p.data(), 2));
+  Json force = Json::array();
+  for (const auto& v : m.force_threshold_vectors) {
+    force.push_back(Json{{"task", {v.task.slope, v.task.depth}}, {"threshold", v.threshold}});
+  }
+  Json observer = Json::array();
+  for (const auto& v : m.observer_vector) {
+    observer.push_back(Json{{"time", v.time},
+                            {"theta", Array(v.theta.data(), 3)},
+                            {"theta_d", Array(v.theta_d.data(), 3)},
+                            {"pressure", Array(v.pressure.data(), 6)},
+                            {"f_ext", Array(v.f_ext.data(), 3)}});
+  }
   return Json{{"mlp", mlp},
               {"rollout",
                {{"task", {r.task.slope, r.task.depth}},
-                {"start", {r.start.x(), r.start.y()}},
+                {"start", Array(r.start.data(), 2)},
                 {"every", r.every},
-                {"positions", positions}}}};
+                {"positions", positions}}},
+              {"force_threshold", force},
+              {"observer", observer}};
+}
+
+Status GetNonEmptyArray(const Json& j, const std::string& path, const char* key, const Json** out) {
+  XCV_RETURN_IF_ERROR(GetArray(j, path, key, out));
+  if ((*out)->empty()) return Invalid(FieldPath(path, key), "empty");
+  return Status::Ok();
 }
 
 Status ParseTestVectors(const Json& j, const std::string& path, Model* m) {
-  XCV_RETURN_IF_ERROR(CheckKnownKeys(j, path, {"mlp", "rollout"}));
+  XCV_RETURN_IF_ERROR(CheckKnownKeys(j, path, {"mlp", "rollout", "force_threshold", "observer"}));
   const Json* mlp = nullptr;
-  XCV_RETURN_IF_ERROR(GetArray(j, path, "mlp", &mlp));
-  if (mlp->empty()) {
-    return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, "mlp") + ": empty");
-  }
+  XCV_RETURN_IF_ERROR(GetNonEmptyArray(j, path, "mlp", &mlp));
   m->mlp_vectors.clear();
   for (std::size_t i = 0; i < mlp->size(); ++i) {
-    const std::string vp = FieldPath(path, "mlp") + "[" + std::to_string(i) + "]";
+    const std::string vp = Index(FieldPath(path, "mlp"), i);
     MlpTestVector v;
     XCV_RETURN_IF_ERROR(CheckKnownKeys((*mlp)[i], vp, {"input", "output"}));
     XCV_RETURN_IF_ERROR(GetVec3((*mlp)[i], vp, "input", &v.input));
     XCV_RETURN_IF_ERROR(GetVec2((*mlp)[i], vp, "output", &v.output));
     m->mlp_vectors.push_back(v);
   }
+
   const Json* roll = nullptr;
   const std::string rp = FieldPath(path, "rollout");
   XCV_RETURN_IF_ERROR(GetObject(j, path, "rollout", &roll));
@@ -74,8 +118,7 @@ Status ParseTestVectors(const Json& j, const std::string& path, Model* m) {
   long long every = 0;
   XCV_RETURN_IF_ERROR(GetInt(*roll, rp, "every", &every));
   if (every < 1 || every > kMaxPlanSteps) {
-    return Status::Error(StatusCode::kInvalidArgument,
-                         rp + ".every: must be in [1, " + std::to_string(kMaxPlanSteps) + "]");
+    return Invalid(rp + ".every", "must be in [1, " + std::to_string(kMaxPlanSteps) + "]");
   }
   r.every = static_cast<int>(every);
   const Json* pos = nullptr;
@@ -83,9 +126,38 @@ Status ParseTestVectors(const Json& j, const std::string& path, Model* m) {
   r.positions.clear();
   for (std::size_t i = 0; i < pos->size(); ++i) {
     Vec2 p;
-    XCV_RETURN_IF_ERROR(
-        ReadNumbers((*pos)[i], rp + ".positions[" + std::to_string(i) + "]", 2, p.data()));
+    XCV_RETURN_IF_ERROR(ReadNumbers((*pos)[i], Index(rp + ".positions", i), 2, p.data()));
     r.positions.push_back(p);
+  }
+
+  const Json* force = nullptr;
+  XCV_RETURN_IF_ERROR(GetNonEmptyArray(j, path, "force_threshold", &force));
+  m->force_threshold_vectors.clear();
+  for (std::size_t i = 0; i < force->size(); ++i) {
+    const std::string vp = Index(FieldPath(path, "force_threshold"), i);
+    ForceThresholdTestVector v;
+    XCV_RETURN_IF_ERROR(CheckKnownKeys((*force)[i], vp, {"task", "threshold"}));
+    double t[2];
+    XCV_RETURN_IF_ERROR(GetNumbers((*force)[i], vp, "task", 2, t));
+    v.task = TaskParams{t[0], t[1]};
+    XCV_RETURN_IF_ERROR(GetNumber((*force)[i], vp, "threshold", &v.threshold));
+    m->force_threshold_vectors.push_back(v);
+  }
+
+  const Json* obs = nullptr;
+  XCV_RETURN_IF_ERROR(GetNonEmptyArray(j, path, "observer", &obs));
+  m->observer_vector.clear();
+  for (std::size_t i = 0; i < obs->size(); ++i) {
+    const std::string vp = Index(FieldPath(path, "observer"), i);
+    const Json& o = (*obs)[i];
+    ObserverTestSample v;
+    XCV_RETURN_IF_ERROR(CheckKnownKeys(o, vp, {"time", "theta", "theta_d", "pressure", "f_ext"}));
+    XCV_RETURN_IF_ERROR(GetNumber(o, vp, "time", &v.time));
+    XCV_RETURN_IF_ERROR(GetVec3(o, vp, "theta", &v.theta));
+    XCV_RETURN_IF_ERROR(GetVec3(o, vp, "theta_d", &v.theta_d));
+    XCV_RETURN_IF_ERROR(GetNumbers(o, vp, "pressure", 6, v.pressure.data()));
+    XCV_RETURN_IF_ERROR(GetVec3(o, vp, "f_ext", &v.f_ext));
+    m->observer_vector.push_back(v);
   }
   return Status::Ok();
 }
@@ -94,59 +166,160 @@ bool Close(double got, double expected) {
   return std::abs(got - expected) <= kTestVectorTolerance * std::max(1.0, std::abs(expected));
 }
 
-std::string Num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof(buf), "%.17g", v);
-  return buf;
+Status Mismatch(const std::string& field, const char* what, double got, double expected) {
+  return Corrupt(field,
+                 std::string(what) + " gives " + Num(got) + ", the file expects " + Num(expected));
 }
 
 Status CheckTestVectors(const Model& m) {
+  const std::string tp = "payload.test_vectors";
+  if (m.mlp_vectors.empty()) return Invalid(tp + ".mlp", "empty");
   for (std::size_t i = 0; i < m.mlp_vectors.size(); ++i) {
     const MlpTestVector& v = m.mlp_vectors[i];
     const Vec2 got = m.trajectory.mlp.Forward(v.input);
     for (int k = 0; k < 2; ++k) {
       if (!Close(got[k], v.output[k])) {
-        return Status::Error(StatusCode::kCorrupt, "payload.test_vectors.mlp[" + std::to_string(i) +
-                                                       "].output[" + std::to_string(k) +
-                                                       "]: the network gives " + Num(got[k]) +
-                                                       ", the file expects " + Num(v.output[k]));
+        return Mismatch(Index(Index(tp + ".mlp", i) + ".output", static_cast<std::size_t>(k)),
+                        "the network", got[k], v.output[k]);
       }
     }
   }
+
   const RolloutTestVector& r = m.rollout_vector;
+  if (r.every < 1) return Invalid(tp + ".rollout.every", "must be >= 1");
   auto plan = std::make_unique<NominalPlan>();
   const DmpStatus st = m.trajectory.Rollout(r.task, r.start, plan.get());
   if (st != DmpStatus::kOk) {
-    return Status::Error(StatusCode::kCorrupt, std::string("payload.test_vectors.rollout: ") +
-                                                   "rollout failed (" + DmpStatusName(st) + ")");
+    return Corrupt(tp + ".rollout", std::string("rollout failed (") + DmpStatusName(st) + ")");
   }
   const std::size_t expected = static_cast<std::size_t>(plan->steps / r.every) + 1;
   if (r.positions.size() != expected) {
-    return Status::Error(StatusCode::kCorrupt, "payload.test_vectors.rollout.positions: expected " +
-                                                   std::to_string(expected) + " points for " +
-                                                   std::to_string(plan->steps) + " steps every " +
-                                                   std::to_string(r.every) + ", got " +
-                                                   std::to_string(r.positions.size()));
+    return Corrupt(tp + ".rollout.positions", "expected " + std::to_string(expected) +
+                                                  " points for " + std::to_string(plan->steps) +
+                                                  " steps every " + std::to_string(r.every) +
+                                                  ", got " + std::to_string(r.positions.size()));
   }
   for (std::size_t i = 0; i < r.positions.size(); ++i) {
     const Vec2& got = plan->position[i * static_cast<std::size_t>(r.every)];
     for (int k = 0; k < 2; ++k) {
       if (!Close(got[k], r.positions[i][k])) {
-        return Status::Error(StatusCode::kCorrupt,
-                             "payload.test_vectors.rollout.positions[" + std::to_string(i) + "][" +
-                                 std::to_string(k) + "]: the rollout gives " + Num(got[k]) +
-                                 ", the file expects " + Num(r.positions[i][k]));
+        return Mismatch(Index(Index(tp + ".rollout.positions", i), static_cast<std::size_t>(k)),
+                        "the rollout", got[k], r.positions[i][k]);
+      }
+    }
+  }
+
+  if (m.force_threshold_vectors.empty()) return Invalid(tp + ".force_threshold", "empty");
+  for (std::size_t i = 0; i < m.force_threshold_vectors.size(); ++i) {
+    const ForceThresholdTestVector& v = m.force_threshold_vectors[i];
+    const double got = m.trajectory.force_threshold.Predict(v.task);
+    if (!Close(got, v.threshold)) {
+      return Mismatch(Index(tp + ".force_threshold", i) + ".threshold", "the threshold model", got,
+                      v.threshold);
+    }
+  }
+
+  if (m.observer_vector.empty()) return Invalid(tp + ".observer", "empty");
+  std::unique_ptr<MomentumObserver> obs;
+  XCV_RETURN_IF_ERROR(MomentumObserver::Create(m.machine, m.dynamics, m.observer, &obs)
+                          .WithContext(tp + ".observer"));
+  for (std::size_t i = 0; i < m.observer_vector.size(); ++i) {
+    const ObserverTestSample& v = m.observer_vector[i];
+    const std::string vp = Index(tp + ".observer", i);
+    const ObserverStatus os = obs->Update(v.time, v.theta, v.theta_d, v.pressure);
+    if (os != ObserverStatus::kOk && os != ObserverStatus::kStarted) {
+      return Corrupt(
+          vp, std::string("the observer rejects the sample (") + ObserverStatusName(os) + ")");
+    }
+    const Vec3& got = obs->output().f_ext;
+    for (int k = 0; k < 3; ++k) {
+      if (!Close(got[k], v.f_ext[k])) {
+        return Mismatch(Index(vp + ".f_ext", static_cast<std::size_t>(k)), "the observer", got[k],
+                        v.f_ext[k]);
       }
     }
   }
   return Status::Ok();
 }
 
+// Every value and consistency check after parsing, except the machine config's own validation
+// (ParseMachineConfig), then the test vectors.
+Status CheckContents(const Model& m) {
+  XCV_RETURN_IF_ERROR(ValidateTrajectoryModel(m.trajectory, "payload.trajectory"));
+  XCV_RETURN_IF_ERROR(CheckDynamicsParams(m.dynamics, m.machine).WithContext("payload.dynamics"));
+  std::string why;
+  if (!m.observer.IsValid(&why)) {
+    return Status::Error(StatusCode::kInvalidArgument, FieldPath("payload.observer", why));
+  }
+  const double dt = m.trajectory.dmp.dt;
+  if (std::abs(m.observer.period - dt) > 1e-12 * dt) {
+    return Invalid("payload.observer.period", Num(m.observer.period) +
+                                                  " s differs from the DMP step "
+                                                  "payload.trajectory.dmp.dt = " +
+                                                  Num(dt) + " s (the observer runs every step)");
+  }
+  if (!m.planner.IsValid(&why)) {
+    return Status::Error(StatusCode::kInvalidArgument, FieldPath("payload.planner", why));
+  }
+  if (m.planner.max_sensor_age < dt) {
+    return Invalid("payload.planner.max_sensor_age", Num(m.planner.max_sensor_age) +
+                                                         " s is shorter than one DMP step "
+                                                         "payload.trajectory.dmp.dt = " +
+                                                         Num(dt) + " s");
+  }
+  return CheckTestVectors(m);
+}
+
 Json PayloadToJson(const Model& m) {
   return Json{{"machine", MachineConfigToJson(m.machine)},
               {"trajectory", TrajectoryModelToJson(m.trajectory)},
+              {"dynamics", DynamicsParamsToJson(m.dynamics)},
+              {"observer", MomentumObserverOptionsToJson(m.observer)},
+              {"planner", PlannerParamsToJson(m.planner)},
               {"provenance", ProvenanceToJson(m.provenance)},
               {"test_vectors", TestVectorsToJson(m)}};
+}
+
+double Lerp(double lo, double hi, int i, int n) {
+  return lo + (hi - lo) * static_cast<double>(i) / static_cast<double>(n - 1);
+}
+
+Status ComputeObserverVector(Model* model) {
+  std::unique_ptr<MomentumObserver> obs;
+  XCV_RETURN_IF_ERROR(
+      MomentumObserver::Create(model->machine, model->dynamics, model->observer, &obs)
+          .WithContext("test vectors: observer"));
+  const Kinematics& kin = obs->kinematics();
+  const JointLimits& l = model->machine.joint_limits;
+  auto at = [&](double k) {
+    auto lerp = [](const JointRange& r, double t) { return r.min + t * (r.max - r.min); };
+    return kin.Absolute(Vec3(lerp(l.boom, 0.45 + 0.004 * k), lerp(l.arm, 0.5 - 0.003 * k),
+                             lerp(l.bucket, 0.55 + 0.005 * k)));
+  };
+  const double dt = model->observer.period;
+  const double relief = model->machine.hydraulics.main_relief_pressure;
+  const double tank = model->machine.hydraulics.tank_pressure;
+  model->observer_vector.clear();
+  for (int k = 0; k < kObserverSamples; ++k) {
+    ObserverTestSample v;
+    const double kd = static_cast<double>(k);
+    v.time = kd * dt;
+    v.theta = at(kd);
+    v.theta_d = (at(kd + 1.0) - at(kd)) / dt;
+    for (int c = 0; c < 3; ++c) {
+      const double cd = static_cast<double>(c);
+      v.pressure[static_cast<std::size_t>(2 * c)] = relief * (0.2 + 0.1 * cd + 0.02 * kd);
+      v.pressure[static_cast<std::size_t>(2 * c + 1)] = tank + relief * (0.05 + 0.01 * cd * kd);
+    }
+    const ObserverStatus st = obs->Update(v.time, v.theta, v.theta_d, v.pressure);
+    if (st != ObserverStatus::kOk && st != ObserverStatus::kStarted) {
+      return Invalid("test vectors: observer sample " + std::to_string(k),
+                     std::string("rejected (") + ObserverStatusName(st) + ")");
+    }
+    v.f_ext = obs->output().f_ext;
+    model->observer_vector.push_back(v);
+  }
+  return Status::Ok();
 }
 
 }  // namespace
@@ -155,19 +328,15 @@ Status ComputeTestVectors(Model* model, int per_axis) {
   if (per_axis < 2) {
     return Status::Error(StatusCode::kInvalidArgument, "test vectors: per_axis must be >= 2");
   }
-  std::string why;
-  if (!model->trajectory.mlp.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, why);
+  XCV_RETURN_IF_ERROR(ValidateTrajectoryModel(model->trajectory, "trajectory"));
   const TaskRange& tr = model->trajectory.task_range;
-  auto lerp = [per_axis](double lo, double hi, int i) {
-    return lo + (hi - lo) * static_cast<double>(i) / static_cast<double>(per_axis - 1);
-  };
   model->mlp_vectors.clear();
   for (int i = 0; i < per_axis; ++i) {
     for (int j = 0; j < per_axis; ++j) {
       for (int k = 0; k < per_axis; ++k) {
         MlpTestVector v;
-        v.input = Vec3(lerp(0.0, 1.0, i), lerp(tr.slope_min, tr.slope_max, j),
-                       lerp(tr.depth_min, tr.depth_max, k));
+        v.input = Vec3(Lerp(0.0, 1.0, i, per_axis), Lerp(tr.slope_min, tr.slope_max, j, per_axis),
+                       Lerp(tr.depth_min, tr.depth_max, k, per_axis));
         v.output = model->trajectory.mlp.Forward(v.input);
         model->mlp_vectors.push_back(v);
       }
@@ -188,7 +357,36 @@ Status ComputeTestVectors(Model* model, int per_axis) {
   for (int k = 0; k <= plan->steps; k += r.every) {
     r.positions.push_back(plan->position[static_cast<std::size_t>(k)]);
   }
-  return Status::Ok();
+  model->force_threshold_vectors.clear();
+  std::vector<TaskParams> tasks;
+  for (int j = 0; j < per_axis; ++j) {
+    for (int k = 0; k < per_axis; ++k) {
+      tasks.push_back(TaskParams{Lerp(tr.slope_min, tr.slope_max, j, per_axis),
+                                 Lerp(tr.depth_min, tr.depth_max, k, per_axis)});
+    }
+  }
+  // Outside the trained range, where the floor may apply.
+  tasks.push_back(TaskParams{tr.slope_min - 1.0, tr.depth_min - 2.0});
+  tasks.push_back(TaskParams{tr.slope_max + 1.0, tr.depth_max + 2.0});
+  for (const TaskParams& t : tasks) {
+    model->force_threshold_vectors.push_back(
+        ForceThresholdTestVector{t, model->trajectory.force_threshold.Predict(t)});
+  }
+  return ComputeObserverVector(model);
+}
+
+Status VerifyModel(const Model& model) {
+  MachineConfig check;
+  XCV_RETURN_IF_ERROR(
+      ParseMachineConfig(MachineConfigToJson(model.machine), "payload.machine", &check));
+  if (check != model.machine) {
+    return Invalid("payload.machine", "does not survive its own serialisation");
+  }
+  return CheckContents(model);
+}
+
+std::string ModelPayloadDigest(const Model& model) {
+  return Sha256Hex(DumpJson(PayloadToJson(model)));
 }
 
 std::string SerializeModel(const Model& model) {
@@ -201,7 +399,8 @@ std::string SerializeModel(const Model& model) {
 }
 
 Status WriteModel(const std::string& path, const Model& model) {
-  if (model.mlp_vectors.empty() || model.rollout_vector.positions.empty()) {
+  if (model.mlp_vectors.empty() || model.rollout_vector.positions.empty() ||
+      model.force_threshold_vectors.empty() || model.observer_vector.empty()) {
     return Status::Error(StatusCode::kInvalidArgument,
                          path + ": model has no test vectors (call ComputeTestVectors first)");
   }
@@ -217,6 +416,16 @@ Status ParseModel(const std::string& text, const std::string& source, Model* out
   XCV_RETURN_IF_ERROR(ParseJson(text, source, &file));
   Status st = [&]() -> Status {
     if (!file.is_object()) return Status::Error(StatusCode::kParseError, "expected an object");
+    long long version = 0;
+    std::string format;
+    if (GetInt(file, "", "version", &version).ok() && version == 1 &&
+        GetString(file, "", "format", &format).ok() && format == kModelFormat) {
+      return Status::Error(StatusCode::kUnsupported,
+                           "version: 1 is the first model format, without force threshold, "
+                           "dynamics, observer and planner sections; this build reads version " +
+                               std::to_string(kModelVersion) +
+                               ": re-export the model with xcv-export");
+    }
     XCV_RETURN_IF_ERROR(CheckFormatVersion(file, kModelFormat, kModelVersion));
     XCV_RETURN_IF_ERROR(CheckKnownKeys(file, "", {"format", "version", "payload", "digest"}));
     const Json* payload = nullptr;
@@ -237,26 +446,26 @@ Status ParseModel(const std::string& text, const std::string& source, Model* out
                                value + " (the file was changed or damaged after it was written)");
     }
     const std::string pp = "payload";
-    XCV_RETURN_IF_ERROR(
-        CheckKnownKeys(*payload, pp, {"machine", "trajectory", "provenance", "test_vectors"}));
+    XCV_RETURN_IF_ERROR(CheckKnownKeys(*payload, pp,
+                                       {"machine", "trajectory", "dynamics", "observer", "planner",
+                                        "provenance", "test_vectors"}));
     Model m;
-    const Json* machine = nullptr;
-    XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "machine", &machine));
-    XCV_RETURN_IF_ERROR(ParseMachineConfig(*machine, "payload.machine", &m.machine));
-    const Json* traj = nullptr;
-    XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "trajectory", &traj));
-    XCV_RETURN_IF_ERROR(ParseTrajectoryModel(*traj, "payload.trajectory", &m.trajectory));
-    std::string why;
-    if (!m.trajectory.mlp.IsValid(&why)) {
-      return Status::Error(StatusCode::kInvalidArgument, "payload.trajectory." + why);
-    }
-    const Json* prov = nullptr;
-    XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "provenance", &prov));
-    XCV_RETURN_IF_ERROR(ParseProvenance(*prov, "payload.provenance", &m.provenance));
-    const Json* tv = nullptr;
-    XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "test_vectors", &tv));
-    XCV_RETURN_IF_ERROR(ParseTestVectors(*tv, "payload.test_vectors", &m));
-    XCV_RETURN_IF_ERROR(CheckTestVectors(m));
+    const Json* section = nullptr;
+    XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "machine", &section));
+    XCV_RETURN_IF_ERROR(ParseMachineConfig(*section, "payload.machine", &m.machine));
+    XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "trajectory", &section));
+    XCV_RETURN_IF_ERROR(ParseTrajectoryModel(*section, "payload.trajectory", &m.trajectory));
+    XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "dynamics", &section));
+    XCV_RETURN_IF_ERROR(ParseDynamicsParams(*section, "payload.dynamics", &m.dynamics));
+    XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "observer", &section));
+    XCV_RETURN_IF_ERROR(ParseMomentumObserverOptions(*section, "payload.observer", &m.observer));
+    XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "planner", &section));
+    XCV_RETURN_IF_ERROR(ParsePlannerParams(*section, "payload.planner", &m.planner));
+    XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "provenance", &section));
+    XCV_RETURN_IF_ERROR(ParseProvenance(*section, "payload.provenance", &m.provenance));
+    XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "test_vectors", &section));
+    XCV_RETURN_IF_ERROR(ParseTestVectors(*section, "payload.test_vectors", &m));
+    XCV_RETURN_IF_ERROR(CheckContents(m));
     *out = std::move(m);
     return Status::Ok();
   }();

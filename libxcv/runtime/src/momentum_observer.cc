@@ -55,6 +55,33 @@ bool MomentumObserverOptions::IsValid(std::string* why) const {
   return true;
 }
 
+Status ParseMomentumObserverOptions(const Json& j, const std::string& path,
+                                    MomentumObserverOptions* out) {
+  if (!j.is_object()) {
+    return Status::Error(StatusCode::kInvalidArgument, path + ": expected an object");
+  }
+  XCV_RETURN_IF_ERROR(
+      CheckKnownKeys(j, path, {"gain", "period", "max_dt", "min_pressure", "max_pressure"}));
+  MomentumObserverOptions o;
+  XCV_RETURN_IF_ERROR(GetVec3(j, path, "gain", &o.gain));
+  XCV_RETURN_IF_ERROR(GetNumber(j, path, "period", &o.period));
+  XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_dt", &o.max_dt));
+  XCV_RETURN_IF_ERROR(GetNumber(j, path, "min_pressure", &o.min_pressure));
+  XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_pressure", &o.max_pressure));
+  std::string why;
+  if (!o.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, why));
+  *out = o;
+  return Status::Ok();
+}
+
+Json MomentumObserverOptionsToJson(const MomentumObserverOptions& o) {
+  return Json{{"gain", {o.gain(0), o.gain(1), o.gain(2)}},
+              {"period", o.period},
+              {"max_dt", o.max_dt},
+              {"min_pressure", o.min_pressure},
+              {"max_pressure", o.max_pressure}};
+}
+
 Vec3 CylinderForcesFromPressures(const MachineConfig& c, const std::array<double, 6>& pr) noexcept {
   return Vec3(c.boom_cylinder.HeadArea() * pr[0] - c.boom_cylinder.RodArea() * pr[1],
               c.arm_cylinder.HeadArea() * pr[2] - c.arm_cylinder.RodArea() * pr[3],

@@ -4,6 +4,18 @@
 
 namespace xcv {
 
+bool ForceThresholdModel::IsValid(std::string* why) const {
+  if (!coefficients.allFinite()) {
+    if (why != nullptr) *why = "coefficients: must be finite";
+    return false;
+  }
+  if (!std::isfinite(min) || !(min > 0.0)) {
+    if (why != nullptr) *why = "min: must be finite and > 0 [N]";
+    return false;
+  }
+  return true;
+}
+
 DmpStatus TrajectoryModel::Rollout(const TaskParams& t, const Vec2& start,
                                    NominalPlan* plan) const noexcept {
   plan->steps = 0;
@@ -30,7 +42,8 @@ DmpStatus TrajectoryModel::Rollout(const TaskParams& t, const Vec2& start,
 }
 
 Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryModel* out) {
-  XCV_RETURN_IF_ERROR(CheckKnownKeys(j, path, {"dmp", "goal", "task_range", "start_model", "mlp"}));
+  XCV_RETURN_IF_ERROR(CheckKnownKeys(
+      j, path, {"dmp", "goal", "task_range", "start_model", "force_threshold", "mlp"}));
   TrajectoryModel m;
   const Json* dmp = nullptr;
   const std::string dp = FieldPath(path, "dmp");
@@ -45,14 +58,6 @@ Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryMo
   XCV_RETURN_IF_ERROR(GetNumber(*dmp, dp, "c1", &m.dmp.c1));
   XCV_RETURN_IF_ERROR(GetNumber(*dmp, dp, "c2", &m.dmp.c2));
   XCV_RETURN_IF_ERROR(GetNumber(*dmp, dp, "coupling_rate_filter", &m.dmp.coupling_rate_filter));
-  std::string why;
-  if (!m.dmp.IsValid(&why)) {
-    return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, why));
-  }
-  if (m.dmp.NominalSteps() > kMaxPlanSteps) {
-    return Status::Error(StatusCode::kInvalidArgument, dp + ": tau / dt exceeds kMaxPlanSteps (" +
-                                                           std::to_string(kMaxPlanSteps) + ")");
-  }
 
   const Json* goal = nullptr;
   const std::string gp = FieldPath(path, "goal");
@@ -60,9 +65,6 @@ Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryMo
   XCV_RETURN_IF_ERROR(CheckKnownKeys(*goal, gp, {"position", "radius"}));
   XCV_RETURN_IF_ERROR(GetVec2(*goal, gp, "position", &m.goal));
   XCV_RETURN_IF_ERROR(GetNumber(*goal, gp, "radius", &m.goal_radius));
-  if (!(m.goal_radius > 0.0)) {
-    return Status::Error(StatusCode::kInvalidArgument, gp + ".radius: must be > 0");
-  }
 
   const Json* range = nullptr;
   const std::string rp = FieldPath(path, "task_range");
@@ -71,9 +73,6 @@ Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryMo
   double slope[2], depth[2];
   XCV_RETURN_IF_ERROR(GetNumbers(*range, rp, "slope", 2, slope));
   XCV_RETURN_IF_ERROR(GetNumbers(*range, rp, "depth", 2, depth));
-  if (slope[0] > slope[1] || depth[0] > depth[1]) {
-    return Status::Error(StatusCode::kInvalidArgument, rp + ": min must be <= max");
-  }
   m.task_range = TaskRange{slope[0], slope[1], depth[0], depth[1]};
 
   const Json* start = nullptr;
@@ -93,15 +92,56 @@ Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryMo
     for (int c = 0; c < 3; ++c) m.start_model.coefficients(static_cast<int>(r), c) = row[c];
   }
 
+  const Json* force = nullptr;
+  const std::string fp = FieldPath(path, "force_threshold");
+  XCV_RETURN_IF_ERROR(GetObject(j, path, "force_threshold", &force));
+  XCV_RETURN_IF_ERROR(CheckKnownKeys(*force, fp, {"description", "coefficients", "min"}));
+  double fc[3];
+  XCV_RETURN_IF_ERROR(GetNumbers(*force, fp, "coefficients", 3, fc));
+  m.force_threshold.coefficients = Eigen::Matrix<double, 1, 3>(fc[0], fc[1], fc[2]);
+  XCV_RETURN_IF_ERROR(GetNumber(*force, fp, "min", &m.force_threshold.min));
+
   const Json* mlp = nullptr;
   XCV_RETURN_IF_ERROR(GetObject(j, path, "mlp", &mlp));
   XCV_RETURN_IF_ERROR(ParseMlp(*mlp, FieldPath(path, "mlp"), &m.mlp));
+  XCV_RETURN_IF_ERROR(ValidateTrajectoryModel(m, path));
   *out = m;
+  return Status::Ok();
+}
+
+Status ValidateTrajectoryModel(const TrajectoryModel& m, const std::string& path) {
+  auto invalid = [&path](const std::string& field, const std::string& what) {
+    return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, field) + what);
+  };
+  std::string why;
+  if (!m.dmp.IsValid(&why)) return invalid(why, "");
+  if (m.dmp.NominalSteps() > kMaxPlanSteps) {
+    return invalid("dmp",
+                   ": tau / dt exceeds kMaxPlanSteps (" + std::to_string(kMaxPlanSteps) + ")");
+  }
+  if (!m.goal.allFinite()) return invalid("goal.position", ": must be finite");
+  if (!std::isfinite(m.goal_radius) || !(m.goal_radius > 0.0)) {
+    return invalid("goal.radius", ": must be > 0");
+  }
+  const TaskRange& r = m.task_range;
+  if (!std::isfinite(r.slope_min) || !std::isfinite(r.slope_max) || !std::isfinite(r.depth_min) ||
+      !std::isfinite(r.depth_max)) {
+    return invalid("task_range", ": must be finite");
+  }
+  if (r.slope_min > r.slope_max || r.depth_min > r.depth_max) {
+    return invalid("task_range", ": min must be <= max");
+  }
+  if (!m.start_model.coefficients.allFinite()) {
+    return invalid("start_model.coefficients", ": must be finite");
+  }
+  if (!m.force_threshold.IsValid(&why)) return invalid("force_threshold." + why, "");
+  if (!m.mlp.IsValid(&why)) return invalid(why, "");
   return Status::Ok();
 }
 
 Json TrajectoryModelToJson(const TrajectoryModel& m) {
   const auto& c = m.start_model.coefficients;
+  const auto& f = m.force_threshold.coefficients;
   return Json{{"dmp",
                {{"tau", m.dmp.tau},
                 {"dt", m.dmp.dt},
@@ -118,6 +158,10 @@ Json TrajectoryModelToJson(const TrajectoryModel& m) {
               {"start_model",
                {{"description", "p0 = C (1, slope, depth)"},
                 {"coefficients", {{c(0, 0), c(0, 1), c(0, 2)}, {c(1, 0), c(1, 1), c(1, 2)}}}}},
+              {"force_threshold",
+               {{"description", "F_th = max(min, c (1, slope, depth)) [N]"},
+                {"coefficients", {f(0, 0), f(0, 1), f(0, 2)}},
+                {"min", m.force_threshold.min}}},
               {"mlp", MlpToJson(m.mlp)}};
 }
 

@@ -75,6 +75,15 @@ struct MomentumObserverOptions {
   bool IsValid(std::string* why) const;
 };
 
+/// Reads the options from their JSON form (payload.observer of the model file)
+///   {"gain": [K0_boom, K0_arm, K0_bucket] [1/s], "period": [s], "max_dt": [s],
+///    "min_pressure": [Pa], "max_pressure": [Pa]}
+/// (every field required, unknown fields rejected) and validates them with IsValid; `path`
+/// names the object in messages ("payload.observer.max_dt: must be >= period").
+Status ParseMomentumObserverOptions(const Json& j, const std::string& path,
+                                    MomentumObserverOptions* out);
+Json MomentumObserverOptionsToJson(const MomentumObserverOptions& options);
+
 /// What the observer estimates each sample.
 struct ObserverOutput {
   double time = 0.0;             ///< time of the sample [s]

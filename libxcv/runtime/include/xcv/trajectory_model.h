@@ -1,6 +1,7 @@
 // The learned nominal-trajectory model of Sec. III: DMP constants, the common goal of eq. (9),
-// the shaping network h(s, T) and the start-point model p0(T); and the nominal rollout that turns
-// task parameters and a start point into an 800-step plan of the bucket tip.
+// the shaping network h(s, T), the start-point model p0(T) and the expert force threshold
+// F_th(T) of Sec. IV-A; and the nominal rollout that turns task parameters and a start point into
+// an 800-step plan of the bucket tip.
 #pragma once
 
 #include <array>
@@ -37,6 +38,25 @@ struct StartModel {
   }
 };
 
+/// The expert force threshold F_th(T) of Sec. IV-A, the plateau of the experts' excavation force
+/// |(Fx, Fy)| [N]: affine in (1, slope, depth) with a floor, F_th = max(min, c (1, slope, depth)).
+/// The default is the paper's flat-ground constant 1.5e5 N (it reports 1.0e5 N on slopes).
+struct ForceThresholdModel {
+  /// c = (F0 [N], dF/dslope [N/rad], dF/ddepth [N/m]).
+  Eigen::Matrix<double, 1, 3> coefficients = Eigen::Matrix<double, 1, 3>(1.5e5, 0.0, 0.0);
+  /// Floor [N], > 0: keeps the threshold positive when T extrapolates the training range.
+  double min = 5.0e4;
+
+  /// F_th(T) [N]. noexcept, no allocation.
+  double Predict(const TaskParams& t) const noexcept {
+    const double f = coefficients * Vec3(1.0, t.slope, t.depth);
+    return f > min ? f : min;
+  }
+  /// True if the coefficients are finite and min is finite and > 0; otherwise `why` (optional)
+  /// names the field ("min: must be > 0").
+  bool IsValid(std::string* why) const;
+};
+
 /// Upper bound on the steps of one plan (tau / dt), so plans have a fixed size.
 inline constexpr int kMaxPlanSteps = 2000;
 
@@ -55,6 +75,7 @@ struct TrajectoryModel {
   double goal_radius = 0.0;  ///< common distance p_r of eq. (9) [m]
   TaskRange task_range;
   StartModel start_model;
+  ForceThresholdModel force_threshold;
   Mlp mlp;
 
   /// The shaping term h at phase s for task T.
@@ -68,7 +89,15 @@ struct TrajectoryModel {
   DmpStatus Rollout(const TaskParams& t, const Vec2& start, NominalPlan* plan) const noexcept;
 };
 
+/// Reads the "trajectory" object of a model file (fields "dmp", "goal", "task_range",
+/// "start_model", "force_threshold", "mlp"; all required) and validates it with
+/// ValidateTrajectoryModel. `path` names the object in messages ("payload.trajectory").
 Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryModel* out);
 Json TrajectoryModelToJson(const TrajectoryModel& m);
+
+/// Every value check of ParseTrajectoryModel on an in-memory model (DMP constants and the plan
+/// length, goal radius > 0, task range min <= max, finite start model, force threshold, MLP);
+/// the message names the field under `path`.
+Status ValidateTrajectoryModel(const TrajectoryModel& m, const std::string& path);
 
 }  // namespace xcv

@@ -147,6 +147,11 @@ Status ReadLogCycle(const std::string& path, const std::string& id, const Machin
 Status ListLogCycles(const std::string& path, std::vector<LogCycleInfo>* cycles,
                      std::string* machine = nullptr);
 
+/// Expands log inputs: each entry is a log file, or a directory whose *.h5 files are taken in
+/// name order. Errors: no input (kNotFound), a missing path (kNotFound, naming it), a directory
+/// without .h5 files (kNotFound), a directory that cannot be listed (kIoError).
+Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::string>* files);
+
 /// Validates `log` with the rules that need no machine (ValidateCycle(cycle), non-empty machine
 /// name, at least one cycle, unique ids), then writes it to `path` through "<path>.tmp.<pid>"
 /// and a rename: on any error the file at `path` is left as it was and no temporary remains.

@@ -16,12 +16,35 @@ namespace xcv::offline {
 ///   "goal": {"position": [x, y], "radius": r}, "task_range": {"slope": [lo, hi], "depth": [..]},
 ///   "start_model": {"coefficients": [[3], [3]]}, "mlp": {...}, optional "fit_report" and
 ///   "generator" (ignored)}.
-/// Missing coupling constants take DmpParams' defaults (the paper's c1 = 0.03, c2 = 0.008).
+///   optional "force_threshold": {"coefficients": [3], "min"} and "planner": {...} (the
+///   model file's forms).
+/// Missing coupling constants take DmpParams' defaults (the paper's c1 = 0.03, c2 = 0.008), a
+/// missing force threshold the paper's flat-ground constant (ForceThresholdModel's default), a
+/// missing planner section PlannerParams' defaults. A draft has no identified dynamics: the
+/// model gets DynamicsParamsFromPriors(machine) (mass priors, no friction) and the default
+/// observer options, and its provenance description says so; xcv-export replaces them with
+/// identified parameters.
 /// `draft_text` is hashed into provenance.training_data_digest; `source` names it in messages.
 Status ModelFromDraft(const std::string& draft_text, const std::string& source,
                       const MachineConfig& machine, Model* out);
 
+/// The sentence SetPriorDynamics appends to a model's provenance description (xcv-export removes
+/// it when it puts identified parameters in).
+inline constexpr const char* kPriorDynamicsNote =
+    " Dynamics: NOT identified, the machine config's mass priors without friction "
+    "(DynamicsParamsFromPriors); observer: default options.";
+
+/// Gives `model` the dynamics a model has before identification: DynamicsParamsFromPriors of
+/// `machine` (mass priors, no friction; its provenance says NOT identified), default observer
+/// options with the period set to the model's DMP step, and appends kPriorDynamicsNote to
+/// model->provenance.description. Call after the trajectory and the description are set and
+/// before ComputeTestVectors (xcv-model build and xcv-train models; xcv-export replaces them).
+void SetPriorDynamics(const MachineConfig& machine, Model* model);
+
 /// "YYYY-MM-DDTHH:MM:SSZ" for now.
 std::string UtcNow();
+
+/// Creates the directories above the file `path` if they do not exist (kIoError if it cannot).
+Status MakeParentDirectories(const std::string& path);
 
 }  // namespace xcv::offline

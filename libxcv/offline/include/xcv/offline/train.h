@@ -1,0 +1,241 @@
+// Learning the nominal-trajectory model of Sec. III from expert dig logs (xcv-train is its CLI;
+// docs/training.md walks through every step with the figures on the shipped data).
+//
+// Pipeline, per dig cycle:
+//  1. Terrain task parameters T = (slope, depth) from the cycle's LiDAR scan with the runtime's
+//     code (xcv/dig_task.h over eq. 8 of xcv/terrain_features.h), the same the machine runs:
+//     the slope of the ground beside the trench, the depth of the trench below it.
+//  2. Angles unwrapped, resampled onto a uniform grid (default 100 Hz; longer gaps than max_gap
+//     skip the cycle), smoothed by a zero-phase Butterworth low pass; tooth tip by forward
+//     kinematics.
+//  3. Dig phase: from the first grid sample where the tooth is at or below the scanned surface
+//     (the trench's binned profile, linearly interpolated) to the start of the swing (the
+//     swing angle leaves its initial value by swing_threshold).
+//  4. Time normalisation: the dig phase resampled onto steps + 1 samples over tau (800 steps over
+//     8 s by default), i.e. the time axis is stretched, the path is kept.
+// Then over all demos:
+//  5. Common goal p_g of eq. (9) (NLopt, common_goal.h) from the start points of the training
+//     demos, in a box around the demos' end points.
+//  6. Warping: each demo is moved smoothly to end at p_g by an offset that is zero while the
+//     tooth is in the soil and grows with a quintic smoothstep from the last in-soil sample to
+//     the end: p_w(k) = p(k) + w(k) (p_g - p(N)).
+//  6b. Start at rest: the expert's tooth enters the soil moving, but the DMP (and the machine)
+//     starts from rest. Without a correction a perfect h still leaves 0.05-0.10 m RMS error
+//     (the lost initial velocity takes about a second to recover). The first rest_start_time of
+//     each demo gets the offset o(t) = -v0 t (1 - t / T_b)^3 (v0: the demo's initial velocity):
+//     zero velocity at t = 0, C2-continuous hand-over at T_b, at most 0.105 |v0| T_b off the path.
+//  7. Shaping targets in each demo's start->goal frame (xcv/dmp.h): with local position y,
+//     velocity v and acceleration a of the warped demo (central differences on the normalised
+//     grid), f = tau^2 a - alpha_y (beta_y (g_l - y) - tau v), h = f / (D s), sample weight
+//     (D s)^2 (the loss is the f-space error, DESIGN.md section 4), s = exp(-alpha_s t / tau).
+//  8. The MLP (s, slope, depth) -> h trained with mlp_trainer.h; validation cycles for early
+//     stopping; held-out cycles take no part in any fit (goal, start model, network, range).
+//  9. Start-point model p0(T): least squares, affine in (1, slope, depth).
+// 10. Evaluation: each demo is re-planned with the model (TrajectoryModel::Rollout) from its own
+//     start (shape error) and from the start model's prediction (what the machine would do).
+//
+// Set-up code: everything returns Status, may allocate, and never throws.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "xcv/dig_task.h"
+#include "xcv/json_io.h"
+#include "xcv/machine_config.h"
+#include "xcv/model_file.h"
+#include "xcv/offline/common_goal.h"
+#include "xcv/offline/log.h"
+#include "xcv/offline/mlp_trainer.h"
+#include "xcv/status.h"
+#include "xcv/trajectory_model.h"
+
+namespace xcv::offline {
+
+/// Role of a demonstration cycle in training.
+enum class DemoRole {
+  kTrain,       ///< fits the goal, the start model, the network and the task range
+  kValidation,  ///< as kTrain, but its samples only steer early stopping of the network
+  kHeldOut,     ///< takes no part in any fit; evaluated only
+};
+/// "train", "validation", "held_out".
+const char* DemoRoleName(DemoRole role) noexcept;
+
+struct TrainOptions {
+  // --- preprocessing
+  double sample_rate = 100.0;      ///< uniform grid [Hz]
+  double cutoff = 3.0;             ///< zero-phase low pass on the angles [Hz], < sample_rate / 2
+  double max_gap = 0.1;            ///< a longer gap between time stamps skips the cycle [s]
+  double entry_height = 0.0;       ///< the tooth has entered when tip_y <= surface + this [m]
+  double swing_threshold = 0.005;  ///< the swing starts when |swing - swing(0)| > this [rad]
+  double min_dig_duration = 2.0;   ///< shorter dig phases skip the cycle [s]
+  double max_dig_duration = 20.0;  ///< longer dig phases skip the cycle [s]
+  /// DMP constants of the model; tau and dt fix the normalisation (tau / dt steps, <=
+  /// kMaxPlanSteps).
+  DmpParams dmp;
+  /// Task parameters from the scan (xcv/dig_task.h: ground slope beside the trench, trench
+  /// depth below it).
+  DigTaskParams task;
+  // --- common goal
+  /// Box of eq. (9). If not valid (the default, all zero), the box around the end points of the
+  /// training demos widened by goal_margin on every side is used.
+  CommonGoalBounds goal_bounds;
+  double goal_margin = 0.1;      ///< [m]
+  double rest_start_time = 0.5;  ///< T_b of step 6b [s]; 0 disables
+  // --- roles
+  /// Cycles held out of every fit, by name ("<file>:<cycle id>" or the bare cycle id). Empty and
+  /// default_holdout: per terrain label with at least 3 cycles, the one of median trench depth
+  /// (lower median), so that held-out cycles lie inside the trained range.
+  std::vector<std::string> held_out;
+  bool default_holdout = true;
+  /// Validation cycles (by name). Empty: the last non-held-out cycle of each terrain label that
+  /// has at least three training cycles.
+  std::vector<std::string> validation;
+  // --- network
+  /// validation_groups is set by TrainTrajectoryModel. Defaults chosen on the shipped data
+  /// (docs/training.md): batches of 1024 at a learning rate of 5e-3 fit the training demos
+  /// closer before the validation loss turns than 256 at 1e-3.
+  TrainerOptions trainer = DefaultTrainer();
+  static TrainerOptions DefaultTrainer() {
+    TrainerOptions t;
+    t.max_epochs = 3000;
+    t.patience = 600;
+    t.batch_size = 1024;
+    t.adam.learning_rate = 5e-3;
+    return t;
+  }
+  // --- start model
+  double start_ridge = 1e-6;  ///< Tikhonov term of the start-model fit (slope and depth) [m^2]
+
+  /// Every value finite and in range; otherwise `why` (optional) names the field.
+  bool IsValid(std::string* why) const;
+};
+
+/// One dig cycle as the pipeline prepared it. Matrices have steps + 1 rows (k = 0..steps, at
+/// t = k dt of the normalised time), columns (x, y) in frame O [m].
+struct Demo {
+  std::string name;     ///< "<file name>:<cycle id>"
+  std::string terrain;  ///< terrain label of the log
+  std::string operator_name;
+  int round = 0;
+  DemoRole role = DemoRole::kTrain;
+  DigTask scan;                              ///< task extraction from the cycle's scan
+  TaskParams task;                           ///< T = scan.task
+  std::vector<double> profile_x, profile_y;  ///< the scan's binned trench profile [m]
+  double t_entry = 0.0;                      ///< log time of the tooth entering the surface [s]
+  double t_swing = 0.0;                      ///< log time of the start of the swing [s]
+  int exit_step = 0;                         ///< last normalised step with the tooth in the soil
+  Eigen::Matrix<double, Eigen::Dynamic, 2> tip;         ///< expert tooth path, normalised
+  Eigen::Matrix<double, Eigen::Dynamic, 2> warped;      ///< warped to the goal, started at rest
+  Eigen::Matrix<double, Eigen::Dynamic, 2> reproduced;  ///< model rollout from tip(0)
+  Eigen::Matrix<double, Eigen::Dynamic, 2> planned;     ///< rollout from the start model
+  // Errors of the trained model [m].
+  double rms_tip_error = 0.0;      ///< RMS |reproduced - tip| over the dig
+  double max_tip_error = 0.0;      ///< max |reproduced - tip|
+  double rms_in_soil_error = 0.0;  ///< RMS over steps 0..exit_step
+  double rms_warped_error = 0.0;   ///< RMS |reproduced - warped|
+  double start_error = 0.0;        ///< |p0(T) - tip(0)|
+  double rms_planned_error = 0.0;  ///< RMS |planned - tip|
+  double goal_offset = 0.0;        ///< |p_g - tip(N)|: how far the warp moved the end
+  bool outside_range = false;      ///< T outside the model's task range (held-out only)
+};
+
+/// A cycle that was read but not used, and why.
+struct SkippedCycle {
+  std::string name;
+  std::string reason;
+};
+
+/// Figures of one role (means over its demos) [m].
+struct RoleErrors {
+  int cycles = 0;
+  double mean_rms_tip_error = 0.0, max_rms_tip_error = 0.0;
+  double mean_start_error = 0.0, max_start_error = 0.0;
+  double mean_rms_planned_error = 0.0;
+};
+
+struct TrainOutcome {
+  std::vector<std::string> files;  ///< input log files in order
+  std::vector<std::string> file_sha256;
+  std::string data_digest;  ///< sha256 over "<sha256>  <file name>\n" lines
+  std::vector<Demo> demos;  ///< used cycles in input order
+  std::vector<SkippedCycle> skipped;
+  CommonGoalResult goal;
+  CommonGoalBounds goal_bounds;  ///< the box actually used
+  MlpTrainingData data;          ///< all demos' samples; groups = index into demos
+  TrainResult network;
+  TrajectoryModel trajectory;
+  RoleErrors train, validation, held_out;
+  double load_seconds = 0.0, prepare_seconds = 0.0, train_seconds = 0.0, evaluate_seconds = 0.0,
+         total_seconds = 0.0;
+};
+
+/// Progress messages ("read flat_s1.h5: 3 dig cycles") and the trainer's epochs.
+struct TrainCallbacks {
+  std::function<void(const std::string&)> message;
+  std::function<void(const EpochStats&)> epoch;
+};
+
+/// Runs the whole pipeline on the log files / directories `inputs` (ExpandLogInputs). Excitation
+/// cycles are ignored; a dig cycle that cannot be used (no scan, scan unusable, no dig phase,
+/// gaps) is skipped and listed with its reason. Errors: unreadable or invalid logs (the message
+/// names file, cycle and field), a log of another machine, invalid options, fewer than two
+/// usable training demos, or a failed fit.
+Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const MachineConfig& machine,
+                            const TrainOptions& options, const TrainCallbacks& callbacks,
+                            TrainOutcome* out);
+
+/// The model file content for `outcome` (provenance from the inputs; test vectors computed).
+Status ModelFromOutcome(const TrainOutcome& outcome, const MachineConfig& machine,
+                        const std::string& description, Model* model);
+
+/// Report "xcv-train-report" v1: inputs, skipped cycles, per-demo task, segment and errors,
+/// goal, network losses and timings.
+Json TrainReportToJson(const TrainOutcome& outcome, const TrainOptions& options);
+
+/// The prepared training set and the trajectories for plots, HDF5 "xcv-training-set" v1
+/// (docs/training.md): /samples/{inputs, targets, weights, groups}, /demos/<i>/{tip, warped,
+/// reproduced, planned, profile_x, profile_y} with the demo's attributes, and /unseen/<i>/planned
+/// for task parameters between the training ones. Written atomically.
+Status WriteTrainingSet(const std::string& path, const TrainOutcome& outcome);
+
+/// What xcv-train does: load the machine, train, write the outputs.
+struct TrainRequest {
+  std::vector<std::string> logs;  ///< log files or directories
+  std::string machine_path;       ///< machine config JSON
+  std::string model_out;          ///< xcv-model file to write (required)
+  std::string report_out;         ///< JSON report ("" = none)
+  std::string training_set_out;   ///< HDF5 training set ("" = none)
+  std::string description;        ///< provenance text; "" = a summary of the inputs
+  TrainOptions options;
+  TrainCallbacks callbacks;
+};
+
+/// Runs TrainTrajectoryModel and writes the training set, the report and finally the model,
+/// each atomically (parent directories are created). Nothing is written unless training and
+/// the model's self-check succeed, so a failed run leaves an existing model in place.
+Status RunTrain(const TrainRequest& request, TrainOutcome* outcome);
+
+/// Preprocessing step 2 on its own (for tests): angles of `cycle` on a uniform grid from its
+/// first time stamp, filtered. `grid_time` [M], `theta` [M x 3] absolute angles [rad].
+Status SmoothAngles(const LogCycle& cycle, const TrainOptions& options,
+                    std::vector<double>* grid_time, Eigen::MatrixX3d* theta);
+
+/// Step 6 for one path: warps rows 0..N of `path` to end at `goal`, unchanged up to `keep_until`.
+Eigen::Matrix<double, Eigen::Dynamic, 2> WarpToGoal(
+    const Eigen::Matrix<double, Eigen::Dynamic, 2>& path, int keep_until, const Vec2& goal);
+
+/// Step 6b for one path with rows at spacing dt [s]: starts it at rest over `blend_time` [s].
+Eigen::Matrix<double, Eigen::Dynamic, 2> StartAtRest(
+    const Eigen::Matrix<double, Eigen::Dynamic, 2>& path, double dt, double blend_time);
+
+/// Step 7 for one path (N + 1 rows at spacing params.dt, N = params.NominalSteps()): appends the
+/// samples (s, T) -> h target with weight (D s)^2 to `data` under group `group`.
+Status AppendShapingTargets(const Eigen::Matrix<double, Eigen::Dynamic, 2>& path, const Vec2& goal,
+                            const DmpParams& params, const TaskParams& task, int group,
+                            MlpTrainingData* data);
+
+}  // namespace xcv::offline

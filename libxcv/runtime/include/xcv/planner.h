@@ -1,0 +1,163 @@
+// The on-board digging planner (issue 6, paper Sec. III-IV): plans the nominal dig from a scan
+// and, every 10 ms, estimates the excavation force and modulates the DMP so that force does not
+// build up past the expert's level.
+//
+//   Init(model)                      set-up: allocates everything (observer, extractor, plan)
+//   Begin(scan, sensors)             T from the scan (xcv/dig_task.h), start p0(T), nominal plan
+//                                    (preview), terrain profile for the bucket angle; -> kDigging
+//   Step(sensors) every 10 ms        checks -> observer -> F_xcv -> C (eq. 12-13) -> DMP step
+//                                    (eq. 10-11) -> carve + bucket angle (Sec. III-C) -> IK
+//                                    -> joint targets
+//
+// State machine:
+//   kIdle --Begin ok--> kDigging --tau elapsed--> kDone
+//   kDigging --bad sensor input / unreachable--> kFault (hold the last target)
+//   kDigging --F > retreat_factor F_th--> kRetreat (tooth target raised along the terrain
+//                                         normal by retreat_lift, held)
+//   any --Reset()--> kIdle;  Begin is accepted in kIdle, kDone, kFault and kRetreat.
+// A fault or retreat is latched with its reason until Begin or Reset; commands stay defined
+// (the last finite joint target) in every state.
+//
+// Runtime contract: Begin and Step are noexcept and allocation-free after Init; every size is
+// fixed (NominalPlan, TerrainProfile). The start pose (Begin's p0 with the first bucket angle)
+// must be reached by the machine before Begin (StartPose gives it; the planner does not
+// approach).
+#pragma once
+
+#include <array>
+#include <memory>
+#include <vector>
+
+#include "xcv/bucket_angle.h"
+#include "xcv/dig_task.h"
+#include "xcv/kinematics.h"
+#include "xcv/model_file.h"
+#include "xcv/momentum_observer.h"
+#include "xcv/status.h"
+
+namespace xcv {
+
+enum class PlannerState { kIdle = 0, kDigging, kDone, kRetreat, kFault };
+const char* PlannerStateName(PlannerState state) noexcept;
+
+/// Why the planner is where it is (kNone while all is well).
+enum class PlannerReason {
+  kNone = 0,
+  kNotInitialised,      ///< Init did not succeed
+  kNotDigging,          ///< Step outside kDigging (the output holds)
+  kScanUnusable,        ///< Begin: no task parameters from the scan
+  kStartUnreachable,    ///< Begin: p0(T) with its bucket angle has no inverse in the limits
+  kPlanFailed,          ///< Begin: the nominal rollout failed
+  kNotFinite,           ///< a sensor value is NaN or infinite
+  kTimeWentBackwards,   ///< sensor time not after the previous sample's
+  kStaleInput,          ///< sensor time more than max_sensor_age after the previous sample
+  kAngleOutOfRange,     ///< a relative joint angle outside the limits (+ angle_margin)
+  kPressureOutOfRange,  ///< a pressure outside the observer's plausible range
+  kObserverFault,       ///< the observer rejected the sample otherwise (singular Jacobian)
+  kForceLimit,          ///< F_xcv above retreat_factor * F_th: retreat
+  kTargetUnreachable,   ///< the DMP target has no inverse kinematics within the limits
+};
+const char* PlannerReasonName(PlannerReason reason) noexcept;
+
+/// One 100 Hz sensor sample.
+struct PlannerInput {
+  double time = 0.0;                 ///< [s], strictly increasing
+  Vec3 theta = Vec3::Zero();         ///< absolute joint angles boom, arm, bucket [rad]
+  Vec3 theta_d = Vec3::Zero();       ///< their rates [rad/s]
+  std::array<double, 6> pressure{};  ///< cylinder pressures [Pa], kLogPressureChannels order
+};
+
+/// What the planner commands and reports each step.
+struct PlannerOutput {
+  PlannerState state = PlannerState::kIdle;
+  PlannerReason reason = PlannerReason::kNotInitialised;
+  Vec3 theta_target = Vec3::Zero();  ///< absolute joint-angle targets [rad] (held when not kOk)
+  Vec2 tip_target = Vec2::Zero();    ///< tooth target, frame O [m]
+  double phi = 0.0;                  ///< bucket angle of the target [rad]
+  double f_xcv = 0.0;                ///< observed |(Fx, Fy)| / 1e5 N [-]
+  double f_threshold = 0.0;          ///< F_th(T) / 1e5 N [-]
+  Vec2 coupling = Vec2::Zero();      ///< C in the DMP frame (eq. 13)
+  double phase = 1.0;                ///< DMP phase s [-]
+  int step = 0;                      ///< DMP steps since Begin
+  BucketAngleStatus bucket = BucketAngleStatus::kOk;
+};
+
+struct PlannerOptions {
+  /// Modulation on (eq. 12-13); default from the model's PlannerParams.
+  bool modulation = true;
+  /// Relative joint angles may exceed the limits by this before a fault [rad].
+  double angle_margin = 0.05;
+  /// Retreat: raise the tooth target this far along the terrain's upward normal [m].
+  double retreat_lift = 0.3;
+  BucketAngleOptions bucket;
+};
+
+class Planner {
+ public:
+  Planner();
+  ~Planner();
+  Planner(const Planner&) = delete;
+  Planner& operator=(const Planner&) = delete;
+
+  /// Set-up from a loaded model (ReadModel checked it): builds the observer, the task extractor
+  /// (for scans of up to `max_scan_points`), the fixed-size plan and profile. Allocates.
+  Status Init(const Model& model, std::size_t max_scan_points = 40000);
+
+  /// Starts a dig. From the scan ([M, 3] frame O): T (xcv/dig_task.h), p0 = start_model(T), the
+  /// nominal plan (nominal()), the terrain profile (the trench's), the DMP at p0 at rest; the
+  /// observer restarts at `now`. Returns kDigging, or kFault with the reason. noexcept, no
+  /// allocation. `modulation` < 0 keeps PlannerOptions::modulation, 0 off, 1 on.
+  PlannerState Begin(const Eigen::Ref<const TerrainPoints>& scan, const PlannerInput& now,
+                     int modulation = -1) noexcept;
+
+  /// One 100 Hz step (see the file comment). noexcept, no allocation, bounded.
+  const PlannerOutput& Step(const PlannerInput& in) noexcept;
+
+  /// Back to kIdle (the last target is kept in output()).
+  void Reset() noexcept;
+
+  PlannerOptions& options() noexcept { return options_; }
+  const PlannerOutput& output() const noexcept { return out_; }
+  PlannerState state() const noexcept { return out_.state; }
+  /// After a successful Begin: T, its extraction, p0, the start pose's joint angles and the
+  /// nominal plan (preview, for display and the evaluation).
+  const TaskParams& task() const noexcept { return task_.task; }
+  const DigTask& dig_task() const noexcept { return task_; }
+  bool task_in_range() const noexcept { return in_range_; }
+  const Vec2& start() const noexcept { return start_; }
+  const Vec3& start_pose() const noexcept { return start_pose_; }
+  const NominalPlan& nominal() const noexcept { return *plan_; }
+  const TerrainProfile& profile() const noexcept { return *profile_; }
+  const MomentumObserver& observer() const noexcept { return *observer_; }
+  const Kinematics& kinematics() const noexcept { return *kin_; }
+  bool modulation() const noexcept { return modulation_; }
+
+ private:
+  PlannerState Fail(PlannerState state, PlannerReason reason) noexcept;
+  PlannerReason CheckInput(const PlannerInput& in) const noexcept;
+  bool Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept;
+
+  bool ready_ = false;
+  Model model_;
+  PlannerParams params_;
+  PlannerOptions options_;
+  std::unique_ptr<Kinematics> kin_;
+  std::unique_ptr<MomentumObserver> observer_;
+  std::unique_ptr<DigTaskExtractor> extractor_;
+  std::unique_ptr<NominalPlan> plan_;
+  std::unique_ptr<TerrainProfile> profile_;
+  std::vector<double> profile_x_, profile_y_;  // trench bins for SetFromSamples, sized by Init
+  CollisionTriangle triangle_;
+  Dmp2 dmp_;
+  DigTask task_;
+  bool in_range_ = false;
+  bool modulation_ = true;
+  Vec2 start_ = Vec2::Zero();
+  Vec3 start_pose_ = Vec3::Zero();
+  Vec2 last_tip_ = Vec2::Zero();
+  double last_time_ = 0.0;
+  int steps_ = 0;
+  PlannerOutput out_;
+};
+
+}  // namespace xcv

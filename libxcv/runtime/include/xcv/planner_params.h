@@ -1,0 +1,39 @@
+// PlannerParams: the online planner's configurable constants that are not DMP parameters
+// (those live in DmpParams, the coupling gains c1, c2 included). Carried by the model file
+// (payload.planner) so that a machine's behaviour is fixed by the one file it loads.
+//
+// JSON form (payload.planner of "xcv-model" v2):
+//   {"modulation": true,        // force-feedback modulation (eq. 12-13) on by default
+//    "retreat_factor": 2.0,     // retreat when F > retreat_factor * F_th(T)
+//    "max_sensor_age": 0.05}    // [s] sensor input older than this is stale
+#pragma once
+
+#include <string>
+
+#include "xcv/json_io.h"
+#include "xcv/status.h"
+
+namespace xcv {
+
+struct PlannerParams {
+  /// Whether the planner modulates the DMP with the observed excavation force by default
+  /// (eq. 12-13); off gives the nominal, open-loop plan.
+  bool modulation = true;
+  /// Force above retreat_factor * F_th(T) (the expert force threshold of the task) makes the
+  /// planner retreat [-]; > 1.
+  double retreat_factor = 2.0;
+  /// Largest accepted age of a sensor sample (joint angles, rates, pressures) [s]; older input is
+  /// stale and puts the planner in its fault state. In (0, 1].
+  double max_sensor_age = 0.05;
+
+  /// True if every value is finite and in range; otherwise `why` (optional) names the field
+  /// ("retreat_factor: must be > 1").
+  bool IsValid(std::string* why) const;
+};
+
+/// Reads the JSON form above; `path` names the object in messages ("payload.planner").
+/// Every field is required; unknown fields are errors.
+Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams* out);
+Json PlannerParamsToJson(const PlannerParams& params);
+
+}  // namespace xcv

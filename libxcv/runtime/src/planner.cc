@@ -1,0 +1,269 @@
+#include "xcv/planner.h"
+
+#include <cmath>
+
+namespace xcv {
+namespace {
+
+// Terrain profile grid of the bucket angle: 2 cm from 1 m to 15 m in front of the swing axis.
+constexpr double kProfileX0 = 1.0;
+constexpr double kProfileDx = 0.02;
+constexpr int kProfileNodes = 701;
+// Profile bins copied from the extractor (more are dropped; a scan gives a few hundred).
+constexpr int kMaxProfileBins = 4096;
+// Heading for the first bucket angle: the nominal plan's velocity this many steps in.
+constexpr int kHeadingStep = 20;
+
+bool Finite(const Vec3& v) noexcept { return v.allFinite(); }
+
+}  // namespace
+
+const char* PlannerStateName(PlannerState state) noexcept {
+  switch (state) {
+    case PlannerState::kIdle:
+      return "idle";
+    case PlannerState::kDigging:
+      return "digging";
+    case PlannerState::kDone:
+      return "done";
+    case PlannerState::kRetreat:
+      return "retreat";
+    case PlannerState::kFault:
+      return "fault";
+  }
+  return "unknown";
+}
+
+const char* PlannerReasonName(PlannerReason reason) noexcept {
+  switch (reason) {
+    case PlannerReason::kNone:
+      return "none";
+    case PlannerReason::kNotInitialised:
+      return "not_initialised";
+    case PlannerReason::kNotDigging:
+      return "not_digging";
+    case PlannerReason::kScanUnusable:
+      return "scan_unusable";
+    case PlannerReason::kStartUnreachable:
+      return "start_unreachable";
+    case PlannerReason::kPlanFailed:
+      return "plan_failed";
+    case PlannerReason::kNotFinite:
+      return "not_finite";
+    case PlannerReason::kTimeWentBackwards:
+      return "time_went_backwards";
+    case PlannerReason::kStaleInput:
+      return "stale_input";
+    case PlannerReason::kAngleOutOfRange:
+      return "angle_out_of_range";
+    case PlannerReason::kPressureOutOfRange:
+      return "pressure_out_of_range";
+    case PlannerReason::kObserverFault:
+      return "observer_fault";
+    case PlannerReason::kForceLimit:
+      return "force_limit";
+    case PlannerReason::kTargetUnreachable:
+      return "target_unreachable";
+  }
+  return "unknown";
+}
+
+Planner::Planner() = default;
+Planner::~Planner() = default;
+
+Status Planner::Init(const Model& model, std::size_t max_scan_points) {
+  ready_ = false;
+  std::string why;
+  if (!model.planner.IsValid(&why)) {
+    return Status::Error(StatusCode::kInvalidArgument, "planner." + why);
+  }
+  if (!options_.bucket.IsValid(&why)) {
+    return Status::Error(StatusCode::kInvalidArgument, "bucket angle options: " + why);
+  }
+  model_ = model;
+  params_ = model.planner;
+  options_.modulation = params_.modulation;
+  kin_ = std::make_unique<Kinematics>(model_.machine);
+  XCV_RETURN_IF_ERROR(
+      MomentumObserver::Create(model_.machine, model_.dynamics, model_.observer, &observer_));
+  extractor_ = std::make_unique<DigTaskExtractor>();
+  XCV_RETURN_IF_ERROR(extractor_->Init(DigTaskParams{}, max_scan_points));
+  plan_ = std::make_unique<NominalPlan>();
+  profile_ = std::make_unique<TerrainProfile>();
+  profile_x_.assign(kMaxProfileBins, 0.0);
+  profile_y_.assign(kMaxProfileBins, 0.0);
+  triangle_ = CollisionTriangle::FromBucket(model_.machine.bucket);
+  out_ = PlannerOutput{};
+  out_.reason = PlannerReason::kNone;
+  ready_ = true;
+  return Status::Ok();
+}
+
+PlannerState Planner::Fail(PlannerState state, PlannerReason reason) noexcept {
+  out_.state = state;
+  out_.reason = reason;
+  return state;
+}
+
+void Planner::Reset() noexcept {
+  out_.state = PlannerState::kIdle;
+  out_.reason = ready_ ? PlannerReason::kNone : PlannerReason::kNotInitialised;
+}
+
+PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const PlannerInput& now,
+                            int modulation) noexcept {
+  if (!ready_) return Fail(PlannerState::kFault, PlannerReason::kNotInitialised);
+  if (out_.state == PlannerState::kDigging) {
+    return Fail(PlannerState::kFault, PlannerReason::kNotDigging);
+  }
+  modulation_ = modulation < 0 ? options_.modulation : modulation > 0;
+  if (!std::isfinite(now.time) || !Finite(now.theta) || !Finite(now.theta_d)) {
+    return Fail(PlannerState::kFault, PlannerReason::kNotFinite);
+  }
+  if (extractor_->Extract(scan, &task_) != TerrainFeatureStatus::kOk) {
+    return Fail(PlannerState::kFault, PlannerReason::kScanUnusable);
+  }
+  const TrajectoryModel& tm = model_.trajectory;
+  in_range_ = tm.task_range.Contains(task_.task);
+  start_ = tm.start_model.Predict(task_.task);
+  if (tm.Rollout(task_.task, start_, plan_.get()) != DmpStatus::kOk) {
+    return Fail(PlannerState::kFault, PlannerReason::kPlanFailed);
+  }
+  // The terrain the bucket angle sees: the trench profile of this scan.
+  const TerrainFeatureExtractor& trench = extractor_->trench();
+  const int n = std::min(trench.profile_size(), kMaxProfileBins);
+  for (int i = 0; i < n; ++i) {
+    profile_x_[static_cast<std::size_t>(i)] = trench.profile_x(i);
+    profile_y_[static_cast<std::size_t>(i)] = trench.profile_y(i);
+  }
+  if (!profile_->SetFromSamples(profile_x_.data(), profile_y_.data(), n, kProfileX0, kProfileDx,
+                                kProfileNodes)) {
+    return Fail(PlannerState::kFault, PlannerReason::kScanUnusable);
+  }
+  // First bucket angle from the plan's early heading; the start pose must be reachable.
+  const int hk = std::min(kHeadingStep, plan_->steps);
+  const BucketAngleResult b =
+      BucketAngle(start_, plan_->velocity[static_cast<std::size_t>(hk)], -3.14159265358979,
+                  *profile_, triangle_, options_.bucket, kin_.get());
+  Vec3 pose;
+  if (kin_->Inverse(Vec3(start_.x(), start_.y(), b.phi), &pose) != IkStatus::kOk) {
+    return Fail(PlannerState::kFault, PlannerReason::kStartUnreachable);
+  }
+  if (dmp_.Reset(tm.dmp, start_, tm.goal) != DmpStatus::kOk) {
+    return Fail(PlannerState::kFault, PlannerReason::kPlanFailed);
+  }
+  const ObserverStatus os = observer_->Reset(now.time, now.theta, now.theta_d, now.pressure);
+  if (os != ObserverStatus::kOk && os != ObserverStatus::kStarted) {
+    return Fail(PlannerState::kFault, os == ObserverStatus::kPressureOutOfRange
+                                          ? PlannerReason::kPressureOutOfRange
+                                          : PlannerReason::kObserverFault);
+  }
+  start_pose_ = pose;
+  last_tip_ = start_;
+  last_time_ = now.time;
+  steps_ = 0;
+  out_ = PlannerOutput{};
+  out_.state = PlannerState::kDigging;
+  out_.reason = PlannerReason::kNone;
+  out_.theta_target = pose;
+  out_.tip_target = start_;
+  out_.phi = b.phi;
+  out_.bucket = b.status;
+  out_.f_threshold = tm.force_threshold.Predict(task_.task) / kForceScale;
+  return out_.state;
+}
+
+PlannerReason Planner::CheckInput(const PlannerInput& in) const noexcept {
+  if (!std::isfinite(in.time) || !Finite(in.theta) || !Finite(in.theta_d)) {
+    return PlannerReason::kNotFinite;
+  }
+  for (double p : in.pressure) {
+    if (!std::isfinite(p)) return PlannerReason::kNotFinite;
+    if (p < model_.observer.min_pressure || p > model_.observer.max_pressure) {
+      return PlannerReason::kPressureOutOfRange;
+    }
+  }
+  if (!(in.time > last_time_)) return PlannerReason::kTimeWentBackwards;
+  if (in.time - last_time_ > params_.max_sensor_age) return PlannerReason::kStaleInput;
+  const Vec3 rel = kin_->Relative(in.theta);
+  const JointLimits& lim = model_.machine.joint_limits;
+  const JointRange ranges[3] = {lim.boom, lim.arm, lim.bucket};
+  for (int j = 0; j < 3; ++j) {
+    if (rel(j) < ranges[j].min - options_.angle_margin ||
+        rel(j) > ranges[j].max + options_.angle_margin) {
+      return PlannerReason::kAngleOutOfRange;
+    }
+  }
+  return PlannerReason::kNone;
+}
+
+bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept {
+  if (carve) profile_->Carve(last_tip_, tip);
+  const BucketAngleResult b = carve ? BucketAngle(tip, velocity, out_.phi, *profile_, triangle_,
+                                                  options_.bucket, kin_.get())
+                                    : BucketAngleResult{BucketAngleStatus::kHeld, out_.phi};
+  Vec3 theta;
+  double phi = b.phi;
+  BucketAngleStatus status = b.status;
+  if (kin_->Inverse(Vec3(tip.x(), tip.y(), phi), &theta) != IkStatus::kOk) {
+    // The angle the terrain asks for is out of reach here (e.g. a heading the bucket cannot
+    // follow): keep the last bucket angle if the tooth target is reachable with it.
+    phi = out_.phi;
+    status = BucketAngleStatus::kNoReachableAngle;
+    if (kin_->Inverse(Vec3(tip.x(), tip.y(), phi), &theta) != IkStatus::kOk) return false;
+  }
+  out_.theta_target = theta;
+  out_.tip_target = tip;
+  out_.phi = phi;
+  out_.bucket = status;
+  last_tip_ = tip;
+  return true;
+}
+
+const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
+  const PlannerState st = out_.state;
+  if (st == PlannerState::kIdle || st == PlannerState::kFault) {
+    if (st == PlannerState::kIdle) out_.reason = PlannerReason::kNotDigging;
+    return out_;
+  }
+  const PlannerReason bad = CheckInput(in);
+  if (bad != PlannerReason::kNone) {
+    Fail(PlannerState::kFault, bad);
+    return out_;
+  }
+  const ObserverStatus os = observer_->Update(in.time, in.theta, in.theta_d, in.pressure);
+  last_time_ = in.time;
+  if (os != ObserverStatus::kOk && os != ObserverStatus::kStarted) {
+    Fail(PlannerState::kFault, PlannerReason::kObserverFault);
+    return out_;
+  }
+  out_.f_xcv = observer_->output().f_xcv;
+  if (st != PlannerState::kDigging) return out_;  // done or retreating: hold, keep observing
+
+  const TaskParams& t = task_.task;
+  if (out_.f_xcv > params_.retreat_factor * out_.f_threshold) {
+    const Vec2 normal(-std::sin(t.slope), std::cos(t.slope));
+    Fail(PlannerState::kRetreat, PlannerReason::kForceLimit);
+    Target(out_.tip_target + options_.retreat_lift * normal, Vec2::Zero(), false);
+    return out_;
+  }
+  out_.coupling = modulation_
+                      ? ModulationTerm(out_.f_xcv, out_.f_threshold, dmp_.frame_angle(), t.slope)
+                      : Vec2::Zero();
+  const Vec2 h = model_.trajectory.Shaping(dmp_.NextMidPhase(), t);
+  if (dmp_.Step(h, out_.coupling) != DmpStatus::kOk) {
+    Fail(PlannerState::kFault, PlannerReason::kNotFinite);
+    return out_;
+  }
+  ++steps_;
+  out_.step = steps_;
+  out_.phase = dmp_.phase();
+  if (!Target(dmp_.position(), dmp_.velocity(), true)) {
+    Fail(PlannerState::kFault, PlannerReason::kTargetUnreachable);
+    return out_;
+  }
+  if (steps_ >= model_.trajectory.dmp.NominalSteps()) out_.state = PlannerState::kDone;
+  return out_;
+}
+
+}  // namespace xcv

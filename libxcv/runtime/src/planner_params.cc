@@ -1,0 +1,42 @@
+#include "xcv/planner_params.h"
+
+#include <cmath>
+
+namespace xcv {
+
+bool PlannerParams::IsValid(std::string* why) const {
+  auto fail = [why](const char* msg) {
+    if (why != nullptr) *why = msg;
+    return false;
+  };
+  if (!std::isfinite(retreat_factor) || !(retreat_factor > 1.0)) {
+    return fail("retreat_factor: must be finite and > 1");
+  }
+  if (!std::isfinite(max_sensor_age) || !(max_sensor_age > 0.0) || max_sensor_age > 1.0) {
+    return fail("max_sensor_age: must be in (0, 1] s");
+  }
+  return true;
+}
+
+Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams* out) {
+  if (!j.is_object()) {
+    return Status::Error(StatusCode::kInvalidArgument, path + ": expected an object");
+  }
+  XCV_RETURN_IF_ERROR(CheckKnownKeys(j, path, {"modulation", "retreat_factor", "max_sensor_age"}));
+  PlannerParams p;
+  XCV_RETURN_IF_ERROR(GetBool(j, path, "modulation", &p.modulation));
+  XCV_RETURN_IF_ERROR(GetNumber(j, path, "retreat_factor", &p.retreat_factor));
+  XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_sensor_age", &p.max_sensor_age));
+  std::string why;
+  if (!p.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, why));
+  *out = p;
+  return Status::Ok();
+}
+
+Json PlannerParamsToJson(const PlannerParams& p) {
+  return Json{{"modulation", p.modulation},
+              {"retreat_factor", p.retreat_factor},
+              {"max_sensor_age", p.max_sensor_age}};
+}
+
+}  // namespace xcv

@@ -1,0 +1,260 @@
+// xcv-export: combining a trajectory model with identified dynamics into the model file and the
+// C++ header; machines that disagree, bad inputs and failed runs leave nothing behind.
+#include "xcv/offline/export.h"
+
+#include <filesystem>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include "xcv/model_data.h"
+#include "xcv/offline/model_draft.h"
+
+namespace xcv::offline {
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::string kSource = XCV_SOURCE_DIR;
+const std::string kExample = kSource + "/models/example.json";
+const std::string kMachine = kSource + "/data/machine_dx380lc.json";
+
+std::string Slurp(const std::string& path) {
+  std::string text;
+  EXPECT_TRUE(ReadTextFile(path, &text).ok()) << path;
+  return text;
+}
+
+int CountFiles(const fs::path& dir) {
+  int n = 0;
+  for (const auto& e : fs::directory_iterator(dir)) n += e.is_regular_file() ? 1 : 0;
+  return n;
+}
+
+class ExportTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("xcv_export_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_ / "in");
+    fs::create_directories(dir_ / "out");
+    ASSERT_TRUE(LoadMachineConfig(kMachine, &machine_).ok());
+    dynamics_ = DynamicsParamsFromPriors(machine_, Vec3(2000.0, 1500.0, 800.0),
+                                         Vec3(1500.0, 1000.0, 500.0));
+    dynamics_.p[kBoomJ] *= 1.02;
+    dynamics_.provenance.tool = "export_test";
+    dynamics_.provenance.method = "priors with friction";
+    dynamics_path_ = (dir_ / "in" / "dynamics.json").string();
+    ASSERT_TRUE(WriteDynamicsParams(dynamics_path_, dynamics_).ok());
+    options_.trajectory_path = kExample;
+    options_.dynamics_path = dynamics_path_;
+    options_.machine_path = kMachine;
+    options_.output_path = (dir_ / "out" / "model.json").string();
+    options_.header_path = (dir_ / "out" / "model.h").string();
+    options_.header_namespace = "test_model";
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  void WriteMachine(const MachineConfig& m, const std::string& path) {
+    ASSERT_TRUE(WriteFileAtomic(path, DumpJson(MachineConfigToJson(m), 1)).ok());
+  }
+
+  fs::path dir_;
+  MachineConfig machine_;
+  DynamicsParams dynamics_;
+  std::string dynamics_path_;
+  ExportOptions options_;
+};
+
+TEST_F(ExportTest, WritesAModelWithTheIdentifiedDynamicsAndAHeader) {
+  Model exported;
+  const Status st = ExportModel(options_, &exported);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  Model back;
+  ASSERT_TRUE(ReadModel(options_.output_path, &back).ok());
+  EXPECT_EQ(back.dynamics.p, dynamics_.p);
+  EXPECT_EQ(back.dynamics.provenance.method, "priors with friction");
+  EXPECT_EQ(back.machine, machine_);
+  EXPECT_EQ(back.provenance.tool, "xcv-export");
+  // The trajectory model's note about prior dynamics is gone; the dynamics source is named.
+  EXPECT_EQ(back.provenance.description.find(kPriorDynamicsNote), std::string::npos);
+  EXPECT_NE(back.provenance.description.find(dynamics_path_), std::string::npos);
+  EXPECT_NE(back.provenance.description.find("DEMO ONLY"), std::string::npos);
+  Model example;
+  ASSERT_TRUE(ReadModel(kExample, &example).ok());
+  EXPECT_EQ(back.trajectory.mlp.w2, example.trajectory.mlp.w2);
+  EXPECT_EQ(back.provenance.training_data_digest, example.provenance.training_data_digest);
+  // The observer vectors were recomputed with the new dynamics.
+  EXPECT_NE(back.observer_vector.back().f_ext, example.observer_vector.back().f_ext);
+  EXPECT_EQ(SerializeModel(back), Slurp(options_.output_path));
+  EXPECT_EQ(ModelPayloadDigest(back), ModelPayloadDigest(exported));
+
+  const std::string header = Slurp(options_.header_path);
+  EXPECT_NE(header.find("namespace test_model {"), std::string::npos);
+  EXPECT_NE(header.find("inline constexpr xcv::ModelData kModelData = {"), std::string::npos);
+  EXPECT_NE(header.find(ModelPayloadDigest(back)), std::string::npos);
+  EXPECT_NE(header.find("#include \"xcv/model_data.h\""), std::string::npos);
+  char w[40];
+  std::snprintf(w, sizeof(w), "%.17g", back.trajectory.mlp.w1(0, 0));
+  EXPECT_NE(header.find(w), std::string::npos) << "W1[0][0] printed with %.17g";
+  EXPECT_EQ(CountFiles(dir_ / "out"), 2);
+}
+
+TEST_F(ExportTest, MismatchingMachinesAreRejectedWithNothingWritten) {
+  MachineConfig other = machine_;
+  other.bucket.width = 1.6;
+  const std::string path = (dir_ / "in" / "machine.json").string();
+  WriteMachine(other, path);
+  options_.machine_path = path;
+  Status st = ExportModel(options_, nullptr);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("the machine configs disagree: bucket.width: 1.55 in"),
+            std::string::npos)
+      << st.message();
+  EXPECT_NE(st.message().find(path), std::string::npos) << st.message();
+  EXPECT_EQ(CountFiles(dir_ / "out"), 0);
+
+  other = machine_;
+  other.name = "another excavator";
+  WriteMachine(other, path);
+  st = ExportModel(options_, nullptr);
+  EXPECT_NE(st.message().find("name: "), std::string::npos) << st.message();
+  EXPECT_EQ(CountFiles(dir_ / "out"), 0);
+}
+
+TEST_F(ExportTest, DynamicsOfAnotherMachineAreRejectedWithNothingWritten) {
+  MachineConfig longer = machine_;
+  longer.boom_length = 6.8;
+  DynamicsParams d = DynamicsParamsFromPriors(longer);
+  ASSERT_TRUE(WriteDynamicsParams(dynamics_path_, d).ok());
+  const Status st = ExportModel(options_, nullptr);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find(dynamics_path_), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("boom_length"), std::string::npos) << st.message();
+  EXPECT_EQ(CountFiles(dir_ / "out"), 0);
+}
+
+TEST_F(ExportTest, AFailedRunLeavesThePreviousModelInPlace) {
+  ASSERT_TRUE(ExportModel(options_, nullptr).ok());
+  const std::string json = Slurp(options_.output_path);
+  const std::string header = Slurp(options_.header_path);
+  // Broken dynamics file (truncated).
+  ASSERT_TRUE(WriteFileAtomic(dynamics_path_, "{\"format\": \"xcv-dyn").ok());
+  Status st = ExportModel(options_, nullptr);
+  EXPECT_EQ(st.code(), StatusCode::kParseError) << st.ToString();
+  EXPECT_NE(st.message().find(dynamics_path_), std::string::npos);
+  // Missing trajectory model.
+  ASSERT_TRUE(WriteDynamicsParams(dynamics_path_, dynamics_).ok());
+  options_.trajectory_path = (dir_ / "in" / "missing.json").string();
+  st = ExportModel(options_, nullptr);
+  EXPECT_EQ(st.code(), StatusCode::kNotFound);
+  // An invalid namespace fails before anything is written.
+  options_.trajectory_path = kExample;
+  options_.header_namespace = "1bad";
+  st = ExportModel(options_, nullptr);
+  EXPECT_NE(st.message().find("--namespace"), std::string::npos) << st.message();
+  EXPECT_EQ(Slurp(options_.output_path), json);
+  EXPECT_EQ(Slurp(options_.header_path), header);
+  EXPECT_EQ(CountFiles(dir_ / "out"), 2) << "no temporary files left behind";
+}
+
+TEST_F(ExportTest, AVersion1TrajectoryModelIsRefusedWithAHint) {
+  Json j;
+  ASSERT_TRUE(ParseJson(Slurp(kExample), "example", &j).ok());
+  j["version"] = 1;
+  const std::string path = (dir_ / "in" / "v1.json").string();
+  ASSERT_TRUE(WriteFileAtomic(path, DumpJson(j)).ok());
+  options_.trajectory_path = path;
+  const Status st = ExportModel(options_, nullptr);
+  EXPECT_EQ(st.code(), StatusCode::kUnsupported);
+  EXPECT_NE(st.message().find(path + ": version: 1"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("re-export"), std::string::npos) << st.message();
+  EXPECT_EQ(CountFiles(dir_ / "out"), 0);
+}
+
+TEST_F(ExportTest, OptionsAreChecked) {
+  std::string why;
+  EXPECT_TRUE(options_.IsValid(&why)) << why;
+  ExportOptions o = options_;
+  o.output_path = kExample;  // would overwrite an input
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_EQ(why.rfind("-o:", 0), 0u) << why;
+  o = options_;
+  o.header_path = o.output_path;
+  EXPECT_FALSE(o.IsValid(&why));
+  o = options_;
+  o.dynamics_path.clear();
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_EQ(why, "--dynamics: required");
+  for (const char* ns : {"a::b", "_x", "xcv_model2"}) {
+    o = options_;
+    o.header_namespace = ns;
+    EXPECT_TRUE(o.IsValid(&why)) << ns;
+  }
+  for (const char* ns : {"", "a:b", "a::", "::a", "a-b", "a b"}) {
+    o = options_;
+    o.header_namespace = ns;
+    EXPECT_FALSE(o.IsValid(&why)) << ns;
+  }
+  // Without --header nothing but the model is written.
+  options_.header_path.clear();
+  ASSERT_TRUE(ExportModel(options_, nullptr).ok());
+  EXPECT_EQ(CountFiles(dir_ / "out"), 1);
+}
+
+TEST_F(ExportTest, MachineDifferenceNamesTheField) {
+  EXPECT_EQ(MachineDifference(machine_, "a", machine_, "b"), "");
+  MachineConfig other = machine_;
+  other.bucket_linkage.branch = -1;
+  EXPECT_EQ(MachineDifference(machine_, "a", other, "b"),
+            "bucket_linkage.branch: 1.0 in a, -1.0 in b");
+  other = machine_;
+  other.sources["boom.length"] = "changed";
+  EXPECT_NE(MachineDifference(machine_, "a", other, "b").find("sources"), std::string::npos);
+}
+
+TEST_F(ExportTest, HeaderSelfCheckCatchesAModelThatWouldNotLoad) {
+  Model m;
+  ASSERT_TRUE(ReadModel(kExample, &m).ok());
+  std::string header;
+  ASSERT_TRUE(ModelHeader(m, "ns", "x.h", &header).ok());
+  m.trajectory.mlp.b3[1] += 1e-3;  // stale test vectors
+  const Status st = ModelHeader(m, "ns", "x.h", &header);
+  EXPECT_EQ(st.code(), StatusCode::kCorrupt);
+  EXPECT_NE(st.message().find("header self-check: x.h: payload.test_vectors.mlp"),
+            std::string::npos)
+      << st.message();
+}
+
+TEST_F(ExportTest, ModelFromDataReportsBadArrays) {
+  // A hand-made view with a short MLP array: the size is named, nothing is built.
+  Model m;
+  ASSERT_TRUE(ReadModel(kExample, &m).ok());
+  const std::vector<double> machine = MachineNumbers(m.machine);
+  ModelData d{};
+  d.format_version = kModelVersion;
+  d.source = "hand.h";
+  d.machine_name = "x";
+  d.machine = DoubleArray{machine.data(), machine.size()};
+  const std::vector<double> traj(kModelDataTrajectorySize, 1.0);
+  d.trajectory = DoubleArray{traj.data(), traj.size()};
+  d.mlp_activation1 = d.mlp_activation2 = "tanh";
+  const std::vector<double> mlp(kModelDataMlpSize - 1, 1.0);
+  d.mlp = DoubleArray{mlp.data(), mlp.size()};
+  Model out;
+  Status st = ModelFromData(d, &out);
+  EXPECT_EQ(st.message(), "hand.h: mlp: expected 1340 numbers, the data has 1339");
+  d.mlp_activation2 = "sigmoid";
+  st = ModelFromData(d, &out);
+  EXPECT_NE(st.message().find("hand.h: mlp_activation2"), std::string::npos) << st.message();
+  d.format_version = 1;
+  st = ModelFromData(d, &out);
+  EXPECT_EQ(st.code(), StatusCode::kUnsupported);
+  EXPECT_NE(st.message().find("regenerate it with xcv-export"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace xcv::offline

@@ -1,0 +1,853 @@
+// Tests of the observer replay and the force-trace file (xcv/offline/force_trace.h), and of the
+// H5Tree writer it uses (xcv/offline/h5_tree.h):
+//  - H5Tree: round trip read back with the raw HDF5 C API (shapes, values, attribute types and
+//    values, insertion order, the compressed path); a failed write leaves the old file as it was
+//    and no temporary;
+//  - replay on the shipped dig logs with parameters identified from the shipped excitation log,
+//    against truth/soil_force; replay equals running MomentumObserver by hand;
+//  - defined handling of rejected samples and time gaps; write -> read exact;
+//  - read errors that name file, cycle and field; bad input that writes nothing.
+// Figures are printed (grep "force_trace:").
+#include "xcv/offline/force_trace.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <hdf5.h>
+#include <unistd.h>
+
+#include "xcv/dynamics.h"
+#include "xcv/json_io.h"
+#include "xcv/momentum_observer.h"
+#include "xcv/offline/h5_tree.h"
+#include "xcv/offline/identify.h"
+#include "xcv/offline/log.h"
+
+#include "support/shipped_machine.h"
+
+namespace xcv::offline {
+namespace {
+
+namespace fs = std::filesystem;
+
+const MachineConfig& Machine() { return testing::ShippedMachine(); }
+
+std::string TempDir() {
+  static const std::string dir = [] {
+    const fs::path p =
+        fs::temp_directory_path() / ("xcv_force_trace_test_" + std::to_string(::getpid()));
+    fs::create_directories(p);
+    return p.string();
+  }();
+  return dir;
+}
+
+class TempDirCleanup : public ::testing::Environment {
+ public:
+  void TearDown() override {
+    std::error_code ec;
+    fs::remove_all(TempDir(), ec);
+  }
+};
+const ::testing::Environment* const kTempDirCleanup =
+    ::testing::AddGlobalTestEnvironment(new TempDirCleanup);
+
+std::string ShippedLog(const std::string& name) { return XCV_SOURCE_DIR "/data/logs/" + name; }
+
+const std::vector<std::string>& ShippedDigLogs() {
+  static const std::vector<std::string> names = {"dig_flat_s1.h5",    "dig_flat_s2.h5",
+                                                 "dig_slope20_s1.h5", "dig_slope20_s2.h5",
+                                                 "dig_slope28_s1.h5", "dig_slope28_s2.h5"};
+  return names;
+}
+
+std::string ReadBytes(const std::string& path) {
+  std::string bytes;
+  EXPECT_TRUE(ReadTextFile(path, &bytes).ok()) << path;
+  return bytes;
+}
+
+std::vector<std::string> Temporaries(const std::string& path) {
+  std::vector<std::string> out;
+  const fs::path p(path);
+  for (const auto& e : fs::directory_iterator(p.parent_path())) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind(p.filename().string() + ".tmp", 0) == 0) out.push_back(name);
+  }
+  return out;
+}
+
+void ExpectContains(const Status& s, const std::vector<std::string>& needles) {
+  EXPECT_FALSE(s.ok());
+  for (const std::string& n : needles) {
+    EXPECT_NE(s.message().find(n), std::string::npos)
+        << "missing \"" << n << "\" in " << s.message();
+  }
+}
+
+// Parameters identified from the shipped excitation log (as identify_test does), also written
+// to a file for RunReplay.
+struct Identified {
+  Status status;
+  DynamicsParams params;
+  std::string path;
+};
+
+const Identified& IdentifiedParams() {
+  static const Identified id = [] {
+    Identified out;
+    IdentifyData data;
+    out.status = LoadIdentifyData({ShippedLog("excitation.h5")}, Machine(), &data);
+    if (!out.status.ok()) return out;
+    std::vector<NamedCycle> cycles = data.cycles;
+    IdentifyResult r;
+    IdentifyProvenance prov;
+    prov.created = "2026-01-01T00:00:00Z";
+    prov.data_digest = data.digest;
+    out.status = IdentifyDynamics(Machine(), cycles, IdentifyOptions(), prov, &r);
+    if (!out.status.ok()) return out;
+    out.params = r.params;
+    out.path = TempDir() + "/dynamics.json";
+    out.status = WriteDynamicsParams(out.path, out.params);
+    return out;
+  }();
+  return id;
+}
+
+// --- raw HDF5 readers (independent of the code under test) -------------------------------------
+
+std::string RawStringAttr(hid_t obj, const char* name) {
+  const hid_t a = H5Aopen(obj, name, H5P_DEFAULT);
+  EXPECT_GE(a, 0) << name;
+  if (a < 0) return "";
+  const hid_t t = H5Aget_type(a);
+  EXPECT_EQ(H5Tget_class(t), H5T_STRING) << name;
+  std::string buf(H5Tget_size(t) + 1, '\0');
+  H5Aread(a, t, buf.data());
+  buf.resize(std::strlen(buf.c_str()));
+  H5Tclose(t);
+  H5Aclose(a);
+  return buf;
+}
+
+template <typename T>
+T RawNumberAttr(hid_t obj, const char* name, H5T_class_t cls, hid_t mem) {
+  const hid_t a = H5Aopen(obj, name, H5P_DEFAULT);
+  EXPECT_GE(a, 0) << name;
+  T v{};
+  if (a < 0) return v;
+  const hid_t t = H5Aget_type(a);
+  EXPECT_EQ(H5Tget_class(t), cls) << name;
+  EXPECT_EQ(H5Tget_size(t), 8u) << name;
+  H5Aread(a, mem, &v);
+  H5Tclose(t);
+  H5Aclose(a);
+  return v;
+}
+
+// Dataset dims and values (float64 or int64 read as double / long long).
+std::vector<hsize_t> RawDims(hid_t loc, const char* name) {
+  const hid_t d = H5Dopen2(loc, name, H5P_DEFAULT);
+  EXPECT_GE(d, 0) << name;
+  if (d < 0) return {};
+  const hid_t s = H5Dget_space(d);
+  const int rank = H5Sget_simple_extent_ndims(s);
+  std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
+  H5Sget_simple_extent_dims(s, dims.data(), nullptr);
+  H5Sclose(s);
+  H5Dclose(d);
+  return dims;
+}
+
+template <typename T>
+std::vector<T> RawValues(hid_t loc, const char* name, hid_t mem, std::size_t n) {
+  std::vector<T> v(n);
+  const hid_t d = H5Dopen2(loc, name, H5P_DEFAULT);
+  EXPECT_GE(d, 0) << name;
+  if (d < 0) return v;
+  EXPECT_GE(H5Dread(d, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
+  H5Dclose(d);
+  return v;
+}
+
+std::vector<std::string> RawChildrenInCreationOrder(hid_t group) {
+  H5G_info_t info;
+  H5Gget_info(group, &info);
+  std::vector<std::string> names;
+  for (hsize_t i = 0; i < info.nlinks; ++i) {
+    char buf[256];
+    const ssize_t n = H5Lget_name_by_idx(group, ".", H5_INDEX_CRT_ORDER, H5_ITER_INC, i, buf,
+                                         sizeof(buf), H5P_DEFAULT);
+    EXPECT_GT(n, 0);
+    names.emplace_back(buf);
+  }
+  return names;
+}
+
+// --- H5Tree -------------------------------------------------------------------------------------
+
+TEST(H5Tree, RoundTripWithTheRawApi) {
+  H5Tree tree;
+  tree.SetAttribute("", "format", "test-format");
+  tree.SetAttribute("", "version", 3LL);
+  tree.SetAttribute("", "scale", 0.125);
+  tree.SetAttribute("", "format", std::string("test-format-2"));  // replaces, keeps position
+  Eigen::Matrix<double, 2, 3> m;
+  m << 1.0, 2.0, 3.0, 4.0, 5.0, -6.5;
+  tree.AddMatrix("zeta/m", m);  // created first: must be listed before "alpha"
+  tree.AddVector("zeta/v", {0.5, 1.5, 2.5});
+  tree.AddIntVector("zeta/codes", {7, -2, 0, 1LL << 40});
+  tree.SetAttribute("zeta", "label", "z");
+  tree.AddVector("alpha/beta/big", std::vector<double>(5000, 0.0));  // compressed path
+  std::vector<double> big(6000);
+  for (std::size_t i = 0; i < big.size(); ++i) big[i] = 0.001 * static_cast<double>(i);
+  tree.AddArray("alpha/beta/big", big, 2000, 3);  // replaces the dataset of the same path
+  tree.AddVector("alpha/nan", {std::nan(""), 1.0});
+  const std::string path = TempDir() + "/tree.h5";
+  const Status s = tree.Write(path);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  EXPECT_TRUE(Temporaries(path).empty());
+
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  EXPECT_EQ(RawStringAttr(f, "format"), "test-format-2");
+  EXPECT_EQ((RawNumberAttr<long long>(f, "version", H5T_INTEGER, H5T_NATIVE_LLONG)), 3);
+  EXPECT_EQ((RawNumberAttr<double>(f, "scale", H5T_FLOAT, H5T_NATIVE_DOUBLE)), 0.125);
+  // Attribute order as set.
+  H5O_info_t oinfo;
+  ASSERT_GE(H5Oget_info(f, &oinfo), 0);
+  EXPECT_EQ(oinfo.num_attrs, 3u);
+  // Insertion order also on the root group ("zeta" was added before "alpha").
+  EXPECT_EQ(RawChildrenInCreationOrder(f), (std::vector<std::string>{"zeta", "alpha"}));
+  const hid_t z = H5Gopen2(f, "zeta", H5P_DEFAULT);
+  ASSERT_GE(z, 0);
+  EXPECT_EQ(RawChildrenInCreationOrder(z), (std::vector<std::string>{"m", "v", "codes"}));
+  EXPECT_EQ(RawStringAttr(z, "label"), "z");
+  EXPECT_EQ(RawDims(z, "m"), (std::vector<hsize_t>{2, 3}));
+  EXPECT_EQ((RawValues<double>(z, "m", H5T_NATIVE_DOUBLE, 6)),
+            (std::vector<double>{1.0, 2.0, 3.0, 4.0, 5.0, -6.5}));  // row-major
+  EXPECT_EQ(RawDims(z, "v"), (std::vector<hsize_t>{3}));
+  EXPECT_EQ((RawValues<double>(z, "v", H5T_NATIVE_DOUBLE, 3)),
+            (std::vector<double>{0.5, 1.5, 2.5}));
+  EXPECT_EQ(RawDims(z, "codes"), (std::vector<hsize_t>{4}));
+  {
+    const hid_t d = H5Dopen2(z, "codes", H5P_DEFAULT);
+    const hid_t t = H5Dget_type(d);
+    EXPECT_EQ(H5Tget_class(t), H5T_INTEGER);
+    EXPECT_EQ(H5Tget_size(t), 8u);
+    EXPECT_EQ(H5Tget_sign(t), H5T_SGN_2);
+    H5Tclose(t);
+    H5Dclose(d);
+  }
+  EXPECT_EQ((RawValues<long long>(z, "codes", H5T_NATIVE_LLONG, 4)),
+            (std::vector<long long>{7, -2, 0, 1LL << 40}));
+  H5Gclose(z);
+  const hid_t b = H5Gopen2(f, "alpha/beta", H5P_DEFAULT);
+  ASSERT_GE(b, 0);
+  EXPECT_EQ(RawDims(b, "big"), (std::vector<hsize_t>{2000, 3}));
+  EXPECT_EQ((RawValues<double>(b, "big", H5T_NATIVE_DOUBLE, 6000)), big);
+  {
+    const hid_t d = H5Dopen2(b, "big", H5P_DEFAULT);
+    const hid_t dcpl = H5Dget_create_plist(d);
+    EXPECT_EQ(H5Pget_layout(dcpl), H5D_CHUNKED);
+    EXPECT_GE(H5Pget_nfilters(dcpl), 2);  // shuffle + deflate
+    H5Pclose(dcpl);
+    H5Dclose(d);
+  }
+  H5Gclose(b);
+  const std::vector<double> nan = RawValues<double>(f, "alpha/nan", H5T_NATIVE_DOUBLE, 2);
+  EXPECT_TRUE(std::isnan(nan[0]));
+  EXPECT_EQ(nan[1], 1.0);
+  H5Fclose(f);
+
+  // Deterministic: the same tree gives the same bytes.
+  const std::string again = TempDir() + "/tree_again.h5";
+  ASSERT_TRUE(tree.Write(again).ok());
+  EXPECT_EQ(ReadBytes(path), ReadBytes(again));
+}
+
+TEST(H5Tree, FailedWriteLeavesTheOldFileAndNoTemporary) {
+  const std::string path = TempDir() + "/keep.h5";
+  H5Tree good;
+  good.SetAttribute("", "format", "ok");
+  good.AddVector("a/x", {1.0, 2.0});
+  ASSERT_TRUE(good.Write(path).ok());
+  const std::string before = ReadBytes(path);
+
+  H5Tree both;  // "a/b" as a dataset and as a group
+  both.AddVector("a/b", {1.0});
+  both.AddVector("a/b/c", {2.0});
+  Status s = both.Write(path);
+  ExpectContains(s, {path, "a/b", "both as a group and as a dataset"});
+  EXPECT_EQ(ReadBytes(path), before);
+  EXPECT_TRUE(Temporaries(path).empty());
+
+  H5Tree shape;  // 5 values for [2,3]
+  shape.AddVector("ok", {1.0});
+  shape.AddArray("bad", {1, 2, 3, 4, 5}, 2, 3);
+  s = shape.Write(path);
+  ExpectContains(s, {path, "bad", "5 values for shape [2,3]"});
+  EXPECT_EQ(ReadBytes(path), before);
+  EXPECT_TRUE(Temporaries(path).empty());
+
+  H5Tree empty;  // a zero-row dataset
+  empty.AddVector("e", {});
+  s = empty.Write(path);
+  ExpectContains(s, {path, "e"});
+  EXPECT_EQ(ReadBytes(path), before);
+  EXPECT_TRUE(Temporaries(path).empty());
+
+  const Status nodir = good.Write(TempDir() + "/no/such/dir/x.h5");
+  ExpectContains(nodir, {"no/such/dir/x.h5"});
+}
+
+// --- replay -------------------------------------------------------------------------------------
+
+TEST(ForceTraceReplay, EqualsRunningTheObserverDirectly) {
+  const Identified& id = IdentifiedParams();
+  ASSERT_TRUE(id.status.ok()) << id.status.ToString();
+  LogFile log;
+  ASSERT_TRUE(ReadLog(ShippedLog("dig_slope20_s1.h5"), Machine(), &log).ok());
+  const LogCycle& c = log.cycles[1];
+  ForceTrace t;
+  const Status s = ReplayObserver(Machine(), id.params, ReplayOptions(), c, &t);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  EXPECT_EQ(t.cycle_id, c.id);
+  EXPECT_EQ(t.terrain, c.terrain);
+  EXPECT_EQ(t.round, c.round);
+  EXPECT_EQ(t.operator_name, c.operator_name);
+  EXPECT_EQ(t.rates, RateSource::kJointVelocity);
+  ASSERT_EQ(t.size(), c.size());
+  EXPECT_EQ(t.time, c.time);
+
+  std::unique_ptr<MomentumObserver> obs;
+  ASSERT_TRUE(MomentumObserver::Create(Machine(), id.params, MomentumObserverOptions(), &obs).ok());
+  PayloadWeigher weigher(50, 0.05);
+  for (std::size_t k = 0; k < c.size(); ++k) {
+    const auto r = static_cast<Eigen::Index>(k);
+    std::array<double, 6> p;
+    for (int j = 0; j < 6; ++j) p[static_cast<std::size_t>(j)] = c.cylinder_pressure(r, j);
+    const ObserverStatus st = obs->Update(c.time[k], c.joint_angle.row(r).transpose(),
+                                          c.joint_velocity.row(r).transpose(), p);
+    ASSERT_EQ(t.status[k], st) << k;
+    ASSERT_EQ(t.f_ext(r, 0), obs->output().f_ext(0)) << k;  // bit for bit
+    ASSERT_EQ(t.f_ext(r, 1), obs->output().f_ext(1)) << k;
+    ASSERT_EQ(t.f_ext(r, 2), obs->output().f_ext(2)) << k;
+    ASSERT_EQ(t.f_xcv[k], obs->output().f_xcv) << k;
+    // The last 50 samples are held (the pre-swing pose): weigh them by hand.
+    if (k + 50 >= c.size()) weigher.Add(obs->output(), c.joint_velocity.row(r).transpose());
+  }
+  EXPECT_EQ(t.status.front(), ObserverStatus::kStarted);
+  EXPECT_EQ(t.accepted(), static_cast<int>(c.size()));
+  ASSERT_TRUE(t.payload.weighed);
+  ASSERT_TRUE(weigher.ready());
+  EXPECT_EQ(t.payload.samples, 50);
+  EXPECT_NEAR(t.payload.mass, weigher.mass(), 1e-9 * std::abs(weigher.mass()));
+  EXPECT_EQ(t.payload.t_end, c.time.back());
+  EXPECT_EQ(t.payload.t_begin, c.time[c.size() - 50]);
+}
+
+// The shipped digs against truth/soil_force. The bounds are those issue 5 measured with the
+// identified parameters (|F| RMS 6.4 % of peak, direction 6.1 deg, payload 0.48 % of rated,
+// tests/offline/identify_test.cc); a sign error would give ~200 %, a frame error (e.g. the
+// joint torques instead of the task wrench, or Fx/Fy swapped) tens of degrees.
+TEST(ForceTraceReplay, ShippedDigsAgreeWithTheTrueSoilForce) {
+  const Identified& id = IdentifiedParams();
+  ASSERT_TRUE(id.status.ok()) << id.status.ToString();
+  double mag = 0.0, dir = 0.0, mag_max = 0.0, dir_max = 0.0, pay = 0.0, pay_max = 0.0;
+  double swapped = 0.0;
+  int cycles = 0;
+  double seconds = 0.0;
+  std::size_t samples = 0;
+  for (const std::string& name : ShippedDigLogs()) {
+    LogFile log;
+    ASSERT_TRUE(ReadLog(ShippedLog(name), Machine(), &log).ok());
+    for (const LogCycle& c : log.cycles) {
+      ForceTrace t;
+      const auto t0 = std::chrono::steady_clock::now();
+      ASSERT_TRUE(ReplayObserver(Machine(), id.params, ReplayOptions(), c, &t).ok());
+      seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      samples += c.size();
+      ForceTraceErrors e;
+      const Status s = CompareWithTruth(Machine(), t, c, &e);
+      ASSERT_TRUE(s.ok()) << s.ToString();
+      EXPECT_EQ(t.accepted(), static_cast<int>(c.size())) << c.id;
+      ASSERT_TRUE(e.has_payload_truth) << c.id;
+      std::printf(
+          "force_trace: %-14s peak %6.1f kN  |F| RMS %5.2f %% of peak  direction RMS %5.2f deg "
+          "(max %5.1f)  payload %6.0f kg for %6.0f kg (%+.2f %% of rated)\n",
+          c.id.c_str(), e.peak_force / 1e3, e.magnitude_percent, e.direction_rms_deg,
+          e.direction_max_deg, t.payload.mass, e.payload_true, e.payload_percent);
+      mag += e.magnitude_percent;
+      dir += e.direction_rms_deg;
+      mag_max = std::max(mag_max, e.magnitude_percent);
+      dir_max = std::max(dir_max, e.direction_rms_deg);
+      pay += std::abs(e.payload_percent);
+      pay_max = std::max(pay_max, std::abs(e.payload_percent));
+      // Negative control: the same trace with Fx and Fy swapped must fail the direction bound.
+      ForceTrace bad = t;
+      bad.f_ext.col(0).swap(bad.f_ext.col(1));
+      ForceTraceErrors eb;
+      ASSERT_TRUE(CompareWithTruth(Machine(), bad, c, &eb).ok());
+      swapped += eb.direction_rms_deg;
+      ++cycles;
+    }
+  }
+  mag /= cycles;
+  dir /= cycles;
+  pay /= cycles;
+  swapped /= cycles;
+  std::printf(
+      "force_trace: %d shipped digs: |F| RMS %.2f %% of peak (mean, max %.2f), direction RMS "
+      "%.2f deg (mean, max %.2f), payload |error| %.2f %% of rated (mean, max %.2f); Fx/Fy "
+      "swapped: direction %.1f deg; replay %.1f ms for %zu samples (%.2f us per sample)\n",
+      cycles, mag, mag_max, dir, dir_max, pay, pay_max, swapped, 1e3 * seconds, samples,
+      1e6 * seconds / static_cast<double>(samples));
+  EXPECT_EQ(cycles, 18);
+  EXPECT_LT(mag, 8.0);       // issue 5: 6.4 %
+  EXPECT_LT(mag_max, 15.0);  // issue 5: 11.7 %
+  EXPECT_LT(dir, 8.0);       // issue 5: 6.1 deg
+  EXPECT_LT(dir_max, 16.0);  // issue 5: 13.9 deg
+  EXPECT_LT(pay, 0.7);       // issue 5: 0.48 %
+  EXPECT_LT(pay_max, 1.5);   // issue 5: 1.15 %
+  EXPECT_GT(swapped, 20.0);
+}
+
+TEST(ForceTraceReplay, RatesFromAngleDifferencesWithoutGyros) {
+  const Identified& id = IdentifiedParams();
+  ASSERT_TRUE(id.status.ok()) << id.status.ToString();
+  LogFile log;
+  ASSERT_TRUE(ReadLog(ShippedLog("dig_flat_s1.h5"), Machine(), &log).ok());
+  LogCycle c = log.cycles[0];
+  ForceTrace gyro;
+  ASSERT_TRUE(ReplayObserver(Machine(), id.params, ReplayOptions(), c, &gyro).ok());
+  c.joint_velocity.resize(0, 3);  // a log without gyro rates
+  ForceTrace diff;
+  ASSERT_TRUE(ReplayObserver(Machine(), id.params, ReplayOptions(), c, &diff).ok());
+  EXPECT_EQ(diff.rates, RateSource::kAngleDifferences);
+  ForceTraceErrors eg, ed;
+  ASSERT_TRUE(CompareWithTruth(Machine(), gyro, c, &eg).ok());
+  ASSERT_TRUE(CompareWithTruth(Machine(), diff, c, &ed).ok());
+  std::printf(
+      "force_trace: %s with gyro rates |F| %.2f %% / %.2f deg; with angle differences %.2f %% / "
+      "%.2f deg\n",
+      c.id.c_str(), eg.magnitude_percent, eg.direction_rms_deg, ed.magnitude_percent,
+      ed.direction_rms_deg);
+  // Differences of noisy, jittered angle samples make noisy rates and a noisier momentum:
+  // measured 19.9 % / 28 deg against 11.6 % / 13.9 deg with gyros on this cycle. Bounds that a
+  // wrong sign or unit of the differentiated rates would break.
+  EXPECT_LT(ed.magnitude_percent, 2.0 * eg.magnitude_percent);
+  EXPECT_LT(ed.direction_rms_deg, 2.5 * eg.direction_rms_deg);
+}
+
+// A cycle with a pressure the observer rejects and a lost stretch of samples: nothing dropped,
+// statuses recorded, NaN where rejected, restart (f_ext = 0) at the gap.
+LogCycle CycleWithBadSamples(const LogCycle& c, std::size_t* rejected, std::size_t* gap) {
+  LogCycle out = c;
+  *rejected = 300;
+  // Drop samples 500..519 (0.2 s > max_dt 0.05 s).
+  const std::size_t drop0 = 500, drop1 = 520, n = c.size();
+  const auto keep = static_cast<Eigen::Index>(n - (drop1 - drop0));
+  out.time.clear();
+  out.joint_angle.resize(keep, 3);
+  out.joint_velocity.resize(keep, 3);
+  out.cylinder_pressure.resize(keep, 6);
+  out.swing_angle.clear();
+  out.truth = LogTruth();
+  Eigen::Index r = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    if (k >= drop0 && k < drop1) continue;
+    const auto kk = static_cast<Eigen::Index>(k);
+    out.time.push_back(c.time[k]);
+    out.joint_angle.row(r) = c.joint_angle.row(kk);
+    out.joint_velocity.row(r) = c.joint_velocity.row(kk);
+    out.cylinder_pressure.row(r) = c.cylinder_pressure.row(kk);
+    ++r;
+  }
+  out.cylinder_pressure(300, 1) = 7.0e7;  // above MomentumObserverOptions::max_pressure
+  *gap = drop0;
+  return out;
+}
+
+TEST(ForceTraceReplay, RejectedSamplesAndGapsAreRecorded) {
+  const Identified& id = IdentifiedParams();
+  ASSERT_TRUE(id.status.ok()) << id.status.ToString();
+  LogFile log;
+  ASSERT_TRUE(ReadLog(ShippedLog("dig_flat_s2.h5"), Machine(), &log).ok());
+  std::size_t rejected = 0, gap = 0;
+  const LogCycle c = CycleWithBadSamples(log.cycles[0], &rejected, &gap);
+  ASSERT_TRUE(ValidateCycle(c).ok());
+  ForceTrace t;
+  ASSERT_TRUE(ReplayObserver(Machine(), id.params, ReplayOptions(), c, &t).ok());
+  ASSERT_EQ(t.size(), c.size());
+  EXPECT_EQ(t.status[rejected], ObserverStatus::kPressureOutOfRange);
+  EXPECT_TRUE(std::isnan(t.f_ext(static_cast<Eigen::Index>(rejected), 0)));
+  EXPECT_TRUE(std::isnan(t.f_xcv[rejected]));
+  EXPECT_EQ(t.status[rejected + 1], ObserverStatus::kOk);  // continues from the sample before
+  EXPECT_EQ(t.status[gap], ObserverStatus::kTimeGap);
+  EXPECT_EQ(t.f_ext.row(static_cast<Eigen::Index>(gap)).norm(), 0.0);  // restarted
+  EXPECT_EQ(t.status[gap + 1], ObserverStatus::kOk);
+  EXPECT_EQ(t.accepted(), static_cast<int>(c.size()) - 1);
+  int bad = 0;
+  for (ObserverStatus s : t.status) bad += (s != ObserverStatus::kOk) ? 1 : 0;
+  EXPECT_EQ(bad, 3);  // started, rejected, gap
+
+  // An excitation cycle and a cycle with a wrong shape: errors naming the cycle.
+  LogFile exc;
+  ASSERT_TRUE(ReadLog(ShippedLog("excitation.h5"), Machine(), &exc).ok());
+  ForceTrace unchanged = t;
+  ExpectContains(ReplayObserver(Machine(), id.params, ReplayOptions(), exc.cycles[0], &unchanged),
+                 {"cycle " + exc.cycles[0].id, "kind", "excitation"});
+  LogCycle short_p = log.cycles[0];
+  short_p.cylinder_pressure.conservativeResize(10, 6);
+  ExpectContains(ReplayObserver(Machine(), id.params, ReplayOptions(), short_p, &unchanged),
+                 {"cycle " + short_p.id, "cylinder_pressure"});
+  EXPECT_EQ(unchanged.time, t.time);
+}
+
+// --- file ---------------------------------------------------------------------------------------
+
+bool SameDouble(double a, double b) {
+  return (std::isnan(a) && std::isnan(b)) || std::memcmp(&a, &b, sizeof(double)) == 0;
+}
+
+void ExpectSameTrace(const ForceTrace& a, const ForceTrace& b) {
+  EXPECT_EQ(a.cycle_id, b.cycle_id);
+  EXPECT_EQ(a.kind, b.kind);
+  EXPECT_EQ(a.terrain, b.terrain);
+  EXPECT_EQ(a.operator_name, b.operator_name);
+  EXPECT_EQ(a.round, b.round);
+  EXPECT_EQ(a.log, b.log);
+  EXPECT_EQ(a.log_sha256, b.log_sha256);
+  EXPECT_EQ(a.rates, b.rates);
+  EXPECT_EQ(a.time, b.time);
+  EXPECT_EQ(a.status, b.status);
+  ASSERT_EQ(a.f_ext.rows(), b.f_ext.rows());
+  ASSERT_EQ(a.f_xcv.size(), b.f_xcv.size());
+  for (Eigen::Index k = 0; k < a.f_ext.rows(); ++k) {
+    for (int j = 0; j < 3; ++j) ASSERT_TRUE(SameDouble(a.f_ext(k, j), b.f_ext(k, j))) << k;
+    ASSERT_TRUE(
+        SameDouble(a.f_xcv[static_cast<std::size_t>(k)], b.f_xcv[static_cast<std::size_t>(k)]));
+  }
+  EXPECT_EQ(a.payload.weighed, b.payload.weighed);
+  EXPECT_EQ(a.payload.mass, b.payload.mass);
+  EXPECT_EQ(a.payload.spread, b.payload.spread);
+  EXPECT_EQ(a.payload.t_begin, b.payload.t_begin);
+  EXPECT_EQ(a.payload.t_end, b.payload.t_end);
+  EXPECT_EQ(a.payload.samples, b.payload.samples);
+}
+
+struct Written {
+  std::vector<ForceTrace> traces;
+  ForceTraceProvenance provenance;
+  std::string path;
+};
+
+const Written& WrittenFile() {
+  static const Written w = [] {
+    Written out;
+    const Identified& id = IdentifiedParams();
+    EXPECT_TRUE(id.status.ok());
+    LogFile log;
+    EXPECT_TRUE(ReadLog(ShippedLog("dig_flat_s1.h5"), Machine(), &log).ok());
+    for (const LogCycle& c : log.cycles) {
+      ForceTrace t;
+      EXPECT_TRUE(ReplayObserver(Machine(), id.params, ReplayOptions(), c, &t).ok());
+      t.log = ShippedLog("dig_flat_s1.h5");
+      t.log_sha256 = "abc123";
+      out.traces.push_back(std::move(t));
+    }
+    std::size_t rejected = 0, gap = 0;
+    ForceTrace bad;
+    EXPECT_TRUE(ReplayObserver(Machine(), id.params, ReplayOptions(),
+                               CycleWithBadSamples(log.cycles[0], &rejected, &gap), &bad)
+                    .ok());
+    bad.cycle_id = log.cycles[0].id;  // the same id again: stored under its own group
+    out.traces.push_back(std::move(bad));
+    ForceTraceProvenance& p = out.provenance;
+    p.tool = "force_trace_test";
+    p.tool_version = "9.9";
+    p.created = "2026-01-01T00:00:00Z";
+    p.machine = Machine().name;
+    p.dynamics_file = id.path;
+    p.dynamics_sha256 = "d1g35t";
+    p.dynamics_data_digest = id.params.provenance.data_digest;
+    p.options.observer.gain = Vec3(10.0, 12.0, 14.0);
+    p.options.payload_window = 40;
+    p.options.payload_settle = 0.25;
+    out.path = TempDir() + "/forces.h5";
+    const Status s = WriteForceTraces(out.path, out.traces, p);
+    EXPECT_TRUE(s.ok()) << s.ToString();
+    return out;
+  }();
+  return w;
+}
+
+TEST(ForceTraceFile, WriteReadRoundTripIsExact) {
+  const Written& w = WrittenFile();
+  std::vector<ForceTrace> read;
+  ForceTraceProvenance prov;
+  const Status s = ReadForceTraces(w.path, &read, &prov);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  ASSERT_EQ(read.size(), w.traces.size());
+  for (std::size_t i = 0; i < read.size(); ++i) ExpectSameTrace(read[i], w.traces[i]);
+  EXPECT_EQ(prov.tool, "force_trace_test");
+  EXPECT_EQ(prov.tool_version, "9.9");
+  EXPECT_EQ(prov.created, "2026-01-01T00:00:00Z");
+  EXPECT_EQ(prov.machine, Machine().name);
+  EXPECT_EQ(prov.dynamics_file, w.provenance.dynamics_file);
+  EXPECT_EQ(prov.dynamics_sha256, "d1g35t");
+  EXPECT_EQ(prov.dynamics_data_digest, w.provenance.dynamics_data_digest);
+  EXPECT_EQ(prov.options.observer.gain, Vec3(10.0, 12.0, 14.0));
+  EXPECT_EQ(prov.options.observer.max_dt, w.provenance.options.observer.max_dt);
+  EXPECT_EQ(prov.options.payload_window, 40);
+  EXPECT_EQ(prov.options.payload_settle, 0.25);
+  EXPECT_TRUE(prov.options.use_logged_rates);
+
+  // Layout as documented, read with the raw API.
+  const hid_t f = H5Fopen(w.path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  EXPECT_EQ(RawStringAttr(f, "format"), kForceTraceFormat);
+  EXPECT_EQ((RawNumberAttr<long long>(f, "version", H5T_INTEGER, H5T_NATIVE_LLONG)), 1);
+  const hid_t cycles = H5Gopen2(f, "cycles", H5P_DEFAULT);
+  EXPECT_EQ(RawChildrenInCreationOrder(cycles),
+            (std::vector<std::string>{"000", "001", "002", "003"}));
+  const hid_t g = H5Gopen2(cycles, "002", H5P_DEFAULT);
+  EXPECT_EQ(RawStringAttr(g, "cycle"), w.traces[2].cycle_id);
+  const auto n = static_cast<hsize_t>(w.traces[2].size());
+  EXPECT_EQ(RawDims(g, "f_ext"), (std::vector<hsize_t>{n, 3}));
+  EXPECT_EQ(RawDims(g, "status"), (std::vector<hsize_t>{n}));
+  H5Gclose(g);
+  H5Gclose(cycles);
+  H5Fclose(f);
+
+  // Deterministic.
+  const std::string again = TempDir() + "/forces_again.h5";
+  ASSERT_TRUE(WriteForceTraces(again, w.traces, w.provenance).ok());
+  EXPECT_EQ(ReadBytes(again), ReadBytes(w.path));
+}
+
+// Copies the written file and edits it with the raw API.
+std::string EditedCopy(const std::string& tag, const std::function<void(hid_t)>& edit) {
+  const std::string path = TempDir() + "/" + tag + ".h5";
+  fs::copy_file(WrittenFile().path, path, fs::copy_options::overwrite_existing);
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  EXPECT_GE(f, 0);
+  edit(f);
+  H5Fclose(f);
+  return path;
+}
+
+void ReplaceStringAttr(hid_t obj, const char* name, const std::string& value) {
+  H5Adelete(obj, name);
+  const hid_t t = H5Tcopy(H5T_C_S1);
+  H5Tset_size(t, value.size());
+  const hid_t s = H5Screate(H5S_SCALAR);
+  const hid_t a = H5Acreate2(obj, name, t, s, H5P_DEFAULT, H5P_DEFAULT);
+  H5Awrite(a, t, value.data());
+  H5Aclose(a);
+  H5Sclose(s);
+  H5Tclose(t);
+}
+
+TEST(ForceTraceFile, ReadErrorsNameFileCycleAndField) {
+  const Written& w = WrittenFile();
+  const std::string id = w.traces[1].cycle_id;
+  std::vector<ForceTrace> out = {ForceTrace()};
+  out[0].cycle_id = "sentinel";
+
+  const std::string fmt =
+      EditedCopy("wrong_format", [](hid_t f) { ReplaceStringAttr(f, "format", "xcv-log"); });
+  Status s = ReadForceTraces(fmt, &out);
+  ExpectContains(s, {fmt, "format", "xcv-log", kForceTraceFormat});
+  EXPECT_EQ(s.code(), StatusCode::kUnsupported);
+
+  const std::string missing =
+      EditedCopy("missing_dataset", [](hid_t f) { H5Ldelete(f, "cycles/001/f_xcv", H5P_DEFAULT); });
+  s = ReadForceTraces(missing, &out);
+  ExpectContains(s, {missing, "cycle " + id, "/cycles/001", "f_xcv", "missing dataset"});
+  EXPECT_EQ(s.code(), StatusCode::kNotFound);
+
+  const std::size_t n = w.traces[1].size();
+  const std::string shape = EditedCopy("wrong_shape", [n](hid_t f) {
+    H5Ldelete(f, "cycles/001/f_ext", H5P_DEFAULT);
+    const hsize_t dims[2] = {n, 2};
+    std::vector<double> v(2 * n, 0.0);
+    const hid_t sp = H5Screate_simple(2, dims, nullptr);
+    const hid_t d = H5Dcreate2(f, "cycles/001/f_ext", H5T_IEEE_F64LE, sp, H5P_DEFAULT, H5P_DEFAULT,
+                               H5P_DEFAULT);
+    H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
+    H5Dclose(d);
+    H5Sclose(sp);
+  });
+  s = ReadForceTraces(shape, &out);
+  ExpectContains(
+      s, {shape, "cycle " + id, "f_ext", "shape [" + std::to_string(n) + ",2]", "expected [N,3]"});
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+
+  const std::string rows = EditedCopy("wrong_rows", [](hid_t f) {
+    H5Ldelete(f, "cycles/000/f_xcv", H5P_DEFAULT);
+    const hsize_t dims[1] = {7};
+    std::vector<double> v(7, 0.0);
+    const hid_t sp = H5Screate_simple(1, dims, nullptr);
+    const hid_t d = H5Dcreate2(f, "cycles/000/f_xcv", H5T_IEEE_F64LE, sp, H5P_DEFAULT, H5P_DEFAULT,
+                               H5P_DEFAULT);
+    H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
+    H5Dclose(d);
+    H5Sclose(sp);
+  });
+  s = ReadForceTraces(rows, &out);
+  ExpectContains(s, {rows, "cycle " + w.traces[0].cycle_id, "f_xcv", "7 rows"});
+
+  const std::string version = EditedCopy("wrong_version", [](hid_t f) {
+    H5Adelete(f, "version");
+    const hid_t sp = H5Screate(H5S_SCALAR);
+    const hid_t a = H5Acreate2(f, "version", H5T_STD_I64LE, sp, H5P_DEFAULT, H5P_DEFAULT);
+    const long long v = 2;
+    H5Awrite(a, H5T_NATIVE_LLONG, &v);
+    H5Aclose(a);
+    H5Sclose(sp);
+  });
+  ExpectContains(ReadForceTraces(version, &out), {version, "version", "2 is not supported"});
+
+  const std::string status = EditedCopy("bad_status", [](hid_t f) {
+    const hid_t d = H5Dopen2(f, "cycles/001/status", H5P_DEFAULT);
+    const hid_t sp = H5Dget_space(d);
+    const hsize_t start[1] = {5}, count[1] = {1};
+    H5Sselect_hyperslab(sp, H5S_SELECT_SET, start, nullptr, count, nullptr);
+    const hid_t mem = H5Screate_simple(1, count, nullptr);
+    const long long v = 42;
+    H5Dwrite(d, H5T_NATIVE_LLONG, mem, sp, H5P_DEFAULT, &v);
+    H5Sclose(mem);
+    H5Sclose(sp);
+    H5Dclose(d);
+  });
+  ExpectContains(ReadForceTraces(status, &out),
+                 {status, "cycle " + id, "status[5]", "42 is not an observer status"});
+
+  const std::string attr = EditedCopy(
+      "missing_attr", [](hid_t f) { H5Adelete_by_name(f, "cycles/001", "terrain", H5P_DEFAULT); });
+  ExpectContains(ReadForceTraces(attr, &out), {attr, "cycle " + id, "terrain", "missing"});
+
+  ExpectContains(ReadForceTraces(TempDir() + "/nope.h5", &out), {"nope.h5"});
+  ExpectContains(ReadForceTraces(ShippedLog("dig_flat_s1.h5"), &out),
+                 {"dig_flat_s1.h5", "format", "missing attribute"});
+  ASSERT_EQ(out.size(), 1u);  // unchanged by every failure
+  EXPECT_EQ(out[0].cycle_id, "sentinel");
+}
+
+TEST(ForceTraceFile, WriteRejectsInconsistentTracesAndWritesNothing) {
+  const Written& w = WrittenFile();
+  const std::string path = TempDir() + "/rejected.h5";
+  std::vector<ForceTrace> traces = {w.traces[0]};
+  traces[0].f_xcv.pop_back();
+  ExpectContains(WriteForceTraces(path, traces, w.provenance),
+                 {path, "cycle " + traces[0].cycle_id, "/cycles/000", "f_xcv"});
+  traces = {w.traces[0]};
+  traces[0].f_ext(10, 1) = std::nan("");
+  ExpectContains(WriteForceTraces(path, traces, w.provenance),
+                 {path, "f_ext[10][1]", "not finite at an accepted sample"});
+  ExpectContains(WriteForceTraces(path, {}, w.provenance), {path, "no traces"});
+  EXPECT_FALSE(fs::exists(path));
+  EXPECT_TRUE(Temporaries(path).empty());
+}
+
+// --- the tool's pipeline ------------------------------------------------------------------------
+
+ReplayRequest Request(const std::vector<std::string>& logs, const std::string& out) {
+  ReplayRequest r;
+  r.logs = logs;
+  r.machine_path = XCV_SOURCE_DIR "/data/machine_dx380lc.json";
+  r.dynamics_path = IdentifiedParams().path;
+  r.output = out;
+  r.provenance.created = "2026-01-01T00:00:00Z";
+  return r;
+}
+
+TEST(ForceTraceRun, WritesWhatItReplayed) {
+  ASSERT_TRUE(IdentifiedParams().status.ok());
+  const std::string out = TempDir() + "/run/forces.h5";
+  std::vector<std::string> lines;
+  ReplayRequest req = Request({ShippedLog("dig_slope28_s2.h5"), ShippedLog("excitation.h5")}, out);
+  req.progress = [&lines](const std::string& l) { lines.push_back(l); };
+  ReplayResult r;
+  const Status s = RunReplay(req, &r);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  ASSERT_EQ(r.traces.size(), 3u);
+  EXPECT_EQ(r.skipped.size(), 4u);  // the excitation cycles
+  EXPECT_EQ(lines.size(), 4u);      // 3 cycles + "wrote"
+  std::vector<ForceTrace> read;
+  ForceTraceProvenance prov;
+  ASSERT_TRUE(ReadForceTraces(out, &read, &prov).ok());
+  ASSERT_EQ(read.size(), 3u);
+  for (std::size_t i = 0; i < 3; ++i) ExpectSameTrace(read[i], r.traces[i]);
+  const std::string bytes = ReadBytes(ShippedLog("dig_slope28_s2.h5"));
+  EXPECT_EQ(read[0].log, ShippedLog("dig_slope28_s2.h5"));
+  EXPECT_EQ(read[0].log_sha256.size(), 64u);
+  EXPECT_EQ(prov.dynamics_sha256.size(), 64u);
+  EXPECT_EQ(prov.dynamics_file, IdentifiedParams().path);
+  EXPECT_EQ(prov.dynamics_data_digest, IdentifiedParams().params.provenance.data_digest);
+  EXPECT_FALSE(prov.dynamics_data_digest.empty());
+  EXPECT_EQ(prov.machine, Machine().name);
+  for (const ReplayCycleReport& c : r.cycles) {
+    EXPECT_TRUE(c.has_truth);
+    EXPECT_LT(c.errors.magnitude_percent, 15.0) << c.name;
+    EXPECT_EQ(c.rejected, 0);
+  }
+}
+
+TEST(ForceTraceRun, BadInputWritesNothing) {
+  ASSERT_TRUE(IdentifiedParams().status.ok());
+  const std::string out = TempDir() + "/bad/forces.h5";
+  ReplayResult r;
+  Status s = RunReplay(Request({ShippedLog("excitation.h5")}, out), &r);
+  ExpectContains(s, {"no dig cycles", "excitation.h5", "0 dig, 4 other"});
+  EXPECT_EQ(s.code(), StatusCode::kNotFound);
+  EXPECT_FALSE(fs::exists(out));
+
+  // A dig log whose second cycle has five pressure channels.
+  const std::string five = TempDir() + "/five_channels.h5";
+  fs::copy_file(ShippedLog("dig_flat_s1.h5"), five, fs::copy_options::overwrite_existing);
+  std::vector<LogCycleInfo> infos;
+  ASSERT_TRUE(ListLogCycles(five, &infos).ok());
+  {
+    const hid_t f = H5Fopen(five.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    const std::string link = "/cycles/" + infos[1].id + "/cylinder_pressure";
+    ASSERT_GE(H5Ldelete(f, link.c_str(), H5P_DEFAULT), 0);
+    const hsize_t dims[2] = {infos[1].num_samples, 5};
+    std::vector<double> v(infos[1].num_samples * 5, 1e6);
+    const hid_t sp = H5Screate_simple(2, dims, nullptr);
+    const hid_t d =
+        H5Dcreate2(f, link.c_str(), H5T_IEEE_F64LE, sp, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
+    H5Dclose(d);
+    H5Sclose(sp);
+    H5Fclose(f);
+  }
+  s = RunReplay(Request({five}, out), &r);
+  ExpectContains(s, {five, "cycle " + infos[1].id, "cylinder_pressure", "expected [N,6]"});
+  EXPECT_FALSE(fs::exists(out));
+
+  // Missing dynamics file, wrong machine name in the log's config.
+  ReplayRequest req = Request({ShippedLog("dig_flat_s1.h5")}, out);
+  req.dynamics_path = TempDir() + "/no_dynamics.json";
+  ExpectContains(RunReplay(req, &r), {"no_dynamics.json"});
+  EXPECT_FALSE(fs::exists(out));
+  req = Request({ShippedLog("dig_flat_s1.h5")}, out);
+  req.options.payload_window = 0;
+  ExpectContains(RunReplay(req, &r), {"payload_window"});
+  EXPECT_FALSE(fs::exists(out));
+}
+
+}  // namespace
+}  // namespace xcv::offline

@@ -1,0 +1,168 @@
+// DigTaskExtractor (xcv/dig_task.h) on the simulator's terrains scanned by its LiDAR: the ground
+// slope beside a trench and the trench depth below it, against the terrain's ground truth.
+#include "xcv/dig_task.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "xcv/sim/lidar.h"
+#include "xcv/sim/terrain.h"
+
+#include "support/alloc_guard.h"
+
+namespace xcv {
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+struct Case {
+  double slope_deg, pit_depth;
+  double cut_depth;  // a trench cut this far below the original surface over x in [6.5, 9] m
+  std::uint64_t seed;
+};
+
+struct Scanned {
+  sim::TerrainSpec spec;
+  sim::Terrain terrain;
+  TerrainPoints points;
+};
+
+Scanned Make(const Case& c) {
+  Scanned s;
+  s.spec.slope = c.slope_deg * kDeg;
+  s.spec.pit_depth = c.pit_depth;
+  s.spec.pit_center = 8.0;
+  s.spec.seed = c.seed;
+  EXPECT_TRUE(sim::Terrain::Make(s.spec, &s.terrain).ok());
+  if (c.cut_depth > 0.0) {
+    // A trench like a dig leaves: down at 9 m, along, up at 6.5 m.
+    const double x0 = 9.0, x1 = 6.5;
+    const Vec2 a(x0 + 0.3, s.terrain.OriginalHeight(x0 + 0.3));
+    const Vec2 b(x0, s.terrain.OriginalHeight(x0) - c.cut_depth);
+    const Vec2 d(x1, s.terrain.OriginalHeight(x1) - c.cut_depth);
+    const Vec2 e(x1 - 0.3, s.terrain.OriginalHeight(x1 - 0.3));
+    s.terrain.CutToSegment(a, b);
+    s.terrain.CutToSegment(b, d);
+    s.terrain.CutToSegment(d, e);
+  }
+  sim::LidarSpec ls;
+  ls.seed = c.seed;
+  sim::Lidar lidar;
+  EXPECT_TRUE(sim::Lidar::Make(ls, &lidar).ok());
+  sim::LidarScan scan;
+  lidar.Scan(s.terrain, 0, &scan);
+  s.points = scan.points;
+  return s;
+}
+
+// Deepest point of the trench below the ground's ramp (without the pit), from the terrain.
+double TrueDepth(const Scanned& s) {
+  const double a = std::tan(s.spec.slope);
+  double depth = 0.0;
+  for (double x = 4.0; x <= 10.5; x += 0.02) {
+    const double ramp =
+        s.spec.ground_level +
+        a * (std::clamp(x, s.spec.slope_start, s.spec.slope_end) - s.spec.slope_start);
+    depth = std::max(depth, ramp - s.terrain.Height(x));
+  }
+  return depth;
+}
+
+TEST(DigTask, GroundSlopeAndTrenchDepthMatchTheTerrain) {
+  const Case cases[] = {{0.0, 0.5, 0.0, 1},  {0.0, 0.5, 0.9, 2},  {0.0, 0.4, 1.3, 3},
+                        {20.0, 0.5, 0.0, 4}, {20.0, 0.5, 0.8, 5}, {20.0, 0.5, 1.2, 6},
+                        {28.0, 0.5, 0.7, 7}, {10.0, 0.3, 1.0, 8}};
+  DigTaskExtractor ex;
+  ASSERT_TRUE(ex.Init(DigTaskParams{}, 40000).ok());
+  for (const Case& c : cases) {
+    const Scanned s = Make(c);
+    DigTask t;
+    ASSERT_EQ(ex.Extract(s.points, &t), TerrainFeatureStatus::kOk)
+        << c.slope_deg << " deg, cut " << c.cut_depth;
+    const double depth = TrueDepth(s);
+    // The eq. 8 fit on the uncut ground beside the trench: the terrain's slope.
+    EXPECT_NEAR(t.task.slope, c.slope_deg * kDeg, 1.5 * kDeg)
+        << c.slope_deg << " deg, cut " << c.cut_depth;
+    // Uncut: the pit, through 3 cm roughness and range noise. Cut: the scanner looks into the
+    // trench from 3.1 m up, so its near wall hides part of the bottom and the deepest point
+    // seen lies up to ~0.25 m above the true one (worst: 28 deg, where the slope also limits
+    // the view).
+    EXPECT_NEAR(t.task.depth, depth, c.cut_depth > 0.0 ? 0.25 : 0.1)
+        << c.slope_deg << " deg, cut " << c.cut_depth;
+    EXPECT_LE(t.task.depth, depth + 0.1) << c.slope_deg << " deg, cut " << c.cut_depth;
+    // The trench fitted by eq. 8 alone would not give the ground's slope once it is cut deep.
+    EXPECT_GT(t.trench_bins, 12);
+  }
+}
+
+TEST(DigTask, DeeperTrenchReadsDeeper) {
+  DigTaskExtractor ex;
+  ASSERT_TRUE(ex.Init(DigTaskParams{}, 40000).ok());
+  for (double slope : {0.0, 20.0}) {
+    double last = 0.0;
+    for (double cut : {0.0, 0.6, 0.9, 1.2}) {
+      const Scanned s = Make({slope, 0.5, cut, 11});
+      DigTask t;
+      ASSERT_EQ(ex.Extract(s.points, &t), TerrainFeatureStatus::kOk) << slope << " " << cut;
+      EXPECT_GT(t.task.depth, last + 0.1) << slope << " deg, cut " << cut;
+      EXPECT_NEAR(t.task.slope, slope * kDeg, 1.5 * kDeg) << slope << " deg, cut " << cut;
+      last = t.task.depth;
+    }
+  }
+}
+
+TEST(DigTask, ExtractDoesNotAllocate) {
+  DigTaskExtractor ex;
+  ASSERT_TRUE(ex.Init(DigTaskParams{}, 40000).ok());
+  const Scanned s = Make({20.0, 0.5, 0.8, 9});
+  DigTask t;
+  ex.Extract(s.points, &t);  // warm
+  testing::AllocationGuard guard;
+  const TerrainFeatureStatus st = ex.Extract(s.points, &t);
+  EXPECT_EQ(guard.allocations(), 0u);
+  EXPECT_EQ(st, TerrainFeatureStatus::kOk);
+}
+
+TEST(DigTask, DefinedStatusesOnBadInput) {
+  DigTaskExtractor ex;
+  DigTask t;
+  TerrainPoints few(10, 3);
+  few.setZero();
+  EXPECT_EQ(ex.Extract(few, &t), TerrainFeatureStatus::kInvalidInput);  // not initialised
+  ASSERT_TRUE(ex.Init(DigTaskParams{}, 100).ok());
+  TerrainPoints many(101, 3);
+  many.setZero();
+  EXPECT_EQ(ex.Extract(many, &t), TerrainFeatureStatus::kInvalidInput);  // over max_points
+  EXPECT_TRUE(std::isnan(t.task.slope));
+  EXPECT_EQ(ex.Extract(few, &t), TerrainFeatureStatus::kTooFewPoints);
+  EXPECT_TRUE(std::isnan(t.task.depth));
+  // Only the trench band: the ground beside it is missing.
+  const Scanned s = Make({0.0, 0.5, 0.8, 10});
+  TerrainPoints trench(s.points.rows(), 3);
+  Eigen::Index n = 0;
+  for (Eigen::Index i = 0; i < s.points.rows(); ++i) {
+    if (std::abs(s.points(i, 2)) < 0.5) trench.row(n++) = s.points.row(i);
+  }
+  DigTaskExtractor big;
+  ASSERT_TRUE(big.Init(DigTaskParams{}, 40000).ok());
+  EXPECT_EQ(big.Extract(trench.topRows(n), &t), TerrainFeatureStatus::kTooFewPoints);
+}
+
+TEST(DigTaskParams, ValidationNamesTheField) {
+  std::string why;
+  DigTaskParams p;
+  EXPECT_TRUE(p.IsValid(&why)) << why;
+  p.trench_half_width = 1.0;  // overlaps the ground band
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_NE(why.find("trench_half_width"), std::string::npos) << why;
+  p = DigTaskParams{};
+  p.extractor.tukey_c = -1.0;
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_NE(why.find("extractor."), std::string::npos) << why;
+  DigTaskExtractor ex;
+  EXPECT_FALSE(ex.Init(p, 100).ok());
+}
+
+}  // namespace
+}  // namespace xcv

@@ -1,0 +1,246 @@
+// The on-board planner (xcv/planner.h): the nominal plan it previews is what it then commands
+// without modulation; excess force bends the path along the terrain normal; the state machine,
+// its reason codes and the allocation-free step. Sensor inputs are constructed from the model's
+// own dynamics: static holding pressures plus a chosen external force at the tooth.
+#include "xcv/planner.h"
+
+#include <cmath>
+#include <memory>
+
+#include <Eigen/LU>
+#include <gtest/gtest.h>
+
+#include "xcv/dynamics.h"
+#include "xcv/sim/lidar.h"
+#include "xcv/sim/terrain.h"
+
+#include "support/alloc_guard.h"
+
+namespace xcv {
+namespace {
+
+const char* kModel = XCV_SOURCE_DIR "/models/example.json";
+
+const Model& ExampleModel() {
+  static const Model m = [] {
+    Model out;
+    const Status s = ReadModel(kModel, &out);
+    EXPECT_TRUE(s.ok()) << s.ToString();
+    // A threshold of 50 kN keeps the forces of the tests within what the cylinders can hold
+    // at the start pose (3 x 150 kN would need more than the relief pressure).
+    out.trajectory.force_threshold.coefficients << 5.0e4, 0.0, 0.0;
+    out.trajectory.force_threshold.min = 1.0e4;
+    return out;
+  }();
+  return m;
+}
+
+const TerrainPoints& FlatScan() {
+  static const TerrainPoints points = [] {
+    sim::TerrainSpec ts;
+    ts.pit_depth = 0.5;
+    sim::Terrain terrain;
+    EXPECT_TRUE(sim::Terrain::Make(ts, &terrain).ok());
+    sim::Lidar lidar;
+    EXPECT_TRUE(sim::Lidar::Make(sim::LidarSpec{}, &lidar).ok());
+    sim::LidarScan scan;
+    lidar.Scan(terrain, 0, &scan);
+    return TerrainPoints(scan.points);
+  }();
+  return points;
+}
+
+// Pressures that hold the front at rest at `theta` against gravity while the soil pushes on the
+// tooth with the wrench `f` (Fx [N], Fy [N], M [N m]): tau_u = g(theta) - J^T f.
+PlannerInput Sensors(const Model& m, double time, const Vec3& theta, const Vec3& f) {
+  const Kinematics kin(m.machine);
+  const Dynamics dyn(m.dynamics);
+  const Vec3 tau = dyn.Gravity(theta) - kin.Jacobian(theta).transpose() * f;
+  Mat3 b;
+  for (int i = 0; i < 3; ++i) b.col(i) = kin.JointTorquesFromCylinderForces(theta, Vec3::Unit(i));
+  const Vec3 force = b.inverse() * tau;
+  const CylinderSpec* cyl[3] = {&m.machine.boom_cylinder, &m.machine.arm_cylinder,
+                                &m.machine.bucket_cylinder};
+  PlannerInput in;
+  in.time = time;
+  in.theta = theta;
+  for (int i = 0; i < 3; ++i) {
+    if (force(i) >= 0.0) {
+      in.pressure[2 * i] = force(i) / cyl[i]->HeadArea();
+    } else {
+      in.pressure[2 * i + 1] = -force(i) / cyl[i]->RodArea();
+    }
+  }
+  return in;
+}
+
+class PlannerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    const Status s = planner_.Init(ExampleModel());
+    ASSERT_TRUE(s.ok()) << s.ToString();
+  }
+  // Begin at the start pose at rest with no soil force.
+  PlannerState Begin(int modulation) {
+    planner_.Reset();
+    PlannerInput now = Sensors(ExampleModel(), 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+    const PlannerState st = planner_.Begin(FlatScan(), now, modulation);
+    pose_ = planner_.start_pose();
+    return st;
+  }
+  // One step at time k * 10 ms at the start pose with soil wrench f.
+  const PlannerOutput& StepWith(int k, const Vec3& f) {
+    return planner_.Step(Sensors(ExampleModel(), 0.01 * k, pose_, f));
+  }
+  Planner planner_;
+  Vec3 pose_ = Vec3::Zero();
+};
+
+TEST_F(PlannerTest, BeginPlansFromTheScan) {
+  ASSERT_EQ(Begin(0), PlannerState::kDigging) << PlannerReasonName(planner_.output().reason);
+  const TrajectoryModel& tm = ExampleModel().trajectory;
+  EXPECT_NEAR(planner_.task().slope, 0.0, 2.0 * 3.14159265358979 / 180.0);
+  EXPECT_GT(planner_.task().depth, 0.3);
+  EXPECT_LT((planner_.start() - tm.start_model.Predict(planner_.task())).norm(), 1e-12);
+  EXPECT_EQ(planner_.nominal().steps, tm.dmp.NominalSteps());
+  // The start pose puts the tooth on the start point.
+  const Vec3 q = planner_.kinematics().Forward(planner_.start_pose());
+  EXPECT_LT((q.head<2>() - planner_.start()).norm(), 1e-9);
+  EXPECT_GT(planner_.output().f_threshold, 0.0);
+}
+
+TEST_F(PlannerTest, WithoutModulationItCommandsTheNominalPlan) {
+  ASSERT_EQ(Begin(0), PlannerState::kDigging);
+  const NominalPlan& plan = planner_.nominal();
+  const Vec3 big_force(0.7e5, 0.2e5, 0.0);  // above the threshold, below retreat
+  int k = 1;
+  for (; k <= plan.steps; ++k) {
+    const PlannerOutput& out = StepWith(k, big_force);
+    ASSERT_NE(out.state, PlannerState::kFault) << PlannerReasonName(out.reason) << " at " << k;
+    ASSERT_LT((out.tip_target - plan.position[static_cast<std::size_t>(k)]).norm(), 1e-9) << k;
+    // The joint target reaches the tooth target.
+    const Vec3 q = planner_.kinematics().Forward(out.theta_target);
+    ASSERT_LT((q.head<2>() - out.tip_target).norm(), 1e-9) << k;
+    if (out.state == PlannerState::kDone) break;
+  }
+  EXPECT_EQ(k, plan.steps);
+  EXPECT_EQ(planner_.state(), PlannerState::kDone);
+  // Done holds and keeps observing.
+  const Vec3 held = planner_.output().theta_target;
+  const PlannerOutput& after = StepWith(k + 1, Vec3::Zero());
+  EXPECT_EQ(after.state, PlannerState::kDone);
+  EXPECT_EQ(after.theta_target, held);
+  // A new dig may begin.
+  EXPECT_EQ(Begin(0), PlannerState::kDigging);
+}
+
+TEST_F(PlannerTest, ExcessForceMakesTheDigShallower) {
+  // The paper's c1 = 0.03 moves the tooth by 0.7 mm in 3 s at 30 % excess force here (C enters
+  // as tau dy/dt = z + c1 C with tau = 8 s); a gain of 3 makes the effect visible, and the
+  // effect is linear in c1.
+  Model model = ExampleModel();
+  model.trajectory.dmp.c1 = 3.0;
+  model.trajectory.dmp.c2 = 0.0;
+  ASSERT_TRUE(planner_.Init(model).ok());
+  ASSERT_EQ(Begin(1), PlannerState::kDigging);
+  const NominalPlan& plan = planner_.nominal();
+  const double fth = planner_.output().f_threshold * kForceScale;
+  const Vec3 force(1.3 * fth, 0.0, 0.0);  // 1.3 x threshold, resisting the drag
+  const Vec2 normal(-std::sin(planner_.task().slope), std::cos(planner_.task().slope));
+  double lift = 0.0;
+  for (int k = 1; k <= 300; ++k) {
+    const PlannerOutput& out = StepWith(k, force);
+    ASSERT_EQ(out.state, PlannerState::kDigging) << PlannerReasonName(out.reason);
+    // Once the observer has converged the observed force is what was applied.
+    if (k == 300) {
+      EXPECT_NEAR(out.f_xcv * kForceScale, 1.3 * fth, 0.02 * fth);
+    }
+    lift = (out.tip_target - plan.position[static_cast<std::size_t>(k)]).dot(normal);
+  }
+  EXPECT_GT(lift, 0.03);  // raised along the terrain normal by the modulation
+  // Below the threshold nothing changes: a second dig with 0.8 x threshold follows the plan.
+  ASSERT_EQ(Begin(1), PlannerState::kDigging);
+  for (int k = 1; k <= 300; ++k) {
+    const PlannerOutput& out = StepWith(k, Vec3(0.8 * fth, 0.0, 0.0));
+    ASSERT_LT((out.tip_target - plan.position[static_cast<std::size_t>(k)]).norm(), 1e-9) << k;
+  }
+}
+
+TEST_F(PlannerTest, ForceFarAboveTheThresholdRetreats) {
+  ASSERT_EQ(Begin(1), PlannerState::kDigging);
+  const double fth = planner_.output().f_threshold * kForceScale;
+  const Vec2 before = planner_.output().tip_target;
+  PlannerState st = PlannerState::kDigging;
+  int k = 1;
+  for (; k < 200 && st == PlannerState::kDigging; ++k)
+    st = StepWith(k, Vec3(3.0 * fth, 0, 0)).state;
+  ASSERT_EQ(st, PlannerState::kRetreat);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kForceLimit);
+  const Vec2 normal(-std::sin(planner_.task().slope), std::cos(planner_.task().slope));
+  EXPECT_GT((planner_.output().tip_target - before).dot(normal), 0.2);
+  // Latched: a calm sample does not resume digging.
+  EXPECT_EQ(StepWith(k + 1, Vec3::Zero()).state, PlannerState::kRetreat);
+}
+
+TEST_F(PlannerTest, BadSensorInputFaultsWithItsReasonAndHolds) {
+  struct Bad {
+    const char* what;
+    PlannerReason reason;
+    std::function<void(PlannerInput*)> edit;
+  };
+  const Bad cases[] = {
+      {"nan angle", PlannerReason::kNotFinite,
+       [](PlannerInput* in) { in->theta(1) = std::nan(""); }},
+      {"time backwards", PlannerReason::kTimeWentBackwards,
+       [](PlannerInput* in) { in->time -= 0.02; }},
+      {"stale", PlannerReason::kStaleInput, [](PlannerInput* in) { in->time += 0.5; }},
+      {"angle", PlannerReason::kAngleOutOfRange, [](PlannerInput* in) { in->theta(0) += 3.0; }},
+      {"pressure", PlannerReason::kPressureOutOfRange,
+       [](PlannerInput* in) { in->pressure[3] = 1e9; }},
+  };
+  for (const Bad& b : cases) {
+    ASSERT_EQ(Begin(1), PlannerState::kDigging) << b.what;
+    for (int k = 1; k <= 5; ++k) StepWith(k, Vec3::Zero());
+    const Vec3 held = planner_.output().theta_target;
+    PlannerInput in = Sensors(ExampleModel(), 0.06, pose_, Vec3::Zero());
+    b.edit(&in);
+    const PlannerOutput& out = planner_.Step(in);
+    EXPECT_EQ(out.state, PlannerState::kFault) << b.what;
+    EXPECT_EQ(out.reason, b.reason) << b.what << ": " << PlannerReasonName(out.reason);
+    EXPECT_EQ(out.theta_target, held) << b.what;
+    EXPECT_TRUE(out.theta_target.allFinite()) << b.what;
+    // Latched until Begin.
+    EXPECT_EQ(StepWith(7, Vec3::Zero()).state, PlannerState::kFault) << b.what;
+  }
+}
+
+TEST_F(PlannerTest, DefinedBehaviourOutsideADig) {
+  Planner fresh;
+  PlannerInput now = Sensors(ExampleModel(), 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+  EXPECT_EQ(fresh.Begin(FlatScan(), now), PlannerState::kFault);
+  EXPECT_EQ(fresh.output().reason, PlannerReason::kNotInitialised);
+  EXPECT_EQ(planner_.Step(now).reason, PlannerReason::kNotDigging);
+  EXPECT_EQ(planner_.state(), PlannerState::kIdle);
+  TerrainPoints empty(0, 3);
+  EXPECT_EQ(planner_.Begin(empty, now), PlannerState::kFault);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kScanUnusable);
+}
+
+TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
+  Begin(1);  // warm
+  planner_.Reset();
+  const PlannerInput now = Sensors(ExampleModel(), 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+  // Inputs precomputed: constructing them allocates nothing either, but keep the guard honest.
+  std::vector<PlannerInput> inputs;
+  for (int k = 1; k <= 820; ++k) {
+    inputs.push_back(Sensors(ExampleModel(), 0.01 * k, pose_, Vec3(0.7e5, 0.2e5, 0.0)));
+  }
+  testing::AllocationGuard guard;
+  planner_.Begin(FlatScan(), now, 1);
+  for (const PlannerInput& in : inputs) planner_.Step(in);
+  EXPECT_EQ(guard.allocations(), 0u);
+  EXPECT_EQ(planner_.state(), PlannerState::kDone) << PlannerReasonName(planner_.output().reason);
+}
+
+}  // namespace
+}  // namespace xcv

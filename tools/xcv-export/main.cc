@@ -1,0 +1,61 @@
+// xcv-export: trajectory model + identified dynamics (+ machine config) -> the model file the
+// machine loads, and optionally the same model as a constexpr C++ header.
+#include <cstdio>
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "xcv/offline/export.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "xcv-export: combine a trajectory model (xcv-model file from xcv-train or xcv-model build)\n"
+      "and identified dynamics (xcv-dynamics file from xcv-identify) into one model file\n"
+      "(xcv-model v" +
+      std::to_string(xcv::kModelVersion) +
+      ") and, with --header, a C++ header with the same content as constexpr data\n"
+      "(load it with xcv::ModelFromData, xcv/model_data.h). Both are self-checked before\n"
+      "anything is written; outputs are replaced atomically, and a failed run writes nothing."};
+  app.set_version_flag("--version", std::string("xcv-export ") + XCV_VERSION);
+  xcv::offline::ExportOptions o;
+  app.add_option("--trajectory", o.trajectory_path, "trajectory model (xcv-model file)")
+      ->required();
+  app.add_option("--dynamics", o.dynamics_path, "dynamics parameters (xcv-dynamics JSON)")
+      ->required();
+  app.add_option("--machine", o.machine_path,
+                 "machine config that must equal the trajectory model's (e.g. "
+                 "data/machine_dx380lc.json); checked when given");
+  app.add_option("-o,--out", o.output_path, "model file to write, e.g. models/<name>.json")
+      ->required();
+  app.add_option("--header", o.header_path, "C++ header to write, e.g. models/<name>.h");
+  app.add_option("--namespace", o.header_namespace, "C++ namespace of the header's data")
+      ->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+
+  xcv::Model model;
+  const xcv::Status st = xcv::offline::ExportModel(o, &model);
+  if (!st.ok()) {
+    std::fprintf(stderr, "xcv-export: error: %s\n", st.ToString().c_str());
+    return 1;
+  }
+  std::printf("xcv-export: wrote %s (xcv-model %d, payload sha256 %s)\n", o.output_path.c_str(),
+              xcv::kModelVersion, xcv::ModelPayloadDigest(model).c_str());
+  if (!o.header_path.empty()) {
+    std::printf("xcv-export: wrote %s (namespace %s, xcv::ModelFromData(%s::kModelData, ...))\n",
+                o.header_path.c_str(), o.header_namespace.c_str(), o.header_namespace.c_str());
+  }
+  std::printf("  machine      %s\n", model.machine.name.c_str());
+  std::printf("  dynamics     %s (%s)\n", model.dynamics.provenance.method.c_str(),
+              o.dynamics_path.c_str());
+  std::printf("  threshold    F_th = max(%.4g, %.4g + %.4g slope + %.4g depth) N\n",
+              model.trajectory.force_threshold.min,
+              model.trajectory.force_threshold.coefficients(0),
+              model.trajectory.force_threshold.coefficients(1),
+              model.trajectory.force_threshold.coefficients(2));
+  std::printf(
+      "  test vectors %zu MLP, %zu rollout points, %zu force threshold, %zu observer: "
+      "verified\n",
+      model.mlp_vectors.size(), model.rollout_vector.positions.size(),
+      model.force_threshold_vectors.size(), model.observer_vector.size());
+  return 0;
+}
