@@ -15,3 +15,7 @@ target_compile_definitions(xcv_mlp_train_bench PRIVATE XCV_SOURCE_DIR="${PROJECT
 add_executable(xcv_terrain_features_bench terrain_features_bench.cc)
 target_link_libraries(xcv_terrain_features_bench PRIVATE xcv::sim benchmark::benchmark xcv_warnings)
 target_compile_definitions(xcv_terrain_features_bench PRIVATE XCV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(xcv_planner_bench planner_bench.cc)
+target_link_libraries(xcv_planner_bench PRIVATE xcv::sim benchmark::benchmark xcv_warnings)
+target_compile_definitions(xcv_planner_bench PRIVATE XCV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -1,28 +1,55 @@
 #!/usr/bin/env bash
-# The main job on the shipped defaults. Installs the dependencies, builds the tools (Release),
-# verifies the shipped example model (digest, shapes, embedded test vectors), plans a nominal
-# dig for T = (20 deg, 1.0 m) from the model's start point to its common goal, converts it to
-# joint angles and cylinder lengths by inverse kinematics, prints it and writes
-#   out/rollout.csv   one row per 10 ms step (columns: see xcv-rollout --help)
-#   out/rollout.png   tip path with the front linkage, joint angles, cylinder lengths
-# Extra arguments go to xcv-rollout, e.g. scripts/run.sh --slope 10 --depth 1.4
+# The main job: the whole pipeline on the shipped data set (data/logs), with progress.
+#   1. xcv-identify         dynamics of the front from the excitation log -> out/dynamics.json
+#   2. xcv-identify replay  the observer over the expert digs             -> out/forces.h5
+#   3. xcv-train            trajectory model + expert force threshold      -> out/trajectory.json
+#   4. xcv-export           one model file (JSON + constexpr C++ header)   -> out/model.json, .h
+#   5. xcv-eval             closed loop in the simulator over the suite    -> out/eval_report.json
+#   6. plots                out/training_demos.png, out/training_unseen.png, out/eval_*.png
+# Reports: out/identify_report.json, out/train_report.json, out/eval_report.json.
+# The shipped model models/dx380lc.json is what this job writes to out/model.json
+# (`scripts/run.sh --ship` copies it there). Extra arguments go to xcv-eval (e.g. --suite quick).
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build=${XCV_BUILD_ROOT:-$root/build}/release
 cd "$root"
+ship=0
+if [[ "${1:-}" == "--ship" ]]; then
+  ship=1
+  shift
+fi
+# The coupling gains of the shipped model: the paper's c1 = 0.03 moves the tooth by millimetres
+# in our units; 10 is the calibration of docs/evaluation.md.
+c1=10
 
 bash scripts/install-deps.sh
 echo "== build ($build)"
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release > "$build.configure.log" 2>&1 ||
   { cat "$build.configure.log"; exit 1; }
-cmake --build "$build" --target xcv-model xcv-rollout -j "$(nproc)"
+cmake --build "$build" --target xcv-identify xcv-train xcv-export xcv-eval xcv-model -j "$(nproc)"
+t="$build/tools"
+mkdir -p out
 
-echo "== check the model"
-"$build/tools/xcv-model" check models/example.json
-echo "== plan a nominal dig"
-"$build/tools/xcv-rollout" --model models/example.json --slope 20 --depth 1.0 \
-  -o out/rollout.csv "$@"
-echo "== plot"
-/usr/bin/python3 scripts/plot_rollout.py out/rollout.csv -o out/rollout.png \
-  --title "xcv nominal dig, example model (synthetic, not expert data)"
+echo "== 1/6 identify the dynamics (data/logs/excitation.h5)"
+"$t/xcv-identify" --logs data/logs/excitation.h5 -o out/dynamics.json \
+  --report out/identify_report.json
+echo "== 2/6 replay the observer over the expert digs"
+"$t/xcv-identify" replay --dynamics out/dynamics.json data/logs -o out/forces.h5
+echo "== 3/6 train the trajectory model and the force threshold"
+"$t/xcv-train" data/logs --forces out/forces.h5 --c1 "$c1" -o out/trajectory.json \
+  --report out/train_report.json --training-set out/training_set.h5
+echo "== 4/6 export the model"
+"$t/xcv-export" --trajectory out/trajectory.json --dynamics out/dynamics.json \
+  -o out/model.json --header out/model.h
+echo "== 5/6 evaluate in closed loop"
+"$t/xcv-eval" --model out/model.json -o out/eval_report.json --traces out/eval_traces.h5 "$@"
+echo "== 6/6 plots"
+/usr/bin/python3 scripts/plot_training.py out/training_set.h5 -o out
+/usr/bin/python3 scripts/plot_eval.py out/eval_traces.h5 -o out/eval
+if [[ $ship == 1 ]]; then
+  cp out/model.json models/dx380lc.json
+  cp out/model.h models/dx380lc.h
+  echo "shipped models/dx380lc.json and models/dx380lc.h"
+fi
+echo "== done: reports and plots in out/"

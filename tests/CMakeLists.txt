@@ -62,6 +62,8 @@ xcv_add_test(bucket_angle_test runtime/bucket_angle_test.cc)
 xcv_add_lib_test(dynamics_test xcv::sim sim/dynamics_test.cc)
 xcv_add_lib_test(identify_test xcv::sim offline/identify_test.cc)
 xcv_add_lib_test(force_trace_test xcv::sim offline/force_trace_test.cc)
+# Closed-loop evaluation of the planner in the simulator (issue 6).
+xcv_add_lib_test(evaluation_test xcv::sim sim/evaluation_test.cc)
 
 # Export (issue 6): the library, and programs built against a header xcv-export generates.
 xcv_add_lib_test(export_test xcv::offline offline/export_test.cc)

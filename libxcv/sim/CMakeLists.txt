@@ -12,6 +12,7 @@ add_library(xcv_sim
   src/excitation.cc
   src/session.cc
   src/dataset.cc
+  src/evaluation.cc
 )
 add_library(xcv::sim ALIAS xcv_sim)
 target_include_directories(xcv_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -342,3 +342,79 @@ TEST(TrainBadInput, WrongFilesAndMachinesAreNamed) {
 
 }  // namespace
 }  // namespace xcv::offline
+
+namespace xcv::offline {
+namespace {
+
+// A trapezoid force (ramp up, plateau at `level`, ramp down) over [t0, t1] with a spike outside
+// it, as an observer trace of the cycle `id` of log `log`.
+ForceTrace Trapezoid(const std::string& log, const std::string& id, double t0, double t1,
+                     double level) {
+  ForceTrace t;
+  t.log = "/some/dir/" + log;
+  t.cycle_id = id;
+  for (int i = 0; i <= 1200; ++i) {
+    const double time = 0.01 * i;
+    double f = 0.0;
+    if (time >= t0 && time <= t1) {
+      const double u = (time - t0) / (t1 - t0);
+      f = level * std::min({1.0, u / 0.3, (1.0 - u) / 0.2});
+    }
+    if (time > t1 + 1.0 && time < t1 + 1.2) f = 5.0 * level;  // the swing: not the dig
+    t.time.push_back(time);
+    t.f_xcv.push_back(f / kForceScale);
+  }
+  return t;
+}
+
+TEST(ForceThreshold, PlateauAndAffineFitRecoverAKnownLevel) {
+  TrainOutcome o;
+  std::vector<ForceTrace> traces;
+  const double a = 1.4e5, b = -0.9e5, c = 0.2e5;  // F = a + b slope + c depth
+  int i = 0;
+  for (double slope : {0.0, 0.2, 0.35, 0.5}) {
+    for (double depth : {0.3, 0.7}) {
+      Demo d;
+      d.name = "log" + std::to_string(i) + ".h5:c";
+      d.task = TaskParams{slope, depth};
+      d.t_entry = 0.4;
+      d.t_swing = 8.2;
+      d.role = i == 3 ? DemoRole::kHeldOut : DemoRole::kTrain;
+      // The held-out demo's plateau is off the plane: it must not enter the fit.
+      const double level = a + b * slope + c * depth + (i == 3 ? 3.0e4 : 0.0);
+      traces.push_back(Trapezoid("log" + std::to_string(i) + ".h5", "c", 0.4, 8.2, level));
+      o.demos.push_back(d);
+      ++i;
+    }
+  }
+  ASSERT_TRUE(FitForceThreshold(traces, "test", 0.7, &o).ok());
+  for (const Demo& d : o.demos) {
+    ASSERT_TRUE(d.has_force) << d.name;
+    const double level =
+        a + b * d.task.slope + c * d.task.depth + (d.role == DemoRole::kHeldOut ? 3.0e4 : 0.0);
+    EXPECT_NEAR(d.force_plateau, level, 1e-6 * level) << d.name;
+    EXPECT_NEAR(d.force_peak, level, 1e-6 * level) << d.name;  // the spike is outside the dig
+  }
+  const ForceThresholdModel& th = o.trajectory.force_threshold;
+  EXPECT_NEAR(th.coefficients(0), a, 1.0);
+  EXPECT_NEAR(th.coefficients(1), b, 5.0);
+  EXPECT_NEAR(th.coefficients(2), c, 5.0);
+  EXPECT_LT(o.force_threshold_rms, 1.0);
+  EXPECT_NE(o.force_threshold_source.find("test"), std::string::npos);
+}
+
+TEST(ForceThreshold, NoMatchingTraceIsNamed) {
+  TrainOutcome o;
+  Demo d;
+  d.name = "dig.h5:c1";
+  d.t_swing = 8.0;
+  o.demos.push_back(d);
+  const std::vector<ForceTrace> traces = {Trapezoid("other.h5", "c1", 0.4, 8.0, 1e5)};
+  const Status st = FitForceThreshold(traces, "forces.h5", 0.7, &o);
+  EXPECT_EQ(st.code(), StatusCode::kNotFound);
+  EXPECT_NE(st.message().find("dig.h5:c1"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("other.h5:c1"), std::string::npos) << st.message();
+}
+
+}  // namespace
+}  // namespace xcv::offline

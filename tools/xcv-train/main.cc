@@ -70,6 +70,9 @@ int main(int argc, char** argv) {
                  "HDF5 training set and trajectories for plots (\"\" for none)")
       ->capture_default_str();
   app.add_option("--description", req.description, "provenance text for the model");
+  app.add_option("--forces", req.force_traces,
+                 "observer force traces of the same digs (xcv-identify replay) for the expert "
+                 "force threshold F_th(T); without it the paper's 1.5e5 N is kept");
   app.add_option("--holdout", o.held_out,
                  "cycles held out of every fit (\"file.h5:id\" or \"id\"); default: per terrain "
                  "the cycle of median trench depth");
@@ -91,6 +94,12 @@ int main(int argc, char** argv) {
                  "the dig starts when the tooth is this far above the scanned surface [m]")
       ->capture_default_str();
   app.add_option("--tau", o.dmp.tau, "duration of the normalised dig [s]")->capture_default_str();
+  app.add_option("--c1", o.dmp.c1,
+                 "coupling gain of the modulation at the velocity level, eq. (11) [m per unit "
+                 "C]; default the paper's (see docs/evaluation.md for what it does here)")
+      ->capture_default_str();
+  app.add_option("--c2", o.dmp.c2, "coupling gain at the acceleration level, eq. (10)")
+      ->capture_default_str();
   app.add_option("--epochs", o.trainer.max_epochs, "maximum epochs")->capture_default_str();
   app.add_option("--patience", o.trainer.patience, "early-stopping patience [epochs]")
       ->capture_default_str();

@@ -580,6 +580,75 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   return Status::Ok();
 }
 
+Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::string& source,
+                         double plateau_fraction, TrainOutcome* o) {
+  namespace fs = std::filesystem;
+  std::map<std::string, const ForceTrace*> by_name;
+  for (const ForceTrace& t : traces) {
+    by_name[fs::path(t.log).filename().string() + ":" + t.cycle_id] = &t;
+  }
+  std::vector<const Demo*> fit;
+  for (Demo& d : o->demos) {
+    d.has_force = false;
+    const auto it = by_name.find(d.name);
+    if (it == by_name.end()) continue;
+    const ForceTrace& t = *it->second;
+    std::vector<double> f;
+    for (std::size_t i = 0; i < t.size(); ++i) {
+      if (t.time[i] >= d.t_entry && t.time[i] <= d.t_swing && std::isfinite(t.f_xcv[i])) {
+        f.push_back(t.f_xcv[i] * kForceScale);
+      }
+    }
+    if (f.size() < 10) continue;
+    d.force_peak = *std::max_element(f.begin(), f.end());
+    std::vector<double> top;
+    for (double v : f) {
+      if (v >= plateau_fraction * d.force_peak) top.push_back(v);
+    }
+    std::nth_element(top.begin(), top.begin() + static_cast<std::ptrdiff_t>(top.size() / 2),
+                     top.end());
+    d.force_plateau = top[top.size() / 2];
+    d.has_force = true;
+    if (d.role != DemoRole::kHeldOut) fit.push_back(&d);
+  }
+  if (fit.empty()) {
+    std::string demos, have;
+    for (const Demo& d : o->demos) demos += (demos.empty() ? "" : ", ") + d.name;
+    for (const auto& [name, t] : by_name) have += (have.empty() ? "" : ", ") + name;
+    return Status::Error(
+        StatusCode::kNotFound,
+        source + ": no force trace of a fitted demo (demos: " + demos + "; traces: " + have + ")");
+  }
+  ForceThresholdModel& th = o->trajectory.force_threshold;
+  double lowest = fit.front()->force_plateau;
+  Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d atb = Eigen::Vector3d::Zero();
+  double mean = 0.0;
+  for (const Demo* d : fit) {
+    const Vec3 a(1.0, d->task.slope, d->task.depth);
+    ata += a * a.transpose();
+    atb += a * d->force_plateau;
+    mean += d->force_plateau / static_cast<double>(fit.size());
+    lowest = std::min(lowest, d->force_plateau);
+  }
+  if (fit.size() >= 4) {
+    ata(1, 1) += 1e-6;
+    ata(2, 2) += 1e-6;
+    th.coefficients = ata.ldlt().solve(atb).transpose();
+  } else {
+    th.coefficients << mean, 0.0, 0.0;
+  }
+  th.min = 0.5 * lowest;
+  double sum = 0.0;
+  for (const Demo* d : fit) {
+    const double e = d->force_plateau - th.Predict(d->task);
+    sum += e * e;
+  }
+  o->force_threshold_rms = std::sqrt(sum / static_cast<double>(fit.size()));
+  o->force_threshold_source = "force traces " + source;
+  return Status::Ok();
+}
+
 Status ModelFromOutcome(const TrainOutcome& outcome, const MachineConfig& machine,
                         const std::string& description, Model* model) {
   Model m;
@@ -643,7 +712,9 @@ Json TrainReportToJson(const TrainOutcome& o, const TrainOptions& options) {
                      {"rms_warped_error_m", d.rms_warped_error},
                      {"start_error_m", d.start_error},
                      {"rms_planned_error_m", d.rms_planned_error},
-                     {"outside_task_range", d.outside_range}});
+                     {"outside_task_range", d.outside_range},
+                     {"force_peak_N", d.has_force ? Json(d.force_peak) : Json(nullptr)},
+                     {"force_plateau_N", d.has_force ? Json(d.force_plateau) : Json(nullptr)}});
   }
   const TrainResult& n = o.network;
   const TrajectoryModel& tm = o.trajectory;
@@ -666,6 +737,13 @@ Json TrainReportToJson(const TrainOutcome& o, const TrainOptions& options) {
        {{"slope_deg",
          {tm.task_range.slope_min * 180.0 / kPi, tm.task_range.slope_max * 180.0 / kPi}},
         {"depth_m", {tm.task_range.depth_min, tm.task_range.depth_max}}}},
+      {"force_threshold",
+       {{"source", o.force_threshold_source},
+        {"coefficients",
+         {tm.force_threshold.coefficients(0), tm.force_threshold.coefficients(1),
+          tm.force_threshold.coefficients(2)}},
+        {"min_N", tm.force_threshold.min},
+        {"plateau_rms_N", o.force_threshold_rms}}},
       {"network",
        {{"kernel", TrainerKernelName(n.kernel)},
         {"epochs", n.epochs},
@@ -752,6 +830,20 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
   XCV_RETURN_IF_ERROR(LoadMachineConfig(req.machine_path, &machine));
   TrainOutcome o;
   XCV_RETURN_IF_ERROR(TrainTrajectoryModel(req.logs, machine, req.options, req.callbacks, &o));
+  if (!req.force_traces.empty()) {
+    std::vector<ForceTrace> traces;
+    XCV_RETURN_IF_ERROR(ReadForceTraces(req.force_traces, &traces));
+    XCV_RETURN_IF_ERROR(FitForceThreshold(traces, req.force_traces, 0.7, &o));
+    const Eigen::Matrix<double, 1, 3>& c = o.trajectory.force_threshold.coefficients;
+    say(
+        Format("force threshold from %s: F_th = %.4g N %+.4g N/rad slope %+.4g N/m depth "
+               "(floor %.4g N), plateau residual RMS %.3g N",
+               req.force_traces.c_str(), c(0), c(1), c(2), o.trajectory.force_threshold.min,
+               o.force_threshold_rms));
+  } else {
+    o.force_threshold_source = "default (the paper's flat-ground 1.5e5 N; no --forces given)";
+    say("force threshold: " + o.force_threshold_source);
+  }
   const TrainResult& n = o.network;
   say(
       Format("network: %d epochs (best %d%s), loss %.4g -> train %.4g, validation %.4g, "

@@ -1,5 +1,6 @@
 #include "xcv/planner.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace xcv {
@@ -204,6 +205,10 @@ bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept
                                     : BucketAngleResult{BucketAngleStatus::kHeld, out_.phi};
   Vec3 theta;
   double phi = b.phi;
+  if (options_.max_bucket_rate > 0.0) {
+    const double step = options_.max_bucket_rate * model_.trajectory.dmp.dt;
+    phi = out_.phi + std::clamp(phi - out_.phi, -step, step);
+  }
   BucketAngleStatus status = b.status;
   if (kin_->Inverse(Vec3(tip.x(), tip.y(), phi), &theta) != IkStatus::kOk) {
     // The angle the terrain asks for is out of reach here (e.g. a heading the bucket cannot

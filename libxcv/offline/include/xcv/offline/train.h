@@ -48,6 +48,7 @@
 #include "xcv/machine_config.h"
 #include "xcv/model_file.h"
 #include "xcv/offline/common_goal.h"
+#include "xcv/offline/force_trace.h"
 #include "xcv/offline/log.h"
 #include "xcv/offline/mlp_trainer.h"
 #include "xcv/status.h"
@@ -141,6 +142,10 @@ struct Demo {
   double rms_planned_error = 0.0;  ///< RMS |planned - tip|
   double goal_offset = 0.0;        ///< |p_g - tip(N)|: how far the warp moved the end
   bool outside_range = false;      ///< T outside the model's task range (held-out only)
+  // Expert force (FitForceThreshold), from the observer's replay over the dig phase [N].
+  bool has_force = false;
+  double force_peak = 0.0;     ///< largest observed |(Fx, Fy)|
+  double force_plateau = 0.0;  ///< level of the trapezoid's top (see FitForceThreshold)
 };
 
 /// A cycle that was read but not used, and why.
@@ -169,6 +174,9 @@ struct TrainOutcome {
   TrainResult network;
   TrajectoryModel trajectory;
   RoleErrors train, validation, held_out;
+  /// Where trajectory.force_threshold came from: "force traces <file>" or "default (...)".
+  std::string force_threshold_source;
+  double force_threshold_rms = 0.0;  ///< RMS of plateau - F_th(T) over the fitted demos [N]
   double load_seconds = 0.0, prepare_seconds = 0.0, train_seconds = 0.0, evaluate_seconds = 0.0,
          total_seconds = 0.0;
 };
@@ -202,6 +210,17 @@ Json TrainReportToJson(const TrainOutcome& outcome, const TrainOptions& options)
 /// for task parameters between the training ones. Written atomically.
 Status WriteTrainingSet(const std::string& path, const TrainOutcome& outcome);
 
+/// Sec. IV-A: the expert's force rises, holds a plateau while the operator eases off, and
+/// falls (a trapezoid). Per demo with a trace (matched by "<log file name>:<cycle id>"), over
+/// its dig phase [t_entry, t_swing]: the peak P of the observed force and the plateau level,
+/// the median of the samples above plateau_fraction * P. F_th(T) is then the least-squares
+/// affine fit of the plateaus of the train and validation demos in (1, slope, depth) (constant
+/// if fewer than 4 demos have a trace), with the floor at half the smallest plateau. Sets
+/// outcome->trajectory.force_threshold and the demos' force fields. Errors: no demo matches a
+/// trace (kNotFound, naming both sides).
+Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::string& source,
+                         double plateau_fraction, TrainOutcome* outcome);
+
 /// What xcv-train does: load the machine, train, write the outputs.
 struct TrainRequest {
   std::vector<std::string> logs;  ///< log files or directories
@@ -209,7 +228,10 @@ struct TrainRequest {
   std::string model_out;          ///< xcv-model file to write (required)
   std::string report_out;         ///< JSON report ("" = none)
   std::string training_set_out;   ///< HDF5 training set ("" = none)
-  std::string description;        ///< provenance text; "" = a summary of the inputs
+  /// Observer force traces of the same dig cycles (xcv-identify replay) for the expert force
+  /// threshold; "" keeps the default threshold (the paper's 1.5e5 N) and says so.
+  std::string force_traces;
+  std::string description;  ///< provenance text; "" = a summary of the inputs
   TrainOptions options;
   TrainCallbacks callbacks;
 };

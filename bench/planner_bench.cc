@@ -1,0 +1,123 @@
+// Speed of the planner's 100 Hz step and of the bucket angle, on the shipped model
+// (models/dx380lc.json). The inputs are recorded once from the simulated machine following the
+// planner over a whole dig of the flat training terrain (no soil), then replayed: every step of
+// every dig is timed on its own, and the median, 99th percentile and worst step are reported as
+// counters (the targets: median <= 5 us, worst <= 50 us).
+// Run: build/release/bench/xcv_planner_bench [--benchmark_repetitions=5]
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <vector>
+
+#include <benchmark/benchmark.h>
+
+#include "xcv/planner.h"
+#include "xcv/sim/lidar.h"
+#include "xcv/sim/machine_sim.h"
+#include "xcv/sim/terrain.h"
+
+namespace {
+
+struct Recording {
+  xcv::Model model;
+  xcv::TerrainPoints scan;
+  std::vector<xcv::PlannerInput> inputs;  // [0] is Begin's
+};
+
+xcv::PlannerInput InputFrom(const xcv::sim::SensorReadings& r) {
+  xcv::PlannerInput in;
+  in.time = r.time;
+  in.theta = r.theta;
+  in.theta_d = r.theta_dot;
+  in.pressure = r.pressure;
+  return in;
+}
+
+void Check(const xcv::Status& st) {
+  if (!st.ok()) {
+    std::fprintf(stderr, "%s\n", st.ToString().c_str());
+    std::abort();
+  }
+}
+
+const Recording& Recorded() {
+  static const std::unique_ptr<Recording> rec = [] {
+    auto r = std::make_unique<Recording>();
+    Check(xcv::ReadModel(XCV_SOURCE_DIR "/models/dx380lc.json", &r->model));
+    xcv::sim::TerrainSpec ts;
+    ts.pit_depth = 0.5;
+    xcv::sim::Terrain terrain;
+    Check(xcv::sim::Terrain::Make(ts, &terrain));
+    xcv::sim::Lidar lidar;
+    Check(xcv::sim::Lidar::Make(xcv::sim::LidarSpec{}, &lidar));
+    xcv::sim::LidarScan scan;
+    lidar.Scan(terrain, 0, &scan);
+    r->scan = scan.points;
+    std::unique_ptr<xcv::sim::MachineSim> sim;
+    Check(xcv::sim::MachineSim::Create(r->model.machine, xcv::sim::MachineSimOptions{}, &sim));
+    xcv::Planner planner;
+    Check(planner.Init(r->model));
+    planner.Begin(r->scan, InputFrom(sim->readings()), 1);  // for the start pose
+    sim->Reset(planner.start_pose());
+    planner.Reset();
+    r->inputs.push_back(InputFrom(sim->readings()));
+    if (planner.Begin(r->scan, r->inputs[0], 1) != xcv::PlannerState::kDigging) std::abort();
+    for (int k = 0; k < 900 && planner.state() == xcv::PlannerState::kDigging; ++k) {
+      r->inputs.push_back(InputFrom(sim->Step(planner.output().theta_target)));
+      planner.Step(r->inputs.back());
+    }
+    if (r->inputs.size() < 800) {
+      std::fprintf(stderr, "the recorded dig stopped after %zu steps: %s\n", r->inputs.size(),
+                   xcv::PlannerReasonName(planner.output().reason));
+      std::abort();
+    }
+    return r;
+  }();
+  return *rec;
+}
+
+void BM_PlannerStep(benchmark::State& state) {
+  const Recording& rec = Recorded();
+  xcv::Planner planner;
+  Check(planner.Init(rec.model));
+  std::vector<double> us;
+  us.reserve(rec.inputs.size() * 64);
+  for (auto _ : state) {
+    state.PauseTiming();
+    planner.Reset();
+    planner.Begin(rec.scan, rec.inputs[0], 1);
+    state.ResumeTiming();
+    for (std::size_t k = 1; k < rec.inputs.size(); ++k) {
+      const auto t0 = std::chrono::steady_clock::now();
+      const xcv::PlannerOutput& out = planner.Step(rec.inputs[k]);
+      const auto t1 = std::chrono::steady_clock::now();
+      benchmark::DoNotOptimize(&out);
+      us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
+    }
+  }
+  std::sort(us.begin(), us.end());
+  state.counters["steps"] = static_cast<double>(us.size());
+  state.counters["median_us"] = us[us.size() / 2];
+  state.counters["p99_us"] = us[us.size() * 99 / 100];
+  state.counters["worst_us"] = us.back();
+  state.SetItemsProcessed(static_cast<std::int64_t>(us.size()));
+}
+BENCHMARK(BM_PlannerStep)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+
+void BM_PlannerBegin(benchmark::State& state) {
+  const Recording& rec = Recorded();
+  xcv::Planner planner;
+  Check(planner.Init(rec.model));
+  for (auto _ : state) {
+    planner.Reset();
+    benchmark::DoNotOptimize(planner.Begin(rec.scan, rec.inputs[0], 1));
+  }
+  state.counters["scan_points"] = static_cast<double>(rec.scan.rows());
+}
+BENCHMARK(BM_PlannerBegin)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

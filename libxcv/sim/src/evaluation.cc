@@ -1,0 +1,628 @@
+#include "xcv/sim/evaluation.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <memory>
+
+#include "xcv/momentum_observer.h"
+#include "xcv/offline/h5_tree.h"
+#include "xcv/sim/dataset.h"
+#include "xcv/sim/lidar.h"
+
+namespace xcv::sim {
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+std::string Fmt(const char* fmt, double a, double b = 0.0, double c = 0.0, double d = 0.0) {
+  char buf[256];
+  std::snprintf(buf, sizeof(buf), fmt, a, b, c, d);
+  return buf;
+}
+
+PlannerInput InputFrom(const SensorReadings& r) {
+  PlannerInput in;
+  in.time = r.time;
+  in.theta = r.theta;
+  in.theta_d = r.theta_dot;
+  in.pressure = r.pressure;
+  return in;
+}
+
+EvalCase Case(const std::string& name, const std::string& description, double slope_deg,
+              double pit_depth, double pit_center, std::uint64_t terrain_seed) {
+  EvalCase c;
+  c.name = name;
+  c.description = description;
+  c.terrain.slope = slope_deg * kDeg;
+  c.terrain.pit_depth = pit_depth;
+  c.terrain.pit_center = pit_center;
+  c.terrain.seed = terrain_seed;
+  c.seed = terrain_seed;
+  return c;
+}
+
+// Accumulates the force metrics of one signal against the threshold.
+struct ForceStats {
+  double peak = 0.0, time_above = 0.0, excess = 0.0;
+  void Add(double f, double threshold, double dt) {
+    peak = std::max(peak, f);
+    if (f > threshold) {
+      time_above += dt;
+      excess += (f - threshold) * dt;
+    }
+  }
+};
+
+template <typename F>
+double MaxOver(const std::vector<EvalRound>& rounds, F f) {
+  double m = 0.0;
+  for (const EvalRound& r : rounds) {
+    if (r.begun) m = std::max(m, f(r));
+  }
+  return m;
+}
+
+template <typename F>
+double SumOver(const std::vector<EvalRound>& rounds, F f) {
+  double s = 0.0;
+  for (const EvalRound& r : rounds) {
+    if (r.begun) s += f(r);
+  }
+  return s;
+}
+
+int Begun(const std::vector<EvalRound>& rounds) {
+  int n = 0;
+  for (const EvalRound& r : rounds) n += r.begun ? 1 : 0;
+  return n;
+}
+
+// JSON cannot hold inf / NaN: such values become null.
+Json Num(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
+
+Json RoundToJson(const EvalRound& r) {
+  Json j;
+  j["round"] = r.round;
+  j["begun"] = r.begun;
+  j["end_state"] = r.end_state;
+  j["reason"] = r.reason;
+  j["fault"] = r.fault;
+  j["retreat"] = r.retreat;
+  j["timed_out"] = r.timed_out;
+  j["task"] = {
+      {"slope_deg", Num(r.slope / kDeg)}, {"depth", Num(r.depth)}, {"in_range", r.in_range}};
+  j["start"] = {Num(r.start.x()), Num(r.start.y())};
+  j["f_threshold"] = Num(r.f_threshold);
+  j["peak_true"] = Num(r.peak_true);
+  j["peak_soil"] = Num(r.peak_soil);
+  j["peak_observed"] = Num(r.peak_observed);
+  j["peak_ratio"] = Num(r.f_threshold > 0.0 ? r.peak_true / r.f_threshold : 0.0);
+  j["peak_ratio_observed"] = Num(r.f_threshold > 0.0 ? r.peak_observed / r.f_threshold : 0.0);
+  j["time_above_true"] = Num(r.time_above_true);
+  j["time_above_observed"] = Num(r.time_above_observed);
+  j["excess_true"] = Num(r.excess_true);
+  j["excess_observed"] = Num(r.excess_observed);
+  j["fill"] = Num(r.fill);
+  j["fill_volume"] = Num(r.fill_volume);
+  j["payload_true"] = Num(r.payload_true);
+  j["payload_weighed"] = Num(r.payload_weighed);
+  j["payload_spread"] = Num(r.payload_spread);
+  j["payload_ready"] = r.payload_ready;
+  j["cycle_time"] = Num(r.cycle_time);
+  j["tracking_rms"] = Num(r.tracking_rms);
+  j["tracking_max"] = Num(r.tracking_max);
+  j["bucket_angle_issues"] = r.bucket_angle_issues;
+  return j;
+}
+
+Json RunToJson(const EvalRun& run) {
+  Json j;
+  j["modulation"] = run.modulation;
+  j["peak_ratio"] = Num(run.peak_ratio());
+  j["peak_ratio_observed"] = Num(run.peak_ratio_observed());
+  j["excess"] = Num(run.excess());
+  j["excess_observed"] = Num(run.excess_observed());
+  j["time_above"] = Num(run.time_above());
+  j["mean_fill"] = Num(run.mean_fill());
+  j["mean_cycle_time"] = Num(run.mean_cycle_time());
+  j["faults"] = run.faults();
+  j["retreats"] = run.retreats();
+  Json rounds = Json::array();
+  for (const EvalRound& r : run.rounds) rounds.push_back(RoundToJson(r));
+  j["rounds"] = rounds;
+  return j;
+}
+
+}  // namespace
+
+std::vector<EvalCase> DefaultSuite() {
+  std::vector<EvalCase> suite;
+  // The training terrains with the seeds of the shipped data set's session 1 (dataset.cc).
+  const DatasetSpec ds = DatasetSpec::Default();
+  for (std::size_t i = 0; i < ds.terrains.size(); ++i) {
+    const TerrainCase& tc = ds.terrains[i];
+    EvalCase c = Case(tc.label, "training terrain (data set session 1)", tc.slope / kDeg,
+                      tc.pit_depth, tc.pit_center, ds.seed * 1000u + i * 100u + 1u);
+    c.soil = ds.soil;
+    c.training_like = true;
+    suite.push_back(c);
+  }
+  suite.push_back(
+      Case("slope10", "unseen slope 10 deg (below the trained range)", 10.0, 0.5, 8.7, 9101));
+  suite.push_back(
+      Case("slope24", "unseen slope 24 deg (inside the trained range)", 24.0, 0.5, 8.9, 9102));
+  suite.push_back(
+      Case("slope35", "unseen slope 35 deg (above the trained range)", 35.0, 0.5, 9.0, 9103));
+  suite.push_back(
+      Case("pit03", "flat, unseen pit 0.3 m (below the trained depths)", 0.0, 0.3, 8.6, 9104));
+  suite.push_back(
+      Case("pit08", "flat, unseen pit 0.8 m (above the trained depths)", 0.0, 0.8, 8.6, 9105));
+  EvalCase clay = Case("clay", "flat training shape in firm clay", 0.0, 0.35, 8.6, 9106);
+  clay.soil = "clay";
+  suite.push_back(clay);
+  EvalCase rock =
+      Case("rock", "flat, a buried rock (r = 0.25 m) in the dig path", 0.0, 0.35, 8.6, 9107);
+  Obstacle r;
+  r.kind = ObstacleKind::kRock;
+  r.center = Vec2(7.0, -0.85);
+  r.radius = 0.25;
+  rock.obstacles.push_back(r);
+  suite.push_back(rock);
+  EvalCase pipe = Case("pipe", "flat, a pipe (r = 0.15 m) across the trench", 0.0, 0.35, 8.6, 9108);
+  Obstacle p;
+  p.kind = ObstacleKind::kPipe;
+  p.center = Vec2(6.6, -0.75);
+  p.radius = 0.15;
+  pipe.obstacles.push_back(p);
+  suite.push_back(pipe);
+  return suite;
+}
+
+std::vector<EvalCase> QuickSuite() {
+  std::vector<EvalCase> quick;
+  for (EvalCase c : DefaultSuite()) {
+    if (c.name == "flat" || c.name == "slope20" || c.name == "rock") {
+      c.rounds = 1;
+      quick.push_back(c);
+    }
+  }
+  return quick;
+}
+
+bool EvalOptions::IsValid(std::string* why) const {
+  auto fail = [&](const char* m) {
+    if (why != nullptr) *why = m;
+    return false;
+  };
+  if (!(hold_time >= 0.0 && hold_time <= 60.0)) return fail("hold_time: must be in [0, 60] s");
+  if (!(max_dig_time > 0.0 && max_dig_time <= 600.0)) {
+    return fail("max_dig_time: must be in (0, 600] s");
+  }
+  if (scan_decimation < 1) return fail("scan_decimation: must be >= 1");
+  if (weigher_window < 1 || weigher_window > PayloadWeigher::kMaxWindow) {
+    return fail("weigher_window: must be in [1, 512]");
+  }
+  if (!(weigher_max_rate > 0.0)) return fail("weigher_max_rate: must be > 0");
+  if (!(profile_dx > 0.0)) return fail("profile_dx: must be > 0");
+  return machine.IsValid(why);
+}
+
+double EvalRun::peak_ratio() const noexcept {
+  return MaxOver(rounds, [](const EvalRound& r) {
+    return r.f_threshold > 0.0 ? r.peak_true / r.f_threshold : 0.0;
+  });
+}
+double EvalRun::peak_ratio_observed() const noexcept {
+  return MaxOver(rounds, [](const EvalRound& r) {
+    return r.f_threshold > 0.0 ? r.peak_observed / r.f_threshold : 0.0;
+  });
+}
+double EvalRun::excess() const noexcept {
+  return SumOver(rounds, [](const EvalRound& r) { return r.excess_true; });
+}
+double EvalRun::excess_observed() const noexcept {
+  return SumOver(rounds, [](const EvalRound& r) { return r.excess_observed; });
+}
+double EvalRun::time_above() const noexcept {
+  return SumOver(rounds, [](const EvalRound& r) { return r.time_above_true; });
+}
+double EvalRun::mean_fill() const noexcept {
+  const int n = Begun(rounds);
+  return n == 0 ? 0.0 : SumOver(rounds, [](const EvalRound& r) { return r.fill; }) / n;
+}
+double EvalRun::mean_cycle_time() const noexcept {
+  const int n = Begun(rounds);
+  return n == 0 ? 0.0 : SumOver(rounds, [](const EvalRound& r) { return r.cycle_time; }) / n;
+}
+int EvalRun::faults() const noexcept {
+  int n = 0;
+  for (const EvalRound& r : rounds) n += (r.fault || !r.begun) ? 1 : 0;
+  return n;
+}
+int EvalRun::retreats() const noexcept {
+  int n = 0;
+  for (const EvalRound& r : rounds) n += r.retreat ? 1 : 0;
+  return n;
+}
+
+double EvalComparison::excess_ratio() const noexcept {
+  const double a = nominal.excess(), b = modulated.excess();
+  if (b > 0.0) return a / b;
+  return a > 0.0 ? std::numeric_limits<double>::infinity() : 1.0;
+}
+
+Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulation,
+                   const EvalOptions& options, EvalRun* out, const EvalProgressFn& progress) {
+  std::string why;
+  if (!options.IsValid(&why)) {
+    return Status::Error(StatusCode::kInvalidArgument, "evaluation options: " + why);
+  }
+  if (eval_case.rounds < 1) {
+    return Status::Error(StatusCode::kInvalidArgument, eval_case.name + ": rounds must be >= 1");
+  }
+  const MachineConfig& machine = model.machine;
+  const std::string mode = modulation ? "modulated" : "nominal";
+
+  // The world, as GenerateDigSession builds it (dataset.cc).
+  TerrainSpec ts = eval_case.terrain;
+  ts.cut_width = machine.bucket.width;
+  Terrain terrain;
+  XCV_RETURN_IF_ERROR(Terrain::Make(ts, &terrain).WithContext(eval_case.name));
+  SoilParams soil_params;
+  XCV_RETURN_IF_ERROR(SoilByName(eval_case.soil, &soil_params).WithContext(eval_case.name));
+  SoilModel soil;
+  XCV_RETURN_IF_ERROR(
+      SoilModel::Make(&terrain, machine.bucket, soil_params, eval_case.obstacles, &soil)
+          .WithContext(eval_case.name));
+  LidarSpec ls;
+  ls.seed = eval_case.seed;
+  Lidar lidar;
+  XCV_RETURN_IF_ERROR(Lidar::Make(ls, &lidar));
+  MachineSimOptions mo = options.machine;
+  mo.seed = eval_case.seed;
+  std::unique_ptr<MachineSim> sim;
+  XCV_RETURN_IF_ERROR(MachineSim::Create(machine, mo, &sim));
+  auto planner = std::make_unique<Planner>();
+  XCV_RETURN_IF_ERROR(planner->Init(model).WithContext("planner"));
+  if (options.max_bucket_rate >= 0.0) planner->options().max_bucket_rate = options.max_bucket_rate;
+  const double dt = sim->options().control_period;
+  const double rated = machine.bucket.rated_capacity;
+
+  EvalRun run;
+  run.case_name = eval_case.name;
+  run.modulation = modulation;
+  LidarScan scan, kept;
+  for (int k = 1; k <= eval_case.rounds; ++k) {
+    EvalRound r;
+    r.round = k;
+    for (double x = ts.x_min; x <= ts.x_max + 1e-9; x += options.profile_dx) {
+      r.profile_x.push_back(x);
+      r.profile_before.push_back(terrain.Height(x));
+    }
+    lidar.Scan(terrain, static_cast<std::uint64_t>(k), &scan);
+    XCV_RETURN_IF_ERROR(DecimateScan(scan, options.scan_decimation, &kept));
+    const std::uint64_t round_seed = eval_case.seed * 10u + static_cast<std::uint64_t>(k);
+
+    // Begin once to learn the start pose, put the machine there, and begin on its readings.
+    planner->Reset();
+    PlannerState st = planner->Begin(kept.points, InputFrom(sim->readings()), modulation);
+    if (st == PlannerState::kDigging) {
+      const Vec3 pose = planner->start_pose();
+      planner->Reset();
+      if (!sim->Reset(pose, round_seed)) {
+        return Status::Error(StatusCode::kInvalidArgument,
+                             eval_case.name + ": the machine cannot be put at the start pose");
+      }
+      soil.Reset();
+      st = planner->Begin(kept.points, InputFrom(sim->readings()), modulation);
+    }
+    const PlannerOutput& o0 = planner->output();
+    r.begun = st == PlannerState::kDigging;
+    r.end_state = PlannerStateName(st);
+    r.reason = PlannerReasonName(o0.reason);
+    if (!r.begun) {
+      r.fault = true;
+      r.profile_after = r.profile_before;
+      if (progress) {
+        progress(eval_case.name + " " + mode + " round " + std::to_string(k) + ": Begin failed (" +
+                 r.reason + ")");
+      }
+      run.rounds.push_back(std::move(r));
+      continue;
+    }
+    r.slope = planner->task().slope;
+    r.depth = planner->task().depth;
+    r.in_range = planner->task_in_range();
+    r.start = planner->start();
+    r.f_threshold = o0.f_threshold;
+    const NominalPlan& plan = planner->nominal();
+    for (int i = 0; i <= plan.steps; ++i) {
+      r.nominal_x.push_back(plan.position[static_cast<std::size_t>(i)].x());
+      r.nominal_y.push_back(plan.position[static_cast<std::size_t>(i)].y());
+    }
+
+    sim->SetContactModel(&soil);
+    PayloadWeigher weigher(options.weigher_window, options.weigher_max_rate);
+    ForceStats truth, observed;
+    double tracking_sq = 0.0;
+    int tracking_n = 0;
+    const double t0 = sim->readings().time;
+    Vec3 target = o0.theta_target;
+    Vec2 tip_target = o0.tip_target;
+    bool digging = true;
+    double hold_left = options.hold_time;
+    while (true) {
+      sim->Step(target);
+      if (!sim->healthy()) {
+        sim->SetContactModel(nullptr);
+        return Status::Error(StatusCode::kInvalidArgument, eval_case.name + " " + mode + " round " +
+                                                               std::to_string(k) +
+                                                               ": the physics became unstable");
+      }
+      const double t = sim->readings().time - t0;
+      const Vec2 tooth = sim->tooth();
+      if (digging) {
+        const double e = (tooth - tip_target).norm();
+        tracking_sq += e * e;
+        ++tracking_n;
+        r.tracking_max = std::max(r.tracking_max, e);
+      }
+      const PlannerOutput& o = planner->Step(InputFrom(sim->readings()));
+      const Vec2 f_ext = sim->mean_external_force();
+      const double f_true = f_ext.norm() / kForceScale;
+      const double f_soil = (f_ext - soil.last().weight).norm() / kForceScale;
+      const double f_obs = o.f_xcv;
+      truth.Add(f_true, r.f_threshold, dt);
+      observed.Add(f_obs, r.f_threshold, dt);
+      r.peak_soil = std::max(r.peak_soil, f_soil);
+      if (o.bucket != BucketAngleStatus::kOk && o.state == PlannerState::kDigging) {
+        ++r.bucket_angle_issues;
+      }
+      target = o.theta_target;
+      tip_target = o.tip_target;
+      if (options.traces) {
+        EvalTrace& tr = r.trace;
+        tr.time.push_back(t);
+        tr.target_x.push_back(o.tip_target.x());
+        tr.target_y.push_back(o.tip_target.y());
+        tr.tooth_x.push_back(tooth.x());
+        tr.tooth_y.push_back(tooth.y());
+        tr.f_true.push_back(f_true);
+        tr.f_soil.push_back(f_soil);
+        tr.f_observed.push_back(f_obs);
+        tr.f_threshold.push_back(r.f_threshold);
+        tr.phi_target.push_back(o.phi);
+        tr.phi.push_back(sim->kinematics().Forward(sim->theta()).z());
+        tr.phase.push_back(o.phase);
+        tr.fill.push_back(soil.fill_volume() / rated);
+        tr.state.push_back(static_cast<long long>(o.state));
+      }
+      if (digging) {
+        const bool ended = o.state != PlannerState::kDigging;
+        const bool timeout = t >= options.max_dig_time;
+        if (ended || timeout) {
+          digging = false;
+          r.timed_out = !ended;
+          r.cycle_time = t;
+          r.end_state = PlannerStateName(o.state);
+          r.reason = PlannerReasonName(o.reason);
+          r.fault = o.state == PlannerState::kFault;
+          r.retreat = o.state == PlannerState::kRetreat;
+        }
+      } else {
+        if (planner->observer().started()) {
+          weigher.Add(planner->observer().output(), sim->readings().theta_dot);
+        }
+        hold_left -= dt;
+        if (hold_left <= 1e-9) break;
+      }
+    }
+    sim->SetContactModel(nullptr);
+    r.peak_true = truth.peak;
+    r.time_above_true = truth.time_above;
+    r.excess_true = truth.excess;
+    r.peak_observed = observed.peak;
+    r.time_above_observed = observed.time_above;
+    r.excess_observed = observed.excess;
+    r.tracking_rms = tracking_n > 0 ? std::sqrt(tracking_sq / tracking_n) : 0.0;
+    r.fill_volume = soil.fill_volume();
+    r.fill = r.fill_volume / rated;
+    r.payload_true = soil.soil_mass();
+    r.payload_ready = weigher.ready();
+    r.payload_weighed = weigher.mass();
+    r.payload_spread = weigher.spread();
+    soil.Dump();
+    for (double x : r.profile_x) r.profile_after.push_back(terrain.Height(x));
+    if (progress) {
+      progress(eval_case.name + " " + mode + " round " + std::to_string(k) + ": " + r.end_state +
+               (r.reason != "none" ? " (" + r.reason + ")" : std::string()) +
+               Fmt(", peak %.2f x F_th, excess %.3f, fill %.0f%%, %.1f s",
+                   r.peak_true / std::max(r.f_threshold, 1e-12), r.excess_true, 100.0 * r.fill,
+                   r.cycle_time));
+    }
+    run.rounds.push_back(std::move(r));
+  }
+  *out = std::move(run);
+  return Status::Ok();
+}
+
+std::vector<EvalCheck> CheckTargets(const std::vector<EvalComparison>& results,
+                                    const EvalTargets& targets) {
+  std::vector<EvalCheck> checks;
+  for (const EvalComparison& c : results) {
+    const double peak = c.modulated.peak_ratio();
+    checks.push_back({c.case_name, "modulated peak / F_th", peak, targets.max_peak_ratio,
+                      peak <= targets.max_peak_ratio});
+    const double ratio = c.excess_ratio();
+    checks.push_back({c.case_name, "excess nominal / modulated", ratio, targets.min_excess_ratio,
+                      ratio >= targets.min_excess_ratio});
+    if (c.training_like) {
+      const double fill = c.modulated.mean_fill();
+      checks.push_back(
+          {c.case_name, "modulated mean fill", fill, targets.min_fill, fill >= targets.min_fill});
+    }
+    if (c.clean) {
+      const double faults = c.nominal.faults() + c.modulated.faults();
+      checks.push_back({c.case_name, "faults (both modes)", faults, 0.0, faults == 0.0});
+    }
+  }
+  return checks;
+}
+
+Json EvalReportToJson(const std::vector<EvalComparison>& results,
+                      const std::vector<EvalCheck>& checks) {
+  Json j;
+  j["format"] = "xcv-eval-report";
+  j["version"] = 1;
+  j["units"] = {{"force", "|F| / 1e5 N"},
+                {"excess", "integral of max(F - F_th, 0) dt [1e5 N s]"},
+                {"time", "s"},
+                {"fill", "soil in the bucket / rated capacity"},
+                {"payload", "kg"},
+                {"tracking", "m"}};
+  Json cases = Json::array();
+  double worst_peak_nom = 0.0, worst_peak_mod = 0.0, excess_nom = 0.0, excess_mod = 0.0;
+  int faults = 0, retreats = 0;
+  for (const EvalComparison& c : results) {
+    Json jc;
+    jc["name"] = c.case_name;
+    jc["training_like"] = c.training_like;
+    jc["clean"] = c.clean;
+    jc["nominal"] = RunToJson(c.nominal);
+    jc["modulated"] = RunToJson(c.modulated);
+    const double nom_peak = c.nominal.peak_ratio(), mod_peak = c.modulated.peak_ratio();
+    jc["peak_ratio_nominal_over_modulated"] = Num(mod_peak > 0.0 ? nom_peak / mod_peak : 0.0);
+    jc["excess_ratio"] = Num(c.excess_ratio());
+    cases.push_back(jc);
+    worst_peak_nom = std::max(worst_peak_nom, nom_peak);
+    worst_peak_mod = std::max(worst_peak_mod, mod_peak);
+    excess_nom += c.nominal.excess();
+    excess_mod += c.modulated.excess();
+    faults += c.nominal.faults() + c.modulated.faults();
+    retreats += c.nominal.retreats() + c.modulated.retreats();
+  }
+  j["cases"] = cases;
+  Json jchecks = Json::array();
+  int failed = 0;
+  for (const EvalCheck& k : checks) {
+    jchecks.push_back({{"case", k.case_name},
+                       {"target", k.target},
+                       {"value", Num(k.value)},
+                       {"bound", k.bound},
+                       {"pass", k.pass}});
+    failed += k.pass ? 0 : 1;
+  }
+  j["targets"] = jchecks;
+  j["summary"] = {{"cases", results.size()},
+                  {"worst_peak_ratio_nominal", worst_peak_nom},
+                  {"worst_peak_ratio_modulated", worst_peak_mod},
+                  {"excess_nominal", excess_nom},
+                  {"excess_modulated", excess_mod},
+                  {"excess_ratio", Num(excess_mod > 0.0 ? excess_nom / excess_mod
+                                                        : (excess_nom > 0.0 ? -1.0 : 1.0))},
+                  {"faults", faults},
+                  {"retreats", retreats},
+                  {"targets_failed", failed}};
+  if (!(excess_mod > 0.0) && excess_nom > 0.0) j["summary"]["excess_ratio"] = nullptr;
+  return j;
+}
+
+std::string EvalTable(const std::vector<EvalComparison>& results) {
+  std::string s;
+  s += "case        F_th | peak/F_th  nom   mod  | excess [1e5 N s] nom mod | ratio  |"
+       " fill nom mod | cycle [s]   | flt/rtr\n";
+  s += "-------------------------------------------------------------------------------"
+       "-----------------------------------\n";
+  for (const EvalComparison& c : results) {
+    char line[320];
+    const double ratio = c.excess_ratio();
+    char ratio_s[32];
+    if (std::isfinite(ratio)) {
+      std::snprintf(ratio_s, sizeof(ratio_s), "%6.1f", ratio);
+    } else {
+      std::snprintf(ratio_s, sizeof(ratio_s), "%6s", "inf");
+    }
+    const double th = c.modulated.rounds.empty() ? 0.0 : c.modulated.rounds.front().f_threshold;
+    std::snprintf(line, sizeof(line),
+                  "%-10s %5.2f |          %5.2f %5.2f  |         %7.3f %7.3f | %s |"
+                  "  %3.0f%% %3.0f%% | %5.1f %5.1f | %d/%d %d/%d\n",
+                  c.case_name.c_str(), th, c.nominal.peak_ratio(), c.modulated.peak_ratio(),
+                  c.nominal.excess(), c.modulated.excess(), ratio_s, 100.0 * c.nominal.mean_fill(),
+                  100.0 * c.modulated.mean_fill(), c.nominal.mean_cycle_time(),
+                  c.modulated.mean_cycle_time(), c.nominal.faults(), c.nominal.retreats(),
+                  c.modulated.faults(), c.modulated.retreats());
+    s += line;
+  }
+  return s;
+}
+
+Status WriteEvalTraces(const std::string& path, const std::vector<EvalComparison>& results) {
+  offline::H5Tree tree;
+  tree.SetAttribute("", "format", "xcv-eval-traces");
+  tree.SetAttribute("", "version", 1LL);
+  tree.SetAttribute("", "force_unit", "|F| / 1e5 N");
+  for (const EvalComparison& c : results) {
+    const std::string cg = "cases/" + c.case_name;
+    tree.SetAttribute(cg, "training_like", static_cast<long long>(c.training_like));
+    tree.SetAttribute(cg, "clean", static_cast<long long>(c.clean));
+    for (const EvalRun* run : {&c.nominal, &c.modulated}) {
+      const std::string mg = cg + (run->modulation ? "/modulated" : "/nominal");
+      tree.SetAttribute(mg, "modulation", static_cast<long long>(run->modulation));
+      for (const EvalRound& r : run->rounds) {
+        const std::string g = mg + "/round_" + std::to_string(r.round);
+        tree.SetAttribute(g, "begun", static_cast<long long>(r.begun));
+        tree.SetAttribute(g, "end_state", r.end_state);
+        tree.SetAttribute(g, "reason", r.reason);
+        tree.SetAttribute(g, "slope", r.slope);
+        tree.SetAttribute(g, "depth", r.depth);
+        tree.SetAttribute(g, "f_threshold", r.f_threshold);
+        tree.SetAttribute(g, "peak_true", r.peak_true);
+        tree.SetAttribute(g, "peak_observed", r.peak_observed);
+        tree.SetAttribute(g, "excess_true", r.excess_true);
+        tree.SetAttribute(g, "excess_observed", r.excess_observed);
+        tree.SetAttribute(g, "fill", r.fill);
+        tree.SetAttribute(g, "payload_true", r.payload_true);
+        tree.SetAttribute(g, "payload_weighed", r.payload_weighed);
+        tree.SetAttribute(g, "cycle_time", r.cycle_time);
+        tree.AddVector(g + "/profile_x", r.profile_x);
+        tree.AddVector(g + "/profile_before", r.profile_before);
+        tree.AddVector(g + "/profile_after", r.profile_after);
+        std::vector<double> nominal;
+        for (std::size_t i = 0; i < r.nominal_x.size(); ++i) {
+          nominal.push_back(r.nominal_x[i]);
+          nominal.push_back(r.nominal_y[i]);
+        }
+        tree.AddArray(g + "/nominal", std::move(nominal), r.nominal_x.size(), 2);
+        const EvalTrace& tr = r.trace;
+        const std::size_t n = tr.time.size();
+        std::vector<double> target, tooth;
+        target.reserve(2 * n);
+        tooth.reserve(2 * n);
+        for (std::size_t i = 0; i < n; ++i) {
+          target.push_back(tr.target_x[i]);
+          target.push_back(tr.target_y[i]);
+          tooth.push_back(tr.tooth_x[i]);
+          tooth.push_back(tr.tooth_y[i]);
+        }
+        tree.AddVector(g + "/time", tr.time);
+        tree.AddArray(g + "/target", std::move(target), n, 2);
+        tree.AddArray(g + "/tooth", std::move(tooth), n, 2);
+        tree.AddVector(g + "/f_true", tr.f_true);
+        tree.AddVector(g + "/f_soil", tr.f_soil);
+        tree.AddVector(g + "/f_observed", tr.f_observed);
+        tree.AddVector(g + "/f_threshold", tr.f_threshold);
+        tree.AddVector(g + "/phi_target", tr.phi_target);
+        tree.AddVector(g + "/phi", tr.phi);
+        tree.AddVector(g + "/phase", tr.phase);
+        tree.AddVector(g + "/fill", tr.fill);
+        tree.AddIntVector(g + "/state", tr.state);
+      }
+    }
+  }
+  return tree.Write(path);
+}
+
+}  // namespace xcv::sim

@@ -1,0 +1,167 @@
+// xcv-eval: closed-loop evaluation of the on-board planner in the simulator (issue 6, paper
+// Sec. IV): every case of a terrain suite, nominal and modulated, a table on the terminal, a JSON
+// report and (optionally) the 100 Hz traces in HDF5 for scripts/plot_eval.py.
+#include <cstdio>
+#include <set>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "xcv/json_io.h"
+#include "xcv/model_file.h"
+#include "xcv/sim/evaluation.h"
+
+namespace {
+
+int Fail(const std::string& message) {
+  std::fprintf(stderr, "xcv-eval: error: %s\n", message.c_str());
+  return 1;
+}
+
+std::vector<std::string> Split(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "xcv-eval: runs the planner of a model file in the simulator over a terrain suite (the\n"
+      "training terrains, unseen slopes and pits, clay, a buried rock and a pipe), every case\n"
+      "nominal (modulation off) and modulated, several consecutive rounds, and reports peak\n"
+      "force against the expert threshold, force above it, bucket fill, weighed payload, cycle\n"
+      "time, tracking and faults (docs/evaluation.md). Exit 0 if every case ran (targets missed\n"
+      "are reported, not errors), 1 on errors."};
+  app.set_version_flag("--version", std::string("xcv-eval ") + XCV_VERSION);
+  std::string model_path = "out/model.json", suite_name = "default", cases_arg,
+              report_path = "out/eval_report.json", traces_path;
+  int rounds = 0;
+  bool quiet = false, list = false;
+  double c1 = -1.0, c2 = -1.0;
+  xcv::sim::EvalOptions options;
+  app.add_option("--model", model_path, "model file (xcv-model v2)")->capture_default_str();
+  app.add_option("--suite", suite_name, "default or quick")->capture_default_str();
+  app.add_option("--cases", cases_arg, "only these cases of the suite (comma-separated)");
+  app.add_option("--rounds", rounds, "override the rounds per case (0: the suite's)");
+  app.add_option("-o,--output", report_path, "JSON report to write")->capture_default_str();
+  app.add_option("--traces", traces_path, "HDF5 file of traces to write (none if empty)");
+  app.add_option("--hold", options.hold_time, "hold after the dig for weighing [s]")
+      ->capture_default_str();
+  app.add_option("--bucket-rate", options.max_bucket_rate,
+                 "largest commanded bucket-angle rate [rad/s] (0: unlimited; default: the "
+                 "planner's)");
+  app.add_option("--c1", c1, "override the model's coupling gain c1 of eq. (11) [m per unit C]");
+  app.add_option("--c2", c2, "override the model's coupling gain c2 of eq. (10) [m s per unit C]");
+  app.add_flag("--list", list, "list the suite's cases and exit");
+  app.add_flag("-q,--quiet", quiet, "no progress lines");
+  CLI11_PARSE(app, argc, argv);
+
+  std::vector<xcv::sim::EvalCase> suite;
+  if (suite_name == "default") {
+    suite = xcv::sim::DefaultSuite();
+  } else if (suite_name == "quick") {
+    suite = xcv::sim::QuickSuite();
+  } else {
+    return Fail("--suite: unknown \"" + suite_name + "\" (default, quick)");
+  }
+  if (list) {
+    for (const auto& c : suite) {
+      std::printf("%-10s %d rounds, %s soil: %s\n", c.name.c_str(), c.rounds, c.soil.c_str(),
+                  c.description.c_str());
+    }
+    return 0;
+  }
+  if (!cases_arg.empty()) {
+    const std::vector<std::string> wanted = Split(cases_arg);
+    std::vector<xcv::sim::EvalCase> picked;
+    for (const std::string& w : wanted) {
+      bool found = false;
+      for (const auto& c : suite) {
+        if (c.name == w) {
+          picked.push_back(c);
+          found = true;
+        }
+      }
+      if (!found) return Fail("--cases: no case \"" + w + "\" in suite " + suite_name);
+    }
+    suite = picked;
+  }
+  if (rounds < 0) return Fail("--rounds: must be >= 0");
+  if (rounds > 0) {
+    for (auto& c : suite) c.rounds = rounds;
+  }
+  options.traces = !traces_path.empty();
+
+  xcv::Model model;
+  if (xcv::Status st = xcv::ReadModel(model_path, &model); !st.ok()) return Fail(st.ToString());
+  if (c1 >= 0.0) model.trajectory.dmp.c1 = c1;
+  if (c2 >= 0.0) model.trajectory.dmp.c2 = c2;
+  if (!quiet) {
+    std::printf("xcv-eval: coupling c1 = %g, c2 = %g%s\n", model.trajectory.dmp.c1,
+                model.trajectory.dmp.c2, c1 >= 0.0 || c2 >= 0.0 ? " (overridden)" : "");
+    std::printf("xcv-eval: %s (%s), %zu cases, nominal and modulated\n", model_path.c_str(),
+                model.provenance.description.c_str(), suite.size());
+    std::fflush(stdout);
+  }
+  auto progress = [&](const std::string& line) {
+    if (quiet) return;
+    std::printf("xcv-eval:   %s\n", line.c_str());
+    std::fflush(stdout);
+  };
+
+  std::vector<xcv::sim::EvalComparison> results;
+  for (std::size_t i = 0; i < suite.size(); ++i) {
+    const xcv::sim::EvalCase& c = suite[i];
+    if (!quiet) {
+      std::printf("xcv-eval: [%zu/%zu] %s: %s\n", i + 1, suite.size(), c.name.c_str(),
+                  c.description.c_str());
+      std::fflush(stdout);
+    }
+    xcv::sim::EvalComparison cmp;
+    cmp.case_name = c.name;
+    cmp.training_like = c.training_like;
+    cmp.clean = c.clean();
+    xcv::Status st = xcv::sim::RunEvalCase(model, c, false, options, &cmp.nominal, progress);
+    if (st.ok()) st = xcv::sim::RunEvalCase(model, c, true, options, &cmp.modulated, progress);
+    if (!st.ok()) return Fail(st.ToString());
+    results.push_back(std::move(cmp));
+  }
+
+  const std::vector<xcv::sim::EvalCheck> checks = xcv::sim::CheckTargets(results);
+  std::printf("\n%s\n", xcv::sim::EvalTable(results).c_str());
+  int failed = 0;
+  for (const auto& k : checks) {
+    if (!k.pass) {
+      ++failed;
+      std::printf("target missed: %-8s %s = %.3f (bound %.2f)\n", k.case_name.c_str(),
+                  k.target.c_str(), k.value, k.bound);
+    }
+  }
+  std::printf("targets: %zu checked, %d missed\n", checks.size(), failed);
+
+  xcv::Json report = xcv::sim::EvalReportToJson(results, checks);
+  report["model"] = {{"path", model_path}, {"description", model.provenance.description}};
+  report["suite"] = suite_name;
+  report["coupling"] = {{"c1", model.trajectory.dmp.c1},
+                        {"c2", model.trajectory.dmp.c2},
+                        {"overridden", c1 >= 0.0 || c2 >= 0.0}};
+  if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
+    return Fail(st.ToString());
+  }
+  std::printf("wrote %s\n", report_path.c_str());
+  if (!traces_path.empty()) {
+    if (xcv::Status st = xcv::sim::WriteEvalTraces(traces_path, results); !st.ok()) {
+      return Fail(st.ToString());
+    }
+    std::printf("wrote %s\n", traces_path.c_str());
+  }
+  return 0;
+}
