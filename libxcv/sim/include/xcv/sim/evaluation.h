@@ -64,7 +64,9 @@ std::vector<EvalCase> DefaultSuite();
 std::vector<EvalCase> QuickSuite();
 
 struct EvalOptions {
-  double hold_time = 1.5;      ///< hold after the dig for the payload weighing [s]
+  /// Hold after the dig for the payload weighing [s]. 1.5 s was too short: the machine still
+  /// settles (PI lag) and the weigher read about +50 %; after 4 s it reads within 1-2 %.
+  double hold_time = 4.0;
   double max_dig_time = 30.0;  ///< a round's dig is cut off after this [s] (reported)
   /// Keep every k-th azimuth of the scan (the data set's decimation; see dataset.cc).
   int scan_decimation = 4;
