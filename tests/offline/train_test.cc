@@ -223,13 +223,11 @@ TEST_F(ShippedTraining, ModelFileRoundTripsAndReplansTheSame) {
   Model back;
   ASSERT_TRUE(ReadModel(path, &back).ok());
   auto a = std::make_unique<NominalPlan>();
-  auto b = std::make_unique<NominalPlan>();
   const Demo& d = outcome_->demos.front();
   ASSERT_EQ(back.trajectory.Rollout(d.task, d.tip.row(0).transpose(), a.get()), DmpStatus::kOk);
   for (int k = 0; k <= a->steps; k += 50) {
     EXPECT_NEAR((a->position[k] - d.reproduced.row(k).transpose()).norm(), 0.0, 1e-9) << k;
   }
-  (void)b;
 }
 
 TEST(TrainRun, SameSeedSameModelAndNothingWrittenOnFailure) {

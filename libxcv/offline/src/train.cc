@@ -1,15 +1,11 @@
 #include "xcv/offline/train.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
-#include <cstdarg>
-#include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <map>
 #include <memory>
-#include <set>
 #include <utility>
 
 #include <Eigen/Cholesky>
