@@ -345,6 +345,9 @@ TEST_F(ModelFileTest, BadPlannerParams) {
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
                  "payload.planner.retreat_factor: must be finite and > 1");
   j = AsJson(text_);
+  j["payload"]["planner"]["max_bucket_rate"] = -0.1;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.planner.max_bucket_rate");
+  j["payload"]["planner"]["max_bucket_rate"] = 0.7;
   j["payload"]["planner"]["max_sensor_age"] = 2.0;
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.planner.max_sensor_age");
   j = AsJson(text_);

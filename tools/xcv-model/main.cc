@@ -44,9 +44,11 @@ void PrintSummary(const std::string& path, const xcv::Model& m) {
   std::printf("  observer     gain %.4g/%.4g/%.4g 1/s, period %.3g s, max_dt %.3g s\n",
               m.observer.gain(0), m.observer.gain(1), m.observer.gain(2), m.observer.period,
               m.observer.max_dt);
-  std::printf("  planner      modulation %s, retreat above %.3g x F_th, sensor age <= %.3g s\n",
-              m.planner.modulation ? "on" : "off", m.planner.retreat_factor,
-              m.planner.max_sensor_age);
+  std::printf(
+      "  planner      modulation %s, retreat above %.3g x F_th, sensor age <= %.3g s, bucket "
+      "rate <= %.3g rad/s\n",
+      m.planner.modulation ? "on" : "off", m.planner.retreat_factor, m.planner.max_sensor_age,
+      m.planner.max_bucket_rate);
   std::printf("  provenance   %s %s, %s\n", m.provenance.tool.c_str(),
               m.provenance.tool_version.c_str(), m.provenance.created.c_str());
   std::printf("  description  %s\n", m.provenance.description.c_str());

@@ -167,7 +167,7 @@ HeaderArrays ArraysOf(const Model& m) {
   a.observer.insert(a.observer.end(), {m.observer.period, m.observer.max_dt,
                                        m.observer.min_pressure, m.observer.max_pressure});
   a.modulation = m.planner.modulation;
-  a.planner = {m.planner.retreat_factor, m.planner.max_sensor_age};
+  a.planner = {m.planner.retreat_factor, m.planner.max_sensor_age, m.planner.max_bucket_rate};
   const Provenance& p = m.provenance;
   a.provenance = {p.tool, p.tool_version, p.created, p.description, p.training_data_digest};
   for (const MlpTestVector& v : m.mlp_vectors) {
@@ -264,7 +264,7 @@ std::string HeaderText(const HeaderArrays& a, const Model& m, const std::string&
                a.dynamics_provenance, &h);
   PrintDoubles("kObserver", "observer: gain (3), period, max_dt, min_pressure, max_pressure",
                a.observer, 3, nullptr, &h);
-  PrintDoubles("kPlanner", "planner: retreat_factor, max_sensor_age", a.planner, 3, nullptr, &h);
+  PrintDoubles("kPlanner", "planner: retreat_factor, max_sensor_age, max_bucket_rate", a.planner, 3, nullptr, &h);
   PrintStrings("kProvenance",
                "provenance: tool, tool_version, created, description, training_data_digest",
                a.provenance, &h);

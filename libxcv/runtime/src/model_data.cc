@@ -251,6 +251,7 @@ Status Build(const ModelData& d, Model* out) {
   m.planner.modulation = d.planner_modulation;
   m.planner.retreat_factor = d.planner.data[0];
   m.planner.max_sensor_age = d.planner.data[1];
+  m.planner.max_bucket_rate = d.planner.data[2];
 
   XCV_RETURN_IF_ERROR(GetStrings(d.provenance, "provenance", 5, &strings));
   m.provenance = Provenance{strings[0], strings[1], strings[2], strings[3], strings[4]};

@@ -205,8 +205,8 @@ bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept
                                     : BucketAngleResult{BucketAngleStatus::kHeld, out_.phi};
   Vec3 theta;
   double phi = b.phi;
-  if (options_.max_bucket_rate > 0.0) {
-    const double step = options_.max_bucket_rate * model_.trajectory.dmp.dt;
+  if (params_.max_bucket_rate > 0.0) {
+    const double step = params_.max_bucket_rate * model_.trajectory.dmp.dt;
     phi = out_.phi + std::clamp(phi - out_.phi, -step, step);
   }
   BucketAngleStatus status = b.status;

@@ -15,6 +15,9 @@ bool PlannerParams::IsValid(std::string* why) const {
   if (!std::isfinite(max_sensor_age) || !(max_sensor_age > 0.0) || max_sensor_age > 1.0) {
     return fail("max_sensor_age: must be in (0, 1] s");
   }
+  if (!std::isfinite(max_bucket_rate) || max_bucket_rate < 0.0) {
+    return fail("max_bucket_rate: must be finite and >= 0");
+  }
   return true;
 }
 
@@ -22,11 +25,13 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
   if (!j.is_object()) {
     return Status::Error(StatusCode::kInvalidArgument, path + ": expected an object");
   }
-  XCV_RETURN_IF_ERROR(CheckKnownKeys(j, path, {"modulation", "retreat_factor", "max_sensor_age"}));
+  XCV_RETURN_IF_ERROR(CheckKnownKeys(
+      j, path, {"modulation", "retreat_factor", "max_sensor_age", "max_bucket_rate"}));
   PlannerParams p;
   XCV_RETURN_IF_ERROR(GetBool(j, path, "modulation", &p.modulation));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "retreat_factor", &p.retreat_factor));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_sensor_age", &p.max_sensor_age));
+  XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_bucket_rate", &p.max_bucket_rate));
   std::string why;
   if (!p.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, why));
   *out = p;
@@ -36,7 +41,8 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
 Json PlannerParamsToJson(const PlannerParams& p) {
   return Json{{"modulation", p.modulation},
               {"retreat_factor", p.retreat_factor},
-              {"max_sensor_age", p.max_sensor_age}};
+              {"max_sensor_age", p.max_sensor_age},
+              {"max_bucket_rate", p.max_bucket_rate}};
 }
 
 }  // namespace xcv

@@ -286,8 +286,10 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
   std::unique_ptr<MachineSim> sim;
   XCV_RETURN_IF_ERROR(MachineSim::Create(machine, mo, &sim));
   auto planner = std::make_unique<Planner>();
-  XCV_RETURN_IF_ERROR(planner->Init(model).WithContext("planner"));
-  if (options.max_bucket_rate >= 0.0) planner->options().max_bucket_rate = options.max_bucket_rate;
+  Model planner_model = model;
+  if (options.max_bucket_rate >= 0.0)
+    planner_model.planner.max_bucket_rate = options.max_bucket_rate;
+  XCV_RETURN_IF_ERROR(planner->Init(planner_model).WithContext("planner"));
   const double dt = sim->options().control_period;
   const double rated = machine.bucket.rated_capacity;
 

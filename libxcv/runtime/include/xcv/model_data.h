@@ -29,7 +29,7 @@
 //   dynamics (18)    boom_length, arm_length, coulomb_velocity, the 15 base parameters in
 //                    kDynamicsParamNames order
 //   observer (7)     gain (3), period, max_dt, min_pressure, max_pressure
-//   planner (2)      retreat_factor, max_sensor_age (modulation is a bool field)
+//   planner (3)      retreat_factor, max_sensor_age, max_bucket_rate (modulation is a bool)
 //   mlp_vectors      n x 5: s, slope, depth, h1, h2
 //   rollout          slope, depth, start x, start y, then positions n x 2 (every rollout_every)
 //   force_threshold_vectors   n x 3: slope, depth, F_th
@@ -69,7 +69,7 @@ inline constexpr std::size_t kModelDataTrajectorySize = 25;
 inline constexpr std::size_t kModelDataMlpSize = 1340;
 inline constexpr std::size_t kModelDataDynamicsSize = 18;
 inline constexpr std::size_t kModelDataObserverSize = 7;
-inline constexpr std::size_t kModelDataPlannerSize = 2;
+inline constexpr std::size_t kModelDataPlannerSize = 3;
 inline constexpr std::size_t kModelDataMlpVectorStride = 5;
 inline constexpr std::size_t kModelDataForceVectorStride = 3;
 inline constexpr std::size_t kModelDataObserverVectorStride = 16;

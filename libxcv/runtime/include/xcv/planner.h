@@ -89,10 +89,6 @@ struct PlannerOptions {
   double angle_margin = 0.05;
   /// Retreat: raise the tooth target this far along the terrain's upward normal [m].
   double retreat_lift = 0.3;
-  /// Largest change of the commanded bucket angle [rad/s]; <= 0: unlimited. At the turn from
-  /// drag to lift the Sec. III-C angle follows the path heading, which turns at up to
-  /// 200 deg/s; the bucket cylinder cannot follow and the lagging bucket ploughs into the soil.
-  double max_bucket_rate = 0.7;
   BucketAngleOptions bucket;
 };
 

@@ -5,7 +5,8 @@
 // JSON form (payload.planner of "xcv-model" v2):
 //   {"modulation": true,        // force-feedback modulation (eq. 12-13) on by default
 //    "retreat_factor": 2.0,     // retreat when F > retreat_factor * F_th(T)
-//    "max_sensor_age": 0.05}    // [s] sensor input older than this is stale
+//    "max_sensor_age": 0.05,    // [s] sensor input older than this is stale
+//    "max_bucket_rate": 0.7}    // [rad/s] limit of the commanded bucket angle, 0: none
 #pragma once
 
 #include <string>
@@ -25,6 +26,11 @@ struct PlannerParams {
   /// Largest accepted age of a sensor sample (joint angles, rates, pressures) [s]; older input is
   /// stale and puts the planner in its fault state. In (0, 1].
   double max_sensor_age = 0.05;
+  /// Largest change of the commanded bucket angle [rad/s]; 0: unlimited. At the turn from drag
+  /// to lift the Sec. III-C angle follows the path heading, which turns at up to 200 deg/s; the
+  /// bucket cylinder cannot follow and the lagging bucket ploughs into the soil
+  /// (docs/evaluation.md). >= 0.
+  double max_bucket_rate = 0.7;
 
   /// True if every value is finite and in range; otherwise `why` (optional) names the field
   /// ("retreat_factor: must be > 1").

@@ -77,8 +77,8 @@ struct EvalOptions {
   MachineSimOptions machine;
   /// Spacing of the recorded terrain profiles [m].
   double profile_dx = 0.05;
-  /// Largest commanded bucket-angle rate of the planner [rad/s] (PlannerOptions); < 0 keeps
-  /// the planner's default, 0 is unlimited.
+  /// Largest commanded bucket-angle rate of the planner [rad/s] (PlannerParams); < 0 keeps
+  /// the model's, 0 is unlimited.
   double max_bucket_rate = -1.0;
 
   bool IsValid(std::string* why) const;
