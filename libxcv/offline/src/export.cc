@@ -264,7 +264,8 @@ std::string HeaderText(const HeaderArrays& a, const Model& m, const std::string&
                a.dynamics_provenance, &h);
   PrintDoubles("kObserver", "observer: gain (3), period, max_dt, min_pressure, max_pressure",
                a.observer, 3, nullptr, &h);
-  PrintDoubles("kPlanner", "planner: retreat_factor, max_sensor_age, max_bucket_rate", a.planner, 3, nullptr, &h);
+  PrintDoubles("kPlanner", "planner: retreat_factor, max_sensor_age, max_bucket_rate", a.planner, 3,
+               nullptr, &h);
   PrintStrings("kProvenance",
                "provenance: tool, tool_version, created, description, training_data_digest",
                a.provenance, &h);

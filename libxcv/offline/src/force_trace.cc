@@ -586,16 +586,10 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
   ReplayResult res;
   std::vector<std::string> summary;
   for (const std::string& path : files) {
-    std::string bytes;
-    XCV_RETURN_IF_ERROR(ReadTextFile(path, &bytes));
-    const std::string sha = Sha256Hex(bytes);
-    std::vector<LogCycleInfo> infos;
-    std::string machine_name;
-    XCV_RETURN_IF_ERROR(ListLogCycles(path, &infos, &machine_name));
-    if (machine_name != machine.name) {
-      return Invalid(path + ": log of machine \"" + machine_name +
-                     "\", but the machine config is \"" + machine.name + "\"");
-    }
+    LogFileSummary file;
+    XCV_RETURN_IF_ERROR(InspectLogFile(path, machine, &file));
+    const std::string& sha = file.sha256;
+    const std::vector<LogCycleInfo>& infos = file.cycles;
     const std::string file_name = fs::path(path).filename().string();
     int digs = 0, other = 0;
     for (const LogCycleInfo& info : infos) {

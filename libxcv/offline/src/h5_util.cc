@@ -1,5 +1,4 @@
 #include "h5_util.h"
-#include "text_util.h"
 
 #include <cerrno>
 #include <climits>
@@ -10,6 +9,8 @@
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
+
+#include "text_util.h"
 
 namespace xcv::offline::h5 {
 namespace {
@@ -63,16 +64,29 @@ Status WriteStringAttribute(hid_t obj, const char* name, const std::string& valu
   return Status::Ok();
 }
 
-Status WriteIntAttribute(hid_t obj, const char* name, long long value, hid_t file_type,
-                         const std::string& field) {
+namespace {
+
+Status WriteScalarAttribute(hid_t obj, const char* name, hid_t file_type, hid_t mem_type,
+                            const void* value, const std::string& field) {
   H5Handle space = Space(H5Screate(H5S_SCALAR));
   if (!space.valid()) return IoError(field + ": cannot make dataspace" + Hdf5Detail());
   H5Handle attr =
       Attribute(H5Acreate2(obj, name, file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT));
-  if (!attr.valid() || H5Awrite(attr.get(), H5T_NATIVE_LLONG, &value) < 0) {
+  if (!attr.valid() || H5Awrite(attr.get(), mem_type, value) < 0) {
     return IoError(field + ": cannot write attribute" + Hdf5Detail());
   }
   return Status::Ok();
+}
+
+}  // namespace
+
+Status WriteIntAttribute(hid_t obj, const char* name, long long value, hid_t file_type,
+                         const std::string& field) {
+  return WriteScalarAttribute(obj, name, file_type, H5T_NATIVE_LLONG, &value, field);
+}
+
+Status WriteDoubleAttribute(hid_t obj, const char* name, double value, const std::string& field) {
+  return WriteScalarAttribute(obj, name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, &value, field);
 }
 
 Status MakeGcpl(bool track_order, H5Handle* gcpl) {
@@ -121,17 +135,6 @@ Status WriteArray(hid_t loc, const char* name, hid_t file_type, hid_t mem_type, 
     return IoError(field + ": cannot write dataset" + Hdf5Detail());
   }
   if (!dset.Close()) return IoError(field + ": cannot write dataset" + Hdf5Detail());
-  return Status::Ok();
-}
-
-Status WriteDoubleAttribute(hid_t obj, const char* name, double value, const std::string& field) {
-  H5Handle space = Space(H5Screate(H5S_SCALAR));
-  if (!space.valid()) return IoError(field + ": cannot make dataspace" + Hdf5Detail());
-  H5Handle attr =
-      Attribute(H5Acreate2(obj, name, H5T_IEEE_F64LE, space.get(), H5P_DEFAULT, H5P_DEFAULT));
-  if (!attr.valid() || H5Awrite(attr.get(), H5T_NATIVE_DOUBLE, &value) < 0) {
-    return IoError(field + ": cannot write attribute" + Hdf5Detail());
-  }
   return Status::Ok();
 }
 

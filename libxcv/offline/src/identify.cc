@@ -382,17 +382,11 @@ Status LoadIdentifyData(const std::vector<std::string>& inputs, const MachineCon
   for (const std::string& path : files) {
     IdentifyInputFile f;
     f.path = path;
-    std::string bytes;
-    XCV_RETURN_IF_ERROR(ReadTextFile(path, &bytes));
-    f.sha256 = Sha256Hex(bytes);
+    LogFileSummary summary_of_file;
+    XCV_RETURN_IF_ERROR(InspectLogFile(path, machine, &summary_of_file));
+    f.sha256 = summary_of_file.sha256;
     listing += f.sha256 + "  " + fs::path(path).filename().string() + "\n";
-    std::vector<LogCycleInfo> infos;
-    std::string machine_name;
-    XCV_RETURN_IF_ERROR(ListLogCycles(path, &infos, &machine_name));
-    if (machine_name != machine.name) {
-      return Invalid(path + ": log of machine \"" + machine_name +
-                     "\", but the machine config is \"" + machine.name + "\"");
-    }
+    const std::vector<LogCycleInfo>& infos = summary_of_file.cycles;
     f.cycles = static_cast<int>(infos.size());
     int digs = 0;
     for (const LogCycleInfo& info : infos) {

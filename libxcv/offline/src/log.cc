@@ -15,34 +15,37 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "xcv/json_io.h"
+#include "xcv/kinematics.h"
+#include "xcv/sha256.h"
+
 #include "h5_util.h"
 #include "text_util.h"
-#include "xcv/kinematics.h"
 
 namespace xcv::offline {
 namespace {
 
-using h5::H5Handle;
+using h5::Attribute;
+using h5::CreateGroup;
+using h5::Dataset;
 using h5::File;
 using h5::Group;
-using h5::Dataset;
-using h5::Space;
-using h5::Type;
-using h5::Plist;
-using h5::Attribute;
-using h5::SilenceHdf5Errors;
+using h5::H5Handle;
 using h5::Hdf5Detail;
 using h5::IoError;
-using h5::WriteStringAttribute;
-using h5::WriteIntAttribute;
-using h5::CreateGroup;
-using h5::WriteArray;
-using h5::WriteFileAtomically;
 using h5::LinkExists;
 using h5::ListMembers;
-using h5::ReadStringAttribute;
-using h5::ReadIntAttribute;
+using h5::Plist;
 using h5::ReadAll;
+using h5::ReadIntAttribute;
+using h5::ReadStringAttribute;
+using h5::SilenceHdf5Errors;
+using h5::Space;
+using h5::Type;
+using h5::WriteArray;
+using h5::WriteFileAtomically;
+using h5::WriteIntAttribute;
+using h5::WriteStringAttribute;
 
 // ---------------------------------------------------------------------------------------------
 // Schema constants.
@@ -78,7 +81,6 @@ std::string Str(std::size_t v) { return std::to_string(static_cast<unsigned long
 std::string CycleContext(const std::string& id) {
   return "cycle " + (id.empty() ? std::string("<empty id>") : id) + ": ";
 }
-
 
 // ---------------------------------------------------------------------------------------------
 // HDF5 plumbing.
@@ -522,6 +524,22 @@ Status WriteLogImpl(const std::string& path, const LogFile& log, const MachineCo
 
 // ---------------------------------------------------------------------------------------------
 // Public API.
+
+Status InspectLogFile(const std::string& path, const MachineConfig& machine, LogFileSummary* out) {
+  LogFileSummary s;
+  s.path = path;
+  std::string bytes;
+  XCV_RETURN_IF_ERROR(ReadTextFile(path, &bytes));
+  s.sha256 = Sha256Hex(bytes);
+  std::string machine_name;
+  XCV_RETURN_IF_ERROR(ListLogCycles(path, &s.cycles, &machine_name));
+  if (machine_name != machine.name) {
+    return Invalid(path + ": log of machine \"" + machine_name +
+                   "\", but the machine config is \"" + machine.name + "\"");
+  }
+  *out = std::move(s);
+  return Status::Ok();
+}
 
 Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::string>* files) {
   namespace fs = std::filesystem;

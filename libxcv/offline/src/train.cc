@@ -415,18 +415,13 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   XCV_RETURN_IF_ERROR(extractor.Init(options.task, 40000).WithContext("task"));
   std::string listing;
   for (const std::string& path : out.files) {
-    std::string bytes;
-    XCV_RETURN_IF_ERROR(ReadTextFile(path, &bytes));
-    const std::string sha = Sha256Hex(bytes);
+    LogFileSummary file;
+    XCV_RETURN_IF_ERROR(InspectLogFile(path, machine, &file));
     const std::string file_name = fs::path(path).filename().string();
-    listing += sha + "  " + file_name + "\n";
-    out.file_sha256.push_back(sha);
+    listing += file.sha256 + "  " + file_name + "\n";
+    out.file_sha256.push_back(file.sha256);
     LogFile log;
     XCV_RETURN_IF_ERROR(ReadLog(path, machine, &log));
-    if (log.machine != machine.name) {
-      return Invalid(path + ": log of machine \"" + log.machine +
-                     "\", but the machine config is \"" + machine.name + "\"");
-    }
     int used = 0, digs = 0;
     for (const LogCycle& c : log.cycles) {
       if (c.kind != "dig") continue;

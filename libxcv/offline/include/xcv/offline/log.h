@@ -152,6 +152,18 @@ Status ListLogCycles(const std::string& path, std::vector<LogCycleInfo>* cycles,
 /// without .h5 files (kNotFound), a directory that cannot be listed (kIoError).
 Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::string>* files);
 
+/// A log file as offline tools see it before reading its data: its SHA-256 (over the bytes, for
+/// provenance) and its cycles (ListLogCycles).
+struct LogFileSummary {
+  std::string path;
+  std::string sha256;
+  std::vector<LogCycleInfo> cycles;
+};
+
+/// Hashes and lists the log at `path` and checks that it was written for `machine` (root
+/// attribute `machine` equal to MachineConfig::name; otherwise kInvalidArgument naming both).
+Status InspectLogFile(const std::string& path, const MachineConfig& machine, LogFileSummary* out);
+
 /// Validates `log` with the rules that need no machine (ValidateCycle(cycle), non-empty machine
 /// name, at least one cycle, unique ids), then writes it to `path` through "<path>.tmp.<pid>"
 /// and a rename: on any error the file at `path` is left as it was and no temporary remains.
