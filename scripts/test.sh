@@ -2,7 +2,8 @@
 # Builds and runs the whole xcv test suite on a fresh machine. Installs the system dependencies
 # first (scripts/install-deps.sh), then runs three configurations:
 #   release   Release, -Werror: every test (unit, golden, consumer builds), benchmarks built
-#   sanitize  AddressSanitizer + UndefinedBehaviorSanitizer: every unit test
+#   sanitize  AddressSanitizer + UndefinedBehaviorSanitizer: every unit test (-g1: line tables
+#             are enough for the reports and build faster than full -g)
 #   noexcept  the runtime alone, as a firmware tree would add it, with -fno-exceptions -Werror
 # Build trees go to $XCV_BUILD_ROOT (default: build/ in the repo). Ends with one summary line
 # "test: N passed, N failed".
@@ -47,6 +48,7 @@ run_ctest release "$build_root/release"
 
 configure_build sanitize "$root" "$build_root/sanitize" \
   -DCMAKE_BUILD_TYPE=RelWithDebInfo -DXCV_SANITIZE=address,undefined \
+  "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -g1 -DNDEBUG" \
   -DXCV_BUILD_BENCHMARKS=OFF -DXCV_BUILD_TOOLS=OFF -DXCV_WERROR=ON
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
   run_ctest sanitize "$build_root/sanitize" -LE consumer
