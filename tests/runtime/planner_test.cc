@@ -221,6 +221,9 @@ TEST_F(PlannerTest, DefinedBehaviourOutsideADig) {
   EXPECT_EQ(fresh.output().reason, PlannerReason::kNotInitialised);
   EXPECT_EQ(planner_.Step(now).reason, PlannerReason::kNotDigging);
   EXPECT_EQ(planner_.state(), PlannerState::kIdle);
+  ASSERT_EQ(Begin(0), PlannerState::kDigging);
+  EXPECT_EQ(planner_.Begin(FlatScan(), now), PlannerState::kFault);  // a second Begin stops it
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kAlreadyDigging);
   TerrainPoints empty(0, 3);
   EXPECT_EQ(planner_.Begin(empty, now), PlannerState::kFault);
   EXPECT_EQ(planner_.output().reason, PlannerReason::kScanUnusable);

@@ -43,6 +43,8 @@ const char* PlannerReasonName(PlannerReason reason) noexcept {
       return "not_initialised";
     case PlannerReason::kNotDigging:
       return "not_digging";
+    case PlannerReason::kAlreadyDigging:
+      return "already_digging";
     case PlannerReason::kScanUnusable:
       return "scan_unusable";
     case PlannerReason::kStartUnreachable:
@@ -115,7 +117,7 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
                             int modulation) noexcept {
   if (!ready_) return Fail(PlannerState::kFault, PlannerReason::kNotInitialised);
   if (out_.state == PlannerState::kDigging) {
-    return Fail(PlannerState::kFault, PlannerReason::kNotDigging);
+    return Fail(PlannerState::kFault, PlannerReason::kAlreadyDigging);
   }
   modulation_ = modulation < 0 ? options_.modulation : modulation > 0;
   if (!std::isfinite(now.time) || !Finite(now.theta) || !Finite(now.theta_d)) {

@@ -45,6 +45,7 @@ enum class PlannerReason {
   kNone = 0,
   kNotInitialised,      ///< Init did not succeed
   kNotDigging,          ///< Step outside kDigging (the output holds)
+  kAlreadyDigging,      ///< Begin while digging: the dig is stopped (fault), Begin again
   kScanUnusable,        ///< Begin: no task parameters from the scan
   kStartUnreachable,    ///< Begin: p0(T) with its bucket angle has no inverse in the limits
   kPlanFailed,          ///< Begin: the nominal rollout failed
