@@ -101,6 +101,7 @@ void BM_PlannerStep(benchmark::State& state) {
   state.counters["steps"] = static_cast<double>(us.size());
   state.counters["median_us"] = us[us.size() / 2];
   state.counters["p99_us"] = us[us.size() * 99 / 100];
+  state.counters["p9999_us"] = us[us.size() * 9999 / 10000];
   state.counters["worst_us"] = us.back();
   state.SetItemsProcessed(static_cast<std::int64_t>(us.size()));
 }
