@@ -266,18 +266,34 @@ Status OpenAttribute(hid_t obj, const std::string& field, const char* name, bool
   return Status::Ok();
 }
 
+namespace {
+
+// Opens attribute `name` (absent and not required: both handles stay invalid) and its file
+// type, and checks that the type's class is `cls` (or, for a number, `alt`): "expected <what>".
+Status OpenTypedAttribute(hid_t obj, const std::string& field, const char* name, bool required,
+                          H5T_class_t cls, H5T_class_t alt, const char* what, H5Handle* attr,
+                          H5Handle* ftype) {
+  XCV_RETURN_IF_ERROR(OpenAttribute(obj, field, name, required, attr));
+  if (!attr->valid()) return Status::Ok();
+  *ftype = Type(H5Aget_type(attr->get()));
+  if (!ftype->valid()) return IoError(field + ": cannot read attribute type" + Hdf5Detail());
+  const H5T_class_t c = H5Tget_class(ftype->get());
+  if (c != cls && c != alt) {
+    return Invalid(field + ": dtype " + DescribeType(ftype->get()) + ", expected " + what);
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 // Reads string attribute `name` (fixed or variable length). `field` names it in messages.
 Status ReadStringAttribute(hid_t obj, const std::string& field, const char* name, bool required,
                            std::optional<std::string>* out) {
   out->reset();
-  H5Handle attr;
-  XCV_RETURN_IF_ERROR(OpenAttribute(obj, field, name, required, &attr));
+  H5Handle attr, ftype;
+  XCV_RETURN_IF_ERROR(OpenTypedAttribute(obj, field, name, required, H5T_STRING, H5T_STRING,
+                                         "a string", &attr, &ftype));
   if (!attr.valid()) return Status::Ok();
-  H5Handle ftype = Type(H5Aget_type(attr.get()));
-  if (!ftype.valid()) return IoError(field + ": cannot read attribute type" + Hdf5Detail());
-  if (H5Tget_class(ftype.get()) != H5T_STRING) {
-    return Invalid(field + ": dtype " + DescribeType(ftype.get()) + ", expected a string");
-  }
   const htri_t is_vlen = H5Tis_variable_str(ftype.get());
   if (is_vlen < 0) return IoError(field + ": cannot read attribute type" + Hdf5Detail());
   if (is_vlen > 0) {
@@ -311,14 +327,10 @@ Status ReadStringAttribute(hid_t obj, const std::string& field, const char* name
 Status ReadIntAttribute(hid_t obj, const std::string& field, const char* name, bool required,
                         std::optional<long long>* out) {
   out->reset();
-  H5Handle attr;
-  XCV_RETURN_IF_ERROR(OpenAttribute(obj, field, name, required, &attr));
+  H5Handle attr, ftype;
+  XCV_RETURN_IF_ERROR(OpenTypedAttribute(obj, field, name, required, H5T_INTEGER, H5T_INTEGER,
+                                         "an integer", &attr, &ftype));
   if (!attr.valid()) return Status::Ok();
-  H5Handle ftype = Type(H5Aget_type(attr.get()));
-  if (!ftype.valid()) return IoError(field + ": cannot read attribute type" + Hdf5Detail());
-  if (H5Tget_class(ftype.get()) != H5T_INTEGER) {
-    return Invalid(field + ": dtype " + DescribeType(ftype.get()) + ", expected an integer");
-  }
   if (H5Tget_sign(ftype.get()) == H5T_SGN_NONE && H5Tget_size(ftype.get()) >= 8) {
     unsigned long long u = 0;
     if (H5Aread(attr.get(), H5T_NATIVE_ULLONG, &u) < 0) {
@@ -341,15 +353,10 @@ Status ReadIntAttribute(hid_t obj, const std::string& field, const char* name, b
 Status ReadDoubleAttribute(hid_t obj, const std::string& field, const char* name, bool required,
                            std::optional<double>* out) {
   out->reset();
-  H5Handle attr;
-  XCV_RETURN_IF_ERROR(OpenAttribute(obj, field, name, required, &attr));
+  H5Handle attr, ftype;
+  XCV_RETURN_IF_ERROR(OpenTypedAttribute(obj, field, name, required, H5T_FLOAT, H5T_INTEGER,
+                                         "a number", &attr, &ftype));
   if (!attr.valid()) return Status::Ok();
-  H5Handle ftype = Type(H5Aget_type(attr.get()));
-  if (!ftype.valid()) return IoError(field + ": cannot read attribute type" + Hdf5Detail());
-  const H5T_class_t cls = H5Tget_class(ftype.get());
-  if (cls != H5T_FLOAT && cls != H5T_INTEGER) {
-    return Invalid(field + ": dtype " + DescribeType(ftype.get()) + ", expected a number");
-  }
   double v = 0.0;
   if (H5Aread(attr.get(), H5T_NATIVE_DOUBLE, &v) < 0) {
     return IoError(field + ": cannot read attribute" + Hdf5Detail());
