@@ -33,6 +33,7 @@
 #include "xcv/offline/log.h"
 
 #include "support/shipped_machine.h"
+#include "support/temp_dir.h"
 
 namespace xcv::offline {
 namespace {
@@ -41,27 +42,9 @@ namespace fs = std::filesystem;
 
 const MachineConfig& Machine() { return testing::ShippedMachine(); }
 
-std::string TempDir() {
-  static const std::string dir = [] {
-    const fs::path p =
-        fs::temp_directory_path() / ("xcv_force_trace_test_" + std::to_string(::getpid()));
-    fs::create_directories(p);
-    return p.string();
-  }();
-  return dir;
-}
+std::string TempDir() { return testing::TestTempDir("force_trace_test"); }
 
-class TempDirCleanup : public ::testing::Environment {
- public:
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(TempDir(), ec);
-  }
-};
-const ::testing::Environment* const kTempDirCleanup =
-    ::testing::AddGlobalTestEnvironment(new TempDirCleanup);
-
-std::string ShippedLog(const std::string& name) { return XCV_SOURCE_DIR "/data/logs/" + name; }
+using testing::ShippedLog;
 
 const std::vector<std::string>& ShippedDigLogs() {
   static const std::vector<std::string> names = {"dig_flat_s1.h5",    "dig_flat_s2.h5",

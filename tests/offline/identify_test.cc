@@ -45,6 +45,7 @@
 #include "xcv/sim/terrain.h"
 
 #include "support/shipped_machine.h"
+#include "support/temp_dir.h"
 
 namespace xcv::offline {
 namespace {
@@ -57,28 +58,9 @@ const MachineConfig& Machine() { return testing::ShippedMachine(); }
 
 std::size_t Uz(int i) { return static_cast<std::size_t>(i); }
 
-std::string TempDir() {
-  static const std::string dir = [] {
-    const fs::path p =
-        fs::temp_directory_path() / ("xcv_identify_test_" + std::to_string(::getpid()));
-    fs::create_directories(p);
-    return p.string();
-  }();
-  return dir;
-}
+std::string TempDir() { return testing::TestTempDir("identify_test"); }
 
-// Removes the temporary directory when the test binary ends.
-class TempDirCleanup : public ::testing::Environment {
- public:
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(TempDir(), ec);
-  }
-};
-const ::testing::Environment* const kTempDirCleanup =
-    ::testing::AddGlobalTestEnvironment(new TempDirCleanup);
-
-std::string ShippedLog(const std::string& name) { return XCV_SOURCE_DIR "/data/logs/" + name; }
+using testing::ShippedLog;
 
 // The TRUE base parameters of the simulator's MuJoCo front (see sim::TrueDynamicsParams).
 const DynamicsParams& TrueParams() {

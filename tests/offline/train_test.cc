@@ -15,6 +15,9 @@
 #include "xcv/json_io.h"
 #include "xcv/model_file.h"
 
+#include "support/shipped_machine.h"
+#include "support/temp_dir.h"
+
 namespace xcv::offline {
 namespace {
 
@@ -24,14 +27,11 @@ using PathMatrix = Eigen::Matrix<double, Eigen::Dynamic, 2>;
 const char* kMachine = XCV_SOURCE_DIR "/data/machine_dx380lc.json";
 const char* kLogs = XCV_SOURCE_DIR "/data/logs";
 
-MachineConfig Machine() {
-  MachineConfig m;
-  EXPECT_TRUE(LoadMachineConfig(kMachine, &m).ok());
-  return m;
-}
+const MachineConfig& Machine() { return testing::ShippedMachine(); }
 
+// A fresh, empty subdirectory `name` of the binary's temporary directory.
 fs::path TempDir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("xcv_train_test_" + name);
+  const fs::path d = fs::path(testing::TestTempDir("train_test")) / name;
   fs::remove_all(d);
   fs::create_directories(d);
   return d;

@@ -20,6 +20,11 @@ inline const MachineConfig& ShippedMachine() {
   return config;
 }
 
+/// Path of a file of the shipped data set, e.g. ShippedLog("excitation.h5").
+inline std::string ShippedLog(const std::string& name) {
+  return XCV_SOURCE_DIR "/data/logs/" + name;
+}
+
 inline const Kinematics& ShippedKinematics() {
   static const Kinematics kin(ShippedMachine());
   return kin;
