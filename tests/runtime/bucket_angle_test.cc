@@ -541,6 +541,76 @@ TEST(BucketAngle, RespectsTheJointLimitsOfTheShippedMachine) {
               plain, limited, unreachable);
 }
 
+TEST(NearestReachablePhi, AgreesWithABruteForceScanOverTheShippedWorkspace) {
+  const Kinematics& kin = testing::ShippedKinematics();
+  const ReachablePhiSearch search;
+  const double range = search.step * ReachablePhiSearch::kMaxSteps;
+  int moved = 0, kept = 0, none = 0, gaps = 0;
+  for (double y = -4.0; y <= 2.0; y += 0.5) {
+    for (double x = 3.0; x <= 11.5; x += 0.5) {
+      for (double phi = -3.0; phi <= 0.5; phi += 0.35) {
+        const Vec2 tooth(x, y);
+        // Brute force: the reachable angle nearest phi on a 5e-4 rad grid over the search range.
+        double best = std::numeric_limits<double>::infinity();
+        Vec3 th;
+        for (double d = 0.0; d <= range; d += 5e-4) {
+          for (const double p : {phi - d, phi + d}) {
+            if (kin.Inverse(Vec3(x, y, p), &th) == IkStatus::kOk && d < std::abs(best - phi)) {
+              best = p;
+            }
+          }
+          if (std::isfinite(best)) break;
+        }
+        double got = 99.0;
+        Vec3 theta = Vec3::Constant(99.0);
+        const bool ok = NearestReachablePhi(kin, tooth, phi, search, &got, &theta);
+        if (!std::isfinite(best)) {
+          EXPECT_FALSE(ok) << x << " " << y << " " << phi;
+          EXPECT_EQ(got, 99.0);
+          ++none;
+          continue;
+        }
+        ASSERT_TRUE(ok) << x << " " << y << " " << phi;
+        // The answer is reachable, its joint angles are the inverse, and it is as near as the
+        // brute-force one (within the search resolution plus the brute-force grid).
+        Vec3 check;
+        ASSERT_EQ(kin.Inverse(Vec3(x, y, got), &check), IkStatus::kOk);
+        EXPECT_LT((check - theta).norm(), 1e-12);
+        // Within the resolution, except where the reachable angles have a gap narrower than
+        // the coarse step (documented): there within the step, and rare.
+        const double miss = std::abs(std::abs(got - phi) - std::abs(best - phi));
+        EXPECT_LT(miss, search.step) << x << " " << y << " " << phi;
+        if (miss > search.resolution + 5e-4) ++gaps;
+        if (got == phi) {
+          ++kept;
+        } else {
+          ++moved;
+        }
+      }
+    }
+  }
+  EXPECT_GT(kept, 100);
+  EXPECT_GT(moved, 100);
+  EXPECT_GT(none, 10);
+  EXPECT_LE(gaps, moved / 100);
+  std::printf("[ info     ] nearest reachable phi: %d kept, %d moved (%d past a gap), %d out of "
+              "reach\n", kept, moved, gaps, none);
+}
+
+TEST(NearestReachablePhi, BadInputReturnsFalseAndLeavesTheOutputs) {
+  const Kinematics& kin = testing::ShippedKinematics();
+  double phi = 7.0;
+  Vec3 theta = Vec3::Constant(7.0);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_FALSE(NearestReachablePhi(kin, Vec2(nan, 0.0), -1.5, {}, &phi, &theta));
+  EXPECT_FALSE(NearestReachablePhi(kin, Vec2(7.0, 0.0), nan, {}, &phi, &theta));
+  EXPECT_FALSE(NearestReachablePhi(kin, Vec2(7.0, 0.0), -1.5, {0.0, 1e-3}, &phi, &theta));
+  EXPECT_FALSE(NearestReachablePhi(kin, Vec2(7.0, 0.0), -1.5, {0.1, 0.0}, &phi, &theta));
+  EXPECT_FALSE(NearestReachablePhi(kin, Vec2(30.0, 0.0), -1.5, {}, &phi, &theta));  // far away
+  EXPECT_EQ(phi, 7.0);
+  EXPECT_EQ(theta, Vec3::Constant(7.0));
+}
+
 // --- Bad input and statuses --------------------------------------------------------------------
 
 TEST(BucketAngle, BadInputGivesDefinedStatuses) {
@@ -664,6 +734,9 @@ TEST(BucketAngle, PerStepCallsDoNotAllocate) {
   testing::AllocationGuard guard;
   Dig(kin, nullptr, &p);
   (void)TriangleClearance(Vec2(6.0, 0.0), kPi, p, Triangle());
+  double phi = 0.0;
+  Vec3 theta;
+  (void)NearestReachablePhi(*kin, Vec2(6.0, -1.8), 0.0, {}, &phi, &theta);
   EXPECT_EQ(guard.allocations(), 0u);
 }
 

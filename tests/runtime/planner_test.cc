@@ -114,10 +114,16 @@ TEST_F(PlannerTest, WithoutModulationItCommandsTheNominalPlan) {
   const NominalPlan& plan = planner_.nominal();
   const Vec3 big_force(0.7e5, 0.2e5, 0.0);  // above the threshold, below retreat
   int k = 1;
+  Vec3 last = planner_.output().theta_target;
   for (; k <= plan.steps; ++k) {
     const PlannerOutput& out = StepWith(k, big_force);
     ASSERT_NE(out.state, PlannerState::kFault) << PlannerReasonName(out.reason) << " at " << k;
     ASSERT_LT((out.tip_target - plan.position[static_cast<std::size_t>(k)]).norm(), 1e-9) << k;
+    // The rate feed-forward is the target's change per step while digging, zero once done.
+    const Vec3 rate = out.state == PlannerState::kDone ? Vec3::Zero()
+                                                       : Vec3((out.theta_target - last) / 0.01);
+    ASSERT_LT((out.theta_d_target - rate).norm(), 1e-9) << k;
+    last = out.theta_target;
     // The joint target reaches the tooth target.
     const Vec3 q = planner_.kinematics().Forward(out.theta_target);
     ASSERT_LT((q.head<2>() - out.tip_target).norm(), 1e-9) << k;
@@ -176,6 +182,7 @@ TEST_F(PlannerTest, ForceFarAboveTheThresholdRetreats) {
     st = StepWith(k, Vec3(3.0 * fth, 0, 0)).state;
   ASSERT_EQ(st, PlannerState::kRetreat);
   EXPECT_EQ(planner_.output().reason, PlannerReason::kForceLimit);
+  EXPECT_EQ(planner_.output().theta_d_target, Vec3::Zero());  // the retreat target is held
   const Vec2 normal(-std::sin(planner_.task().slope), std::cos(planner_.task().slope));
   EXPECT_GT((planner_.output().tip_target - before).dot(normal), 0.2);
   // Latched: a calm sample does not resume digging.
@@ -208,6 +215,7 @@ TEST_F(PlannerTest, BadSensorInputFaultsWithItsReasonAndHolds) {
     EXPECT_EQ(out.state, PlannerState::kFault) << b.what;
     EXPECT_EQ(out.reason, b.reason) << b.what << ": " << PlannerReasonName(out.reason);
     EXPECT_EQ(out.theta_target, held) << b.what;
+    EXPECT_EQ(out.theta_d_target, Vec3::Zero()) << b.what;
     EXPECT_TRUE(out.theta_target.allFinite()) << b.what;
     // Latched until Begin.
     EXPECT_EQ(StepWith(7, Vec3::Zero()).state, PlannerState::kFault) << b.what;

@@ -618,6 +618,40 @@ TEST(MachineSim, TracksJointStepsWithinHalfADegreeAfterTwoSeconds) {
   }
 }
 
+// The valves turn a joint-rate demand into motion, so passing the target's rate as a
+// feed-forward leaves the PI only the disturbances: a 0.2 rad/s ramp on each joint is tracked
+// with a far smaller error than by the PI alone (which lags until its integrator catches up).
+TEST(MachineSim, RateFeedForwardRemovesMostOfTheRampLag) {
+  auto sim = MakeSim();
+  const Vec3 th0 = ThetaAt(0.5, 0.5, 0.5);
+  const char* names[3] = {"boom", "arm", "bucket"};
+  for (int j = 0; j < 3; ++j) {
+    double rms[2] = {0.0, 0.0};
+    for (int ff = 0; ff < 2; ++ff) {
+      ASSERT_TRUE(sim->Reset(th0));
+      Vec3 rate = Vec3::Zero();
+      rate(j) = 0.2;
+      double sq = 0.0;
+      for (int s = 1; s <= 100; ++s) {
+        const Vec3 target = th0 + rate * (0.01 * s);
+        sim->Step(target, ff ? rate : Vec3::Zero());
+        sq += (sim->theta()(j) - target(j)) * (sim->theta()(j) - target(j));
+      }
+      ASSERT_TRUE(sim->healthy());
+      rms[ff] = std::sqrt(sq / 100.0);
+    }
+    std::printf("ramp %-6s 0.2 rad/s: RMS lag %.3f deg without, %.3f deg with feed-forward\n",
+                names[j], rms[0] / kDeg, rms[1] / kDeg);
+    EXPECT_LT(rms[1], 0.3 * rms[0]) << names[j];
+  }
+  // A non-finite feed-forward counts as zero.
+  ASSERT_TRUE(sim->Reset(th0));
+  const Vec3 a = sim->Step(th0, Vec3::Constant(std::nan(""))).theta;
+  ASSERT_TRUE(sim->Reset(th0));
+  const Vec3 b = sim->Step(th0).theta;
+  EXPECT_EQ(a, b);
+}
+
 TEST(MachineSim, DeterministicForTheSameSeedAndInputs) {
   MachineSimOptions o;
   o.seed = 42;

@@ -58,6 +58,9 @@ int main(int argc, char** argv) {
   app.add_option("--bucket-rate", options.max_bucket_rate,
                  "largest commanded bucket-angle rate [rad/s] (0: unlimited; default: the "
                  "planner's)");
+  app.add_flag("--feedforward", options.rate_feedforward,
+               "pass the planner's joint-target rate to the machine's joint controller as a "
+               "feed-forward (default: position targets only)");
   app.add_option("--c1", c1, "override the model's coupling gain c1 of eq. (11) [m per unit C]");
   app.add_option("--c2", c2, "override the model's coupling gain c2 of eq. (10) [m s per unit C]");
   app.add_flag("--list", list, "list the suite's cases and exit");
@@ -150,6 +153,7 @@ int main(int argc, char** argv) {
   xcv::Json report = xcv::sim::EvalReportToJson(results, checks);
   report["model"] = {{"path", model_path}, {"description", model.provenance.description}};
   report["suite"] = suite_name;
+  report["rate_feedforward"] = options.rate_feedforward;
   report["coupling"] = {{"c1", model.trajectory.dmp.c1},
                         {"c2", model.trajectory.dmp.c2},
                         {"overridden", c1 >= 0.0 || c2 >= 0.0}};

@@ -486,4 +486,44 @@ BucketAngleResult BucketAngle(const Vec2& tooth, const Vec2& velocity, double la
   return r;
 }
 
+bool NearestReachablePhi(const Kinematics& kin, const Vec2& tooth, double phi,
+                         const ReachablePhiSearch& search, double* phi_out,
+                         Vec3* theta) noexcept {
+  if (!Finite(tooth) || !std::isfinite(phi) || !(search.step > 0.0) ||
+      !(search.resolution > 0.0) || !std::isfinite(search.step)) {
+    return false;
+  }
+  Vec3 th;
+  auto ok = [&](double p) noexcept {
+    return kin.Inverse(Vec3(tooth.x(), tooth.y(), p), &th) == IkStatus::kOk;
+  };
+  if (ok(phi)) {
+    *phi_out = phi;
+    *theta = th;
+    return true;
+  }
+  for (int k = 1; k <= ReachablePhiSearch::kMaxSteps; ++k) {
+    for (const double side : {-1.0, 1.0}) {
+      double good = phi + side * search.step * static_cast<double>(k);
+      if (!ok(good)) continue;
+      Vec3 th_good = th;
+      // Bisect (bad, good] toward phi: the reachable boundary nearest phi on this side.
+      double bad = phi + side * search.step * static_cast<double>(k - 1);
+      while (std::abs(good - bad) > search.resolution) {
+        const double mid = 0.5 * (good + bad);
+        if (ok(mid)) {
+          good = mid;
+          th_good = th;
+        } else {
+          bad = mid;
+        }
+      }
+      *phi_out = good;
+      *theta = th_good;
+      return true;
+    }
+  }
+  return false;
+}
+
 }  // namespace xcv

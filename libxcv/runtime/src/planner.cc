@@ -105,11 +105,13 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
 PlannerState Planner::Fail(PlannerState state, PlannerReason reason) noexcept {
   out_.state = state;
   out_.reason = reason;
+  out_.theta_d_target = Vec3::Zero();
   return state;
 }
 
 void Planner::Reset() noexcept {
   out_.state = PlannerState::kIdle;
+  out_.theta_d_target = Vec3::Zero();
   out_.reason = ready_ ? PlannerReason::kNone : PlannerReason::kNotInitialised;
 }
 
@@ -213,11 +215,19 @@ bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept
   }
   BucketAngleStatus status = b.status;
   if (kin_->Inverse(Vec3(tip.x(), tip.y(), phi), &theta) != IkStatus::kOk) {
-    // The angle the terrain asks for is out of reach here (e.g. a heading the bucket cannot
-    // follow): keep the last bucket angle if the tooth target is reachable with it.
-    phi = out_.phi;
+    // The angle asked for is outside the joint limits here (e.g. the bucket at its stop at the
+    // end of a deep drag): ride at the nearest reachable angle.
     status = BucketAngleStatus::kNoReachableAngle;
-    if (kin_->Inverse(Vec3(tip.x(), tip.y(), phi), &theta) != IkStatus::kOk) return false;
+    if (!NearestReachablePhi(*kin_, tip, phi, ReachablePhiSearch{}, &phi, &theta)) return false;
+  }
+  if (carve) {
+    const double inv_dt = 1.0 / model_.trajectory.dmp.dt;
+    for (int j = 0; j < 3; ++j) {
+      out_.theta_d_target(j) =
+          std::remainder(theta(j) - out_.theta_target(j), 2.0 * 3.14159265358979) * inv_dt;
+    }
+  } else {
+    out_.theta_d_target = Vec3::Zero();
   }
   out_.theta_target = theta;
   out_.tip_target = tip;
@@ -269,7 +279,10 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
     Fail(PlannerState::kFault, PlannerReason::kTargetUnreachable);
     return out_;
   }
-  if (steps_ >= model_.trajectory.dmp.NominalSteps()) out_.state = PlannerState::kDone;
+  if (steps_ >= model_.trajectory.dmp.NominalSteps()) {
+    out_.state = PlannerState::kDone;
+    out_.theta_d_target = Vec3::Zero();
+  }
   return out_;
 }
 

@@ -353,11 +353,12 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     int tracking_n = 0;
     const double t0 = sim->readings().time;
     Vec3 target = o0.theta_target;
+    Vec3 target_rate = Vec3::Zero();
     Vec2 tip_target = o0.tip_target;
     bool digging = true;
     double hold_left = options.hold_time;
     while (true) {
-      sim->Step(target);
+      sim->Step(target, target_rate);
       if (!sim->healthy()) {
         sim->SetContactModel(nullptr);
         return Status::Error(StatusCode::kInvalidArgument, eval_case.name + " " + mode + " round " +
@@ -384,6 +385,7 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
         ++r.bucket_angle_issues;
       }
       target = o.theta_target;
+      target_rate = options.rate_feedforward ? o.theta_d_target : Vec3::Zero();
       tip_target = o.tip_target;
       if (options.traces) {
         EvalTrace& tr = r.trace;

@@ -226,15 +226,17 @@ bool MachineSim::Reset(const Vec3& theta0, std::uint64_t seed) noexcept {
   return true;
 }
 
-const SensorReadings& MachineSim::Step(const Vec3& theta_target) noexcept {
+const SensorReadings& MachineSim::Step(const Vec3& theta_target,
+                                       const Vec3& rate_feedforward) noexcept {
   if (Finite(theta_target)) target_ = theta_target;
   const double dt = options_.control_period;
   const Vec3 th = readings_.theta;
   // Angle errors wrapped into [-pi, pi]: any 2 pi representative of a target is the same pose.
   Vec3 e;
   for (int i = 0; i < 3; ++i) e(i) = std::remainder(target_(i) - th(i), 2.0 * kPi);
-  // PI: absolute joint-rate demand (the valve openings, in joint terms).
-  const Vec3 w_cmd = options_.kp.cwiseProduct(e) + integrator_;
+  // PI (+ feed-forward): absolute joint-rate demand (the valve openings, in joint terms).
+  const Vec3 w_ff = Finite(rate_feedforward) ? rate_feedforward : Vec3::Zero();
+  const Vec3 w_cmd = w_ff + options_.kp.cwiseProduct(e) + integrator_;
   // Relative rates -> cylinder speed demands (flow-limited) -> valve stall forces b v_cmd.
   const Vec3 w_rel(w_cmd.x(), w_cmd.y() - w_cmd.x(), w_cmd.z() - w_cmd.y());
   arm_ = kin_.MomentArms(th);

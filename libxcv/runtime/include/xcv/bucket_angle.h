@@ -197,4 +197,24 @@ BucketAngleResult BucketAngle(const Vec2& tooth, const Vec2& velocity, double la
                               const BucketAngleOptions& options,
                               const Kinematics* kin = nullptr) noexcept;
 
+/// The reachable bucket angle nearest `phi` for the tooth at `tooth` (frame O): a pose
+/// (tooth, phi') whose inverse kinematics lies within the joint limits, with |phi' - phi|
+/// smallest up to `resolution` (reachable windows narrower than `step` can be missed). Used when the angle the terrain (or a rate limit) asks for is
+/// out of the joint limits, e.g. the bucket opened to its stop at the end of a deep drag: the
+/// bucket then rides at its limit instead of the planner faulting. Search (bounded): samples at
+/// phi +- k step, k = 1..kMaxSteps, alternating sides, then bisection of the first reachable
+/// sample's interval down to `resolution`. At most 2 kMaxSteps + 1 + ceil(log2(step /
+/// resolution)) inverse-kinematics calls. Returns false (outputs unchanged) if no sample within
+/// +- kMaxSteps step is reachable (the tooth itself is out of reach) or an input is not finite.
+/// On success `*phi_out` gets phi' and `*theta` its absolute joint angles. noexcept, no
+/// allocation.
+struct ReachablePhiSearch {
+  static constexpr int kMaxSteps = 16;
+  double step = 0.1;           ///< [rad], > 0: the search covers phi +- kMaxSteps step
+  double resolution = 1e-3;    ///< [rad], in (0, step]
+};
+bool NearestReachablePhi(const Kinematics& kin, const Vec2& tooth, double phi,
+                         const ReachablePhiSearch& search, double* phi_out,
+                         Vec3* theta) noexcept;
+
 }  // namespace xcv

@@ -73,6 +73,10 @@ struct PlannerOutput {
   PlannerState state = PlannerState::kIdle;
   PlannerReason reason = PlannerReason::kNotInitialised;
   Vec3 theta_target = Vec3::Zero();  ///< absolute joint-angle targets [rad] (held when not kOk)
+  /// Rate of theta_target [rad/s]: its change over the last DMP step / dt while digging, zero
+  /// whenever the target is held (done, retreat, fault, idle). A joint-rate feed-forward for a
+  /// machine controller that takes velocity references.
+  Vec3 theta_d_target = Vec3::Zero();
   Vec2 tip_target = Vec2::Zero();    ///< tooth target, frame O [m]
   double phi = 0.0;                  ///< bucket angle of the target [rad]
   double f_xcv = 0.0;                ///< observed |(Fx, Fy)| / 1e5 N [-]

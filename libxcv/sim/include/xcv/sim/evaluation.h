@@ -80,6 +80,9 @@ struct EvalOptions {
   /// Largest commanded bucket-angle rate of the planner [rad/s] (PlannerParams); < 0 keeps
   /// the model's, 0 is unlimited.
   double max_bucket_rate = -1.0;
+  /// Pass the planner's joint-target rate (PlannerOutput::theta_d_target) to the machine's
+  /// joint controller as a rate feed-forward (MachineSim::Step); false: position targets only.
+  bool rate_feedforward = false;
 
   bool IsValid(std::string* why) const;
 };

@@ -6,11 +6,13 @@
 //
 // Per control period:
 //  1. The machine's PI on the ABSOLUTE angles as the IMUs report them (the readings of the
-//     previous Step): e = theta_target - theta_meas (wrapped into [-pi, pi]), w = Kp e + z, z += Ki
-//     e dt unless that would drive a cylinder that hit relief or its flow limit in the period
+//     previous Step): e = theta_target - theta_meas (wrapped into [-pi, pi]), w = w_ff + Kp e + z,
+//     z += Ki e dt unless that would drive a cylinder that hit relief or its flow limit in the period
 //     further into it (conditional-integration anti-windup). Like the manufacturer's loop, which
 //     moves the valve spools, the PI output w is a joint-rate demand [rad/s] (valve openings in
-//     joint terms).
+//     joint terms). w_ff is an optional joint-rate feed-forward [rad/s] (the rate of the target,
+//     as an automation interface that takes position and velocity references would accept; zero
+//     by default, as the expert's lever commands have none).
 //  2. w -> relative rates T w -> cylinder speed demands v_i = m_i(theta_meas) (T w)_i, capped
 //     by the flow limit -> valve stall forces F_i = b_i v_i (b = valve damping, hydraulics.h).
 //     As torques conjugate to the absolute angles this is tau = D(theta) w with
@@ -117,9 +119,12 @@ class MachineSim {
   /// Reset with options().seed.
   bool Reset(const Vec3& theta0) noexcept { return Reset(theta0, options_.seed); }
 
-  /// Advances one control period toward absolute joint targets `theta_target` [rad] and
-  /// returns the readings at its end. A non-finite target holds the last finite one.
-  const SensorReadings& Step(const Vec3& theta_target) noexcept;
+  /// Advances one control period toward absolute joint targets `theta_target` [rad], with the
+  /// joint-rate feed-forward `rate_feedforward` [rad/s] added to the PI output, and returns the
+  /// readings at its end. A non-finite target holds the last finite one; a non-finite
+  /// feed-forward counts as zero.
+  const SensorReadings& Step(const Vec3& theta_target,
+                             const Vec3& rate_feedforward = Vec3::Zero()) noexcept;
 
   /// Readings of the last Step (or of Reset).
   const SensorReadings& readings() const noexcept { return readings_; }
