@@ -193,5 +193,26 @@ TEST(EvaluationTest, FlatTrainingTerrain) {
   }
 }
 
+// Target: no fault on a clean terrain, over consecutive rounds. The nominal plan's third round on
+// flat ground ends its drag with the bucket asked to open past its stop; the planner rides at the
+// nearest reachable angle (NearestReachablePhi) instead of faulting (target_unreachable before).
+TEST(EvaluationTest, ThreeNominalRoundsOnFlatGroundEndWithoutFault) {
+  Model model;
+  const Status st = BuildModel(&model);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EvalCase c = FlatCase();
+  c.rounds = 3;
+  EvalOptions options;
+  options.traces = false;
+  EvalRun run;
+  const Status s = RunEvalCase(model, c, false, options, &run);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  ASSERT_EQ(run.rounds.size(), 3u);
+  for (const EvalRound& r : run.rounds) {
+    EXPECT_FALSE(r.fault) << "round " << r.round << ": " << r.reason;
+    EXPECT_EQ(r.end_state, "done") << "round " << r.round << ": " << r.reason;
+  }
+}
+
 }  // namespace
 }  // namespace xcv::sim
