@@ -75,7 +75,8 @@ def main():
     for d in demos:
         d["affine"] = d["a"] @ c
     o = fit(fitted, [d["p"][1] - surface(d, d["affine"][0]) for d in fitted])
-    print("demo role        x0 [m]  y0-s(x0)  ds/dx   dx aff   dy aff  dy surf  |e| aff  surf  proj")
+    print("demo role        x0 [m]  y0-s(x0)  ds/dx   dx aff   dy aff  dy surf  "
+          "|e| aff  surf  proj")
     for i, d in enumerate(demos):
         x0, y0 = d["p"]
         aff = d["affine"]
