@@ -456,6 +456,59 @@ TEST(MlpTrainer, EarlyStoppingRestoresBestEpoch) {
               1e-12 * r.best_validation_loss);
 }
 
+TEST(MlpTrainer, WeightAverageIsTheMovingAverageOfTheLiveWeights) {
+  // One Adam step per epoch (the batch holds the whole training split), so the live weights
+  // after epoch k are those of a run without averaging that stops at k.
+  const MlpTrainingData d = KnownData(6, 40);
+  TrainerOptions o;
+  o.batch_size = 200;
+  o.patience = 0;
+  o.adam.learning_rate = 1e-3;
+  o.validation_groups = {1};
+  std::vector<Mlp> live;
+  TrainResult plain;
+  for (int k = 1; k <= 3; ++k) {
+    o.max_epochs = k;
+    ASSERT_TRUE(TrainMlp(d, o, &plain).ok());
+    ASSERT_EQ(plain.best_epoch, k);  // the validation loss falls: the last epoch is returned
+    live.push_back(plain.mlp);
+  }
+  const double decay = 0.6;
+  o.weight_average_decay = decay;
+  TrainResult avg;
+  ASSERT_TRUE(TrainMlp(d, o, &avg).ok());
+  ASSERT_EQ(avg.best_epoch, 3);
+  EXPECT_EQ(avg.steps, 3);
+  // avg_1 = w_1, avg_k = decay avg_(k-1) + (1 - decay) w_k (torch AveragedModel, EMA).
+  auto mix = [decay](const auto& a, const auto& w) {
+    return (decay * a + (1.0 - decay) * w).eval();
+  };
+  Mlp want = live[0];
+  for (std::size_t k = 1; k < 3; ++k) {
+    want.w1 = mix(want.w1, live[k].w1);
+    want.b1 = mix(want.b1, live[k].b1);
+    want.w2 = mix(want.w2, live[k].w2);
+    want.b2 = mix(want.b2, live[k].b2);
+    want.w3 = mix(want.w3, live[k].w3);
+    want.b3 = mix(want.b3, live[k].b3);
+  }
+  EXPECT_LE(MaxAbsDiff(avg.mlp, want), 1e-15);
+  EXPECT_GT(MaxAbsDiff(avg.mlp, live[2]), 1e-6);  // really an average, not the last weights
+  // Adam steps the live weights as without averaging: the same batch losses, to the bit; the
+  // validation loss is the average's.
+  ASSERT_EQ(avg.history.size(), plain.history.size());
+  for (std::size_t e = 0; e < avg.history.size(); ++e) {
+    EXPECT_EQ(avg.history[e].train_loss, plain.history[e].train_loss) << e;
+  }
+  EXPECT_EQ(avg.history[0].validation_loss, plain.history[0].validation_loss);
+  EXPECT_NE(avg.history[2].validation_loss, plain.history[2].validation_loss);
+  EXPECT_NEAR(ReferenceSplitLoss(avg.mlp, d, {1}, true, avg.weight_scale), avg.best_validation_loss,
+              1e-12 * avg.best_validation_loss);
+  // Out of range.
+  o.weight_average_decay = 1.0;
+  EXPECT_FALSE(TrainMlp(d, o, &avg).ok());
+}
+
 TEST(MlpTrainer, SameSeedIsBitIdenticalOtherSeedDiffers) {
   const MlpTrainingData d = KnownData(6, 120);
   for (TrainerKernel k : AvailableKernels()) {

@@ -754,6 +754,9 @@ bool TrainerOptions::IsValid(std::string* why) const {
     return fail("min_relative_improvement: must be in [0, 1)");
   }
   if (!adam.IsValid(why)) return false;
+  if (!(weight_average_decay >= 0.0 && weight_average_decay < 1.0)) {
+    return fail("weight_average_decay: must be in [0, 1)");
+  }
   if (!TrainerKernelAvailable(kernel)) {
     return fail(std::string("kernel: ") + TrainerKernelName(kernel) +
                 " is not supported by this CPU or build");
@@ -988,6 +991,11 @@ Status TrainMlp(const MlpTrainingData& data, const TrainerOptions& options, Trai
   const double nan = std::numeric_limits<double>::quiet_NaN();
   double best_monitored = std::numeric_limits<double>::infinity();
   std::vector<double> best_params = core.params();
+  // The weight average (weight_average_decay > 0) and, while validation runs on it, the live
+  // weights.
+  const bool averaging = options.weight_average_decay > 0.0;
+  const double decay = options.weight_average_decay;
+  std::vector<double> average, live;
   std::vector<int> perm(static_cast<std::size_t>(ntr));
   const int b = options.batch_size;
   Status status = Status::Ok();
@@ -1022,13 +1030,29 @@ Status TrainMlp(const MlpTrainingData& data, const TrainerOptions& options, Trai
       // batch loss = S / 2 (weights already divided by nb); weighted by nb in the epoch mean
       loss_sum += 0.5 * core.LossGrad(nb) * nb;
       core.AdamStep();
+      if (averaging) {
+        const std::vector<double>& w = core.params();
+        if (core.steps() == 1) {
+          average = w;
+        } else {
+          for (int q = 0; q < kParams; ++q) average[q] = decay * average[q] + (1.0 - decay) * w[q];
+        }
+      }
+    }
+    if (averaging) {
+      live = core.params();
+      core.set_params(average);
     }
     EpochStats st;
     st.epoch = epoch;
     st.max_epochs = options.max_epochs;
     st.train_loss = loss_sum / ntr;
     st.validation_loss = has_val ? SplitLoss(val, &core) : nan;
-    const double monitored = has_val ? st.validation_loss : st.train_loss;
+    // Without validation the monitored loss is the epoch's train loss, or with averaging the
+    // average's loss on the whole training split.
+    const double monitored =
+        has_val ? st.validation_loss : (averaging ? SplitLoss(train, &core) : st.train_loss);
+    if (averaging) core.set_params(live);
     if (!std::isfinite(st.train_loss) || (has_val && !std::isfinite(st.validation_loss))) {
       status =
           InvalidArgument("trainer: diverged at epoch " + std::to_string(epoch) + " (train loss " +
@@ -1037,7 +1061,7 @@ Status TrainMlp(const MlpTrainingData& data, const TrainerOptions& options, Trai
     } else if (monitored < best_monitored * (1.0 - options.min_relative_improvement)) {
       st.improved = true;
       best_monitored = monitored;
-      best_params = core.params();
+      best_params = averaging ? average : core.params();
       result->best_epoch = epoch;
     }
     const Clock::time_point t1 = Clock::now();

@@ -1,6 +1,7 @@
 // Training the shaping network of Sec. III-B (xcv::Mlp, 3 -> 64 -> 16 -> 2) in plain C++:
 // Xavier initialisation, shuffled mini-batches, Adam with torch.optim.Adam's semantics,
-// validation on held-out demonstration cycles, early stopping that keeps the best weights.
+// validation on held-out demonstration cycles, early stopping that keeps the best weights,
+// optionally of an exponential moving average of the weights (weight_average_decay).
 //
 // The loss (DESIGN.md section 4: f-space error, i.e. h weighted by (|g - y0| s)^2). For n
 // samples with inputs x_i, targets h_i [2] and weights w_i >= 0:
@@ -93,7 +94,8 @@ struct EpochStats {
   int epoch = 0;       // 1-based
   int max_epochs = 0;  // TrainerOptions::max_epochs, for a progress bar
   /// Mean of the batch losses of this epoch weighted by batch size (each batch loss taken
-  /// before its Adam step), i.e. the training loss of the weights as they moved.
+  /// before its Adam step), i.e. the training loss of the live weights as they moved (not of
+  /// the average, with TrainerOptions::weight_average_decay).
   double train_loss = 0.0;
   /// Loss on the validation groups after the epoch; NaN when there is no validation split.
   double validation_loss = 0.0;
@@ -115,6 +117,14 @@ struct TrainerOptions {
   /// An epoch improves if monitored < best * (1 - min_relative_improvement).
   double min_relative_improvement = 0.0;
   AdamOptions adam;
+  /// Exponential moving average of the weights (Polyak averaging; torch.optim.swa_utils.
+  /// AveragedModel with get_ema_multi_avg_fn(decay)): after the first Adam step the average is
+  /// the weights, after every later step avg = decay avg + (1 - decay) w. When > 0, the
+  /// validation loss, the early stopping and the returned network use the average (without
+  /// validation groups the monitored loss is then the average's loss on the training split),
+  /// while Adam steps the live weights exactly as without it; 0 (the default) disables it. In
+  /// [0, 1).
+  double weight_average_decay = 0.0;
   std::uint64_t seed = 1;
   /// Groups held out for validation (whole cycles); each must occur in the data.
   std::vector<int> validation_groups;
