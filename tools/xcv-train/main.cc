@@ -105,6 +105,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--batch", o.trainer.batch_size, "mini-batch size")->capture_default_str();
   app.add_option("--lr", o.trainer.adam.learning_rate, "Adam learning rate")->capture_default_str();
+  app.add_option("--weight-average", o.trainer.weight_average_decay,
+                 "decay of the moving average of the weights that validation, early stopping "
+                 "and the model use (per Adam step); 0: the live weights")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 0.999999));
   app.add_option("--seed", o.trainer.seed, "seed of the initial weights and shuffles")
       ->capture_default_str();
   app.add_flag("-q,--quiet", quiet, "no progress output");

@@ -98,7 +98,9 @@ struct TrainOptions {
   // --- network
   /// validation_groups is set by TrainTrajectoryModel. Defaults chosen on the shipped data
   /// (docs/training.md): batches of 1024 at a learning rate of 5e-3 fit the training demos
-  /// closer before the validation loss turns than 256 at 1e-3.
+  /// closer before the validation loss turns than 256 at 1e-3; early stopping on the moving
+  /// average of the weights (decay 0.995, about 20 epochs) instead of the noisy live weights
+  /// fits them closer still (training tip error 0.092 vs 0.103 m, seed 1).
   TrainerOptions trainer = DefaultTrainer();
   static TrainerOptions DefaultTrainer() {
     TrainerOptions t;
@@ -106,6 +108,7 @@ struct TrainOptions {
     t.patience = 600;
     t.batch_size = 1024;
     t.adam.learning_rate = 5e-3;
+    t.weight_average_decay = 0.995;
     return t;
   }
   // --- start model
