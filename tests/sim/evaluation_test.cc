@@ -4,11 +4,14 @@
 #include "xcv/sim/evaluation.h"
 
 #include <cmath>
+#include <filesystem>
 #include <cstdlib>
 #include <memory>
 #include <string>
 
 #include <gtest/gtest.h>
+
+#include "support/temp_dir.h"
 
 namespace xcv::sim {
 namespace {
@@ -161,6 +164,26 @@ void ReportAndTargets([[maybe_unused]] const Model* model, const EvalComparison*
   EXPECT_NE(EvalTable(results).find("flat"), std::string::npos);
 }
 
+// Traces of a run where one round's Begin failed (no plan, no samples) are still written: the
+// failed round keeps its attributes and terrain profiles. (It was refused as an empty dataset.)
+void TracesWithARoundThatDidNotBegin([[maybe_unused]] const Model* model,
+                                     const EvalComparison* result) {
+  EvalComparison c = *result;
+  EvalRound failed;
+  failed.round = 2;
+  failed.end_state = "fault";
+  failed.reason = "start_unreachable";
+  failed.fault = true;
+  failed.profile_x = c.nominal.rounds[0].profile_x;
+  failed.profile_before = c.nominal.rounds[0].profile_after;
+  failed.profile_after = failed.profile_before;
+  c.nominal.rounds.push_back(failed);
+  const std::string path = testing::TestTempDir("evaluation") + "/traces.h5";
+  const Status st = WriteEvalTraces(path, {c});
+  EXPECT_TRUE(st.ok()) << st.ToString();
+  EXPECT_TRUE(std::filesystem::exists(path));
+}
+
 TEST(EvaluationTest, FlatTrainingTerrain) {
   const Fixture& f = Shared();
   ASSERT_EQ(f.result.nominal.rounds.size(), 1u);
@@ -190,6 +213,10 @@ TEST(EvaluationTest, FlatTrainingTerrain) {
   {
     SCOPED_TRACE("report");
     ReportAndTargets(m, r);
+  }
+  {
+    SCOPED_TRACE("traces with a round that did not begin");
+    TracesWithARoundThatDidNotBegin(m, r);
   }
 }
 

@@ -150,8 +150,10 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   const BucketAngleResult b =
       BucketAngle(start_, plan_->velocity[static_cast<std::size_t>(hk)], -3.14159265358979,
                   *profile_, triangle_, options_.bucket, kin_.get());
+  // Outside the joint limits (the bucket at its stop), the nearest reachable angle.
   Vec3 pose;
-  if (kin_->Inverse(Vec3(start_.x(), start_.y(), b.phi), &pose) != IkStatus::kOk) {
+  double phi0 = b.phi;
+  if (!NearestReachablePhi(*kin_, start_, b.phi, ReachablePhiSearch{}, &phi0, &pose)) {
     return Fail(PlannerState::kFault, PlannerReason::kStartUnreachable);
   }
   if (dmp_.Reset(tm.dmp, start_, tm.goal) != DmpStatus::kOk) {
@@ -172,8 +174,8 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   out_.reason = PlannerReason::kNone;
   out_.theta_target = pose;
   out_.tip_target = start_;
-  out_.phi = b.phi;
-  out_.bucket = b.status;
+  out_.phi = phi0;
+  out_.bucket = phi0 == b.phi ? b.status : BucketAngleStatus::kNoReachableAngle;
   out_.f_threshold = tm.force_threshold.Predict(task_.task) / kForceScale;
   return out_.state;
 }

@@ -594,6 +594,7 @@ Status WriteEvalTraces(const std::string& path, const std::vector<EvalComparison
         tree.AddVector(g + "/profile_x", r.profile_x);
         tree.AddVector(g + "/profile_before", r.profile_before);
         tree.AddVector(g + "/profile_after", r.profile_after);
+        if (!r.begun) continue;  // Begin failed: no plan, no traces
         std::vector<double> nominal;
         for (std::size_t i = 0; i < r.nominal_x.size(); ++i) {
           nominal.push_back(r.nominal_x[i]);

@@ -47,7 +47,8 @@ enum class PlannerReason {
   kNotDigging,          ///< Step outside kDigging (the output holds)
   kAlreadyDigging,      ///< Begin while digging: the dig is stopped (fault), Begin again
   kScanUnusable,        ///< Begin: no task parameters from the scan
-  kStartUnreachable,    ///< Begin: p0(T) with its bucket angle has no inverse in the limits
+  kStartUnreachable,    ///< Begin: p0(T) has no inverse in the limits with any bucket angle
+                        ///< near the first one (NearestReachablePhi)
   kPlanFailed,          ///< Begin: the nominal rollout failed
   kNotFinite,           ///< a sensor value is NaN or infinite
   kTimeWentBackwards,   ///< sensor time not after the previous sample's
