@@ -118,8 +118,12 @@ struct Plant {
     return dyn.ForwardDynamics(th, w, Control(t, th, w) + External(t));
   }
   // One sample period: ten RK4 steps of 1 ms.
+  // Mean of the actuation torque over the last Advance (RK4 quadrature of its integral): what a
+  // pressure sensor that averages over the sample period reports.
+  Vec3 tau_mean = Vec3::Zero();
   void Advance() {
     const double h = 0.001;
+    tau_mean.setZero();
     for (int s = 0; s < 10; ++s) {
       const Vec3 k1q = theta_d, k1v = Accel(time, theta, theta_d);
       const Vec3 k2q = theta_d + 0.5 * h * k1v;
@@ -128,6 +132,11 @@ struct Plant {
       const Vec3 k3v = Accel(time + 0.5 * h, theta + 0.5 * h * k2q, k3q);
       const Vec3 k4q = theta_d + h * k3v;
       const Vec3 k4v = Accel(time + h, theta + h * k3q, k4q);
+      tau_mean += 0.1 / 6.0 *
+                  (Control(time, theta, theta_d) +
+                   2.0 * Control(time + 0.5 * h, theta + 0.5 * h * k1q, k2q) +
+                   2.0 * Control(time + 0.5 * h, theta + 0.5 * h * k2q, k3q) +
+                   Control(time + h, theta + h * k3q, k4q));
       theta += h / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q);
       theta_d += h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
       time = std::round((time + h) * 1e6) / 1e6;
@@ -186,6 +195,34 @@ TEST(MomentumObserverOptions, DefaultsAreValidAndBadGainsRejected) {
   EXPECT_NE(s.message().find("arm_length"), std::string::npos) << s.message();
 }
 
+TEST(MomentumObserverOptions, PeriodMeanHasNoGainTimesMaxDtLimit) {
+  MomentumObserverOptions o;
+  std::string why;
+  EXPECT_EQ(o.discretisation, ObserverDiscretisation::kTustin);  // the old behaviour
+  o.gain.setConstant(2 * kPi * 5.0);                             // K0 max_dt = 1.57
+  EXPECT_FALSE(o.IsValid(&why));
+  o.discretisation = ObserverDiscretisation::kPeriodMean;  // pole exp(-K0 dt) in (0, 1)
+  EXPECT_TRUE(o.IsValid(&why)) << why;
+  o.gain(1) = 0.0;
+  EXPECT_FALSE(o.IsValid(&why));
+  o = MomentumObserverOptions();
+  o.discretisation = static_cast<ObserverDiscretisation>(7);
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("discretisation"), std::string::npos) << why;
+  ObserverDiscretisation d = ObserverDiscretisation::kTustin;
+  EXPECT_TRUE(ParseObserverDiscretisation("period_mean", &d));
+  EXPECT_EQ(d, ObserverDiscretisation::kPeriodMean);
+  EXPECT_STREQ(ObserverDiscretisationName(d), "period_mean");
+  EXPECT_FALSE(ParseObserverDiscretisation("zoh", &d));
+  EXPECT_EQ(d, ObserverDiscretisation::kPeriodMean);
+  // The model file's observer object has no field for it (xcv-model v2): always kTustin.
+  MomentumObserverOptions back;
+  back.discretisation = ObserverDiscretisation::kPeriodMean;
+  ASSERT_TRUE(
+      ParseMomentumObserverOptions(MomentumObserverOptionsToJson(o), "observer", &back).ok());
+  EXPECT_EQ(back.discretisation, ObserverDiscretisation::kTustin);
+}
+
 // --- step response -----------------------------------------------------------------------------
 
 // A held pose (theta_d = 0) whose actuation balances gravity and a torque step tau_ext sampled
@@ -242,6 +279,99 @@ TEST(MomentumObserver, HeldPoseStepIsTheTustinFilterOfTheFirstOrderLowPass) {
   EXPECT_LT(e10.exact, 0.35 * e10.a * e10.a);  // 0.25 % of the step at 100 Hz
   EXPECT_GT(e10.exact / e5.exact, 3.3);        // second order in K0 dt
   EXPECT_LT(e10.exact / e5.exact, 4.5);
+}
+
+// kPeriodMean at a held pose (theta_d = 0, so p = 0 and tau_mu + beta = g): the actuation
+// reported at t_k is the mean over (t_{k-1}, t_k], e_k = g - tau_u,k is the mean external torque
+// over the period and r_k = a r_{k-1} + (1 - a) e_k, a = exp(-K0 dt), is the continuous
+// first-order response sampled exactly. Step (external torque T from t_0 - dt on; the sample at
+// t_0 is the first whose period holds it): r(t_k) = T (1 - exp(-K0 (t_k - t_0 + dt))).
+// Ramp (tau_ext = c (t - t_0 + dt), period means e_k = c dt (k + 1/2) for k = 0, 1, ...):
+// r_k = alpha + beta k - q - (alpha - beta - q) a^(k+1), q = beta a / (1 - a), with
+// beta = c dt, alpha = c dt / 2, r = 0 at the start sample k = -1 (the recursion's closed form;
+// its steady lag behind the ramp is
+// c (dt a / (1 - a) + dt / 2) -> c / K0 as K0 dt -> 0). Both to 1e-12, and per-joint gains.
+TEST(MomentumObserver, PeriodMeanHeldPoseStepAndRampMatchTheClosedForms) {
+  MomentumObserverOptions o;
+  o.discretisation = ObserverDiscretisation::kPeriodMean;
+  o.gain = 2.0 * kPi * Vec3(3.0, 5.0, 12.0);  // K0 max_dt up to 3.8: fine in this mode
+  const Vec3 th = ThetaAt(0.4, 0.6, 0.5);
+  const Vec3 step(3.0e5, -1.2e5, 4.0e4);
+  const Vec3 slope(2.0e5, 1.0e5, -3.0e4);  // [N m / s]
+  const double dt = 0.01;
+  for (int kind = 0; kind < 2; ++kind) {
+    auto obs = MakeObserver(PlantParams(), o);
+    const Dynamics& dyn = obs->dynamics();
+    ASSERT_EQ(obs->UpdateWithTorque(-dt, th, Vec3::Zero(), dyn.Gravity(th)),
+              ObserverStatus::kStarted);
+    double err = 0.0;
+    for (int k = 0; k < 200; ++k) {
+      const double t = k * dt;
+      const Vec3 e = kind == 0 ? step : Vec3(slope * dt * (k + 0.5));
+      ASSERT_EQ(obs->UpdateWithTorque(t, th, Vec3::Zero(), dyn.Gravity(th) - e),
+                ObserverStatus::kOk);
+      for (int i = 0; i < 3; ++i) {
+        const double a = std::exp(-o.gain(i) * dt);
+        double expected = 0.0, scale = 0.0;
+        if (kind == 0) {
+          expected = step(i) * (1.0 - std::exp(-o.gain(i) * (t + dt)));
+          scale = std::abs(step(i));
+        } else {
+          const double beta = slope(i) * dt, alpha = 0.5 * beta, q = beta * a / (1.0 - a);
+          expected = alpha + beta * k - q - (alpha - beta - q) * std::pow(a, k + 1);
+          scale = std::abs(slope(i)) * 2.0;  // the ramp's value after 2 s
+        }
+        err = std::max(err, std::abs(obs->output().tau_ext(i) - expected) / scale);
+      }
+    }
+    std::printf("period mean, held %s: |r - closed form| <= %.2g of the %s\n",
+                kind == 0 ? "step" : "ramp", err, kind == 0 ? "step" : "ramp's final value");
+    EXPECT_LT(err, 1e-12) << (kind == 0 ? "step" : "ramp");
+    if (kind == 1) {
+      // Steady lag behind the ramp ~ 1 / K0 per joint.
+      for (int i = 0; i < 3; ++i) {
+        const double ramp_now = slope(i) * (1.99 + dt);
+        const double lag = (ramp_now - obs->output().tau_ext(i)) / slope(i);
+        EXPECT_NEAR(lag, 1.0 / o.gain(i), 0.06 / o.gain(i)) << "joint " << i;
+      }
+    }
+  }
+}
+
+// The same held step in both modes when the actuation is a period mean (the pressure reading of
+// the period that holds the step): the trapezoid takes half of the first period's reading, the
+// period-mean form all of it, so kTustin reaches half the step later. The difference of the 50 %
+// crossing times is measured and bounded: about dt / 2 = 5 ms.
+TEST(MomentumObserver, TustinLagsHalfAPeriodOnPeriodMeanPressures) {
+  const Vec3 th = ThetaAt(0.4, 0.6, 0.5);
+  const Vec3 step(3.0e5, -1.2e5, 4.0e4);
+  double t50[2] = {0.0, 0.0};
+  for (int mode = 0; mode < 2; ++mode) {
+    MomentumObserverOptions o;
+    o.discretisation =
+        mode == 0 ? ObserverDiscretisation::kTustin : ObserverDiscretisation::kPeriodMean;
+    auto obs = MakeObserver(PlantParams(), o);
+    const Dynamics& dyn = obs->dynamics();
+    ASSERT_EQ(obs->UpdateWithTorque(-0.01, th, Vec3::Zero(), dyn.Gravity(th)),
+              ObserverStatus::kStarted);
+    std::vector<double> t, r;
+    t.push_back(-0.01);
+    r.push_back(0.0);
+    for (int k = 0; k < 100; ++k) {
+      ASSERT_EQ(obs->UpdateWithTorque(0.01 * k, th, Vec3::Zero(), dyn.Gravity(th) - step),
+                ObserverStatus::kOk);
+      t.push_back(0.01 * k);
+      r.push_back(obs->output().tau_ext(0));
+    }
+    // The step acts from -dt on (it is in the reading at t = 0, the mean over (-dt, 0]).
+    t50[mode] = CrossingTime(t, r, step(0), 0.5, -0.01 - 1e-9);
+  }
+  std::printf(
+      "held step on period-mean readings, 50 %% after: tustin %.1f ms, period mean %.1f "
+      "ms (ln 2 / K0 = %.1f ms)\n",
+      1e3 * t50[0], 1e3 * t50[1], 1e3 * std::log(2.0) / (2 * kPi * 3.0));
+  EXPECT_NEAR(t50[1], std::log(2.0) / (2 * kPi * 3.0), 1e-4);
+  EXPECT_NEAR(t50[0] - t50[1], 0.005, 0.001);
 }
 
 // The synthetic plant holds a pose with gravity + PD and is hit by a tooth wrench step, 1e5 N
@@ -510,36 +640,74 @@ TEST(MomentumObserver, ResetRestartsFromTheCurrentMomentum) {
             ObserverStatus::kStarted);
 }
 
+// kPeriodMean on the moving plant with the actuation reported as its mean over each period
+// (no external torque; 0.3 Hz cosine on all joints, friction reversing): near zero, and closer
+// to zero than kTustin on the same readings, which integrates them half a period late.
+TEST(MomentumObserver, PeriodMeanOnPeriodMeanTorqueIsNearZeroWhileMoving) {
+  double worst[2] = {0.0, 0.0};
+  double scale = 0.0;
+  for (int mode = 0; mode < 2; ++mode) {
+    Plant plant;
+    plant.ref0 = plant.theta = ThetaAt(0.5, 0.5, 0.5);
+    plant.ref_amp = Vec3(0.2, -0.2, 0.2);
+    plant.ref_freq = 0.3;
+    MomentumObserverOptions o;
+    o.discretisation =
+        mode == 0 ? ObserverDiscretisation::kTustin : ObserverDiscretisation::kPeriodMean;
+    auto obs = MakeObserver(PlantParams(), o);
+    ASSERT_EQ(obs->UpdateWithTorque(plant.time, plant.theta, plant.theta_d, plant.TauU()),
+              ObserverStatus::kStarted);
+    for (int k = 0; k < 500; ++k) {
+      plant.Advance();
+      ASSERT_EQ(obs->UpdateWithTorque(plant.time, plant.theta, plant.theta_d, plant.tau_mean),
+                ObserverStatus::kOk);
+      worst[mode] = std::max(worst[mode], obs->output().tau_ext.cwiseAbs().maxCoeff());
+      scale = std::max(scale, (plant.tau_mean - plant.dyn.Gravity(plant.theta)).norm());
+    }
+  }
+  std::printf(
+      "moving plant, period-mean torque, no external torque: max |r| tustin %.4g, "
+      "period mean %.4g N m (dynamic torque up to %.4g N m)\n",
+      worst[0], worst[1], scale);
+  EXPECT_LT(worst[1], 1e-4 * scale);
+  EXPECT_LT(worst[1], 0.1 * worst[0]);
+}
+
 TEST(MomentumObserver, UpdateNeverAllocates) {
-  Plant plant;
-  plant.ref0 = plant.theta = ThetaAt(0.5, 0.5, 0.5);
-  plant.ref_amp = Vec3(0.2, 0.2, 0.2);
-  plant.ref_freq = 0.3;
-  auto obs = MakeObserver();
-  PayloadWeigher weigher;
-  std::array<std::array<double, 6>, 200> pr;
-  std::array<Vec3, 200> th, w;
-  std::array<double, 200> t;
-  for (std::size_t k = 0; k < pr.size(); ++k) {
-    pr[k] = PressuresForTorque(plant.theta, plant.TauU());
-    th[k] = plant.theta;
-    w[k] = plant.theta_d;
-    t[k] = plant.time;
-    plant.Advance();
+  for (int mode = 0; mode < 2; ++mode) {
+    Plant plant;
+    plant.ref0 = plant.theta = ThetaAt(0.5, 0.5, 0.5);
+    plant.ref_amp = Vec3(0.2, 0.2, 0.2);
+    plant.ref_freq = 0.3;
+    MomentumObserverOptions o;
+    o.discretisation =
+        mode == 0 ? ObserverDiscretisation::kTustin : ObserverDiscretisation::kPeriodMean;
+    auto obs = MakeObserver(PlantParams(), o);
+    PayloadWeigher weigher;
+    std::array<std::array<double, 6>, 200> pr;
+    std::array<Vec3, 200> th, w;
+    std::array<double, 200> t;
+    for (std::size_t k = 0; k < pr.size(); ++k) {
+      pr[k] = PressuresForTorque(plant.theta, plant.TauU());
+      th[k] = plant.theta;
+      w[k] = plant.theta_d;
+      t[k] = plant.time;
+      plant.Advance();
+    }
+    testing::AllocationGuard guard;
+    int ok = 0;
+    for (std::size_t k = 0; k < pr.size(); ++k) {
+      ok += obs->Update(t[k], th[k], w[k], pr[k]) == ObserverStatus::kOk;
+      obs->Update(t[k], th[k], w[k], pr[k]);  // stale: rejected
+      weigher.Add(obs->output(), w[k]);
+    }
+    obs->Reset(t[0], th[0], w[0], pr[0]);
+    obs->Clear();
+    const double m = weigher.mass() + weigher.spread();
+    EXPECT_EQ(guard.allocations(), 0u);
+    EXPECT_EQ(ok, 199);
+    EXPECT_TRUE(std::isfinite(m));
   }
-  testing::AllocationGuard guard;
-  int ok = 0;
-  for (std::size_t k = 0; k < pr.size(); ++k) {
-    ok += obs->Update(t[k], th[k], w[k], pr[k]) == ObserverStatus::kOk;
-    obs->Update(t[k], th[k], w[k], pr[k]);  // stale: rejected
-    weigher.Add(obs->output(), w[k]);
-  }
-  obs->Reset(t[0], th[0], w[0], pr[0]);
-  obs->Clear();
-  const double m = weigher.mass() + weigher.spread();
-  EXPECT_EQ(guard.allocations(), 0u);
-  EXPECT_EQ(ok, 199);
-  EXPECT_TRUE(std::isfinite(m));
 }
 
 // --- payload weighing ----------------------------------------------------------------------------

@@ -35,6 +35,21 @@ const char* ObserverStatusName(ObserverStatus status) noexcept {
   return "unknown";
 }
 
+const char* ObserverDiscretisationName(ObserverDiscretisation d) noexcept {
+  return d == ObserverDiscretisation::kPeriodMean ? "period_mean" : "tustin";
+}
+
+bool ParseObserverDiscretisation(const std::string& name, ObserverDiscretisation* out) noexcept {
+  if (name == "tustin") {
+    *out = ObserverDiscretisation::kTustin;
+  } else if (name == "period_mean") {
+    *out = ObserverDiscretisation::kPeriodMean;
+  } else {
+    return false;
+  }
+  return true;
+}
+
 bool MomentumObserverOptions::IsValid(std::string* why) const {
   auto fail = [why](const char* msg) {
     if (why != nullptr) *why = msg;
@@ -42,9 +57,13 @@ bool MomentumObserverOptions::IsValid(std::string* why) const {
   };
   if (!std::isfinite(period) || !(period > 0.0)) return fail("period: must be > 0");
   if (!std::isfinite(max_dt) || !(max_dt >= period)) return fail("max_dt: must be >= period");
+  if (discretisation != ObserverDiscretisation::kTustin &&
+      discretisation != ObserverDiscretisation::kPeriodMean) {
+    return fail("discretisation: must be tustin or period_mean");
+  }
   for (int i = 0; i < 3; ++i) {
     if (!std::isfinite(gain(i)) || !(gain(i) > 0.0)) return fail("gain: must be finite and > 0");
-    if (gain(i) * max_dt > 1.0) {
+    if (discretisation == ObserverDiscretisation::kTustin && gain(i) * max_dt > 1.0) {
       return fail("gain: gain * max_dt must be <= 1 (K0 dt well below 2)");
     }
   }
@@ -117,6 +136,7 @@ MomentumObserver::MomentumObserver(const MachineConfig& config, const DynamicsPa
 void MomentumObserver::Clear() noexcept {
   started_ = false;
   u_prev_ = Vec3::Zero();
+  fb_prev_ = Vec3::Zero();
   out_ = ObserverOutput();
 }
 
@@ -181,22 +201,34 @@ ObserverStatus MomentumObserver::Step(double time, const Vec3& theta, const Vec3
     return ObserverStatus::kSingularJacobian;
   }
   const Vec3 p = dyn_.Momentum(theta, theta_d);
-  const Vec3 u = tau_u - dyn_.Friction(theta_d) - dyn_.Beta(theta, theta_d);
+  const Vec3 friction = dyn_.Friction(theta_d);
+  const Vec3 beta = dyn_.Beta(theta, theta_d);
+  const Vec3 u = tau_u - friction - beta;  // this order: kTustin bit-for-bit as before
+  const Vec3 fb = friction + beta;
   Vec3 r = Vec3::Zero();
   if (!start) {
     const Vec3& r_prev = out_.tau_ext;
     const Vec3& p_prev = out_.momentum;
     const double h = 0.5 * dt;
-    for (int i = 0; i < 3; ++i) {
-      const double k = options_.gain(i);
-      r(i) = ((1.0 - k * h) * r_prev(i) + k * (p(i) - p_prev(i) - h * (u_prev_(i) + u(i)))) /
-             (1.0 + k * h);
+    if (options_.discretisation == ObserverDiscretisation::kPeriodMean) {
+      for (int i = 0; i < 3; ++i) {
+        const double e = (p(i) - p_prev(i) - dt * tau_u(i) + h * (fb_prev_(i) + fb(i))) / dt;
+        const double a = std::exp(-options_.gain(i) * dt);
+        r(i) = a * r_prev(i) + (1.0 - a) * e;
+      }
+    } else {
+      for (int i = 0; i < 3; ++i) {
+        const double k = options_.gain(i);
+        r(i) = ((1.0 - k * h) * r_prev(i) + k * (p(i) - p_prev(i) - h * (u_prev_(i) + u(i)))) /
+               (1.0 + k * h);
+      }
     }
   }
   const Vec3 f = j.transpose().partialPivLu().solve(r);
   if (!Finite(r) || !Finite(f)) return ObserverStatus::kNotFinite;
   started_ = true;
   u_prev_ = u;
+  fb_prev_ = fb;
   out_.time = time;
   out_.tau_ext = r;
   out_.f_ext = f;

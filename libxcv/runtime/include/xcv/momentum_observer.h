@@ -13,7 +13,20 @@
 //       = ((1 - K0 dt/2) r_{k-1} + K0 (p_k - p_{k-1} - dt/2 (u_{k-1} + u_k))) / (1 + K0 dt/2)
 // (the second form, using r_{k-1} = K0 (p_{k-1} - p_0 - I_{k-1}), is what is computed),
 // which is the bilinear (Tustin) transform of K0 / (s + K0): pole (1 - K0 dt/2)/(1 + K0 dt/2),
-// positive (no ringing) while K0 dt < 2; the options keep K0 * max_dt <= 1.
+// positive (no ringing) while K0 dt < 2; the options keep K0 * max_dt <= 1 in this mode.
+//
+// That is ObserverDiscretisation::kTustin (the default), which treats every reading as the
+// value AT its time stamp. Pressure sensors with an anti-alias filter (and the simulator, which
+// logs the mean over each 10 ms period) report the MEAN over the period that ends at the time
+// stamp; the trapezoid then integrates the actuation torque half a sample late against the
+// momentum difference. ObserverDiscretisation::kPeriodMean integrates tau_u as that mean over
+// the period (dt tau_u,k) and the point values tau_mu + beta with the trapezoid, so
+//   e_k = (p_k - p_{k-1} - dt tau_u,k + dt/2 (tau_mu + beta)_{k-1} + dt/2 (tau_mu + beta)_k) / dt
+// is the mean external torque over the period, and solves r_dot = K0 (e - r) exactly for e
+// constant over the period (zero-order hold):
+//   r_k = a r_{k-1} + (1 - a) e_k,   a = exp(-K0 dt),
+// a pole in (0, 1) for every K0 dt > 0 (no K0 * max_dt limit in this mode). After a lost
+// sample (dt > period) the one reading stands for the whole dt (an approximation).
 //
 // tau_u comes from the six cylinder pressures: F_i = A_head,i p_head,i - A_rod,i p_rod,i per
 // cylinder group (areas of all `count` cylinders), tau_u = Kinematics::
@@ -57,6 +70,17 @@ enum class ObserverStatus {
 /// Stable lower-case name, e.g. "time_went_backwards".
 const char* ObserverStatusName(ObserverStatus status) noexcept;
 
+/// How Update turns the samples into the external-torque estimate (file comment).
+enum class ObserverDiscretisation {
+  kTustin = 0,  ///< trapezoid on every reading (readings are values at their time stamps)
+  kPeriodMean,  ///< pressures are means over the preceding period; exact zero-order hold
+};
+
+/// Stable lower-case name: "tustin", "period_mean".
+const char* ObserverDiscretisationName(ObserverDiscretisation d) noexcept;
+/// Parses an ObserverDiscretisationName; false (out untouched) if unknown.
+bool ParseObserverDiscretisation(const std::string& name, ObserverDiscretisation* out) noexcept;
+
 struct MomentumObserverOptions {
   /// Observer gain per absolute joint [1/s] (bandwidth K0 / 2 pi [Hz]); default 3 Hz.
   Vec3 gain = Vec3::Constant(2.0 * 3.14159265358979323846 * 3.0);
@@ -69,9 +93,13 @@ struct MomentumObserverOptions {
   /// outside it the sample is rejected.
   double min_pressure = -1.0e5;
   double max_pressure = 6.0e7;
+  /// Discretisation (file comment). Not in the model file's observer object (xcv-model v2 has
+  /// no field for it): ParseMomentumObserverOptions always gives kTustin.
+  ObserverDiscretisation discretisation = ObserverDiscretisation::kTustin;
 
-  /// True if gains are > 0, period in (0, max_dt], gain * max_dt <= 1 for every joint and
-  /// min_pressure < max_pressure; otherwise `why` (optional) names the field.
+  /// True if gains are > 0, period in (0, max_dt], gain * max_dt <= 1 for every joint (kTustin
+  /// only), the discretisation is known and min_pressure < max_pressure; otherwise `why`
+  /// (optional) names the field.
   bool IsValid(std::string* why) const;
 };
 
@@ -159,8 +187,9 @@ class MomentumObserver {
   // State of sample k-1. Equivalent to (p_0, I_{k-1}) through r_{k-1} = K0 (p_{k-1} - p_0 -
   // I_{k-1}), but without the ever-growing integral (no loss of precision over long runs).
   bool started_ = false;
-  Vec3 u_prev_ = Vec3::Zero();  // u_{k-1} = tau_u - tau_mu - beta [N m]
-  ObserverOutput out_;          // time, r, p of sample k-1
+  Vec3 u_prev_ = Vec3::Zero();   // u_{k-1} = tau_u - tau_mu - beta [N m]
+  Vec3 fb_prev_ = Vec3::Zero();  // (tau_mu + beta)_{k-1} [N m]
+  ObserverOutput out_;           // time, r, p of sample k-1
 };
 
 /// Outcome of adding a sample to the payload weigher.
