@@ -339,70 +339,106 @@ TEST(ForceTraceReplay, EqualsRunningTheObserverDirectly) {
   EXPECT_EQ(t.payload.t_begin, c.time[c.size() - 50]);
 }
 
-// The shipped digs against truth/soil_force. The bounds are those issue 5 measured with the
-// identified parameters (|F| RMS 6.4 % of peak, direction 6.1 deg, payload 0.48 % of rated,
-// tests/offline/identify_test.cc); a sign error would give ~200 %, a frame error (e.g. the
-// joint torques instead of the task wrench, or Fx/Fy swapped) tens of degrees.
-TEST(ForceTraceReplay, ShippedDigsAgreeWithTheTrueSoilForce) {
-  const Identified& id = IdentifiedParams();
-  ASSERT_TRUE(id.status.ok()) << id.status.ToString();
-  double mag = 0.0, dir = 0.0, mag_max = 0.0, dir_max = 0.0, pay = 0.0, pay_max = 0.0;
-  double swapped = 0.0;
+// Figures of a replay of the shipped digs against truth/soil_force (means over the 18 cycles).
+struct ShippedFigures {
+  double mag = 0.0, mag_max = 0.0;  // |F| RMS error in the dig, % of the peak force
+  double dir = 0.0, dir_max = 0.0;  // direction RMS error while |F| > peak / 2 [deg]
+  double pay = 0.0, pay_max = 0.0;  // payload |error|, % of rated
+  double swapped = 0.0;             // direction RMS with Fx and Fy swapped (negative control)
   int cycles = 0;
+};
+
+ShippedFigures MeasureShipped(const ReplayOptions& options, const char* label) {
+  ShippedFigures f;
+  const Identified& id = IdentifiedParams();
+  EXPECT_TRUE(id.status.ok()) << id.status.ToString();
+  if (!id.status.ok()) return f;
   double seconds = 0.0;
   std::size_t samples = 0;
   for (const std::string& name : ShippedDigLogs()) {
     LogFile log;
-    ASSERT_TRUE(ReadLog(ShippedLog(name), Machine(), &log).ok());
+    EXPECT_TRUE(ReadLog(ShippedLog(name), Machine(), &log).ok());
     for (const LogCycle& c : log.cycles) {
       ForceTrace t;
       const auto t0 = std::chrono::steady_clock::now();
-      ASSERT_TRUE(ReplayObserver(Machine(), id.params, ReplayOptions(), c, &t).ok());
+      EXPECT_TRUE(ReplayObserver(Machine(), id.params, options, c, &t).ok());
       seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       samples += c.size();
       ForceTraceErrors e;
       const Status s = CompareWithTruth(Machine(), t, c, &e);
-      ASSERT_TRUE(s.ok()) << s.ToString();
+      EXPECT_TRUE(s.ok()) << s.ToString();
       EXPECT_EQ(t.accepted(), static_cast<int>(c.size())) << c.id;
-      ASSERT_TRUE(e.has_payload_truth) << c.id;
+      EXPECT_TRUE(e.has_payload_truth) << c.id;
       std::printf(
-          "force_trace: %-14s peak %6.1f kN  |F| RMS %5.2f %% of peak  direction RMS %5.2f deg "
+          "force_trace %s: %-14s peak %6.1f kN  |F| RMS %5.2f %% of peak  direction RMS %5.2f deg "
           "(max %5.1f)  payload %6.0f kg for %6.0f kg (%+.2f %% of rated)\n",
-          c.id.c_str(), e.peak_force / 1e3, e.magnitude_percent, e.direction_rms_deg,
+          label, c.id.c_str(), e.peak_force / 1e3, e.magnitude_percent, e.direction_rms_deg,
           e.direction_max_deg, t.payload.mass, e.payload_true, e.payload_percent);
-      mag += e.magnitude_percent;
-      dir += e.direction_rms_deg;
-      mag_max = std::max(mag_max, e.magnitude_percent);
-      dir_max = std::max(dir_max, e.direction_rms_deg);
-      pay += std::abs(e.payload_percent);
-      pay_max = std::max(pay_max, std::abs(e.payload_percent));
+      f.mag += e.magnitude_percent;
+      f.dir += e.direction_rms_deg;
+      f.mag_max = std::max(f.mag_max, e.magnitude_percent);
+      f.dir_max = std::max(f.dir_max, e.direction_rms_deg);
+      f.pay += std::abs(e.payload_percent);
+      f.pay_max = std::max(f.pay_max, std::abs(e.payload_percent));
       // Negative control: the same trace with Fx and Fy swapped must fail the direction bound.
       ForceTrace bad = t;
       bad.f_ext.col(0).swap(bad.f_ext.col(1));
       ForceTraceErrors eb;
-      ASSERT_TRUE(CompareWithTruth(Machine(), bad, c, &eb).ok());
-      swapped += eb.direction_rms_deg;
-      ++cycles;
+      EXPECT_TRUE(CompareWithTruth(Machine(), bad, c, &eb).ok());
+      f.swapped += eb.direction_rms_deg;
+      ++f.cycles;
     }
   }
-  mag /= cycles;
-  dir /= cycles;
-  pay /= cycles;
-  swapped /= cycles;
+  const double n = std::max(1, f.cycles);
+  f.mag /= n;
+  f.dir /= n;
+  f.pay /= n;
+  f.swapped /= n;
   std::printf(
-      "force_trace: %d shipped digs: |F| RMS %.2f %% of peak (mean, max %.2f), direction RMS "
+      "force_trace %s: %d shipped digs: |F| RMS %.2f %% of peak (mean, max %.2f), direction RMS "
       "%.2f deg (mean, max %.2f), payload |error| %.2f %% of rated (mean, max %.2f); Fx/Fy "
       "swapped: direction %.1f deg; replay %.1f ms for %zu samples (%.2f us per sample)\n",
-      cycles, mag, mag_max, dir, dir_max, pay, pay_max, swapped, 1e3 * seconds, samples,
-      1e6 * seconds / static_cast<double>(samples));
-  EXPECT_EQ(cycles, 18);
-  EXPECT_LT(mag, 8.0);       // issue 5: 6.4 %
-  EXPECT_LT(mag_max, 15.0);  // issue 5: 11.7 %
-  EXPECT_LT(dir, 8.0);       // issue 5: 6.1 deg
-  EXPECT_LT(dir_max, 16.0);  // issue 5: 13.9 deg
-  EXPECT_LT(pay, 0.7);       // issue 5: 0.48 %
-  EXPECT_LT(pay_max, 1.5);   // issue 5: 1.15 %
-  EXPECT_GT(swapped, 20.0);
+      label, f.cycles, f.mag, f.mag_max, f.dir, f.dir_max, f.pay, f.pay_max, f.swapped,
+      1e3 * seconds, samples,
+      1e6 * seconds / static_cast<double>(std::max<std::size_t>(1, samples)));
+  return f;
+}
+
+// The shipped digs against truth/soil_force with the default observer (kTustin, 3 Hz). The
+// bounds are those issue 5 measured with the identified parameters (|F| RMS 6.37 % of peak,
+// direction 6.13 deg, payload 0.48 % of rated); a sign error would give ~200 %, a frame error
+// (e.g. the joint torques instead of the task wrench, or Fx/Fy swapped) tens of degrees.
+TEST(ForceTraceReplay, ShippedDigsAgreeWithTheTrueSoilForce) {
+  const ShippedFigures f = MeasureShipped(ReplayOptions(), "tustin 3 Hz");
+  EXPECT_EQ(f.cycles, 18);
+  EXPECT_LT(f.mag, 6.6);       // issue 5: 6.37 %
+  EXPECT_LT(f.mag_max, 12.5);  // 11.69 %
+  EXPECT_LT(f.dir, 6.4);       // 6.13 deg
+  EXPECT_LT(f.dir_max, 14.5);  // 13.91 deg
+  EXPECT_LT(f.pay, 0.7);       // 0.48 %
+  EXPECT_LT(f.pay_max, 1.5);   // 1.15 %
+  EXPECT_GT(f.swapped, 20.0);
+}
+
+// The same with ObserverDiscretisation::kPeriodMean (the pressures of the shipped logs are
+// means over each 10 ms period; docs/identification.md "Observer accuracy: what limits it"),
+// at 3 Hz (same bandwidth as the default) and at 5 Hz (the recommended setting).
+TEST(ForceTraceReplay, PeriodMeanDiscretisationOnTheShippedDigs) {
+  ReplayOptions o;
+  o.observer.discretisation = ObserverDiscretisation::kPeriodMean;
+  const ShippedFigures f3 = MeasureShipped(o, "period_mean 3 Hz");
+  o.observer.gain.setConstant(2.0 * 3.14159265358979323846 * 5.0);
+  const ShippedFigures f5 = MeasureShipped(o, "period_mean 5 Hz");
+  EXPECT_EQ(f3.cycles, 18);
+  EXPECT_EQ(f5.cycles, 18);
+  // Measured: 3 Hz 5.40 % (max 9.20) / 6.11 deg (max 15.43), payload 0.61 % (max 1.68);
+  // 5 Hz 4.65 % (max 8.52) / 5.79 deg (max 13.92), payload 0.73 % (max 1.77).
+  EXPECT_LT(f3.mag, 5.7);
+  EXPECT_LT(f3.dir, 6.4);
+  EXPECT_LE(f5.mag, 5.0);  // issue 5 target: met
+  EXPECT_LT(f5.dir, 6.1);  // issue 5 target 5 deg: NOT met
+  EXPECT_LT(f5.pay, 1.0);  // target: mean payload error <= 1 % of rated
+  EXPECT_GT(f5.swapped, 20.0);
 }
 
 TEST(ForceTraceReplay, RatesFromAngleDifferencesWithoutGyros) {
@@ -565,6 +601,7 @@ const Written& WrittenFile() {
     p.dynamics_sha256 = "d1g35t";
     p.dynamics_data_digest = id.params.provenance.data_digest;
     p.options.observer.gain = Vec3(10.0, 12.0, 14.0);
+    p.options.observer.discretisation = ObserverDiscretisation::kPeriodMean;
     p.options.payload_window = 40;
     p.options.payload_settle = 0.25;
     out.path = TempDir() + "/forces.h5";
@@ -595,6 +632,7 @@ TEST(ForceTraceFile, WriteReadRoundTripIsExact) {
   EXPECT_EQ(prov.options.payload_window, 40);
   EXPECT_EQ(prov.options.payload_settle, 0.25);
   EXPECT_TRUE(prov.options.use_logged_rates);
+  EXPECT_EQ(prov.options.observer.discretisation, ObserverDiscretisation::kPeriodMean);
 
   // Layout as documented, read with the raw API.
   const hid_t f = H5Fopen(w.path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
@@ -653,6 +691,20 @@ TEST(ForceTraceFile, ReadErrorsNameFileCycleAndField) {
   Status s = ReadForceTraces(fmt, &out);
   ExpectContains(s, {fmt, "format", "xcv-log", kForceTraceFormat});
   EXPECT_EQ(s.code(), StatusCode::kUnsupported);
+
+  // observer_discretisation: optional (absent = tustin, files from before it), checked if there.
+  const std::string disc = EditedCopy("bad_discretisation", [](hid_t f) {
+    ReplaceStringAttr(f, "observer_discretisation", "zoh");
+  });
+  s = ReadForceTraces(disc, &out);
+  ExpectContains(s, {disc, "observer_discretisation", "zoh", "period_mean"});
+  const std::string old_file =
+      EditedCopy("no_discretisation", [](hid_t f) { H5Adelete(f, "observer_discretisation"); });
+  std::vector<ForceTrace> old_traces;
+  ForceTraceProvenance old_prov;
+  s = ReadForceTraces(old_file, &old_traces, &old_prov);
+  EXPECT_TRUE(s.ok()) << s.ToString();
+  EXPECT_EQ(old_prov.options.observer.discretisation, ObserverDiscretisation::kTustin);
 
   const std::string missing =
       EditedCopy("missing_dataset", [](hid_t f) { H5Ldelete(f, "cycles/001/f_xcv", H5P_DEFAULT); });

@@ -168,6 +168,13 @@ int main(int argc, char** argv) {
                    "observer bandwidth K0 / 2 pi [Hz], the same for every joint")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  std::string discretisation = xcv::ObserverDiscretisationName(ro.observer.discretisation);
+  replay
+      ->add_option("--discretisation", discretisation,
+                   "tustin (readings are values at their time stamps) or period_mean (pressures "
+                   "are means over the preceding period; exact zero-order hold)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"tustin", "period_mean"}));
   replay
       ->add_option("--max-dt", ro.observer.max_dt,
                    "largest accepted time step [s]; longer gaps restart the observer")
@@ -194,6 +201,9 @@ int main(int argc, char** argv) {
 
   if (*replay) {
     ro.observer.gain.setConstant(2.0 * 3.14159265358979323846 * bandwidth);
+    if (!xcv::ParseObserverDiscretisation(discretisation, &ro.observer.discretisation)) {
+      return Fail("--discretisation: unknown " + discretisation);
+    }
     ro.use_logged_rates = !replay_angle_rates;
     rr.provenance.tool = "xcv-identify replay";
     rr.provenance.tool_version = XCV_VERSION;

@@ -271,6 +271,15 @@ Status ReadProvenance(hid_t file, ForceTraceProvenance* p) {
       ReqIntRange(file, "", "payload_window", 1, PayloadWeigher::kMaxWindow, &o.payload_window));
   XCV_RETURN_IF_ERROR(ReqDouble(file, "", "payload_max_rate", &o.payload_max_rate));
   XCV_RETURN_IF_ERROR(ReqDouble(file, "", "payload_settle", &o.payload_settle));
+  // Optional (files written before it existed are kTustin, the only mode then).
+  std::optional<std::string> disc;
+  XCV_RETURN_IF_ERROR(h5::ReadStringAttribute(file, "observer_discretisation",
+                                              "observer_discretisation", false, &disc));
+  o.observer.discretisation = ObserverDiscretisation::kTustin;
+  if (disc && !ParseObserverDiscretisation(*disc, &o.observer.discretisation)) {
+    return Invalid("observer_discretisation: '" + *disc +
+                   "' is not one of 'tustin', 'period_mean'");
+  }
   std::vector<double> gain;
   XCV_RETURN_IF_ERROR(ReadDoubles(file, "", "observer_gain", 0, 3, &gain, nullptr));
   o.observer.gain = Vec3(gain[0], gain[1], gain[2]);
@@ -489,6 +498,8 @@ Status WriteForceTraces(const std::string& path, const std::vector<ForceTrace>& 
   tree.SetAttribute("", "observer_max_dt", o.observer.max_dt);
   tree.SetAttribute("", "observer_min_pressure", o.observer.min_pressure);
   tree.SetAttribute("", "observer_max_pressure", o.observer.max_pressure);
+  tree.SetAttribute("", "observer_discretisation",
+                    std::string(ObserverDiscretisationName(o.observer.discretisation)));
   tree.SetAttribute("", "use_logged_rates", static_cast<long long>(o.use_logged_rates ? 1 : 0));
   tree.SetAttribute("", "payload_window", static_cast<long long>(o.payload_window));
   tree.SetAttribute("", "payload_max_rate", o.payload_max_rate);
