@@ -101,22 +101,22 @@ void FillsTheBucketOnTrainingTerrain([[maybe_unused]] const Model* model,
   EXPECT_LE(result->modulated.rounds[0].fill, 1.0 + 1e-9);  // spill beyond rated
 }
 
-// Target: modulated peak <= 1.15 F_th. NOT MET: measured 1.40 F_th (nominal 1.81) with the
-// shipped model (c1 = 10, bucket rate limit 0.7 rad/s). The remaining peak comes while the PI
-// lags the plan's fast lift and the observer (3 Hz) lags the force (docs/evaluation.md).
+// Target: modulated peak <= 1.15 F_th. NOT MET: measured 1.36 F_th (nominal 1.80) with the
+// shipped model (c1 = 10, bucket rate limit 0.7 rad/s). The peak comes at the turn from
+// penetration to drag while the tooth stalls behind its target (docs/evaluation.md).
 // Asserted as a regression bound until the planner meets it.
 void ModulatedPeakRegressionBound([[maybe_unused]] const Model* model,
                                   const EvalComparison* result) {
   const double peak = result->modulated.peak_ratio();
-  EXPECT_LE(peak, 1.6);  // target 1.15, measured 1.40
+  EXPECT_LE(peak, 1.6);  // target 1.15, measured 1.36
   EXPECT_LE(peak, result->nominal.peak_ratio());
 }
 
 // Target: accumulated excess at least 4x lower modulated than nominal. NOT MET: measured ratio
-// 2.5 (1.21 vs 0.48 x 1e5 N s; the paper: 1.72 and 2.40). Regression bound.
+// 2.9 (1.20 vs 0.41 x 1e5 N s; the paper: 1.72 and 2.40). Regression bound.
 void ExcessRatioRegressionBound([[maybe_unused]] const Model* model, const EvalComparison* result) {
   EXPECT_GT(result->nominal.excess(), 0.0);
-  EXPECT_GE(result->excess_ratio(), 2.0);  // target 4, measured 2.5
+  EXPECT_GE(result->excess_ratio(), 2.0);  // target 4, measured 2.9
 }
 
 // The metrics agree with the traces they come from, and the observer sees the true force.
@@ -235,9 +235,13 @@ TEST(EvaluationTest, ThreeNominalRoundsOnFlatGroundEndWithoutFault) {
   const Status s = RunEvalCase(model, c, false, options, &run);
   ASSERT_TRUE(s.ok()) << s.ToString();
   ASSERT_EQ(run.rounds.size(), 3u);
+  // Without modulation a round may end in a retreat (force above retreat_factor F_th, the
+  // planner's defined answer), never in a fault.
   for (const EvalRound& r : run.rounds) {
+    EXPECT_TRUE(r.begun) << "round " << r.round << ": " << r.reason;
     EXPECT_FALSE(r.fault) << "round " << r.round << ": " << r.reason;
-    EXPECT_EQ(r.end_state, "done") << "round " << r.round << ": " << r.reason;
+    EXPECT_TRUE(r.end_state == "done" || (r.end_state == "retreat" && r.reason == "force_limit"))
+        << "round " << r.round << ": " << r.end_state << " " << r.reason;
   }
 }
 
