@@ -215,13 +215,12 @@ bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept
     const double step = params_.max_bucket_rate * model_.trajectory.dmp.dt;
     phi = out_.phi + std::clamp(phi - out_.phi, -step, step);
   }
-  BucketAngleStatus status = b.status;
-  if (kin_->Inverse(Vec3(tip.x(), tip.y(), phi), &theta) != IkStatus::kOk) {
-    // The angle asked for is outside the joint limits here (e.g. the bucket at its stop at the
-    // end of a deep drag): ride at the nearest reachable angle.
-    status = BucketAngleStatus::kNoReachableAngle;
-    if (!NearestReachablePhi(*kin_, tip, phi, ReachablePhiSearch{}, &phi, &theta)) return false;
-  }
+  // Outside the joint limits (e.g. the bucket at its stop at the end of a deep drag), ride at
+  // the nearest reachable angle.
+  const double wanted = phi;
+  if (!NearestReachablePhi(*kin_, tip, wanted, ReachablePhiSearch{}, &phi, &theta)) return false;
+  const BucketAngleStatus status =
+      phi == wanted ? b.status : BucketAngleStatus::kNoReachableAngle;
   if (carve) {
     const double inv_dt = 1.0 / model_.trajectory.dmp.dt;
     for (int j = 0; j < 3; ++j) {
