@@ -12,3 +12,8 @@ xcv_add_bench(xcv_sim_bench sim_bench.cc xcv::sim)
 xcv_add_bench(xcv_mlp_train_bench mlp_train_bench.cc xcv::offline)
 xcv_add_bench(xcv_terrain_features_bench terrain_features_bench.cc xcv::sim)
 xcv_add_bench(xcv_planner_bench planner_bench.cc xcv::sim)
+
+# Diagnostic of the soil-force chatter (plain program, not a benchmark).
+add_executable(soil_chatter_diag soil_chatter_diag.cc)
+target_link_libraries(soil_chatter_diag PRIVATE xcv::sim)
+target_compile_definitions(soil_chatter_diag PRIVATE XCV_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
