@@ -2,6 +2,7 @@
 // slope beside a trench and the trench depth below it, against the terrain's ground truth.
 #include "xcv/dig_task.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -162,6 +163,69 @@ TEST(DigTaskParams, ValidationNamesTheField) {
   EXPECT_NE(why.find("extractor."), std::string::npos) << why;
   DigTaskExtractor ex;
   EXPECT_FALSE(ex.Init(p, 100).ok());
+  p = DigTaskParams{};
+  p.ground_z_max = 0.5;
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_EQ(why.rfind("ground_z_max: ", 0), 0u) << why;
+}
+
+// The model file's form (payload.dig_task) and the header's numbers: one field list, every
+// field of either form comes back.
+TEST(DigTaskParams, JsonAndNumbersRoundTrip) {
+  DigTaskParams p;
+  p.trench_half_width = 0.5;
+  p.ground_z_min = 0.7;
+  p.ground_z_max = 2.0;
+  p.extractor.x_max = 10.0;
+  p.extractor.ray_binning = false;
+  p.extractor.pit_on_ramp = false;
+  p.extractor.min_bins = 15;
+  p.extractor.max_lm_trials = 2500;
+  p.extractor.comparison_scale_min = 0.03;
+  const std::vector<double> v = DigTaskNumbers(p);
+  const std::vector<std::string> names = DigTaskNumberNames();
+  ASSERT_EQ(v.size(), names.size());
+  EXPECT_EQ(names.front(), "trench_half_width");
+  EXPECT_EQ(names.back(), "extractor.max_lm_trials");
+  EXPECT_NE(v, DigTaskNumbers(DigTaskParams{}));
+  DigTaskParams back;
+  ASSERT_TRUE(ParseDigTaskParams(DigTaskParamsToJson(p), "t", &back).ok());
+  EXPECT_EQ(DigTaskNumbers(back), v);
+  EXPECT_FALSE(back.extractor.ray_binning);
+  EXPECT_EQ(back.extractor.min_bins, 15);
+  EXPECT_EQ(back.extractor.x_max, 10.0);
+  DigTaskParams from_numbers;
+  ASSERT_TRUE(DigTaskParamsFromNumbers(v.data(), v.size(), "d", &from_numbers).ok());
+  EXPECT_EQ(DigTaskNumbers(from_numbers), v);
+  EXPECT_EQ(from_numbers.extractor.max_lm_trials, 2500);
+  // Every JSON field is one number (the extractor's z_min / z_max are not in either form).
+  const Json j = DigTaskParamsToJson(p);
+  EXPECT_EQ(j.size() - 1 + j["extractor"].size(), v.size());
+}
+
+TEST(DigTaskParams, BadNumbersAreNamed) {
+  std::vector<double> v = DigTaskNumbers(DigTaskParams{});
+  DigTaskParams out;
+  Status st = DigTaskParamsFromNumbers(v.data(), v.size() - 1, "dig_task", &out);
+  EXPECT_NE(st.message().find("dig_task: expected " + std::to_string(v.size()) + " numbers"),
+            std::string::npos)
+      << st.message();
+  const std::vector<std::string> names = DigTaskNumberNames();
+  auto at = [&](const std::string& name) {
+    return static_cast<std::size_t>(std::find(names.begin(), names.end(), name) - names.begin());
+  };
+  std::vector<double> w = v;
+  w[at("extractor.min_bins")] = 12.5;
+  st = DigTaskParamsFromNumbers(w.data(), w.size(), "dig_task", &out);
+  EXPECT_EQ(st.message(), "dig_task.extractor.min_bins: expected an integer");
+  w = v;
+  w[at("extractor.ray_binning")] = 2.0;
+  st = DigTaskParamsFromNumbers(w.data(), w.size(), "dig_task", &out);
+  EXPECT_EQ(st.message(), "dig_task.extractor.ray_binning: expected 0 or 1");
+  w = v;
+  w[at("ground_z_min")] = 0.1;  // below the trench band
+  st = DigTaskParamsFromNumbers(w.data(), w.size(), "dig_task", &out);
+  EXPECT_EQ(st.message().rfind("dig_task.trench_half_width: ", 0), 0u) << st.message();
 }
 
 }  // namespace

@@ -206,8 +206,12 @@ TEST_F(ModelFileTest, TruncatedFile) {
 
 TEST_F(ModelFileTest, WrongFormatOrVersion) {
   Json j = AsJson(text_);
-  j["version"] = 3;
-  ExpectRejected(DumpJson(j), StatusCode::kUnsupported, "version: 3 is not supported");
+  j["version"] = 4;  // newer than this build
+  ExpectRejected(DumpJson(j), StatusCode::kUnsupported,
+                 "version: 4 is not supported (this build reads versions 2 to 3; the file is "
+                 "newer than this build)");
+  j["version"] = 0;
+  ExpectRejected(DumpJson(j), StatusCode::kUnsupported, "version: 0 is not supported");
   j["version"] = 1;  // the first format: told to re-export
   ExpectRejected(DumpJson(j), StatusCode::kUnsupported, "version: 1 is the first model format");
   ExpectRejected(DumpJson(j), StatusCode::kUnsupported, "re-export the model with xcv-export");
@@ -427,6 +431,117 @@ TEST_F(ModelFileTest, UnknownFieldsAreRejected) {
                  "payload.trajectory.dmp.alpha_z: unknown field");
 }
 
+// v3: the observer's discretisation and the dig-task settings survive the round trip.
+TEST_F(ModelFileTest, RoundTripOfDiscretisationAndDigTask) {
+  EXPECT_EQ(AsJson(text_)["version"], 3);
+  Model m = model_;
+  m.observer.discretisation = ObserverDiscretisation::kPeriodMean;
+  m.observer.gain = Vec3::Constant(2.0 * 3.14159265358979323846 * 5.0);  // > 1 / max_dt
+  m.dig_task.trench_half_width = 0.45;
+  m.dig_task.ground_z_min = 0.8;
+  m.dig_task.ground_z_max = 2.5;
+  m.dig_task.extractor.depth_prior = 0.25;
+  m.dig_task.extractor.ray_binning = false;
+  m.dig_task.extractor.min_bins = 14;
+  m.dig_task.extractor.max_lm_trials = 3000;
+  ASSERT_TRUE(ComputeTestVectors(&m, 3).ok());
+  const std::string text = SerializeModel(m);
+  const Json j = AsJson(text);
+  EXPECT_EQ(j["payload"]["observer"]["discretisation"], "period_mean");
+  EXPECT_EQ(j["payload"]["dig_task"]["trench_half_width"], 0.45);
+  EXPECT_EQ(j["payload"]["dig_task"]["extractor"]["ray_binning"], false);
+  EXPECT_EQ(j["payload"]["dig_task"]["extractor"]["min_bins"], 14);
+  EXPECT_FALSE(j["payload"]["dig_task"]["extractor"].contains("z_min"));  // the bands set it
+  Model back;
+  const Status st = ParseModel(text, "model.json", &back);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EXPECT_EQ(back.observer.discretisation, ObserverDiscretisation::kPeriodMean);
+  EXPECT_EQ(back.observer.gain, m.observer.gain);
+  EXPECT_EQ(DigTaskNumbers(back.dig_task), DigTaskNumbers(m.dig_task));
+  EXPECT_EQ(back.dig_task.extractor.min_bins, 14);
+  EXPECT_FALSE(back.dig_task.extractor.ray_binning);
+  EXPECT_EQ(SerializeModel(back), text);
+  // The embedded observer vector was computed with the period-mean form: the same samples
+  // through a Tustin observer give other forces, so the file no longer verifies.
+  EXPECT_NE(m.observer_vector.back().f_ext, model_.observer_vector.back().f_ext);
+  Json tustin = j;
+  tustin["payload"]["observer"]["discretisation"] = "tustin";
+  tustin["payload"]["observer"]["gain"] = {10.0, 10.0, 10.0};
+  ExpectRejected(Resign(tustin), StatusCode::kCorrupt, "payload.test_vectors.observer[");
+}
+
+TEST_F(ModelFileTest, BadDiscretisationAndDigTaskAreNamed) {
+  Json j = AsJson(text_);
+  j["payload"]["observer"]["discretisation"] = "zoh";
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.observer.discretisation: unknown \"zoh\" (tustin, period_mean)");
+  j = AsJson(text_);
+  j["payload"]["observer"].erase("discretisation");  // required in v3
+  ExpectRejected(Resign(j), StatusCode::kNotFound, "payload.observer.discretisation: missing");
+  j = AsJson(text_);
+  j["payload"].erase("dig_task");
+  ExpectRejected(Resign(j), StatusCode::kNotFound, "payload.dig_task: missing");
+  j = AsJson(text_);
+  j["payload"]["dig_task"]["ground_z_max"] = 0.5;  // below ground_z_min
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.dig_task.ground_z_max: ");
+  j = AsJson(text_);
+  j["payload"]["dig_task"]["trench_half_width"] = 1.2;  // overlaps the ground band
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.dig_task.trench_half_width: ");
+  j = AsJson(text_);
+  j["payload"]["dig_task"]["extractor"]["tukey_c"] = -1.0;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.dig_task.extractor.tukey_c");
+  j = AsJson(text_);
+  j["payload"]["dig_task"]["extractor"]["min_bins"] = 12.5;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.dig_task.extractor.min_bins: expected an integer");
+  j = AsJson(text_);
+  j["payload"]["dig_task"]["extractor"]["ray_binning"] = 1;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.dig_task.extractor.ray_binning");
+  j = AsJson(text_);
+  j["payload"]["dig_task"]["extractor"]["z_min"] = -1.0;  // the bands replace it
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.dig_task.extractor.z_min: unknown field");
+  j = AsJson(text_);
+  j["payload"]["dig_task"]["extractor"].erase("starts");
+  ExpectRejected(Resign(j), StatusCode::kNotFound, "payload.dig_task.extractor.starts: missing");
+}
+
+// A version-2 file: no discretisation (tustin), no dig_task (DigTaskParams' defaults).
+TEST_F(ModelFileTest, Version2FilesStillRead) {
+  Json j = AsJson(text_);
+  j["version"] = 2;
+  j["payload"]["observer"].erase("discretisation");
+  j["payload"].erase("dig_task");
+  Model back;
+  Status st = ParseModel(Resign(j), "model.json", &back);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EXPECT_EQ(back.observer.discretisation, ObserverDiscretisation::kTustin);
+  EXPECT_EQ(DigTaskNumbers(back.dig_task), DigTaskNumbers(DigTaskParams{}));
+  EXPECT_EQ(back.observer.gain, model_.observer.gain);
+  // Written again, it is a v3 file with both fields.
+  EXPECT_EQ(AsJson(SerializeModel(back))["version"], 3);
+  EXPECT_EQ(AsJson(SerializeModel(back))["payload"]["observer"]["discretisation"], "tustin");
+  // The v3 fields are unknown in a v2 file.
+  Json bad = j;
+  bad["payload"]["observer"]["discretisation"] = "tustin";
+  ExpectRejected(Resign(bad), StatusCode::kInvalidArgument,
+                 "payload.observer.discretisation: unknown field");
+  bad = j;
+  bad["payload"]["dig_task"] = DigTaskParamsToJson(DigTaskParams{});
+  ExpectRejected(Resign(bad), StatusCode::kInvalidArgument, "payload.dig_task: unknown field");
+
+  // The shipped example model as the v2 writer wrote it (models/example.json before v3).
+  const std::string v2_path = std::string(XCV_TEST_DATA_DIR) + "/model_v2_example.json";
+  std::string text;
+  ASSERT_TRUE(ReadTextFile(v2_path, &text).ok());
+  ASSERT_EQ(AsJson(text)["version"], 2);
+  st = ReadModel(v2_path, &back);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EXPECT_EQ(back.observer.discretisation, ObserverDiscretisation::kTustin);
+  EXPECT_EQ(DigTaskNumbers(back.dig_task), DigTaskNumbers(DigTaskParams{}));
+  EXPECT_TRUE(VerifyModel(back).ok());
+}
+
 TEST(ModelFile, MissingFileIsNamed) {
   Model m;
   const Status st = ReadModel("/nonexistent/model.json", &m);
@@ -439,6 +554,9 @@ TEST(ModelFile, ShippedExampleModelLoads) {
   const Status st = ReadModel(std::string(XCV_SOURCE_DIR) + "/models/example.json", &m);
   ASSERT_TRUE(st.ok()) << st.ToString();
   EXPECT_FALSE(m.provenance.description.empty());
+  std::string text;
+  ASSERT_TRUE(ReadTextFile(std::string(XCV_SOURCE_DIR) + "/models/example.json", &text).ok());
+  EXPECT_EQ(AsJson(text)["version"], kModelVersion);  // regenerated with the v3 writer
 }
 
 }  // namespace

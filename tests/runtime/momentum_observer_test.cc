@@ -215,12 +215,29 @@ TEST(MomentumObserverOptions, PeriodMeanHasNoGainTimesMaxDtLimit) {
   EXPECT_STREQ(ObserverDiscretisationName(d), "period_mean");
   EXPECT_FALSE(ParseObserverDiscretisation("zoh", &d));
   EXPECT_EQ(d, ObserverDiscretisation::kPeriodMean);
-  // The model file's observer object has no field for it (xcv-model v2): always kTustin.
+  // The JSON form carries it (xcv-model v3): the round trip keeps tustin.
   MomentumObserverOptions back;
   back.discretisation = ObserverDiscretisation::kPeriodMean;
   ASSERT_TRUE(
       ParseMomentumObserverOptions(MomentumObserverOptionsToJson(o), "observer", &back).ok());
   EXPECT_EQ(back.discretisation, ObserverDiscretisation::kTustin);
+  MomentumObserverOptions pm = o;
+  pm.discretisation = ObserverDiscretisation::kPeriodMean;
+  Json j = MomentumObserverOptionsToJson(pm);
+  EXPECT_EQ(j["discretisation"], "period_mean");
+  ASSERT_TRUE(ParseMomentumObserverOptions(j, "observer", &back).ok());
+  EXPECT_EQ(back.discretisation, ObserverDiscretisation::kPeriodMean);
+  // The v2 form has no such field (unknown there) and gives tustin.
+  Status st = ParseMomentumObserverOptions(j, "observer", &back, ObserverJsonForm::kV2);
+  EXPECT_EQ(st.message(), "observer.discretisation: unknown field");
+  j.erase("discretisation");
+  ASSERT_TRUE(ParseMomentumObserverOptions(j, "observer", &back, ObserverJsonForm::kV2).ok());
+  EXPECT_EQ(back.discretisation, ObserverDiscretisation::kTustin);
+  st = ParseMomentumObserverOptions(j, "observer", &back);
+  EXPECT_EQ(st.message(), "observer.discretisation: missing");
+  j["discretisation"] = "zoh";
+  st = ParseMomentumObserverOptions(j, "observer", &back);
+  EXPECT_EQ(st.message(), "observer.discretisation: unknown \"zoh\" (tustin, period_mean)");
 }
 
 // --- step response -----------------------------------------------------------------------------

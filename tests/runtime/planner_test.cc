@@ -120,8 +120,8 @@ TEST_F(PlannerTest, WithoutModulationItCommandsTheNominalPlan) {
     ASSERT_NE(out.state, PlannerState::kFault) << PlannerReasonName(out.reason) << " at " << k;
     ASSERT_LT((out.tip_target - plan.position[static_cast<std::size_t>(k)]).norm(), 1e-9) << k;
     // The rate feed-forward is the target's change per step while digging, zero once done.
-    const Vec3 rate = out.state == PlannerState::kDone ? Vec3::Zero()
-                                                       : Vec3((out.theta_target - last) / 0.01);
+    const Vec3 rate =
+        out.state == PlannerState::kDone ? Vec3::Zero() : Vec3((out.theta_target - last) / 0.01);
     ASSERT_LT((out.theta_d_target - rate).norm(), 1e-9) << k;
     last = out.theta_target;
     // The joint target reaches the tooth target.
@@ -235,6 +235,54 @@ TEST_F(PlannerTest, DefinedBehaviourOutsideADig) {
   TerrainPoints empty(0, 3);
   EXPECT_EQ(planner_.Begin(empty, now), PlannerState::kFault);
   EXPECT_EQ(planner_.output().reason, PlannerReason::kScanUnusable);
+}
+
+// The planner builds its observer and its task extractor from the model (xcv-model v3:
+// payload.observer.discretisation and payload.dig_task), not from defaults.
+TEST(PlannerModel, UsesTheModelsObserverDiscretisationAndDigTask) {
+  Model m = ExampleModel();
+  m.observer.discretisation = ObserverDiscretisation::kPeriodMean;
+  m.observer.gain = Vec3::Constant(2.0 * 3.14159265358979323846 * 5.0);  // tustin: too fast
+  ASSERT_TRUE(ComputeTestVectors(&m).ok());
+  Planner p;
+  ASSERT_TRUE(p.Init(m).ok());
+  EXPECT_EQ(p.observer().options().discretisation, ObserverDiscretisation::kPeriodMean);
+  EXPECT_EQ(p.observer().options().gain, m.observer.gain);
+  Planner tustin;
+  ASSERT_TRUE(tustin.Init(ExampleModel()).ok());
+  EXPECT_EQ(tustin.observer().options().discretisation, ObserverDiscretisation::kTustin);
+
+  const PlannerInput now = Sensors(ExampleModel(), 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+  ASSERT_EQ(tustin.Begin(FlatScan(), now, 0), PlannerState::kDigging);
+  const TaskParams defaults = tustin.task();
+  // Other bands (as if xcv-train had been run with them): the planner's T is what an extractor
+  // with those settings gives on the same scan, and not the defaults' T.
+  Model banded = ExampleModel();
+  banded.dig_task.trench_half_width = 0.3;
+  banded.dig_task.ground_z_min = 1.2;
+  banded.dig_task.ground_z_max = 2.5;
+  DigTaskExtractor reference;
+  ASSERT_TRUE(reference.Init(banded.dig_task, 40000).ok());
+  DigTask expected;
+  ASSERT_EQ(reference.Extract(FlatScan(), &expected), TerrainFeatureStatus::kOk);
+  Planner pb;
+  ASSERT_TRUE(pb.Init(banded).ok());
+  ASSERT_EQ(pb.Begin(FlatScan(), now, 0), PlannerState::kDigging);
+  EXPECT_EQ(pb.task().slope, expected.task.slope);
+  EXPECT_EQ(pb.task().depth, expected.task.depth);
+  EXPECT_TRUE(pb.task().slope != defaults.slope || pb.task().depth != defaults.depth);
+  // Settings under which this scan is unusable make Begin fail where the defaults plan.
+  Model strict = ExampleModel();
+  strict.dig_task.extractor.min_roi_points = 1000000000;
+  Planner ps;
+  ASSERT_TRUE(ps.Init(strict).ok());
+  EXPECT_EQ(ps.Begin(FlatScan(), now, 0), PlannerState::kFault);
+  EXPECT_EQ(ps.output().reason, PlannerReason::kScanUnusable);
+  // Invalid settings are refused at Init, naming the section.
+  strict.dig_task.ground_z_max = 0.1;
+  const Status st = ps.Init(strict);
+  EXPECT_FALSE(st.ok());
+  EXPECT_EQ(st.message().rfind("dig_task: ", 0), 0u) << st.message();
 }
 
 TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {

@@ -246,6 +246,17 @@ Status Build(const ModelData& d, Model* out) {
   m.observer.max_dt = orr.Next();
   m.observer.min_pressure = orr.Next();
   m.observer.max_pressure = orr.Next();
+  const double disc = orr.Next();
+  if (disc == static_cast<double>(ObserverDiscretisation::kTustin)) {
+    m.observer.discretisation = ObserverDiscretisation::kTustin;
+  } else if (disc == static_cast<double>(ObserverDiscretisation::kPeriodMean)) {
+    m.observer.discretisation = ObserverDiscretisation::kPeriodMean;
+  } else {
+    return Invalid("observer[7]", "discretisation " + std::to_string(disc) +
+                                      " is not 0 (tustin) or 1 (period_mean)");
+  }
+  XCV_RETURN_IF_ERROR(
+      DigTaskParamsFromNumbers(d.dig_task.data, d.dig_task.size, "dig_task", &m.dig_task));
 
   XCV_RETURN_IF_ERROR(CheckSize(d.planner, "planner", kModelDataPlannerSize));
   m.planner.modulation = d.planner_modulation;

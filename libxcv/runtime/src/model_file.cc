@@ -258,6 +258,9 @@ Status CheckContents(const Model& m) {
                                                   "payload.trajectory.dmp.dt = " +
                                                   Num(dt) + " s (the observer runs every step)");
   }
+  if (!m.dig_task.IsValid(&why)) {
+    return Status::Error(StatusCode::kInvalidArgument, FieldPath("payload.dig_task", why));
+  }
   if (!m.planner.IsValid(&why)) {
     return Status::Error(StatusCode::kInvalidArgument, FieldPath("payload.planner", why));
   }
@@ -275,6 +278,7 @@ Json PayloadToJson(const Model& m) {
               {"trajectory", TrajectoryModelToJson(m.trajectory)},
               {"dynamics", DynamicsParamsToJson(m.dynamics)},
               {"observer", MomentumObserverOptionsToJson(m.observer)},
+              {"dig_task", DigTaskParamsToJson(m.dig_task)},
               {"planner", PlannerParamsToJson(m.planner)},
               {"provenance", ProvenanceToJson(m.provenance)},
               {"test_vectors", TestVectorsToJson(m)}};
@@ -422,11 +426,22 @@ Status ParseModel(const std::string& text, const std::string& source, Model* out
         GetString(file, "", "format", &format).ok() && format == kModelFormat) {
       return Status::Error(StatusCode::kUnsupported,
                            "version: 1 is the first model format, without force threshold, "
-                           "dynamics, observer and planner sections; this build reads version " +
+                           "dynamics, observer and planner sections; this build reads versions " +
+                               std::to_string(kOldestModelVersion) + " to " +
                                std::to_string(kModelVersion) +
                                ": re-export the model with xcv-export");
     }
-    XCV_RETURN_IF_ERROR(CheckFormatVersion(file, kModelFormat, kModelVersion));
+    XCV_RETURN_IF_ERROR(GetString(file, "", "format", &format));
+    if (format != kModelFormat) return CheckFormatVersion(file, kModelFormat, kModelVersion);
+    XCV_RETURN_IF_ERROR(GetInt(file, "", "version", &version));
+    if (version < kOldestModelVersion || version > kModelVersion) {
+      return Status::Error(
+          StatusCode::kUnsupported,
+          "version: " + std::to_string(version) + " is not supported (this build reads versions " +
+              std::to_string(kOldestModelVersion) + " to " + std::to_string(kModelVersion) +
+              (version > kModelVersion ? "; the file is newer than this build)" : ")"));
+    }
+    const bool v2 = version == 2;
     XCV_RETURN_IF_ERROR(CheckKnownKeys(file, "", {"format", "version", "payload", "digest"}));
     const Json* payload = nullptr;
     XCV_RETURN_IF_ERROR(GetObject(file, "", "payload", &payload));
@@ -446,9 +461,15 @@ Status ParseModel(const std::string& text, const std::string& source, Model* out
                                value + " (the file was changed or damaged after it was written)");
     }
     const std::string pp = "payload";
-    XCV_RETURN_IF_ERROR(CheckKnownKeys(*payload, pp,
-                                       {"machine", "trajectory", "dynamics", "observer", "planner",
-                                        "provenance", "test_vectors"}));
+    if (v2) {
+      XCV_RETURN_IF_ERROR(CheckKnownKeys(*payload, pp,
+                                         {"machine", "trajectory", "dynamics", "observer",
+                                          "planner", "provenance", "test_vectors"}));
+    } else {
+      XCV_RETURN_IF_ERROR(CheckKnownKeys(*payload, pp,
+                                         {"machine", "trajectory", "dynamics", "observer",
+                                          "dig_task", "planner", "provenance", "test_vectors"}));
+    }
     Model m;
     const Json* section = nullptr;
     XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "machine", &section));
@@ -458,7 +479,13 @@ Status ParseModel(const std::string& text, const std::string& source, Model* out
     XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "dynamics", &section));
     XCV_RETURN_IF_ERROR(ParseDynamicsParams(*section, "payload.dynamics", &m.dynamics));
     XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "observer", &section));
-    XCV_RETURN_IF_ERROR(ParseMomentumObserverOptions(*section, "payload.observer", &m.observer));
+    XCV_RETURN_IF_ERROR(ParseMomentumObserverOptions(
+        *section, "payload.observer", &m.observer,
+        v2 ? ObserverJsonForm::kV2 : ObserverJsonForm::kWithDiscretisation));
+    if (!v2) {  // v2: DigTaskParams' defaults, what xcv-train used before v3
+      XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "dig_task", &section));
+      XCV_RETURN_IF_ERROR(ParseDigTaskParams(*section, "payload.dig_task", &m.dig_task));
+    }
     XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "planner", &section));
     XCV_RETURN_IF_ERROR(ParsePlannerParams(*section, "payload.planner", &m.planner));
     XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "provenance", &section));

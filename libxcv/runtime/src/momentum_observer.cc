@@ -75,13 +75,26 @@ bool MomentumObserverOptions::IsValid(std::string* why) const {
 }
 
 Status ParseMomentumObserverOptions(const Json& j, const std::string& path,
-                                    MomentumObserverOptions* out) {
+                                    MomentumObserverOptions* out, ObserverJsonForm form) {
   if (!j.is_object()) {
     return Status::Error(StatusCode::kInvalidArgument, path + ": expected an object");
   }
-  XCV_RETURN_IF_ERROR(
-      CheckKnownKeys(j, path, {"gain", "period", "max_dt", "min_pressure", "max_pressure"}));
   MomentumObserverOptions o;
+  if (form == ObserverJsonForm::kWithDiscretisation) {
+    XCV_RETURN_IF_ERROR(CheckKnownKeys(
+        j, path, {"gain", "period", "max_dt", "min_pressure", "max_pressure", "discretisation"}));
+    std::string name;
+    XCV_RETURN_IF_ERROR(GetString(j, path, "discretisation", &name));
+    if (!ParseObserverDiscretisation(name, &o.discretisation)) {
+      return Status::Error(
+          StatusCode::kInvalidArgument,
+          FieldPath(path, "discretisation") + ": unknown \"" + name + "\" (tustin, period_mean)");
+    }
+  } else {
+    XCV_RETURN_IF_ERROR(
+        CheckKnownKeys(j, path, {"gain", "period", "max_dt", "min_pressure", "max_pressure"}));
+    o.discretisation = ObserverDiscretisation::kTustin;
+  }
   XCV_RETURN_IF_ERROR(GetVec3(j, path, "gain", &o.gain));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "period", &o.period));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_dt", &o.max_dt));
@@ -98,7 +111,8 @@ Json MomentumObserverOptionsToJson(const MomentumObserverOptions& o) {
               {"period", o.period},
               {"max_dt", o.max_dt},
               {"min_pressure", o.min_pressure},
-              {"max_pressure", o.max_pressure}};
+              {"max_pressure", o.max_pressure},
+              {"discretisation", ObserverDiscretisationName(o.discretisation)}};
 }
 
 Vec3 CylinderForcesFromPressures(const MachineConfig& c, const std::array<double, 6>& pr) noexcept {

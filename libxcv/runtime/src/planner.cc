@@ -90,7 +90,8 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
   XCV_RETURN_IF_ERROR(
       MomentumObserver::Create(model_.machine, model_.dynamics, model_.observer, &observer_));
   extractor_ = std::make_unique<DigTaskExtractor>();
-  XCV_RETURN_IF_ERROR(extractor_->Init(DigTaskParams{}, max_scan_points));
+  // The settings T was extracted with in training (xcv-train), so the machine's T is the same.
+  XCV_RETURN_IF_ERROR(extractor_->Init(model_.dig_task, max_scan_points).WithContext("dig_task"));
   plan_ = std::make_unique<NominalPlan>();
   profile_ = std::make_unique<TerrainProfile>();
   profile_x_.assign(kMaxProfileBins, 0.0);

@@ -13,8 +13,10 @@
 #pragma once
 
 #include <cstddef>
+#include <string>
 #include <vector>
 
+#include "xcv/json_io.h"
 #include "xcv/status.h"
 #include "xcv/terrain_features.h"
 #include "xcv/trajectory_model.h"
@@ -37,9 +39,29 @@ struct DigTaskParams {
   double ground_z_max = 3.0;       ///< [m]
 
   /// True if the bands are ordered (0 < trench_half_width < ground_z_min < ground_z_max), finite
-  /// and the extractor settings are valid; otherwise `why` names the field.
+  /// and the extractor settings are valid; otherwise `why` names the field ("ground_z_max: ...",
+  /// "extractor.tukey_c: ...").
   bool IsValid(std::string* why) const;
 };
+
+/// Reads the params from their JSON form (payload.dig_task of the model file, xcv-model v3)
+///   {"trench_half_width", "ground_z_min", "ground_z_max" [m],
+///    "extractor": {every TerrainFeatureParams field except z_min / z_max (the bands replace
+///                  them): "x_min", ..., "ray_binning" (bool), ..., "max_lm_trials" (integer)}}
+/// (every field required, unknown fields rejected) and validates them with IsValid; `path`
+/// names the object in messages ("payload.dig_task.ground_z_max: ...").
+Status ParseDigTaskParams(const Json& j, const std::string& path, DigTaskParams* out);
+Json DigTaskParamsToJson(const DigTaskParams& params);
+
+/// The fields of the JSON form as one list of numbers (the model header's dig_task array,
+/// xcv/model_data.h): names "trench_half_width", ..., "extractor.x_min", ...; integers and bools
+/// (0 / 1) as exact doubles. One list for both directions.
+std::vector<std::string> DigTaskNumberNames();
+std::vector<double> DigTaskNumbers(const DigTaskParams& params);
+/// The inverse of DigTaskNumbers: `n` must be DigTaskNumberNames().size(), integer fields
+/// integral, bools 0 or 1, and the result IsValid; errors name `path` and the field.
+Status DigTaskParamsFromNumbers(const double* v, std::size_t n, const std::string& path,
+                                DigTaskParams* out);
 
 struct DigTask {
   TerrainFeatureStatus status = TerrainFeatureStatus::kInvalidInput;  ///< kOk or the first failure

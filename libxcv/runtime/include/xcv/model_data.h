@@ -28,7 +28,10 @@
 //                    weights row-major [out][in] as in the JSON
 //   dynamics (18)    boom_length, arm_length, coulomb_velocity, the 15 base parameters in
 //                    kDynamicsParamNames order
-//   observer (7)     gain (3), period, max_dt, min_pressure, max_pressure
+//   observer (8)     gain (3), period, max_dt, min_pressure, max_pressure, discretisation
+//                    (the ObserverDiscretisation value: 0 tustin, 1 period_mean)
+//   dig_task         the numbers of DigTaskParams in DigTaskNumberNames() order (xcv/dig_task.h;
+//                    integers and bools 0 / 1 as exact doubles)
 //   planner (3)      retreat_factor, max_sensor_age, max_bucket_rate (modulation is a bool)
 //   mlp_vectors      n x 5: s, slope, depth, h1, h2
 //   rollout          slope, depth, start x, start y, then positions n x 2 (every rollout_every)
@@ -68,7 +71,7 @@ struct StringArray {
 inline constexpr std::size_t kModelDataTrajectorySize = 25;
 inline constexpr std::size_t kModelDataMlpSize = 1340;
 inline constexpr std::size_t kModelDataDynamicsSize = 18;
-inline constexpr std::size_t kModelDataObserverSize = 7;
+inline constexpr std::size_t kModelDataObserverSize = 8;
 inline constexpr std::size_t kModelDataPlannerSize = 3;
 inline constexpr std::size_t kModelDataMlpVectorStride = 5;
 inline constexpr std::size_t kModelDataForceVectorStride = 3;
@@ -91,6 +94,7 @@ struct ModelData {
   DoubleArray dynamics;
   StringArray dynamics_provenance;
   DoubleArray observer;
+  DoubleArray dig_task;
   bool planner_modulation;
   DoubleArray planner;
   StringArray provenance;

@@ -1,12 +1,15 @@
-// The model file, JSON format "xcv-model" version 2: everything the on-board planner needs in
+// The model file, JSON format "xcv-model" version 3: everything the on-board planner needs in
 // one versioned, self-checking file (docs/model_format.md describes every field).
 //
-//   {"format": "xcv-model", "version": 2,
+//   {"format": "xcv-model", "version": 3,
 //    "payload": {"machine": {...machine config...},
 //                "trajectory": {"dmp", "goal", "task_range", "start_model", "force_threshold",
 //                               "mlp"},
 //                "dynamics": {...an "xcv-dynamics" v1 object, as xcv-identify writes it...},
-//                "observer": {"gain", "period", "max_dt", "min_pressure", "max_pressure"},
+//                "observer": {"gain", "period", "max_dt", "min_pressure", "max_pressure",
+//                             "discretisation"},
+//                "dig_task": {"trench_half_width", "ground_z_min", "ground_z_max",
+//                             "extractor": {...}},
 //                "planner": {"modulation", "retreat_factor", "max_sensor_age",
 //                            "max_bucket_rate"},
 //                "provenance": {"tool", "tool_version", "created", "description",
@@ -19,6 +22,9 @@
 //                                 "observer": [{"time", "theta": [3], "theta_d": [3],
 //                                               "pressure": [6], "f_ext": [3]}...]}},
 //    "digest": {"algorithm": "sha256", "value": "<hex of the compact payload serialisation>"}}
+//
+// Version 2 files (no observer.discretisation, no dig_task) are still read: their observer is
+// kTustin and their dig_task DigTaskParams' defaults. Writers write version 3.
 //
 // Loading checks, in order: readable file, well-formed JSON, format name and version (a version
 // 1 file is refused with a message that says to re-export it), digest over the payload, every
@@ -34,6 +40,7 @@
 #include <string>
 #include <vector>
 
+#include "xcv/dig_task.h"
 #include "xcv/dynamics.h"
 #include "xcv/json_io.h"
 #include "xcv/machine_config.h"
@@ -45,7 +52,9 @@
 namespace xcv {
 
 inline constexpr const char* kModelFormat = "xcv-model";
-inline constexpr int kModelVersion = 2;
+inline constexpr int kModelVersion = 3;  ///< what the writers write
+/// The oldest version the loader still reads (v2: no observer.discretisation, no dig_task).
+inline constexpr int kOldestModelVersion = 2;
 
 struct Provenance {
   std::string tool;  ///< program that wrote the file
@@ -87,6 +96,8 @@ struct Model {
   TrajectoryModel trajectory;
   DynamicsParams dynamics;
   MomentumObserverOptions observer;
+  /// Task extraction settings xcv-train used; the planner's DigTaskExtractor uses the same.
+  DigTaskParams dig_task;
   PlannerParams planner;
   Provenance provenance;
   std::vector<MlpTestVector> mlp_vectors;

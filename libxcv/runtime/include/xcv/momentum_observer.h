@@ -93,8 +93,8 @@ struct MomentumObserverOptions {
   /// outside it the sample is rejected.
   double min_pressure = -1.0e5;
   double max_pressure = 6.0e7;
-  /// Discretisation (file comment). Not in the model file's observer object (xcv-model v2 has
-  /// no field for it): ParseMomentumObserverOptions always gives kTustin.
+  /// Discretisation (file comment). In the model file's observer object since xcv-model v3;
+  /// a v2 file has no field for it and gives kTustin.
   ObserverDiscretisation discretisation = ObserverDiscretisation::kTustin;
 
   /// True if gains are > 0, period in (0, max_dt], gain * max_dt <= 1 for every joint (kTustin
@@ -103,13 +103,19 @@ struct MomentumObserverOptions {
   bool IsValid(std::string* why) const;
 };
 
+/// Which JSON form of the options: with "discretisation" (xcv-model v3, what ...ToJson writes)
+/// or without it (xcv-model v2: the field is then unknown, and the options are kTustin).
+enum class ObserverJsonForm { kWithDiscretisation, kV2 };
+
 /// Reads the options from their JSON form (payload.observer of the model file)
 ///   {"gain": [K0_boom, K0_arm, K0_bucket] [1/s], "period": [s], "max_dt": [s],
-///    "min_pressure": [Pa], "max_pressure": [Pa]}
-/// (every field required, unknown fields rejected) and validates them with IsValid; `path`
-/// names the object in messages ("payload.observer.max_dt: must be >= period").
+///    "min_pressure": [Pa], "max_pressure": [Pa], "discretisation": "tustin" | "period_mean"}
+/// (every field of `form` required, unknown fields rejected) and validates them with IsValid;
+/// `path` names the object in messages ("payload.observer.max_dt: must be >= period",
+/// "payload.observer.discretisation: unknown \"zoh\" (tustin, period_mean)").
 Status ParseMomentumObserverOptions(const Json& j, const std::string& path,
-                                    MomentumObserverOptions* out);
+                                    MomentumObserverOptions* out,
+                                    ObserverJsonForm form = ObserverJsonForm::kWithDiscretisation);
 Json MomentumObserverOptionsToJson(const MomentumObserverOptions& options);
 
 /// What the observer estimates each sample.

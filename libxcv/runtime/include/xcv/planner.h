@@ -78,13 +78,13 @@ struct PlannerOutput {
   /// whenever the target is held (done, retreat, fault, idle). A joint-rate feed-forward for a
   /// machine controller that takes velocity references.
   Vec3 theta_d_target = Vec3::Zero();
-  Vec2 tip_target = Vec2::Zero();    ///< tooth target, frame O [m]
-  double phi = 0.0;                  ///< bucket angle of the target [rad]
-  double f_xcv = 0.0;                ///< observed |(Fx, Fy)| / 1e5 N [-]
-  double f_threshold = 0.0;          ///< F_th(T) / 1e5 N [-]
-  Vec2 coupling = Vec2::Zero();      ///< C in the DMP frame (eq. 13)
-  double phase = 1.0;                ///< DMP phase s [-]
-  int step = 0;                      ///< DMP steps since Begin
+  Vec2 tip_target = Vec2::Zero();  ///< tooth target, frame O [m]
+  double phi = 0.0;                ///< bucket angle of the target [rad]
+  double f_xcv = 0.0;              ///< observed |(Fx, Fy)| / 1e5 N [-]
+  double f_threshold = 0.0;        ///< F_th(T) / 1e5 N [-]
+  Vec2 coupling = Vec2::Zero();    ///< C in the DMP frame (eq. 13)
+  double phase = 1.0;              ///< DMP phase s [-]
+  int step = 0;                    ///< DMP steps since Begin
   BucketAngleStatus bucket = BucketAngleStatus::kOk;
 };
 
@@ -105,8 +105,10 @@ class Planner {
   Planner(const Planner&) = delete;
   Planner& operator=(const Planner&) = delete;
 
-  /// Set-up from a loaded model (ReadModel checked it): builds the observer, the task extractor
-  /// (for scans of up to `max_scan_points`), the fixed-size plan and profile. Allocates.
+  /// Set-up from a loaded model (ReadModel checked it): builds the observer (model.observer,
+  /// its discretisation included), the task extractor (model.dig_task, the settings of
+  /// training; for scans of up to `max_scan_points`), the fixed-size plan and profile.
+  /// Allocates.
   Status Init(const Model& model, std::size_t max_scan_points = 40000);
 
   /// Starts a dig. From the scan ([M, 3] frame O): T (xcv/dig_task.h), p0 = start_model(T), the
