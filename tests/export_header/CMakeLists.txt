@@ -1,7 +1,9 @@
 # Programs built against a C++ model header that xcv-export writes at build time (a custom
 # command), from the shipped example model and the hand-made dynamics file here. The gtest
 # compares every number and the MLP, rollout, force-threshold and observer outputs with the JSON
-# model that the same run wrote; the second program is firmware-like (-fno-exceptions, no gtest).
+# model that the same run wrote (exported with the period-mean observer at 5 Hz, so the header's
+# non-default discretisation is compared too); the second program is firmware-like
+# (-fno-exceptions, no gtest).
 set(_gen ${CMAKE_CURRENT_BINARY_DIR}/generated)
 set(_json ${_gen}/example_model.json)
 set(_header ${_gen}/example_model.h)
@@ -11,6 +13,7 @@ add_custom_command(
   COMMAND xcv-export --trajectory ${PROJECT_SOURCE_DIR}/models/example.json
           --dynamics ${CMAKE_CURRENT_SOURCE_DIR}/dynamics.json
           --machine ${PROJECT_SOURCE_DIR}/data/machine_dx380lc.json
+          --observer-discretisation period_mean --observer-bandwidth 5
           -o ${_json} --header ${_header} --namespace xcv_export_test::example
   DEPENDS xcv-export ${PROJECT_SOURCE_DIR}/models/example.json
           ${CMAKE_CURRENT_SOURCE_DIR}/dynamics.json ${PROJECT_SOURCE_DIR}/data/machine_dx380lc.json

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -125,6 +126,14 @@ TEST(ExportHeader, EveryNumberMatches) {
   EXPECT_TRUE(Near(h.observer.max_dt, j.observer.max_dt));
   EXPECT_TRUE(Near(h.observer.min_pressure, j.observer.min_pressure));
   EXPECT_TRUE(Near(h.observer.max_pressure, j.observer.max_pressure));
+  EXPECT_EQ(h.observer.discretisation, j.observer.discretisation);
+  // The export ran with --observer-discretisation period_mean --observer-bandwidth 5
+  // (CMakeLists.txt), so the non-default value is what both carry.
+  EXPECT_EQ(j.observer.discretisation, ObserverDiscretisation::kPeriodMean);
+  ExpectAllNear(h.observer.gain, Vec3(Vec3::Constant(2.0 * 3.14159265358979323846 * 5.0)), "gain");
+  EXPECT_EQ(DigTaskNumbers(h.dig_task), DigTaskNumbers(j.dig_task));
+  EXPECT_EQ(h.dig_task.extractor.ray_binning, j.dig_task.extractor.ray_binning);
+  EXPECT_EQ(h.dig_task.extractor.max_lm_trials, j.dig_task.extractor.max_lm_trials);
   EXPECT_EQ(h.planner.modulation, j.planner.modulation);
   EXPECT_TRUE(Near(h.planner.retreat_factor, j.planner.retreat_factor));
   EXPECT_TRUE(Near(h.planner.max_sensor_age, j.planner.max_sensor_age));
@@ -145,6 +154,35 @@ TEST(ExportHeader, EveryNumberMatches) {
     ExpectAllNear(h.observer_vector[i].f_ext, j.observer_vector[i].f_ext, "observer.f_ext");
     ExpectAllNear(h.observer_vector[i].pressure, j.observer_vector[i].pressure, "pressure");
   }
+}
+
+// The v3 arrays are checked: the observer's discretisation slot, the dig-task numbers.
+TEST(ExportHeader, BadV3ArraysAreNamed) {
+  namespace ex = xcv_export_test::example;
+  ModelData d = ex::kModelData;
+  std::vector<double> obs(ex::kObserver, ex::kObserver + kModelDataObserverSize);
+  ASSERT_EQ(ex::kModelData.observer.size, kModelDataObserverSize);
+  EXPECT_EQ(obs.back(), 1.0);  // period_mean
+  obs.back() = 2.0;
+  d.observer = DoubleArray{obs.data(), obs.size()};
+  Model m;
+  Status st = ModelFromData(d, &m);
+  EXPECT_NE(st.message().find("observer[7]: discretisation 2"), std::string::npos) << st.message();
+  obs.back() = 0.0;  // tustin: the embedded (period-mean) observer vectors no longer match
+  st = ModelFromData(d, &m);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << st.message();  // 5 Hz is too fast
+  d = ex::kModelData;
+  std::vector<double> task(ex::kDigTask, ex::kDigTask + ex::kModelData.dig_task.size);
+  d.dig_task = DoubleArray{task.data(), task.size() - 1};
+  st = ModelFromData(d, &m);
+  EXPECT_NE(st.message().find("dig_task: expected " + std::to_string(task.size()) + " numbers"),
+            std::string::npos)
+      << st.message();
+  task[0] = 0.55;  // trench_half_width: valid, but not the payload the header was written from
+  d.dig_task = DoubleArray{task.data(), task.size()};
+  st = ModelFromData(d, &m);
+  EXPECT_EQ(st.code(), StatusCode::kCorrupt);
+  EXPECT_NE(st.message().find("payload_digest"), std::string::npos) << st.message();
 }
 
 TEST(ExportHeader, SameOutputs) {

@@ -103,6 +103,106 @@ TEST_F(ExportTest, WritesAModelWithTheIdentifiedDynamicsAndAHeader) {
   EXPECT_EQ(CountFiles(dir_ / "out"), 2);
 }
 
+// --observer-discretisation / --observer-bandwidth: the exported observer and its recomputed
+// test vectors; without them the trajectory model's observer is kept.
+TEST_F(ExportTest, ObserverDiscretisationAndBandwidthOptions) {
+  Model kept;
+  ASSERT_TRUE(ExportModel(options_, &kept).ok());
+  EXPECT_EQ(kept.observer.discretisation, ObserverDiscretisation::kTustin);
+  EXPECT_EQ(kept.observer.gain, MomentumObserverOptions().gain);  // 3 Hz, the default
+  options_.observer_discretisation = "period_mean";
+  options_.observer_bandwidth = 5.0;
+  Model exported;
+  Status st = ExportModel(options_, &exported);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  Model back;
+  ASSERT_TRUE(ReadModel(options_.output_path, &back).ok());
+  EXPECT_EQ(back.observer.discretisation, ObserverDiscretisation::kPeriodMean);
+  EXPECT_EQ(back.observer.gain, Vec3::Constant(2.0 * 3.14159265358979323846 * 5.0));
+  EXPECT_EQ(back.observer.period, kept.observer.period);
+  EXPECT_NE(back.observer_vector.back().f_ext, kept.observer_vector.back().f_ext);
+  Json j;
+  ASSERT_TRUE(ParseJson(Slurp(options_.output_path), "m", &j).ok());
+  EXPECT_EQ(j["version"], 3);
+  EXPECT_EQ(j["payload"]["observer"]["discretisation"], "period_mean");
+  // The header holds the discretisation in the observer array's last slot.
+  EXPECT_NE(Slurp(options_.header_path).find("kDigTask"), std::string::npos);
+  // Exporting the exported model again keeps its observer.
+  ExportOptions again = options_;
+  again.trajectory_path = options_.output_path;
+  again.output_path = (dir_ / "out" / "again.json").string();
+  again.header_path.clear();
+  again.observer_discretisation.clear();
+  again.observer_bandwidth = 0.0;
+  Model twice;
+  ASSERT_TRUE(ExportModel(again, &twice).ok());
+  EXPECT_EQ(twice.observer.discretisation, ObserverDiscretisation::kPeriodMean);
+  EXPECT_EQ(twice.observer.gain, back.observer.gain);
+}
+
+TEST_F(ExportTest, BadObserverOptionsAreNamedWithNothingWritten) {
+  options_.observer_discretisation = "zoh";
+  Status st = ExportModel(options_, nullptr);
+  EXPECT_NE(st.message().find("--observer-discretisation: unknown \"zoh\" (tustin, period_mean)"),
+            std::string::npos)
+      << st.message();
+  // 5 Hz is too fast for the Tustin form at max_dt 0.05 s (gain * max_dt > 1).
+  options_.observer_discretisation = "tustin";
+  options_.observer_bandwidth = 5.0;
+  st = ExportModel(options_, nullptr);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("--observer-bandwidth 5: payload.observer.gain"), std::string::npos)
+      << st.message();
+  options_.observer_discretisation.clear();  // the example model's own: tustin
+  st = ExportModel(options_, nullptr);
+  EXPECT_NE(st.message().find("--observer-discretisation tustin --observer-bandwidth 5"),
+            std::string::npos)
+      << st.message();
+  options_.observer_bandwidth = -1.0;
+  st = ExportModel(options_, nullptr);
+  EXPECT_NE(st.message().find("--observer-bandwidth: must be"), std::string::npos) << st.message();
+  EXPECT_EQ(CountFiles(dir_ / "out"), 0);
+}
+
+// A v2 trajectory model (before observer.discretisation and dig_task) exports to v3: tustin and
+// DigTaskParams' defaults, as the v2 planner used.
+TEST_F(ExportTest, AVersion2TrajectoryModelExportsAsVersion3) {
+  options_.trajectory_path = std::string(XCV_TEST_DATA_DIR) + "/model_v2_example.json";
+  Model exported;
+  const Status st = ExportModel(options_, &exported);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  Json j;
+  ASSERT_TRUE(ParseJson(Slurp(options_.output_path), "m", &j).ok());
+  EXPECT_EQ(j["version"], 3);
+  EXPECT_EQ(j["payload"]["observer"]["discretisation"], "tustin");
+  EXPECT_EQ(j["payload"]["dig_task"], DigTaskParamsToJson(DigTaskParams{}));
+}
+
+// The header carries the v3 fields: a model with non-default ones passes the header's
+// self-check (ModelFromData gives back the same payload digest, which covers both fields).
+TEST_F(ExportTest, HeaderCarriesDiscretisationAndDigTask) {
+  Model m;
+  ASSERT_TRUE(ReadModel(kExample, &m).ok());
+  m.observer.discretisation = ObserverDiscretisation::kPeriodMean;
+  m.observer.gain = Vec3::Constant(31.0);
+  m.dig_task.trench_half_width = 0.5;
+  m.dig_task.extractor.ray_binning = false;
+  m.dig_task.extractor.starts = 4;
+  ASSERT_TRUE(ComputeTestVectors(&m).ok());
+  std::string header;
+  const Status st = ModelHeader(m, "ns", "x.h", &header);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EXPECT_NE(header.find("0.5,  // trench_half_width"), std::string::npos);
+  EXPECT_NE(header.find("0.0,  // extractor.ray_binning"), std::string::npos);
+  EXPECT_NE(header.find("4.0,  // extractor.starts"), std::string::npos);
+  EXPECT_NE(header.find("{kDigTask, sizeof(kDigTask) / sizeof(kDigTask[0])}"), std::string::npos);
+  // The observer array: 8 numbers, the last the discretisation (1 = period_mean).
+  EXPECT_NE(header.find("// observer: gain (3), period, max_dt, min_pressure, max_pressure, "
+                        "discretisation (0 tustin, 1 period_mean) (8)"),
+            std::string::npos);
+  EXPECT_NE(header.find("60000000.0, 1.0,\n};"), std::string::npos);
+}
+
 TEST_F(ExportTest, MismatchingMachinesAreRejectedWithNothingWritten) {
   MachineConfig other = machine_;
   other.bucket.width = 1.6;

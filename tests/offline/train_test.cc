@@ -222,6 +222,16 @@ TEST_F(ShippedTraining, ModelFileRoundTripsAndReplansTheSame) {
   ASSERT_TRUE(WriteModel(path, model).ok());
   Model back;
   ASSERT_TRUE(ReadModel(path, &back).ok());
+  // The model carries the task-extraction settings training used (the planner's extractor
+  // uses them): here TrainOptions' defaults; other settings are carried as they are.
+  EXPECT_EQ(DigTaskNumbers(outcome_->dig_task), DigTaskNumbers(TrainOptions{}.task));
+  EXPECT_EQ(DigTaskNumbers(back.dig_task), DigTaskNumbers(outcome_->dig_task));
+  TrainOutcome banded = *outcome_;
+  banded.dig_task.trench_half_width = 0.5;
+  banded.dig_task.extractor.min_bins = 16;
+  Model banded_model;
+  ASSERT_TRUE(ModelFromOutcome(banded, Machine(), "test", &banded_model).ok());
+  EXPECT_EQ(DigTaskNumbers(banded_model.dig_task), DigTaskNumbers(banded.dig_task));
   auto a = std::make_unique<NominalPlan>();
   const Demo& d = outcome_->demos.front();
   ASSERT_EQ(back.trajectory.Rollout(d.task, d.tip.row(0).transpose(), a.get()), DmpStatus::kOk);

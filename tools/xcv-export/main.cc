@@ -30,6 +30,13 @@ int main(int argc, char** argv) {
   app.add_option("--header", o.header_path, "C++ header to write, e.g. models/<name>.h");
   app.add_option("--namespace", o.header_namespace, "C++ namespace of the header's data")
       ->capture_default_str();
+  app.add_option("--observer-discretisation", o.observer_discretisation,
+                 "observer discretisation: tustin or period_mean (default: the trajectory "
+                 "model's; xcv-train and xcv-model build write tustin)");
+  app.add_option("--observer-bandwidth", o.observer_bandwidth,
+                 "observer bandwidth K0 / 2 pi [Hz] for every joint (default 0: the trajectory "
+                 "model's gains, 3 Hz from xcv-train and xcv-model build); tustin allows at most "
+                 "1 / (2 pi max_dt)");
   CLI11_PARSE(app, argc, argv);
 
   xcv::Model model;
@@ -47,6 +54,11 @@ int main(int argc, char** argv) {
   std::printf("  machine      %s\n", model.machine.name.c_str());
   std::printf("  dynamics     %s (%s)\n", model.dynamics.provenance.method.c_str(),
               o.dynamics_path.c_str());
+  std::printf("  observer     %s, bandwidth %.4g / %.4g / %.4g Hz\n",
+              xcv::ObserverDiscretisationName(model.observer.discretisation),
+              model.observer.gain(0) / (2.0 * 3.14159265358979323846),
+              model.observer.gain(1) / (2.0 * 3.14159265358979323846),
+              model.observer.gain(2) / (2.0 * 3.14159265358979323846));
   std::printf("  threshold    F_th = max(%.4g, %.4g + %.4g slope + %.4g depth) N\n",
               model.trajectory.force_threshold.min,
               model.trajectory.force_threshold.coefficients(0),

@@ -1,6 +1,7 @@
 #include "xcv/offline/export.h"
 
 #include <cctype>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <utility>
@@ -13,6 +14,8 @@ namespace xcv::offline {
 namespace {
 
 namespace fs = std::filesystem;
+
+constexpr double kPi = 3.14159265358979323846;
 
 std::string Num(double v) {
   char buf[40];
@@ -63,7 +66,7 @@ std::string Quote(const std::string& s) {
 
 // The arrays of a header, in the layout of xcv/model_data.h.
 struct HeaderArrays {
-  std::vector<double> machine, trajectory, mlp, dynamics, observer, planner;
+  std::vector<double> machine, trajectory, mlp, dynamics, observer, dig_task, planner;
   std::vector<double> mlp_vectors, rollout, force_vectors, observer_vectors;
   std::vector<std::string> source_keys, source_values, dynamics_provenance, provenance;
   std::string digest;
@@ -95,6 +98,7 @@ struct HeaderArrays {
     m.dynamics = d(dynamics);
     m.dynamics_provenance = s(2, dynamics_provenance);
     m.observer = d(observer);
+    m.dig_task = d(dig_task);
     m.planner_modulation = modulation;
     m.planner = d(planner);
     m.provenance = s(3, provenance);
@@ -164,8 +168,10 @@ HeaderArrays ArraysOf(const Model& m) {
   a.dynamics_provenance = {dp.tool,   dp.tool_version, dp.created,
                            dp.method, dp.data_digest,  dp.description};
   Append(m.observer.gain, &a.observer);
-  a.observer.insert(a.observer.end(), {m.observer.period, m.observer.max_dt,
-                                       m.observer.min_pressure, m.observer.max_pressure});
+  a.observer.insert(a.observer.end(),
+                    {m.observer.period, m.observer.max_dt, m.observer.min_pressure,
+                     m.observer.max_pressure, static_cast<double>(m.observer.discretisation)});
+  a.dig_task = DigTaskNumbers(m.dig_task);
   a.modulation = m.planner.modulation;
   a.planner = {m.planner.retreat_factor, m.planner.max_sensor_age, m.planner.max_bucket_rate};
   const Provenance& p = m.provenance;
@@ -262,8 +268,12 @@ std::string HeaderText(const HeaderArrays& a, const Model& m, const std::string&
                "dynamics provenance: tool, tool_version, created, method, data_digest, "
                "description",
                a.dynamics_provenance, &h);
-  PrintDoubles("kObserver", "observer: gain (3), period, max_dt, min_pressure, max_pressure",
+  PrintDoubles("kObserver",
+               "observer: gain (3), period, max_dt, min_pressure, max_pressure, discretisation "
+               "(0 tustin, 1 period_mean)",
                a.observer, 3, nullptr, &h);
+  const std::vector<std::string> task_names = DigTaskNumberNames();
+  PrintDoubles("kDigTask", "dig task extraction (DigTaskParams)", a.dig_task, 1, &task_names, &h);
   PrintDoubles("kPlanner", "planner: retreat_factor, max_sensor_age, max_bucket_rate", a.planner, 3,
                nullptr, &h);
   PrintStrings("kProvenance",
@@ -296,6 +306,7 @@ std::string HeaderText(const HeaderArrays& a, const Model& m, const std::string&
   h += "    " + DoubleRef("kDynamics", a.dynamics) + ",\n";
   h += "    " + StringRef("kDynamicsProvenance", a.dynamics_provenance) + ",\n";
   h += "    " + DoubleRef("kObserver", a.observer) + ",\n";
+  h += "    " + DoubleRef("kDigTask", a.dig_task) + ",\n";
   h += std::string("    ") + (a.modulation ? "true" : "false") + ",  // planner_modulation\n";
   h += "    " + DoubleRef("kPlanner", a.planner) + ",\n";
   h += "    " + StringRef("kProvenance", a.provenance) + ",\n";
@@ -347,6 +358,32 @@ bool ExportOptions::IsValid(std::string* why) const {
                 "\" is not a C++ namespace (identifiers separated by ::)");
   }
   return true;
+}
+
+Status OverrideObserver(const std::string& discretisation, double bandwidth,
+                        MomentumObserverOptions* observer) {
+  MomentumObserverOptions o = *observer;
+  if (!discretisation.empty() && !ParseObserverDiscretisation(discretisation, &o.discretisation)) {
+    return Status::Error(
+        StatusCode::kInvalidArgument,
+        "--observer-discretisation: unknown \"" + discretisation + "\" (tustin, period_mean)");
+  }
+  if (!std::isfinite(bandwidth) || bandwidth < 0.0) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "--observer-bandwidth: must be finite and > 0 (0 keeps the gains)");
+  }
+  if (bandwidth > 0.0) o.gain = Vec3::Constant(2.0 * kPi * bandwidth);
+  std::string why;
+  if (!o.IsValid(&why)) {
+    char bw[32];
+    std::snprintf(bw, sizeof(bw), "%.6g", o.gain(0) / (2.0 * kPi));
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "--observer-discretisation " +
+                             std::string(ObserverDiscretisationName(o.discretisation)) +
+                             " --observer-bandwidth " + bw + ": payload.observer." + why);
+  }
+  *observer = o;
+  return Status::Ok();
 }
 
 std::string MachineDifference(const MachineConfig& a, const std::string& a_name,
@@ -412,6 +449,9 @@ Status ExportModel(const ExportOptions& o, Model* exported) {
   if (!o.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, why);
   Model traj;
   XCV_RETURN_IF_ERROR(ReadModel(o.trajectory_path, &traj));
+  XCV_RETURN_IF_ERROR(
+      OverrideObserver(o.observer_discretisation, o.observer_bandwidth, &traj.observer)
+          .WithContext("nothing written"));
   if (!o.machine_path.empty()) {
     MachineConfig machine;
     XCV_RETURN_IF_ERROR(LoadMachineConfig(o.machine_path, &machine));

@@ -34,10 +34,10 @@ Status ModelFromDraft(const std::string& draft_text, const std::string& source,
   Json draft;
   XCV_RETURN_IF_ERROR(ParseJson(draft_text, source, &draft));
   Status st = [&]() -> Status {
-    XCV_RETURN_IF_ERROR(
-        CheckKnownKeys(draft, "",
-                       {"format", "description", "dmp", "goal", "task_range", "start_model",
-                        "force_threshold", "mlp", "planner", "fit_report", "generator"}));
+    XCV_RETURN_IF_ERROR(CheckKnownKeys(
+        draft, "",
+        {"format", "description", "dmp", "goal", "task_range", "start_model", "force_threshold",
+         "mlp", "planner", "dig_task", "fit_report", "generator"}));
     std::string format, description;
     XCV_RETURN_IF_ERROR(GetString(draft, "", "format", &format));
     if (format != "xcv-model-draft") {
@@ -81,6 +81,11 @@ Status ModelFromDraft(const std::string& draft_text, const std::string& source,
       const Json* v = nullptr;
       XCV_RETURN_IF_ERROR(GetObject(draft, "", "planner", &v));
       XCV_RETURN_IF_ERROR(ParsePlannerParams(*v, "planner", &m.planner));
+    }
+    if (draft.contains("dig_task")) {
+      const Json* v = nullptr;
+      XCV_RETURN_IF_ERROR(GetObject(draft, "", "dig_task", &v));
+      XCV_RETURN_IF_ERROR(ParseDigTaskParams(*v, "dig_task", &m.dig_task));
     }
     XCV_RETURN_IF_ERROR(ParseTrajectoryModel(traj, "", &m.trajectory));
     if (steps >= 0 && steps != m.trajectory.dmp.NominalSteps()) {

@@ -408,6 +408,7 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   std::string why;
   if (!options.IsValid(&why)) return Invalid("options: " + why);
   TrainOutcome out;
+  out.dig_task = options.task;
   XCV_RETURN_IF_ERROR(ExpandLogInputs(inputs, &out.files));
 
   const Kinematics kin(machine);
@@ -645,6 +646,7 @@ Status ModelFromOutcome(const TrainOutcome& outcome, const MachineConfig& machin
   Model m;
   m.machine = machine;
   m.trajectory = outcome.trajectory;
+  m.dig_task = outcome.dig_task;
   m.provenance.tool = "xcv-train";
 #ifdef XCV_VERSION
   m.provenance.tool_version = XCV_VERSION;

@@ -21,9 +21,16 @@ struct ExportOptions {
   std::string header_path;      ///< C++ header to write; "" = none
   /// C++ namespace of the header's data ("a::b" allowed); each part an identifier.
   std::string header_namespace = "xcv_model";
+  /// Observer of the exported model (OverrideObserver): discretisation "tustin" or "period_mean",
+  /// "" keeps the trajectory model's (xcv-train / xcv-model build: MomentumObserverOptions'
+  /// default, tustin; a v2 file: tustin); bandwidth K0 / 2 pi [Hz] for every joint, 0 keeps the
+  /// trajectory model's gains (default 3 Hz).
+  std::string observer_discretisation;
+  double observer_bandwidth = 0.0;
 
   /// True if the required paths are set, the output differs from every input, and the namespace
-  /// is valid; otherwise `why` (optional) names the option.
+  /// is valid; otherwise `why` (optional) names the option. (The observer options are checked
+  /// by OverrideObserver, against the trajectory model's observer.)
   bool IsValid(std::string* why) const;
 };
 
@@ -33,7 +40,17 @@ struct ExportOptions {
 std::string MachineDifference(const MachineConfig& a, const std::string& a_name,
                               const MachineConfig& b, const std::string& b_name);
 
-/// The exported model: `trajectory_model`'s machine, trajectory, observer and planner sections
+/// Changes `observer` as xcv-export's --observer-discretisation / --observer-bandwidth do:
+/// `discretisation` "" keeps it, `bandwidth` [Hz] 0 keeps the gains, otherwise gain = 2 pi
+/// bandwidth for every joint. Errors (nothing changed) name the option: an unknown name, a
+/// bad bandwidth, or options that fail MomentumObserverOptions::IsValid (tustin above
+/// 1 / (2 pi max_dt) = 3.2 Hz at max_dt 0.05 s). The caller recomputes the test vectors
+/// (CombineModel does).
+Status OverrideObserver(const std::string& discretisation, double bandwidth,
+                        MomentumObserverOptions* observer);
+
+/// The exported model: `trajectory_model`'s machine, trajectory, observer, dig_task and planner
+/// sections
 /// with `dynamics` in place of its dynamics, new provenance (tool xcv-export; the trajectory
 /// model's description and training-data digest, plus a sentence naming the dynamics source
 /// `dynamics_source`) and freshly computed test vectors. Errors: dynamics folded with other

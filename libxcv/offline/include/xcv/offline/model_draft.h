@@ -16,11 +16,12 @@ namespace xcv::offline {
 ///   "goal": {"position": [x, y], "radius": r}, "task_range": {"slope": [lo, hi], "depth": [..]},
 ///   "start_model": {"coefficients": [[3], [3]]}, "mlp": {...}, optional "fit_report" and
 ///   "generator" (ignored)}.
-///   optional "force_threshold": {"coefficients": [3], "min"} and "planner": {...} (the
-///   model file's forms).
+///   optional "force_threshold": {"coefficients": [3], "min"}, "planner": {...} and
+///   "dig_task": {...} (the model file's forms).
 /// Missing coupling constants take DmpParams' defaults (the paper's c1 = 0.03, c2 = 0.008), a
 /// missing force threshold the paper's flat-ground constant (ForceThresholdModel's default), a
-/// missing planner section PlannerParams' defaults. A draft has no identified dynamics: the
+/// missing planner section PlannerParams' defaults, a missing dig_task DigTaskParams' defaults
+/// (what xcv-train uses unless told otherwise). A draft has no identified dynamics: the
 /// model gets DynamicsParamsFromPriors(machine) (mass priors, no friction) and the default
 /// observer options, and its provenance description says so; xcv-export replaces them with
 /// identified parameters.

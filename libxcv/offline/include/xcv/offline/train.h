@@ -176,6 +176,7 @@ struct TrainOutcome {
   MlpTrainingData data;          ///< all demos' samples; groups = index into demos
   TrainResult network;
   TrajectoryModel trajectory;
+  DigTaskParams dig_task;  ///< options.task, the settings T was extracted with (model dig_task)
   RoleErrors train, validation, held_out;
   /// Where trajectory.force_threshold came from: "force traces <file>" or "default (...)".
   std::string force_threshold_source;
@@ -199,7 +200,8 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
                             const TrainOptions& options, const TrainCallbacks& callbacks,
                             TrainOutcome* out);
 
-/// The model file content for `outcome` (provenance from the inputs; test vectors computed).
+/// The model file content for `outcome` (provenance from the inputs; dig_task = the settings T
+/// was extracted with; test vectors computed).
 Status ModelFromOutcome(const TrainOutcome& outcome, const MachineConfig& machine,
                         const std::string& description, Model* model);
 
