@@ -1,7 +1,7 @@
 #!/usr/bin/python3
 """Write a demo trajectory-model draft (models/example_draft.json) until the real trainer exists.
 
-models/example.json (xcv-model v2) is then built from the draft by `xcv-model build`, which adds
+models/example.json (xcv-model v3) is then built from the draft by `xcv-model build`, which adds
 the machine config, the paper's flat-ground force threshold 1.5e5 N (the draft has none; a
 "force_threshold" object in the draft would be used instead), dynamics from the machine config's
 mass priors (DynamicsParamsFromPriors: NOT identified, no friction; the model's provenance says
@@ -346,7 +346,7 @@ def main():
 
 
 def build_model(args):
-    """Runs `xcv-model build` on the draft (model file xcv-model v2, prior dynamics)."""
+    """Runs `xcv-model build` on the draft (model file xcv-model v3, prior dynamics)."""
     import subprocess
     cmd = [args.xcv_model, "build", "--draft", args.output, "--machine", args.machine,
            "-o", args.model_output]
