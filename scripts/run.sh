@@ -22,6 +22,10 @@ fi
 # The coupling gains of the shipped model: the paper's c1 = 0.03 moves the tooth by millimetres
 # in our units; 10 is the calibration of docs/evaluation.md.
 c1=10
+# The shipped observer: pressures as period means (exact zero-order hold) at 5 Hz, the most
+# accurate replay against the simulator's truth (docs/identification.md). xcv-train carries the
+# force traces' observer into the model, so the planner runs the observer F_th was learnt with.
+observer=(--discretisation period_mean --bandwidth 5)
 
 bash scripts/install-deps.sh
 echo "== build ($build)"
@@ -35,7 +39,7 @@ echo "== 1/6 identify the dynamics (data/logs/excitation.h5)"
 "$t/xcv-identify" --logs data/logs/excitation.h5 -o out/dynamics.json \
   --report out/identify_report.json
 echo "== 2/6 replay the observer over the expert digs"
-"$t/xcv-identify" replay --dynamics out/dynamics.json data/logs -o out/forces.h5
+"$t/xcv-identify" replay --dynamics out/dynamics.json data/logs -o out/forces.h5 "${observer[@]}"
 echo "== 3/6 train the trajectory model and the force threshold"
 "$t/xcv-train" data/logs --forces out/forces.h5 --c1 "$c1" -o out/trajectory.json \
   --report out/train_report.json --training-set out/training_set.h5

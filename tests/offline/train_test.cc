@@ -232,6 +232,19 @@ TEST_F(ShippedTraining, ModelFileRoundTripsAndReplansTheSame) {
   Model banded_model;
   ASSERT_TRUE(ModelFromOutcome(banded, Machine(), "test", &banded_model).ok());
   EXPECT_EQ(DigTaskNumbers(banded_model.dig_task), DigTaskNumbers(banded.dig_task));
+  // The observer: the library default unless the threshold came from force traces, whose
+  // observer (the one the threshold was learnt with) the model then runs.
+  EXPECT_EQ(banded_model.observer.discretisation, MomentumObserverOptions{}.discretisation);
+  EXPECT_EQ(banded_model.observer.gain, MomentumObserverOptions{}.gain);
+  TrainOutcome traced = *outcome_;
+  traced.observer_from_traces = true;
+  traced.observer.discretisation = ObserverDiscretisation::kPeriodMean;
+  traced.observer.gain = Vec3::Constant(2.0 * 3.14159265358979 * 5.0);
+  traced.observer.period = traced.trajectory.dmp.dt;
+  Model traced_model;
+  ASSERT_TRUE(ModelFromOutcome(traced, Machine(), "test", &traced_model).ok());
+  EXPECT_EQ(traced_model.observer.discretisation, ObserverDiscretisation::kPeriodMean);
+  EXPECT_EQ(traced_model.observer.gain, traced.observer.gain);
   auto a = std::make_unique<NominalPlan>();
   const Demo& d = outcome_->demos.front();
   ASSERT_EQ(back.trajectory.Rollout(d.task, d.tip.row(0).transpose(), a.get()), DmpStatus::kOk);
