@@ -16,6 +16,7 @@
 #include <benchmark/benchmark.h>
 
 #include "xcv/offline/mlp_trainer.h"
+#include "xcv/types.h"
 
 namespace {
 
@@ -35,7 +36,7 @@ const xcv::offline::MlpTrainingData& DemoData() {
     d.targets.resize(n, 2);
     d.weights.resize(n);
     d.groups.resize(static_cast<std::size_t>(n));
-    const double pi = 3.14159265358979323846;
+    const double pi = xcv::kPi;
     const double slopes[3] = {0.0, 20.38 * pi / 180.0, 28.30 * pi / 180.0};
     for (int demo = 0; demo < kDemos; ++demo) {
       const double slope = slopes[demo % 3];

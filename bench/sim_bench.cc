@@ -12,6 +12,7 @@
 #include "xcv/machine_config.h"
 #include "xcv/sim/machine_sim.h"
 #include "xcv/sim/session.h"
+#include "xcv/types.h"
 
 namespace {
 
@@ -41,8 +42,8 @@ std::unique_ptr<xcv::sim::MachineSim> MakeSim() {
 
 // A dig-like smooth joint trajectory around the middle of the joint box [rad].
 xcv::Vec3 Target(const xcv::Vec3& rel0, const xcv::Kinematics& kin, double t) {
-  const double s = std::sin(2.0 * 3.14159265358979323846 * t / 7.5);
-  const double c = std::cos(2.0 * 3.14159265358979323846 * t / 5.0);
+  const double s = std::sin(2.0 * xcv::kPi * t / 7.5);
+  const double c = std::cos(2.0 * xcv::kPi * t / 5.0);
   return kin.Absolute(rel0 + xcv::Vec3(0.2 * s, 0.4 * c, 0.5 * s * c));
 }
 

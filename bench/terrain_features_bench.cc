@@ -13,10 +13,11 @@
 #include "xcv/sim/lidar.h"
 #include "xcv/sim/terrain.h"
 #include "xcv/terrain_features.h"
+#include "xcv/types.h"
 
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr double kDeg = xcv::kPi / 180.0;
 
 void Check(const xcv::Status& st) {
   if (!st.ok()) {

@@ -11,6 +11,7 @@
 
 #include "xcv/model_data.h"
 #include "xcv/model_file.h"
+#include "xcv/types.h"
 
 #include "example_model.h"
 
@@ -130,7 +131,7 @@ TEST(ExportHeader, EveryNumberMatches) {
   // The export ran with --observer-discretisation period_mean --observer-bandwidth 5
   // (CMakeLists.txt), so the non-default value is what both carry.
   EXPECT_EQ(j.observer.discretisation, ObserverDiscretisation::kPeriodMean);
-  ExpectAllNear(h.observer.gain, Vec3(Vec3::Constant(2.0 * 3.14159265358979323846 * 5.0)), "gain");
+  ExpectAllNear(h.observer.gain, Vec3(Vec3::Constant(2.0 * kPi * 5.0)), "gain");
   EXPECT_EQ(DigTaskNumbers(h.dig_task), DigTaskNumbers(j.dig_task));
   EXPECT_EQ(h.dig_task.extractor.ray_binning, j.dig_task.extractor.ray_binning);
   EXPECT_EQ(h.dig_task.extractor.max_lm_trials, j.dig_task.extractor.max_lm_trials);

@@ -1,4 +1,5 @@
 #include "xcv/offline/common_goal.h"
+#include "xcv/types.h"
 
 #include <algorithm>
 #include <chrono>
@@ -15,7 +16,6 @@
 namespace xcv::offline {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
 
 // ---------------------------------------------------------------------------------------------

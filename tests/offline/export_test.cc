@@ -10,6 +10,7 @@
 
 #include "xcv/model_data.h"
 #include "xcv/offline/model_draft.h"
+#include "xcv/types.h"
 
 namespace xcv::offline {
 namespace {
@@ -118,7 +119,7 @@ TEST_F(ExportTest, ObserverDiscretisationAndBandwidthOptions) {
   Model back;
   ASSERT_TRUE(ReadModel(options_.output_path, &back).ok());
   EXPECT_EQ(back.observer.discretisation, ObserverDiscretisation::kPeriodMean);
-  EXPECT_EQ(back.observer.gain, Vec3::Constant(2.0 * 3.14159265358979323846 * 5.0));
+  EXPECT_EQ(back.observer.gain, Vec3::Constant(2.0 * kPi * 5.0));
   EXPECT_EQ(back.observer.period, kept.observer.period);
   EXPECT_NE(back.observer_vector.back().f_ext, kept.observer_vector.back().f_ext);
   Json j;

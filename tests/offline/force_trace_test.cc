@@ -31,6 +31,7 @@
 #include "xcv/offline/h5_tree.h"
 #include "xcv/offline/identify.h"
 #include "xcv/offline/log.h"
+#include "xcv/types.h"
 
 #include "support/shipped_machine.h"
 #include "support/temp_dir.h"
@@ -427,7 +428,7 @@ TEST(ForceTraceReplay, PeriodMeanDiscretisationOnTheShippedDigs) {
   ReplayOptions o;
   o.observer.discretisation = ObserverDiscretisation::kPeriodMean;
   const ShippedFigures f3 = MeasureShipped(o, "period_mean 3 Hz");
-  o.observer.gain.setConstant(2.0 * 3.14159265358979323846 * 5.0);
+  o.observer.gain.setConstant(2.0 * kPi * 5.0);
   const ShippedFigures f5 = MeasureShipped(o, "period_mean 5 Hz");
   EXPECT_EQ(f3.cycles, 18);
   EXPECT_EQ(f5.cycles, 18);

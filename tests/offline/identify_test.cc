@@ -43,6 +43,7 @@
 #include "xcv/sim/session.h"
 #include "xcv/sim/soil.h"
 #include "xcv/sim/terrain.h"
+#include "xcv/types.h"
 
 #include "support/shipped_machine.h"
 #include "support/temp_dir.h"
@@ -51,7 +52,6 @@ namespace xcv::offline {
 namespace {
 
 namespace fs = std::filesystem;
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kRad2Deg = 180.0 / kPi;
 
 const MachineConfig& Machine() { return testing::ShippedMachine(); }

@@ -3,6 +3,7 @@
 // after 1 and 5 steps), a known smooth function (training), and exact bookkeeping checks
 // (determinism, held-out groups, early stopping, normalisation, errors, no allocation).
 #include "xcv/offline/mlp_trainer.h"
+#include "xcv/types.h"
 
 #include <cmath>
 #include <cstdio>
@@ -310,7 +311,7 @@ TEST(MlpTrainer, StepDoesNotAllocate) {
 
 // h of a smooth, DMP-like shaping term, in the units of the real targets (tens).
 Vec2 KnownH(double s, double slope, double depth) {
-  const double pi = 3.14159265358979323846;
+  const double pi = kPi;
   return Vec2(30.0 * std::sin(2.0 * pi * s) * (1.0 + slope) + 10.0 * depth * s,
               -20.0 * std::cos(pi * s) * depth + 15.0 * slope * (1.0 - s));
 }

@@ -14,6 +14,7 @@
 #include "xcv/dmp.h"
 #include "xcv/json_io.h"
 #include "xcv/model_file.h"
+#include "xcv/types.h"
 
 #include "support/shipped_machine.h"
 #include "support/temp_dir.h"
@@ -44,7 +45,7 @@ PathMatrix SyntheticPath(int n, const Vec2& y0, const Vec2& end) {
     const double u = static_cast<double>(k) / n;
     const double ease = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u);  // rest at both ends
     const Vec2 line = y0 + ease * (end - y0);
-    p.row(k) = (line + Vec2(0.0, -1.2 * std::sin(3.14159265358979 * ease))).transpose();
+    p.row(k) = (line + Vec2(0.0, -1.2 * std::sin(kPi * ease))).transpose();
   }
   return p;
 }
@@ -182,7 +183,7 @@ TEST_F(ShippedTraining, UsesEveryDigCycleAndHoldsOutOnePerTerrain) {
     EXPECT_EQ(d.tip.rows(), 801);
     // Task parameters: the terrain label's slope, a trench at least as deep as the first pit.
     const double label = d.terrain == "flat" ? 0.0 : d.terrain == "slope20" ? 20.38 : 28.30;
-    EXPECT_NEAR(d.task.slope * 180.0 / 3.14159265358979, label, 2.5) << d.name;
+    EXPECT_NEAR(d.task.slope * 180.0 / kPi, label, 2.5) << d.name;
     EXPECT_GT(d.task.depth, 0.2) << d.name;
     EXPECT_LT(d.task.depth, 1.4) << d.name;
     if (d.role == DemoRole::kHeldOut) {
@@ -239,7 +240,7 @@ TEST_F(ShippedTraining, ModelFileRoundTripsAndReplansTheSame) {
   TrainOutcome traced = *outcome_;
   traced.observer_from_traces = true;
   traced.observer.discretisation = ObserverDiscretisation::kPeriodMean;
-  traced.observer.gain = Vec3::Constant(2.0 * 3.14159265358979 * 5.0);
+  traced.observer.gain = Vec3::Constant(2.0 * kPi * 5.0);
   traced.observer.period = traced.trajectory.dmp.dt;
   Model traced_model;
   ASSERT_TRUE(ModelFromOutcome(traced, Machine(), "test", &traced_model).ok());

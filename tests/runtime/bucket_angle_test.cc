@@ -3,6 +3,7 @@
 // scan with a dense-sampling collision check, for invariances, the joint limits of the shipped
 // machine, bad input and heap use. The per-call time is printed, never asserted.
 #include "xcv/bucket_angle.h"
+#include "xcv/types.h"
 
 #include <algorithm>
 #include <chrono>
@@ -20,7 +21,6 @@
 namespace xcv {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kDx = 0.02;  // profile cell [m]

@@ -9,13 +9,14 @@
 
 #include "xcv/sim/lidar.h"
 #include "xcv/sim/terrain.h"
+#include "xcv/types.h"
 
 #include "support/alloc_guard.h"
 
 namespace xcv {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr double kDeg = kPi / 180.0;
 
 struct Case {
   double slope_deg, pit_depth;

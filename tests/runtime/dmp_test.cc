@@ -1,6 +1,7 @@
 // The DMP against analytic solutions of the spring-damper, its invariances, the coupling term's
 // analytic steady state, its order of accuracy, and the allocation guard.
 #include "xcv/dmp.h"
+#include "xcv/types.h"
 
 #include <cmath>
 #include <vector>
@@ -12,7 +13,6 @@
 namespace xcv {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 
 // A smooth, non-trivial shaping term of the phase.
 Vec2 TestShape(double s) {

@@ -14,13 +14,13 @@
 #include "support/shipped_machine.h"
 
 #include "xcv/machine_config.h"
+#include "xcv/types.h"
 
 #include "support/alloc_guard.h"
 
 namespace xcv {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
 
 const MachineConfig& Config() { return testing::ShippedMachine(); }

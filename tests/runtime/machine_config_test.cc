@@ -13,13 +13,13 @@
 #include <gtest/gtest.h>
 
 #include "xcv/json_io.h"
+#include "xcv/types.h"
 
 #include "support/alloc_guard.h"
 
 namespace xcv {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 const char kShipped[] = XCV_SOURCE_DIR "/data/machine_dx380lc.json";
 
 Json ShippedJson() {

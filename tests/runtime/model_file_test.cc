@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "xcv/sha256.h"
+#include "xcv/types.h"
 
 namespace xcv {
 namespace {
@@ -436,7 +437,7 @@ TEST_F(ModelFileTest, RoundTripOfDiscretisationAndDigTask) {
   EXPECT_EQ(AsJson(text_)["version"], 3);
   Model m = model_;
   m.observer.discretisation = ObserverDiscretisation::kPeriodMean;
-  m.observer.gain = Vec3::Constant(2.0 * 3.14159265358979323846 * 5.0);  // > 1 / max_dt
+  m.observer.gain = Vec3::Constant(2.0 * kPi * 5.0);  // > 1 / max_dt
   m.dig_task.trench_half_width = 0.45;
   m.dig_task.ground_z_min = 0.8;
   m.dig_task.ground_z_max = 2.5;

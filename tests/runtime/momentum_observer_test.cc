@@ -21,6 +21,7 @@
 #include "xcv/dynamics.h"
 #include "xcv/kinematics.h"
 #include "xcv/machine_config.h"
+#include "xcv/types.h"
 
 #include "support/alloc_guard.h"
 #include "support/shipped_machine.h"
@@ -28,7 +29,6 @@
 namespace xcv {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kDt = 0.01;
 
 const MachineConfig& Config() { return testing::ShippedMachine(); }

@@ -13,6 +13,7 @@
 #include "xcv/dynamics.h"
 #include "xcv/sim/lidar.h"
 #include "xcv/sim/terrain.h"
+#include "xcv/types.h"
 
 #include "support/alloc_guard.h"
 
@@ -99,7 +100,7 @@ class PlannerTest : public ::testing::Test {
 TEST_F(PlannerTest, BeginPlansFromTheScan) {
   ASSERT_EQ(Begin(0), PlannerState::kDigging) << PlannerReasonName(planner_.output().reason);
   const TrajectoryModel& tm = ExampleModel().trajectory;
-  EXPECT_NEAR(planner_.task().slope, 0.0, 2.0 * 3.14159265358979 / 180.0);
+  EXPECT_NEAR(planner_.task().slope, 0.0, 2.0 * kPi / 180.0);
   EXPECT_GT(planner_.task().depth, 0.3);
   EXPECT_LT((planner_.start() - tm.start_model.Predict(planner_.task())).norm(), 1e-12);
   EXPECT_EQ(planner_.nominal().steps, tm.dmp.NominalSteps());
@@ -242,7 +243,7 @@ TEST_F(PlannerTest, DefinedBehaviourOutsideADig) {
 TEST(PlannerModel, UsesTheModelsObserverDiscretisationAndDigTask) {
   Model m = ExampleModel();
   m.observer.discretisation = ObserverDiscretisation::kPeriodMean;
-  m.observer.gain = Vec3::Constant(2.0 * 3.14159265358979323846 * 5.0);  // tustin: too fast
+  m.observer.gain = Vec3::Constant(2.0 * kPi * 5.0);  // tustin: too fast
   ASSERT_TRUE(ComputeTestVectors(&m).ok());
   Planner p;
   ASSERT_TRUE(p.Init(m).ok());

@@ -16,13 +16,13 @@
 
 #include "xcv/sim/lidar.h"
 #include "xcv/sim/terrain.h"
+#include "xcv/types.h"
 
 #include "support/alloc_guard.h"
 
 namespace xcv {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 

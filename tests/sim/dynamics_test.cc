@@ -28,6 +28,7 @@
 #include "xcv/sim/bucket_contact.h"
 #include "xcv/sim/front_model.h"
 #include "xcv/sim/machine_sim.h"
+#include "xcv/types.h"
 
 #include "support/alloc_guard.h"
 #include "support/shipped_machine.h"
@@ -35,7 +36,6 @@
 namespace xcv {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
 
 using sim::FrontIndices;

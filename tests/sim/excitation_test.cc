@@ -1,6 +1,7 @@
 // Excitation trajectories: inside the box and the joint limits, at rest at both ends, band
 // limited, clear of the ground, and covering the range (what identification needs).
 #include "xcv/sim/excitation.h"
+#include "xcv/types.h"
 
 #include <cmath>
 #include <string>
@@ -68,7 +69,7 @@ TEST(Excitation, IsBandLimited) {
   spec.duration = 40.0;
   ExcitationTrajectory e;
   ASSERT_TRUE(ExcitationTrajectory::Make(spec, kin, &e).ok());
-  const double w = 2 * 3.14159265358979 * spec.max_frequency;
+  const double w = 2 * kPi * spec.max_frequency;
   const double h = 1e-3;
   for (int j = 0; j < 3; ++j) {
     const double half = 0.5 * 0.95 * (spec.rel_max[j] - spec.rel_min[j]);

@@ -3,6 +3,7 @@
 // depth-proportional resistance (an analytic stand-in for the soil, so the test isolates the
 // operator's feedback).
 #include "xcv/sim/expert.h"
+#include "xcv/types.h"
 
 #include <cmath>
 #include <string>
@@ -14,7 +15,7 @@
 namespace xcv::sim {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr double kDeg = kPi / 180.0;
 
 const MachineConfig& Machine() { return testing::ShippedMachine(); }
 

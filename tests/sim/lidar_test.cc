@@ -4,6 +4,7 @@
 // determinism, decimation, the trench of a cut, and the first crossing of every ray against a
 // brute-force fine march (grazing rays included).
 #include "xcv/sim/lidar.h"
+#include "xcv/types.h"
 
 #include <algorithm>
 #include <chrono>
@@ -23,7 +24,6 @@
 namespace xcv::sim {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
 
 Terrain MakeTerrain(const TerrainSpec& spec) {

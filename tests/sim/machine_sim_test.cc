@@ -18,13 +18,14 @@
 #include "xcv/machine_config.h"
 #include "xcv/sim/front_model.h"
 #include "xcv/sim/hydraulics.h"
+#include "xcv/types.h"
 
 #include "support/alloc_guard.h"
 
 namespace xcv::sim {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr double kDeg = kPi / 180.0;
 
 const MachineConfig& Config() { return testing::ShippedMachine(); }
 
@@ -246,7 +247,7 @@ TEST(FrontModel, GeometryMatchesKinematicsOverTheJointBox) {
             1e-6);
         // The bucket body is rotated by th3 (its x axis points at the tooth).
         EXPECT_NEAR(std::atan2(d.xmat[9 * idx.body_bucket + 3], d.xmat[9 * idx.body_bucket]),
-                    std::remainder(th.z(), 2 * 3.14159265358979323846), 1e-9);
+                    std::remainder(th.z(), 2 * kPi), 1e-9);
         for (int c = 0; c < 3; ++c) {
           const double err = std::abs(d.ten_length[idx.tendon[c]] - len(c));
           worst_length = std::max(worst_length, err);
@@ -742,7 +743,7 @@ TEST(MachineSim, RejectsBadInputs) {
   const Vec3 th0 = ThetaAt(0.5, 0.5, 0.5);
   ASSERT_TRUE(sim->Reset(th0));
   // Any 2 pi representative of the target is the same pose.
-  for (int s = 0; s < 50; ++s) sim->Step(th0 + Vec3(0.0, 0.0, -2 * 3.14159265358979323846));
+  for (int s = 0; s < 50; ++s) sim->Step(th0 + Vec3(0.0, 0.0, -2 * kPi));
   EXPECT_LT((sim->theta() - th0).cwiseAbs().maxCoeff(), 0.2 * kDeg);
   EXPECT_FALSE(sim->Reset(Vec3(std::nan(""), 0.0, 0.0)));
   // A non-finite target holds the last one.

@@ -15,13 +15,13 @@
 
 #include "xcv/machine_config.h"
 #include "xcv/sim/terrain.h"
+#include "xcv/types.h"
 
 #include "support/alloc_guard.h"
 
 namespace xcv::sim {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
 
 // Independent wedge solution: McKyes' 2-D wedge (tip at the origin, travel +x, blade leaning

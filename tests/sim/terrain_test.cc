@@ -3,6 +3,7 @@
 // cuts through flat ground, area conservation of Deposit, the scanner's view outside the cut
 // strip, determinism, and no heap use on the per-step calls.
 #include "xcv/sim/terrain.h"
+#include "xcv/types.h"
 
 #include <algorithm>
 #include <cmath>
@@ -20,7 +21,7 @@
 namespace xcv::sim {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr double kDeg = kPi / 180.0;
 
 TerrainSpec Smooth() {
   TerrainSpec s;

@@ -6,6 +6,7 @@
 #include <CLI/CLI.hpp>
 
 #include "xcv/offline/export.h"
+#include "xcv/types.h"
 
 int main(int argc, char** argv) {
   CLI::App app{
@@ -56,9 +57,9 @@ int main(int argc, char** argv) {
               o.dynamics_path.c_str());
   std::printf("  observer     %s, bandwidth %.4g / %.4g / %.4g Hz\n",
               xcv::ObserverDiscretisationName(model.observer.discretisation),
-              model.observer.gain(0) / (2.0 * 3.14159265358979323846),
-              model.observer.gain(1) / (2.0 * 3.14159265358979323846),
-              model.observer.gain(2) / (2.0 * 3.14159265358979323846));
+              model.observer.gain(0) / (2.0 * xcv::kPi),
+              model.observer.gain(1) / (2.0 * xcv::kPi),
+              model.observer.gain(2) / (2.0 * xcv::kPi));
   std::printf("  threshold    F_th = max(%.4g, %.4g + %.4g slope + %.4g depth) N\n",
               model.trajectory.force_threshold.min,
               model.trajectory.force_threshold.coefficients(0),

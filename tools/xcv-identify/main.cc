@@ -13,6 +13,7 @@
 
 #include "xcv/offline/force_trace.h"
 #include "xcv/offline/identify.h"
+#include "xcv/types.h"
 
 namespace {
 
@@ -154,7 +155,7 @@ int main(int argc, char** argv) {
   rr.dynamics_path = "models/dynamics.json";
   rr.output = "out/forces.h5";
   xcv::offline::ReplayOptions& ro = rr.options;
-  double bandwidth = ro.observer.gain(0) / (2.0 * 3.14159265358979323846);
+  double bandwidth = ro.observer.gain(0) / (2.0 * xcv::kPi);
   bool replay_angle_rates = false;
   replay->add_option("logs", rr.logs, "dig log files (xcv-log v1) or directories of *.h5 logs")
       ->required();
@@ -200,7 +201,7 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   if (*replay) {
-    ro.observer.gain.setConstant(2.0 * 3.14159265358979323846 * bandwidth);
+    ro.observer.gain.setConstant(2.0 * xcv::kPi * bandwidth);
     if (!xcv::ParseObserverDiscretisation(discretisation, &ro.observer.discretisation)) {
       return Fail("--discretisation: unknown " + discretisation);
     }

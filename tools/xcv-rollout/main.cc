@@ -12,10 +12,11 @@
 #include "xcv/joint_plan.h"
 #include "xcv/model_file.h"
 #include "xcv/offline/rollout_report.h"
+#include "xcv/types.h"
 
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr double kDeg = xcv::kPi / 180.0;
 
 int Fail(const std::string& msg) {
   std::fprintf(stderr, "xcv-rollout: error: %s\n", msg.c_str());

@@ -11,10 +11,11 @@
 
 #include "xcv/machine_config.h"
 #include "xcv/sim/dataset.h"
+#include "xcv/types.h"
 
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr double kDeg = xcv::kPi / 180.0;
 
 int Fail(const xcv::Status& st) {
   std::fprintf(stderr, "xcv-sim: error: %s\n", st.ToString().c_str());

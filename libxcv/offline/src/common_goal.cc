@@ -13,6 +13,8 @@
 #include <Eigen/Cholesky>
 #include <nlopt.h>
 
+#include "xcv/types.h"
+
 namespace xcv::offline {
 namespace {
 
@@ -360,7 +362,7 @@ Status SolveCommonGoal(const std::vector<Vec2>& starts, const CommonGoalBounds& 
     bool improved = false;
     for (const double radius : kHopRadii) {
       for (int k = 0; k < 8; ++k) {
-        const double a = 0.25 * 3.14159265358979323846 * k;
+        const double a = 0.25 * kPi * k;
         const Vec2 hop = centre + radius * spacing.cwiseProduct(Vec2(std::cos(a), std::sin(a)));
         if (try_seed(Clamp(hop, bounds))) improved = true;
       }

@@ -9,13 +9,13 @@
 
 #include "xcv/model_data.h"
 #include "xcv/offline/model_draft.h"
+#include "xcv/types.h"
 
 namespace xcv::offline {
 namespace {
 
 namespace fs = std::filesystem;
 
-constexpr double kPi = 3.14159265358979323846;
 
 std::string Num(double v) {
   char buf[40];

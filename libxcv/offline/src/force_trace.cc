@@ -20,6 +20,7 @@
 #include "xcv/offline/h5_tree.h"
 #include "xcv/offline/model_draft.h"
 #include "xcv/sha256.h"
+#include "xcv/types.h"
 
 #include "h5_util.h"
 #include "text_util.h"
@@ -32,7 +33,6 @@ namespace xcv::offline {
 namespace {
 
 namespace fs = std::filesystem;
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kRad2Deg = 180.0 / kPi;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr int kMaxStatusCode = static_cast<int>(ObserverStatus::kSingularJacobian);

@@ -21,6 +21,7 @@
 #include "xcv/momentum_observer.h"
 #include "xcv/offline/model_draft.h"
 #include "xcv/sha256.h"
+#include "xcv/types.h"
 
 #include "text_util.h"
 
@@ -31,7 +32,6 @@
 namespace xcv::offline {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr int kP = kNumDynamicsParams;
 constexpr int kRaw = 18;
 constexpr const char* kReportFormat = "xcv-identify-report";

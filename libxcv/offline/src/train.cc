@@ -15,13 +15,13 @@
 #include "xcv/offline/identify.h"
 #include "xcv/offline/model_draft.h"
 #include "xcv/sha256.h"
+#include "xcv/types.h"
 
 #include "text_util.h"
 
 namespace xcv::offline {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr const char* kReportFormat = "xcv-train-report";
 constexpr int kReportVersion = 1;
 constexpr const char* kTrainingSetFormat = "xcv-training-set";

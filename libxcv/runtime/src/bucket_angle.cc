@@ -4,12 +4,13 @@
 #include <cmath>
 #include <limits>
 
+#include "xcv/types.h"
+
 namespace xcv {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kPi = 3.14159265358979323846;
 // Segments narrower than this [m] are treated as vertical.
 constexpr double kVerticalEps = 1e-12;
 // Carving reaches this far [m] beyond the ends of a segment (round-off of the node positions).

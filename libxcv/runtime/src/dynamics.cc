@@ -6,10 +6,11 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 
+#include "xcv/types.h"
+
 namespace xcv {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 
 std::string Num(double v) {
   char buf[32];

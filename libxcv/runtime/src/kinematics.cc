@@ -3,11 +3,12 @@
 #include <cmath>
 #include <limits>
 
+#include "xcv/types.h"
+
 namespace xcv {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 double Wrap(double a) noexcept { return std::remainder(a, 2.0 * kPi); }

@@ -7,12 +7,12 @@
 #include <utility>
 
 #include "xcv/kinematics.h"
+#include "xcv/types.h"
 
 namespace xcv {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 // Samples per joint range for the consistency checks (about 0.15 deg apart for 100 deg).
 constexpr int kConsistencySamples = 721;
 // A cylinder may exceed its stroke by this much at a joint limit (round-off of the figures).

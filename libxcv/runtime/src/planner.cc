@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "xcv/types.h"
+
 namespace xcv {
 namespace {
 
@@ -149,7 +151,7 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   // First bucket angle from the plan's early heading; the start pose must be reachable.
   const int hk = std::min(kHeadingStep, plan_->steps);
   const BucketAngleResult b =
-      BucketAngle(start_, plan_->velocity[static_cast<std::size_t>(hk)], -3.14159265358979,
+      BucketAngle(start_, plan_->velocity[static_cast<std::size_t>(hk)], -kPi,
                   *profile_, triangle_, options_.bucket, kin_.get());
   // Outside the joint limits (the bucket at its stop), the nearest reachable angle.
   Vec3 pose;
@@ -226,7 +228,7 @@ bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept
     const double inv_dt = 1.0 / model_.trajectory.dmp.dt;
     for (int j = 0; j < 3; ++j) {
       out_.theta_d_target(j) =
-          std::remainder(theta(j) - out_.theta_target(j), 2.0 * 3.14159265358979) * inv_dt;
+          std::remainder(theta(j) - out_.theta_target(j), 2.0 * kPi) * inv_dt;
     }
   } else {
     out_.theta_d_target = Vec3::Zero();

@@ -7,12 +7,13 @@
 
 #include <Eigen/Cholesky>
 
+#include "xcv/types.h"
+
 namespace xcv {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr double kPi = 3.14159265358979323846;
 constexpr int kMaxBins = 4096;
 constexpr int kMaxKnots = 256;
 constexpr int kMaxStarts = 16;

@@ -5,10 +5,12 @@
 #include <filesystem>
 #include <memory>
 
+#include "xcv/types.h"
+
 namespace xcv::sim {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr double kDeg = kPi / 180.0;
 
 std::string Format(const char* fmt, double a, double b, double c) {
   char buf[160];

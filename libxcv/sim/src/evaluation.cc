@@ -10,11 +10,12 @@
 #include "xcv/offline/h5_tree.h"
 #include "xcv/sim/dataset.h"
 #include "xcv/sim/lidar.h"
+#include "xcv/types.h"
 
 namespace xcv::sim {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr double kDeg = kPi / 180.0;
 
 std::string Fmt(const char* fmt, double a, double b = 0.0, double c = 0.0, double d = 0.0) {
   char buf[256];

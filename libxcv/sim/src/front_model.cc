@@ -6,11 +6,12 @@
 #include <cstring>
 #include <sstream>
 
+#include "xcv/types.h"
+
 namespace xcv::sim {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 
 double Angle(const Vec2& v) noexcept { return std::atan2(v.y(), v.x()); }
 

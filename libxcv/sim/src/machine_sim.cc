@@ -5,12 +5,12 @@
 #include <Eigen/LU>
 
 #include "xcv/sim/random.h"
+#include "xcv/types.h"
 
 namespace xcv::sim {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 
 bool Finite(double v) noexcept { return std::isfinite(v); }
 bool Finite(const Vec3& v) noexcept { return v.allFinite(); }

@@ -3,10 +3,11 @@
 #include <algorithm>
 #include <cmath>
 
+#include "xcv/types.h"
+
 namespace xcv::sim {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = SoilParams::kDegree;
 // Smallest distance kept from the ends of the admissible beta interval [rad].
 constexpr double kBetaMargin = 1e-6;

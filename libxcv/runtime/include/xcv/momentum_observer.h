@@ -83,7 +83,7 @@ bool ParseObserverDiscretisation(const std::string& name, ObserverDiscretisation
 
 struct MomentumObserverOptions {
   /// Observer gain per absolute joint [1/s] (bandwidth K0 / 2 pi [Hz]); default 3 Hz.
-  Vec3 gain = Vec3::Constant(2.0 * 3.14159265358979323846 * 3.0);
+  Vec3 gain = Vec3::Constant(2.0 * kPi * 3.0);
   /// Nominal sample period [s] (documentation and gain check).
   double period = 0.01;
   /// Largest accepted time step [s]; larger steps (lost samples) are reported as kTimeGap.

@@ -11,6 +11,9 @@ using Vec3 = Eigen::Vector3d;
 using Mat2 = Eigen::Matrix2d;
 using Mat3 = Eigen::Matrix3d;
 
+/// pi, the one definition for the library, tools and tests.
+inline constexpr double kPi = 3.14159265358979323846;
+
 /// Rotation by `angle` [rad] in the x-y plane.
 inline Mat2 Rot2(double angle) noexcept {
   const double c = std::cos(angle), s = std::sin(angle);

@@ -22,7 +22,7 @@ namespace xcv::sim {
 /// Soil properties for the fundamental earthmoving equation, plus the model's regularisation.
 /// The presets are typical textbook values (see docs/soil_model.md), not measurements.
 struct SoilParams {
-  static constexpr double kDegree = 3.14159265358979323846 / 180.0;  ///< [rad]
+  static constexpr double kDegree = kPi / 180.0;  ///< [rad]
 
   // Defaults are the Loam() preset.
   double density = 1850.0;                      ///< in-situ (bank) bulk density rho [kg/m^3]
