@@ -16,9 +16,11 @@ An epoch is timed from the permutation to the last optimizer step (time.perf_cou
 time.process_time: CPU time of all threads). Reported: the median epoch time over --epochs epochs, the last epoch's mean batch loss (weighted by batch
 size, each taken before its step, as the C++ trainer's EpochStats::train_loss) and the loss of
 the final weights on the whole data set. With --init xcv (the default) the initial weights are
-the C++ trainer's for the same --seed (XavierInitMlp: std::mt19937_64 re-implemented here), so
-both trainers start from the same point and differ only in the shuffles; --init torch uses
-torch.nn.init.xavier_uniform_ instead.
+the C++ trainer's for the same --seed (XavierInitMlp: std::mt19937_64 re-implemented here), and
+with --shuffle xcv (the default) so are the mini-batches (the trainer's Fisher-Yates shuffles
+from the same stream, drawn before the timed epochs), so both trainers do the same arithmetic
+and their losses agree to rounding; --shuffle torch uses torch.randperm, --init torch
+torch.nn.init.xavier_uniform_.
 """
 
 import argparse
@@ -97,7 +99,8 @@ class Mt19937_64:
 
 
 def xcv_xavier(torch, net, seed):
-    """The C++ XavierInitMlp(seed): w = a (2u - 1), u = (r >> 11) 2^-53, w1, w2, w3 row by row."""
+    """The C++ XavierInitMlp(seed): w = a (2u - 1), u = (r >> 11) 2^-53, w1, w2, w3 row by row.
+    Returns the random stream, positioned where the C++ trainer starts its shuffles."""
     from torch import nn
     rng = Mt19937_64(seed)
     with torch.no_grad():
@@ -109,21 +112,44 @@ def xcv_xavier(torch, net, seed):
                      for _ in range(out_f)]
                 m.weight.copy_(torch.tensor(w, dtype=torch.float64))
                 m.bias.zero_()
+    return rng
 
 
-def train(torch, xn, tn, wn, epochs, batch, seed, init):
+def xcv_permutations(rng, n, epochs):
+    """The C++ trainer's per-epoch Fisher-Yates shuffles (j = Bounded(rng, i + 1): uniform in
+    [0, i] by rejecting raw values below 2^64 mod (i + 1)), continuing the init's stream."""
+    perms = []
+    for _ in range(epochs):
+        perm = list(range(n))
+        for i in range(n - 1, 0, -1):
+            m = i + 1
+            threshold = (1 << 64) % m
+            while True:
+                r = rng()
+                if r >= threshold:
+                    break
+            j = r % m
+            perm[i], perm[j] = perm[j], perm[i]
+        perms.append(perm)
+    return perms
+
+
+def train(torch, xn, tn, wn, epochs, batch, seed, init, shuffle):
     from torch import nn
     torch.manual_seed(seed)
     net = xp.build_torch_mlp("tanh", dtype=torch.float64)
+    n = xn.shape[0]
+    perms = None
     if init == "xcv":
-        xcv_xavier(torch, net, seed)
+        rng = xcv_xavier(torch, net, seed)
+        if shuffle == "xcv":  # drawn before the timed epochs (pure Python is slow)
+            perms = [torch.tensor(p, dtype=torch.int64) for p in xcv_permutations(rng, n, epochs)]
     else:
         for m in net:
             if isinstance(m, nn.Linear):
                 nn.init.xavier_uniform_(m.weight)
                 nn.init.zeros_(m.bias)
     opt = torch.optim.Adam(net.parameters(), lr=1e-3, betas=(0.9, 0.999), eps=1e-8)
-    n = xn.shape[0]
 
     def full_loss():
         with torch.no_grad():
@@ -131,10 +157,10 @@ def train(torch, xn, tn, wn, epochs, batch, seed, init):
 
     initial = full_loss()
     times, cpu_times, last_epoch_loss = [], [], float("nan")
-    for _ in range(epochs):
+    for epoch in range(epochs):
         t0 = time.perf_counter()
         c0 = time.process_time()
-        perm = torch.randperm(n)
+        perm = perms[epoch] if perms is not None else torch.randperm(n)
         loss_sum = 0.0
         for i in range(0, n, batch):
             idx = perm[i:i + batch]
@@ -164,6 +190,10 @@ def main():
     ap.add_argument("--init", choices=["xcv", "torch"], default="xcv",
                     help="initial weights: the C++ trainer's XavierInitMlp(seed), or "
                          "torch.nn.init.xavier_uniform_")
+    ap.add_argument("--shuffle", choices=["xcv", "torch"], default="xcv",
+                    help="mini-batch order: the C++ trainer's shuffles for the same --seed "
+                         "(needs --init xcv; then both trainers see the same batches and their "
+                         "losses must agree to rounding), or torch.randperm")
     ap.add_argument("--json", action="store_true",
                     help="print one JSON object (and nothing else) on stdout")
     args = ap.parse_args()
@@ -176,11 +206,13 @@ def main():
         torch.set_num_threads(args.threads)
     X, H, W = demo_data()
     xn, tn, wn = (torch.from_numpy(np.ascontiguousarray(a)) for a in normalise(X, H, W))
+    if args.shuffle == "xcv" and args.init != "xcv":
+        ap.error("--shuffle xcv needs --init xcv (the shuffles continue the init's stream)")
     times, cpu_times, initial, last_epoch_loss, final = train(
-        torch, xn, tn, wn, args.epochs, args.batch_size, args.seed, args.init)
+        torch, xn, tn, wn, args.epochs, args.batch_size, args.seed, args.init, args.shuffle)
     res = {"torch_version": torch.__version__, "threads": torch.get_num_threads(),
            "samples": int(xn.shape[0]), "batch_size": args.batch_size, "epochs": args.epochs,
-           "init": args.init, "seed": args.seed,
+           "init": args.init, "shuffle": args.shuffle, "seed": args.seed,
            "cpu": platform.processor() or platform.machine(),
            "median_epoch_ms": 1e3 * statistics.median(times),
            "min_epoch_ms": 1e3 * min(times),

@@ -2,8 +2,9 @@
 # Per-epoch training time of the shaping MLP: xcv (xcv::offline::TrainMlp, Google Benchmark
 # bench/mlp_train_bench.cc) against PyTorch 1.13 (scripts/bench_train_torch.py) on the same
 # problem: 14,400 samples (18 demos x 800 steps), 3-64-16-2 tanh, float64, batch 256, Adam
-# defaults, the same number of epochs. Measured side by side in alternating rounds of this one
-# run; prints the medians, the ratios and both trainers' losses after the last epoch.
+# defaults, the same number of epochs, the same initial weights and the same mini-batch order
+# (the C++ trainer's shuffles, re-drawn in Python). Measured side by side in alternating rounds
+# of this one run; prints the medians, the ratios and both trainers' losses after the last epoch.
 # Usage: scripts/bench_train_vs_torch.sh [rounds] [epochs]   (defaults 3 and 20)
 # The build directory is $XCV_BUILD_DIR, else ${XCV_BUILD_ROOT:-build}/release (as made by
 # scripts/test.sh or scripts/run.sh); the benchmark target is built if missing.
@@ -83,4 +84,11 @@ for tag, runs in torch.items():
 best = min(statistics.median(e["ms"]) for e in xcv.values())
 fastest_torch = min(statistics.median(r["median_epoch_ms"] for r in runs) for runs in torch.values())
 print(f"  fastest xcv vs fastest torch: {fastest_torch / best:.1f}x")
+# Same initial weights and the same mini-batch order (bench_train_torch.py --shuffle xcv): the
+# final losses must agree to rounding; a gap here means the trainers are not doing the same work.
+torch_final = statistics.median(r["final_loss"] for r in torch["torch1"])
+for label, e in xcv.items():
+    xf = statistics.median(e["final"])
+    print(f"  final loss xcv ({label}) {xf:.12g} vs torch {torch_final:.12g}: relative difference "
+          f"{abs(xf - torch_final) / torch_final:.1e}")
 PY
