@@ -609,6 +609,11 @@ TEST(NearestReachablePhi, BadInputReturnsFalseAndLeavesTheOutputs) {
   EXPECT_FALSE(NearestReachablePhi(kin, Vec2(30.0, 0.0), -1.5, {}, &phi, &theta));  // far away
   EXPECT_EQ(phi, 7.0);
   EXPECT_EQ(theta, Vec3::Constant(7.0));
+  // A resolution below the doubles' spacing still ends (bounded bisection) with a reachable angle.
+  Vec3 check;
+  ASSERT_NE(kin.Inverse(Vec3(6.0, -1.8, 0.0), &check), IkStatus::kOk);  // so the search runs
+  ASSERT_TRUE(NearestReachablePhi(kin, Vec2(6.0, -1.8), 0.0, {0.1, 1e-300}, &phi, &theta));
+  EXPECT_EQ(kin.Inverse(Vec3(6.0, -1.8, phi), &check), IkStatus::kOk);
 }
 
 // --- Bad input and statuses --------------------------------------------------------------------

@@ -510,7 +510,7 @@ bool NearestReachablePhi(const Kinematics& kin, const Vec2& tooth, double phi,
       Vec3 th_good = th;
       // Bisect (bad, good] toward phi: the reachable boundary nearest phi on this side.
       double bad = phi + side * search.step * static_cast<double>(k - 1);
-      while (std::abs(good - bad) > search.resolution) {
+      for (int it = 0; it < 64 && std::abs(good - bad) > search.resolution; ++it) {
         const double mid = 0.5 * (good + bad);
         if (ok(mid)) {
           good = mid;

@@ -203,8 +203,8 @@ BucketAngleResult BucketAngle(const Vec2& tooth, const Vec2& velocity, double la
 /// out of the joint limits, e.g. the bucket opened to its stop at the end of a deep drag: the
 /// bucket then rides at its limit instead of the planner faulting. Search (bounded): samples at
 /// phi +- k step, k = 1..kMaxSteps, alternating sides, then bisection of the first reachable
-/// sample's interval down to `resolution`. At most 2 kMaxSteps + 1 + ceil(log2(step /
-/// resolution)) inverse-kinematics calls. Returns false (outputs unchanged) if no sample within
+/// sample's interval down to `resolution`. At most 2 kMaxSteps + 1 + min(64, ceil(log2(step /
+/// resolution))) inverse-kinematics calls. Returns false (outputs unchanged) if no sample within
 /// +- kMaxSteps step is reachable (the tooth itself is out of reach) or an input is not finite.
 /// On success `*phi_out` gets phi' and `*theta` its absolute joint angles. noexcept, no
 /// allocation.
