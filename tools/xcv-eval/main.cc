@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
   bool quiet = false, list = false;
   double c1 = -1.0, c2 = -1.0;
   xcv::sim::EvalOptions options;
-  app.add_option("--model", model_path, "model file (xcv-model v2)")->capture_default_str();
+  app.add_option("--model", model_path, "model file (xcv-model v2 or v3)")->capture_default_str();
   app.add_option("--suite", suite_name, "default or quick")->capture_default_str();
   app.add_option("--cases", cases_arg, "only these cases of the suite (comma-separated)");
   app.add_option("--rounds", rounds, "override the rounds per case (0: the suite's)");

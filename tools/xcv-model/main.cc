@@ -58,7 +58,7 @@ void PrintSummary(const std::string& path, const xcv::Model& m) {
 
 int main(int argc, char** argv) {
   CLI::App app{
-      "xcv-model: inspect and build xcv model files (JSON, format xcv-model v2).\n"
+      "xcv-model: inspect and build xcv model files (JSON, format xcv-model v3; v2 files are read).\n"
       "A model file holds the machine config, DMP constants, common goal, shaping network,\n"
       "start-point and force-threshold models, dynamics parameters, observer and planner\n"
       "settings, provenance, a sha256 digest and test vectors that every loader re-computes.\n"
