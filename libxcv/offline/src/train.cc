@@ -656,7 +656,7 @@ Status ModelFromOutcome(const TrainOutcome& outcome, const MachineConfig& machin
   m.provenance.training_data_digest = outcome.data_digest;
   // Not identified here: the mass priors; xcv-export puts in what xcv-identify found.
   SetPriorDynamics(machine, &m);
-  if (outcome.observer_from_traces) m.observer = outcome.observer;
+  if (outcome.observer) m.observer = *outcome.observer;
   XCV_RETURN_IF_ERROR(ComputeTestVectors(&m));
   *model = std::move(m);
   return Status::Ok();
@@ -739,9 +739,9 @@ Json TrainReportToJson(const TrainOutcome& o, const TrainOptions& options) {
         {"min_N", tm.force_threshold.min},
         {"plateau_rms_N", o.force_threshold_rms},
         {"observer",
-         o.observer_from_traces
-             ? Json{{"discretisation", ObserverDiscretisationName(o.observer.discretisation)},
-                    {"gain", {o.observer.gain(0), o.observer.gain(1), o.observer.gain(2)}}}
+         o.observer
+             ? Json{{"discretisation", ObserverDiscretisationName(o.observer->discretisation)},
+                    {"gain", {o.observer->gain(0), o.observer->gain(1), o.observer->gain(2)}}}
              : Json()}}},
       {"network",
        {{"kernel", TrainerKernelName(n.kernel)},
@@ -835,11 +835,10 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
     ForceTraceProvenance prov;
     XCV_RETURN_IF_ERROR(ReadForceTraces(req.force_traces, &traces, &prov));
     XCV_RETURN_IF_ERROR(FitForceThreshold(traces, req.force_traces, 0.7, &o));
-    o.observer_from_traces = true;
     o.observer = prov.options.observer;
     say(Format("observer of the model: the force traces' (%s, gain %.3g %.3g %.3g 1/s)",
-               ObserverDiscretisationName(o.observer.discretisation), o.observer.gain(0),
-               o.observer.gain(1), o.observer.gain(2)));
+               ObserverDiscretisationName(o.observer->discretisation), o.observer->gain(0),
+               o.observer->gain(1), o.observer->gain(2)));
     const Eigen::Matrix<double, 1, 3>& c = o.trajectory.force_threshold.coefficients;
     say(
         Format("force threshold from %s: F_th = %.4g N %+.4g N/rad slope %+.4g N/m depth "

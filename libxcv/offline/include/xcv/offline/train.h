@@ -38,6 +38,7 @@
 #pragma once
 
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -181,10 +182,9 @@ struct TrainOutcome {
   /// Where trajectory.force_threshold came from: "force traces <file>" or "default (...)".
   std::string force_threshold_source;
   /// The observer of the force traces (their replay options) when the threshold came from
-  /// them: the model must run the observer the threshold was learnt with. Otherwise the
-  /// library default (MomentumObserverOptions, period = the DMP step).
-  bool observer_from_traces = false;
-  MomentumObserverOptions observer;
+  /// them: the model must run the observer the threshold was learnt with. Empty: the library
+  /// default (MomentumObserverOptions, period = the DMP step).
+  std::optional<MomentumObserverOptions> observer;
   double force_threshold_rms = 0.0;  ///< RMS of plateau - F_th(T) over the fitted demos [N]
   double load_seconds = 0.0, prepare_seconds = 0.0, train_seconds = 0.0, evaluate_seconds = 0.0,
          total_seconds = 0.0;
