@@ -405,25 +405,26 @@ ShippedFigures MeasureShipped(const ReplayOptions& options, const char* label) {
   return f;
 }
 
-// The shipped digs against truth/soil_force with the default observer (kTustin, 3 Hz). The
-// bounds are those issue 5 measured with the identified parameters (|F| RMS 6.37 % of peak,
-// direction 6.13 deg, payload 0.48 % of rated); a sign error would give ~200 %, a frame error
-// (e.g. the joint torques instead of the task wrench, or Fx/Fy swapped) tens of degrees.
+// The shipped digs against truth/soil_force with the default observer (kTustin, 3 Hz), with
+// the identified parameters. Measured: |F| RMS 3.90 % of peak (max 5.39), direction 3.49 deg
+// (max 5.48), payload 0.48 % of rated (max 1.16). Issue 5's targets (5 %, 5 deg, 1 %) are
+// asserted on the means; a sign error would give ~200 %, a frame error (e.g. the joint torques
+// instead of the task wrench, or Fx/Fy swapped) tens of degrees.
 TEST(ForceTraceReplay, ShippedDigsAgreeWithTheTrueSoilForce) {
   const ShippedFigures f = MeasureShipped(ReplayOptions(), "tustin 3 Hz");
   EXPECT_EQ(f.cycles, 18);
-  EXPECT_LT(f.mag, 6.6);       // issue 5: 6.37 %
-  EXPECT_LT(f.mag_max, 12.5);  // 11.69 %
-  EXPECT_LT(f.dir, 6.4);       // 6.13 deg
-  EXPECT_LT(f.dir_max, 14.5);  // 13.91 deg
-  EXPECT_LT(f.pay, 0.7);       // 0.48 %
-  EXPECT_LT(f.pay_max, 1.5);   // 1.15 %
+  EXPECT_LE(f.mag, 5.0);
+  EXPECT_LT(f.mag_max, 6.0);
+  EXPECT_LE(f.dir, 5.0);
+  EXPECT_LT(f.dir_max, 6.0);
+  EXPECT_LE(f.pay, 1.0);
+  EXPECT_LT(f.pay_max, 1.5);
   EXPECT_GT(f.swapped, 20.0);
 }
 
 // The same with ObserverDiscretisation::kPeriodMean (the pressures of the shipped logs are
 // means over each 10 ms period; docs/identification.md "Observer accuracy: what limits it"),
-// at 3 Hz (same bandwidth as the default) and at 5 Hz (the recommended setting).
+// at 3 Hz (same bandwidth as the default) and at 5 Hz (the shipped setting).
 TEST(ForceTraceReplay, PeriodMeanDiscretisationOnTheShippedDigs) {
   ReplayOptions o;
   o.observer.discretisation = ObserverDiscretisation::kPeriodMean;
@@ -432,12 +433,15 @@ TEST(ForceTraceReplay, PeriodMeanDiscretisationOnTheShippedDigs) {
   const ShippedFigures f5 = MeasureShipped(o, "period_mean 5 Hz");
   EXPECT_EQ(f3.cycles, 18);
   EXPECT_EQ(f5.cycles, 18);
-  // Measured: 3 Hz 5.40 % (max 9.20) / 6.11 deg (max 15.43), payload 0.61 % (max 1.68);
-  // 5 Hz 4.65 % (max 8.52) / 5.79 deg (max 13.92), payload 0.73 % (max 1.77).
-  EXPECT_LT(f3.mag, 5.7);
-  EXPECT_LT(f3.dir, 6.4);
-  EXPECT_LE(f5.mag, 5.0);  // issue 5 target: met
-  EXPECT_LT(f5.dir, 6.1);  // issue 5 target 5 deg: NOT met
+  // Measured: 3 Hz 3.60 % (max 4.93) / 3.25 deg (max 4.86), payload 0.61 % (max 1.68);
+  // 5 Hz 3.12 % (max 3.67) / 3.12 deg (max 4.12), payload 0.73 % (max 1.77). Period means are
+  // the more accurate at either bandwidth.
+  EXPECT_LT(f3.mag, 3.9);
+  EXPECT_LT(f3.dir, 3.5);
+  EXPECT_LT(f5.mag, 3.5);
+  EXPECT_LT(f5.mag_max, 4.5);
+  EXPECT_LT(f5.dir, 3.5);
+  EXPECT_LT(f5.dir_max, 4.6);
   EXPECT_LT(f5.pay, 1.0);  // target: mean payload error <= 1 % of rated
   EXPECT_GT(f5.swapped, 20.0);
 }
@@ -463,10 +467,12 @@ TEST(ForceTraceReplay, RatesFromAngleDifferencesWithoutGyros) {
       c.id.c_str(), eg.magnitude_percent, eg.direction_rms_deg, ed.magnitude_percent,
       ed.direction_rms_deg);
   // Differences of noisy, jittered angle samples make noisy rates and a noisier momentum:
-  // measured 19.9 % / 28 deg against 11.6 % / 13.9 deg with gyros on this cycle. Bounds that a
-  // wrong sign or unit of the differentiated rates would break.
-  EXPECT_LT(ed.magnitude_percent, 2.0 * eg.magnitude_percent);
-  EXPECT_LT(ed.direction_rms_deg, 2.5 * eg.direction_rms_deg);
+  // measured 23.6 % / 26.3 deg against 3.0 % / 4.0 deg with gyros on this cycle. The noise
+  // dominates at digging speeds: rates scaled by 2 give 47 % / 48 deg (these bounds catch a wrong
+  // unit), negated rates 24 % / 27 deg (a wrong sign is not visible in this figure).
+  EXPECT_GT(ed.magnitude_percent, eg.magnitude_percent);
+  EXPECT_LT(ed.magnitude_percent, 32.0);
+  EXPECT_LT(ed.direction_rms_deg, 34.0);
 }
 
 // A cycle with a pressure the observer rejects and a lost stretch of samples: nothing dropped,

@@ -860,14 +860,11 @@ DigSummary RunObserverOnShippedDigs(const DynamicsParams& params, const char* la
   return s;
 }
 
-// The issue's targets are far out of reach on the shipped dig logs, for the TRUE parameters as
-// much as for the identified ones: during penetration the simulated soil force and the valve
-// force chatter at the 1 kHz physics rate, and the 100 Hz log holds single substep samples of
-// both (IdentifyObserverConsistent below shows the observer is fine on consistently sampled
-// data). What this test guards: the identified parameters make the observer no worse than the
-// true ones, and the payload (a held pose, no chatter) is weighed to about 2 % of rated
-// (measured: mean |error| 1.09 %, max 1.96 %; with the TRUE parameters 0.53 %, 1.18 %): the
-// gravity model the shipped logs allow is off by 0.3-0.7 % of the torque range.
+// Issue 5's observer targets on the shipped dig logs with the identified parameters (default
+// observer, Tustin 3 Hz). Measured: |F| 3.9 % of peak (max 5.4), direction 3.5 deg (max 5.5),
+// payload 0.48 % of rated (max 1.16); the TRUE parameters give the same force figures and
+// payload 0.57 %. (Before the scripted expert stopped chasing its own cut, the simulated soil
+// force chattered and the same observer measured 6.4 % / 6.1 deg; docs/soil_model.md.)
 TEST(IdentifyObserver, ShippedDigLogsWithTheIdentifiedParameters) {
   const Shipped& sh = ShippedIdentification();
   ASSERT_TRUE(sh.status.ok()) << sh.status.ToString();
@@ -876,10 +873,10 @@ TEST(IdentifyObserver, ShippedDigLogsWithTheIdentifiedParameters) {
   EXPECT_EQ(id.weighed, id.cycles);
   EXPECT_LT(id.magnitude_mean, tr.magnitude_mean + 1.0);
   EXPECT_LT(id.direction_mean, tr.direction_mean + 1.0);
-  EXPECT_LT(id.magnitude_mean, 8.0);    // measured 6.4 % (target <= 5 %: not met)
-  EXPECT_LT(id.direction_mean, 8.0);    // measured 6.1 deg (target <= 5 deg: not met)
-  EXPECT_LT(id.payload_max_abs, 1.5);   // measured 1.15 %
-  EXPECT_LT(id.payload_mean_abs, 0.7);  // measured 0.48 % (target <= 1 %)
+  EXPECT_LE(id.magnitude_mean, 5.0);
+  EXPECT_LE(id.direction_mean, 5.0);
+  EXPECT_LT(id.payload_max_abs, 1.5);
+  EXPECT_LE(id.payload_mean_abs, 1.0);
 }
 
 // A flat dig re-simulated with one substep per control period, the observer run at 1 kHz on the

@@ -199,16 +199,16 @@ TEST_F(ShippedTraining, UsesEveryDigCycleAndHoldsOutOnePerTerrain) {
   EXPECT_LE(o.goal.goal.y(), b.y_hi);
 }
 
-// Issue 4's accuracy targets. Measured (Release, this data set, seed 1): train 0.092 m, held
-// out 0.175 m, start 0.080 m (held out) / 0.105 m (train).
+// Issue 4's accuracy targets. Measured (Release, this data set, seed 1): train 0.093 m, held
+// out 0.156 m, start 0.087 m (held out) / 0.113 m (train).
 TEST_F(ShippedTraining, ReproducesTheExpertsWithinTheIssueTargets) {
   ASSERT_TRUE(status_->ok()) << status_->ToString();
   const TrainOutcome& o = *outcome_;
   EXPECT_LE(o.held_out.mean_rms_tip_error, 0.20);
   EXPECT_LE(o.held_out.mean_start_error, 0.15);
   EXPECT_LE(o.train.mean_start_error, 0.15);
-  // Issue target: <= 0.10 m; 0.092 m measured (0.103 m before early stopping on the moving
-  // average of the weights, docs/training.md).
+  // Issue target: <= 0.10 m; 0.093 m measured (early stopping on the moving average of the
+  // weights, docs/training.md).
   EXPECT_LE(o.train.mean_rms_tip_error, 0.10);
   // The network learnt something: 15x below the loss of its initial weights.
   EXPECT_LT(o.network.best_train_loss, o.network.initial_train_loss / 15.0);

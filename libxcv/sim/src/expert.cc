@@ -23,9 +23,10 @@ bool ExpertParams::IsValid(std::string* why) const {
     return false;
   };
   const double all[] = {preferred_force, preferred_force_slope, start_distance, start_per_slope,
-                        start_per_depth, start_scatter, dig_depth, depth_per_pit, drag_length,
-                        dig_time, swing_time, swing_angle, pre_swing.x(), pre_swing.y(),
-                        bucket_open, bucket_dig_end, bucket_curled, ease_gain, recover_rate,
+                        start_per_depth, start_scatter,         dig_depth,      depth_per_pit,
+                        drag_length,     drag_per_slope,        dig_time,       swing_time,
+                        swing_angle,     pre_swing.x(),         pre_swing.y(),  bucket_open,
+                        bucket_dig_end,  bucket_curled,         ease_gain,      recover_rate,
                         scatter};
   for (double v : all) {
     if (!std::isfinite(v)) return fail("expert: every value must be finite");
@@ -49,22 +50,23 @@ Status ExpertOperator::Begin(const Terrain& terrain, double slope, double pit_de
   std::string why;
   if (!params_.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, why);
   if (!std::isfinite(slope) || !std::isfinite(pit_depth)) {
-    return Status::Error(StatusCode::kInvalidArgument, "expert: slope and pit depth must be finite");
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "expert: slope and pit depth must be finite");
   }
   // Each cycle of an operator draws new scatter from (seed, cycle number).
   std::mt19937_64 rng(params_.seed * 0x9E3779B97F4A7C15ull + ++cycle_);
   const ExpertParams& p = params_;
-  terrain_ = &terrain;
+  seen_ = terrain;
   slope_ = slope;
   const double x0 = p.start_distance + p.start_per_slope * slope + p.start_per_depth * pit_depth +
                     p.start_scatter * Gauss(rng);
   start_ = Vec2(x0, terrain.Height(x0));
   depth_ = (p.dig_depth + p.depth_per_pit * pit_depth) * (1.0 + p.scatter * Gauss(rng));
-  drag_ = p.drag_length * (1.0 + p.scatter * Gauss(rng));
+  drag_ = (p.drag_length + p.drag_per_slope * slope) * (1.0 + p.scatter * Gauss(rng));
   dig_time_ = p.dig_time * (1.0 + 0.5 * p.scatter * Gauss(rng));
-  preferred_force_ = std::max(0.3 * p.preferred_force,
-                              p.preferred_force + p.preferred_force_slope * slope) *
-                     (1.0 + p.scatter * Gauss(rng));
+  preferred_force_ =
+      std::max(0.3 * p.preferred_force, p.preferred_force + p.preferred_force_slope * slope) *
+      (1.0 + p.scatter * Gauss(rng));
   depth_offset_ = 0.0;
   // Approach: 0.4 m above the start point, bucket open.
   Vec3 pose;
@@ -72,16 +74,14 @@ Status ExpertOperator::Begin(const Terrain& terrain, double slope, double pit_de
       Solve(Vec2(start_.x(), start_.y() + 0.4), p.bucket_open, &approach_theta_, &pose);
   if (st != IkStatus::kOk) {
     return Status::Error(StatusCode::kInvalidArgument,
-                         std::string("expert: the approach pose above x = ") +
-                             std::to_string(x0) + " m is not reachable (" + IkStatusName(st) +
-                             ")");
+                         std::string("expert: the approach pose above x = ") + std::to_string(x0) +
+                             " m is not reachable (" + IkStatusName(st) + ")");
   }
   last_theta_ = approach_theta_;
   return Status::Ok();
 }
 
-IkStatus ExpertOperator::Solve(const Vec2& tip, double bucket_rel, Vec3* theta,
-                               Vec3* pose) const {
+IkStatus ExpertOperator::Solve(const Vec2& tip, double bucket_rel, Vec3* theta, Vec3* pose) const {
   // phi = th2 + bucket_rel, and th2 depends on phi only weakly (through the bucket pivot), so
   // a fixed-point iteration on phi converges in a few steps.
   double phi = -1.5707963267948966;  // tooth straight down: the bucket pivot is reachable
@@ -111,7 +111,7 @@ Vec3 ExpertOperator::PlanAt(double u) const {
   const double x_dig = start_.x() + (x_pen - start_.x()) * pen + (x_end - x_pen) * drag;
   // Depth under the current surface: in, held, then out; eased by the force feedback.
   const double depth_now = std::max(0.0, depth_ - depth_offset_) * pen * (1.0 - lift);
-  const double y_dig = terrain_->Height(x_dig) - depth_now;
+  const double y_dig = seen_.Height(x_dig) - depth_now;
   const double x = x_dig + (p.pre_swing.x() - x_dig) * lift;
   const double y = y_dig + (p.pre_swing.y() - y_dig) * lift;
   const double bucket = p.bucket_open + (p.bucket_dig_end - p.bucket_open) * Smooth(u, 0.05, 0.75) +
