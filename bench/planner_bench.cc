@@ -2,7 +2,8 @@
 // (models/dx380lc.json). The inputs are recorded once from the simulated machine following the
 // planner over a whole dig of the flat training terrain (no soil), then replayed: every step of
 // every dig is timed on its own, and the median, 99th percentile and worst step are reported as
-// counters (the targets: median <= 5 us, worst <= 50 us).
+// counters (the targets: median <= 5 us, worst <= 50 us), with the slowest step of the
+// dig as the median over the digs (what the algorithm costs without preemption).
 // Run: build/release/bench/xcv_planner_bench [--benchmark_repetitions=5]
 #include <algorithm>
 #include <chrono>
@@ -82,14 +83,15 @@ void BM_PlannerStep(benchmark::State& state) {
   const Recording& rec = Recorded();
   xcv::Planner planner;
   Check(planner.Init(rec.model));
-  std::vector<double> us;
-  us.reserve(rec.inputs.size() * 64);
+  const std::size_t steps = rec.inputs.size() - 1;
+  std::vector<double> us;  // [dig][step], every dig replays the same inputs
+  us.reserve(steps * 2048);
   for (auto _ : state) {
     state.PauseTiming();
     planner.Reset();
     planner.Begin(rec.scan, rec.inputs[0], 1);
     state.ResumeTiming();
-    for (std::size_t k = 1; k < rec.inputs.size(); ++k) {
+    for (std::size_t k = 1; k <= steps; ++k) {
       const auto t0 = std::chrono::steady_clock::now();
       const xcv::PlannerOutput& out = planner.Step(rec.inputs[k]);
       const auto t1 = std::chrono::steady_clock::now();
@@ -97,12 +99,24 @@ void BM_PlannerStep(benchmark::State& state) {
       us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
     }
   }
+  // The worst step whatever its cause (preemption included), and the slowest step of the dig
+  // as the median over the digs of each step's time: a step that is slow every time is the
+  // algorithm's worst case, one slow once was the machine.
+  const std::size_t digs = us.size() / steps;
+  std::vector<double> per_dig(digs);
+  double worst_step_median = 0.0;
+  for (std::size_t k = 0; k < steps; ++k) {
+    for (std::size_t d = 0; d < digs; ++d) per_dig[d] = us[d * steps + k];
+    std::nth_element(per_dig.begin(), per_dig.begin() + digs / 2, per_dig.end());
+    worst_step_median = std::max(worst_step_median, per_dig[digs / 2]);
+  }
   std::sort(us.begin(), us.end());
   state.counters["steps"] = static_cast<double>(us.size());
   state.counters["median_us"] = us[us.size() / 2];
   state.counters["p99_us"] = us[us.size() * 99 / 100];
   state.counters["p9999_us"] = us[us.size() * 9999 / 10000];
   state.counters["worst_us"] = us.back();
+  state.counters["slowest_step_median_us"] = worst_step_median;
   state.SetItemsProcessed(static_cast<std::int64_t>(us.size()));
 }
 BENCHMARK(BM_PlannerStep)->Unit(benchmark::kMillisecond)->MinTime(2.0);
