@@ -32,11 +32,16 @@ DatasetSpec DatasetSpec::Default() {
 }
 
 Status SoilByName(const std::string& name, SoilParams* out) {
-  if (name == "sand") *out = SoilParams::Sand();
-  else if (name == "loam") *out = SoilParams::Loam();
-  else if (name == "clay") *out = SoilParams::Clay();
-  else return Status::Error(StatusCode::kInvalidArgument,
-                            "soil: unknown \"" + name + "\" (sand, loam, clay)");
+  if (name == "sand") {
+    *out = SoilParams::Sand();
+  } else if (name == "loam") {
+    *out = SoilParams::Loam();
+  } else if (name == "clay") {
+    *out = SoilParams::Clay();
+  } else {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "soil: unknown \"" + name + "\" (sand, loam, clay)");
+  }
   return Status::Ok();
 }
 
@@ -46,13 +51,14 @@ std::string DigFileName(const TerrainCase& terrain, int session) {
 
 Status GenerateDigSession(const MachineConfig& machine, const DatasetSpec& spec,
                           std::size_t terrain_index, int session, const std::string& path,
-                          const ProgressFn& progress) {
+                          const ProgressFn& progress, const DigSessionHooks& hooks) {
   if (terrain_index >= spec.terrains.size()) {
-    return Status::Error(StatusCode::kInvalidArgument, "dataset: no terrain " +
-                                                           std::to_string(terrain_index));
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "dataset: no terrain " + std::to_string(terrain_index));
   }
   const TerrainCase& tc = spec.terrains[terrain_index];
-  const std::uint64_t base = spec.seed * 1000u + terrain_index * 100u + static_cast<std::uint64_t>(session);
+  const std::uint64_t base =
+      spec.seed * 1000u + terrain_index * 100u + static_cast<std::uint64_t>(session);
 
   TerrainSpec ts;
   ts.slope = tc.slope;
@@ -64,6 +70,7 @@ Status GenerateDigSession(const MachineConfig& machine, const DatasetSpec& spec,
   XCV_RETURN_IF_ERROR(Terrain::Make(ts, &terrain));
   SoilParams soil_params;
   XCV_RETURN_IF_ERROR(SoilByName(spec.soil, &soil_params));
+  if (hooks.soil) hooks.soil(&soil_params);
   SoilModel soil;
   XCV_RETURN_IF_ERROR(SoilModel::Make(&terrain, machine.bucket, soil_params, tc.obstacles, &soil));
   LidarSpec ls;
@@ -72,8 +79,11 @@ Status GenerateDigSession(const MachineConfig& machine, const DatasetSpec& spec,
   XCV_RETURN_IF_ERROR(Lidar::Make(ls, &lidar));
   MachineSimOptions mo;
   mo.seed = base;
+  if (hooks.machine) hooks.machine(&mo);
   std::unique_ptr<MachineSim> sim;
   XCV_RETURN_IF_ERROR(MachineSim::Create(machine, mo, &sim));
+  const std::unique_ptr<BucketContactModel> contact =
+      hooks.contact ? hooks.contact(&soil, sim.get()) : nullptr;
   const Kinematics kin(machine);
   ExpertParams ep;
   ep.seed = static_cast<std::uint64_t>(session);
@@ -91,6 +101,7 @@ Status GenerateDigSession(const MachineConfig& machine, const DatasetSpec& spec,
     cs.seed = base * 10u + static_cast<std::uint64_t>(round);
     cs.slope = tc.slope;
     cs.pit_depth = tc.pit_depth;
+    cs.contact = contact.get();
     offline::LogCycle cycle;
     DigCycleSummary sum;
     XCV_RETURN_IF_ERROR(RunDigCycle(*sim, soil, terrain, lidar, static_cast<std::uint64_t>(round),

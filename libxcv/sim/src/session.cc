@@ -3,9 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <vector>
 
 #include "xcv/sim/random.h"
-#include <vector>
 
 namespace xcv::sim {
 namespace {
@@ -37,8 +37,8 @@ Sample Record(const MachineSim& sim, double swing) {
 }
 
 // Writes samples into `out`, dropping some and jittering time stamps (kept increasing).
-void Fill(const std::vector<Sample>& samples, const LogImperfections& imp, double dt,
-          bool truth, offline::LogCycle* out) {
+void Fill(const std::vector<Sample>& samples, const LogImperfections& imp, double dt, bool truth,
+          offline::LogCycle* out) {
   std::mt19937_64 rng(imp.seed * 0x9E3779B97F4A7C15ull + 17);
   std::vector<std::size_t> keep;
   for (std::size_t i = 0; i < samples.size(); ++i) {
@@ -81,8 +81,7 @@ void Fill(const std::vector<Sample>& samples, const LogImperfections& imp, doubl
 
 Status RunDigCycle(MachineSim& sim, SoilModel& soil, Terrain& terrain, const Lidar& lidar,
                    std::uint64_t scan_frame, ExpertOperator& expert, const DigCycleSpec& spec,
-                   const LogImperfections& imp, offline::LogCycle* out,
-                   DigCycleSummary* summary) {
+                   const LogImperfections& imp, offline::LogCycle* out, DigCycleSummary* summary) {
   DigCycleSummary sum;
   offline::LogCycle cycle;
   cycle.id = spec.id;
@@ -111,7 +110,7 @@ Status RunDigCycle(MachineSim& sim, SoilModel& soil, Terrain& terrain, const Lid
                          spec.id + ": the machine cannot be put at the approach pose");
   }
   soil.Reset();
-  sim.SetContactModel(&soil);
+  sim.SetContactModel(spec.contact != nullptr ? spec.contact : &soil);
   const double dt = sim.options().control_period;
   std::vector<Sample> samples;
   samples.push_back(Record(sim, 0.0));

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -15,10 +16,10 @@ namespace xcv::sim {
 
 /// One training terrain.
 struct TerrainCase {
-  std::string label;  ///< e.g. "slope20"
-  double slope = 0.0;      ///< [rad]
-  double pit_depth = 0.0;  ///< [m]
-  double pit_center = 8.6; ///< [m]
+  std::string label;                ///< e.g. "slope20"
+  double slope = 0.0;               ///< [rad]
+  double pit_depth = 0.0;           ///< [m]
+  double pit_center = 8.6;          ///< [m]
   std::vector<Obstacle> obstacles;  ///< buried rocks and pipes (none in the training set)
 };
 
@@ -42,10 +43,22 @@ using ProgressFn = std::function<void(const std::string&)>;
 /// File name of the dig log of one terrain and session, e.g. "dig_slope20_s1.h5".
 std::string DigFileName(const TerrainCase& terrain, int session);
 
+/// Changes to a dig session's set-up, for diagnostics (bench/soil_chatter_diag); empty
+/// functions change nothing. The data set itself uses none.
+struct DigSessionHooks {
+  std::function<void(SoilParams*)> soil;            ///< adjust the soil parameters
+  std::function<void(MachineSimOptions*)> machine;  ///< adjust the machine (seed already set)
+  /// The contact model the machine uses in every round (DigCycleSpec::contact), made once after
+  /// set-up, e.g. a recorder that delegates to `soil`.
+  std::function<std::unique_ptr<BucketContactModel>(SoilModel* soil, const MachineSim* sim)>
+      contact;
+};
+
 /// Generates the dig logs of terrain `terrain_index` and `session` (1-based) into `path`.
 Status GenerateDigSession(const MachineConfig& machine, const DatasetSpec& spec,
                           std::size_t terrain_index, int session, const std::string& path,
-                          const ProgressFn& progress = nullptr);
+                          const ProgressFn& progress = nullptr,
+                          const DigSessionHooks& hooks = DigSessionHooks{});
 
 /// Generates the excitation cycles into `path`.
 Status GenerateExcitation(const MachineConfig& machine, const DatasetSpec& spec,

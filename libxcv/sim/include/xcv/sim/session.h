@@ -32,15 +32,19 @@ struct DigCycleSpec {
   double slope = 0.0;      ///< slope angle the operator sees [rad]
   double pit_depth = 0.0;  ///< pit depth the operator sees [m]
   double max_time = 40.0;  ///< abort the cycle if it has not ended by then [s]
+  /// Contact model the machine uses during the cycle instead of the soil model itself, e.g. a
+  /// diagnostic recorder that delegates to it (bench/soil_chatter_diag); nullptr: the soil
+  /// model. The soil model still gives the felt force, the fill and the payload.
+  BucketContactModel* contact = nullptr;
 };
 
 /// What a dig cycle did, for reports and tests.
 struct DigCycleSummary {
-  double duration = 0.0;          ///< [s]
-  double peak_force = 0.0;        ///< peak excavation force (soil + obstacles, no payload) [N]
-  double fill_volume = 0.0;       ///< soil in the bucket at the end of the dig [m^3]
-  double payload = 0.0;           ///< its mass [kg]
-  int unreachable_targets = 0;    ///< expert targets the IK could not reach (held instead)
+  double duration = 0.0;        ///< [s]
+  double peak_force = 0.0;      ///< peak excavation force (soil + obstacles, no payload) [N]
+  double fill_volume = 0.0;     ///< soil in the bucket at the end of the dig [m^3]
+  double payload = 0.0;         ///< its mass [kg]
+  int unreachable_targets = 0;  ///< expert targets the IK could not reach (held instead)
   std::size_t scan_points = 0;
 };
 
