@@ -4,8 +4,9 @@
 #include "xcv/sim/evaluation.h"
 
 #include <cmath>
-#include <filesystem>
+#include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <memory>
 #include <string>
 
@@ -222,10 +223,14 @@ TEST(EvaluationTest, FlatTrainingTerrain) {
   }
 }
 
+// Three consecutive rounds on flat ground, nominal and modulated.
 // Target: no fault on a clean terrain, over consecutive rounds. The nominal plan's third round on
 // flat ground ends its drag with the bucket asked to open past its stop; the planner rides at the
 // nearest reachable angle (NearestReachablePhi) instead of faulting (target_unreachable before).
-TEST(EvaluationTest, ThreeNominalRoundsOnFlatGroundEndWithoutFault) {
+// Targets on the force, NOT MET (docs/evaluation.md): modulated peak 1.59 F_th (target 1.15;
+// nominal 1.74), excess 0.711 vs 0.837 x 1e5 N s nominal (ratio 1.18, target 4). Asserted: the
+// modulation lowers both, and a regression bound on the peak.
+TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
   Model model;
   const Status st = BuildModel(&model);
   ASSERT_TRUE(st.ok()) << st.ToString();
@@ -233,18 +238,26 @@ TEST(EvaluationTest, ThreeNominalRoundsOnFlatGroundEndWithoutFault) {
   c.rounds = 3;
   EvalOptions options;
   options.traces = false;
-  EvalRun run;
-  const Status s = RunEvalCase(model, c, false, options, &run);
-  ASSERT_TRUE(s.ok()) << s.ToString();
-  ASSERT_EQ(run.rounds.size(), 3u);
-  // Without modulation a round may end in a retreat (force above retreat_factor F_th, the
-  // planner's defined answer), never in a fault.
-  for (const EvalRound& r : run.rounds) {
-    EXPECT_TRUE(r.begun) << "round " << r.round << ": " << r.reason;
-    EXPECT_FALSE(r.fault) << "round " << r.round << ": " << r.reason;
-    EXPECT_TRUE(r.end_state == "done" || (r.end_state == "retreat" && r.reason == "force_limit"))
-        << "round " << r.round << ": " << r.end_state << " " << r.reason;
+  EvalRun nominal, modulated;
+  ASSERT_TRUE(RunEvalCase(model, c, false, options, &nominal).ok());
+  ASSERT_TRUE(RunEvalCase(model, c, true, options, &modulated).ok());
+  for (const EvalRun* run : {&nominal, &modulated}) {
+    ASSERT_EQ(run->rounds.size(), 3u);
+    // A round may end in a retreat (force above retreat_factor F_th, the planner's defined
+    // answer), never in a fault.
+    for (const EvalRound& r : run->rounds) {
+      EXPECT_TRUE(r.begun) << "round " << r.round << ": " << r.reason;
+      EXPECT_FALSE(r.fault) << "round " << r.round << ": " << r.reason;
+      EXPECT_TRUE(r.end_state == "done" || (r.end_state == "retreat" && r.reason == "force_limit"))
+          << "round " << r.round << ": " << r.end_state << " " << r.reason;
+    }
   }
+  std::printf(
+      "evaluation: flat x3 peak %.3f / %.3f F_th, excess %.3f / %.3f (nominal / modulated)\n",
+      nominal.peak_ratio(), modulated.peak_ratio(), nominal.excess(), modulated.excess());
+  EXPECT_LT(modulated.excess(), nominal.excess());
+  EXPECT_LT(modulated.peak_ratio(), nominal.peak_ratio());
+  EXPECT_LE(modulated.peak_ratio(), 1.7);  // target 1.15, measured 1.59
 }
 
 }  // namespace
