@@ -446,6 +446,50 @@ TEST(ForceTraceReplay, PeriodMeanDiscretisationOnTheShippedDigs) {
   EXPECT_GT(f5.swapped, 20.0);
 }
 
+// Central differences are exact for angles linear in time, on any grid, and the wrap into
+// [-pi, pi] makes an angle that crosses +-pi no different.
+TEST(AngleDifferenceRates, ExactForLinearAnglesAcrossTheWrapOnJitteredTimes) {
+  LogCycle c;
+  const int n = 200;
+  c.joint_angle.resize(n, 3);
+  const Vec3 w(0.3, -0.5, 2.0);               // [rad/s]
+  const Vec3 a0(kPi - 0.2, -kPi + 0.3, 0.5);  // boom and arm cross +-pi
+  for (int k = 0; k < n; ++k) {
+    const double t = 0.01 * k + 0.003 * std::sin(1.7 * k);  // jittered, increasing
+    c.time.push_back(t);
+    for (int j = 0; j < 3; ++j) c.joint_angle(k, j) = std::remainder(a0(j) + w(j) * t, 2.0 * kPi);
+  }
+  const LogMatrixX3 r = AngleDifferenceRates(c);
+  ASSERT_EQ(r.rows(), n);
+  for (int k = 0; k < n; ++k) {
+    for (int j = 0; j < 3; ++j) EXPECT_NEAR(r(k, j), w(j), 1e-9) << k << " " << j;
+  }
+}
+
+// On a shipped dig the differentiated rates follow the gyro rates in sign and scale: per joint
+// the least-squares gain of gyro -> differences and the correlation. Measured 1.02 / 0.98 /
+// 0.84 and 0.68 / 0.82 / 0.87 (boom, arm, bucket): the 1 mrad angle noise over 20 ms is about
+// 0.07 rad/s, and the slow boom has the least signal. A wrong sign gives -1, a wrong unit a
+// gain far from 1.
+TEST(AngleDifferenceRates, FollowTheGyroRatesOnAShippedDig) {
+  LogFile log;
+  ASSERT_TRUE(ReadLog(ShippedLog("dig_flat_s1.h5"), Machine(), &log).ok());
+  const LogCycle& c = log.cycles[0];
+  const LogMatrixX3 r = AngleDifferenceRates(c);
+  for (int j = 0; j < 3; ++j) {
+    const Eigen::VectorXd g = c.joint_velocity.col(j);
+    const Eigen::VectorXd d = r.col(j);
+    const double gain = g.dot(d) / g.squaredNorm();
+    const double corr =
+        (g.array() - g.mean()).matrix().dot((d.array() - d.mean()).matrix()) /
+        std::sqrt((g.array() - g.mean()).square().sum() * (d.array() - d.mean()).square().sum());
+    std::printf("angle differences vs gyro, joint %d: gain %.3f, correlation %.3f\n", j, gain,
+                corr);
+    EXPECT_NEAR(gain, 1.0, 0.25) << j;
+    EXPECT_GT(corr, 0.6) << j;
+  }
+}
+
 TEST(ForceTraceReplay, RatesFromAngleDifferencesWithoutGyros) {
   const Identified& id = IdentifiedParams();
   ASSERT_TRUE(id.status.ok()) << id.status.ToString();
@@ -469,7 +513,8 @@ TEST(ForceTraceReplay, RatesFromAngleDifferencesWithoutGyros) {
   // Differences of noisy, jittered angle samples make noisy rates and a noisier momentum:
   // measured 23.6 % / 26.3 deg against 3.0 % / 4.0 deg with gyros on this cycle. The noise
   // dominates at digging speeds: rates scaled by 2 give 47 % / 48 deg (these bounds catch a wrong
-  // unit), negated rates 24 % / 27 deg (a wrong sign is not visible in this figure).
+  // unit), negated rates 24 % / 27 deg (a wrong sign is not visible in this figure;
+  // AngleDifferenceRates.FollowTheGyroRatesOnAShippedDig checks it).
   EXPECT_GT(ed.magnitude_percent, eg.magnitude_percent);
   EXPECT_LT(ed.magnitude_percent, 32.0);
   EXPECT_LT(ed.direction_rms_deg, 34.0);

@@ -49,22 +49,6 @@ std::string StatusCodeList() {
   return s;
 }
 
-// Rates by central differences of the angles over the logged time stamps (one-sided at the
-// ends); angle differences are wrapped into [-pi, pi] (any 2 pi representative is allowed).
-LogMatrixX3 AngleDifferenceRates(const LogCycle& c) {
-  const auto n = static_cast<Eigen::Index>(c.size());
-  LogMatrixX3 w(n, 3);
-  for (Eigen::Index k = 0; k < n; ++k) {
-    const Eigen::Index a = std::max<Eigen::Index>(0, k - 1);
-    const Eigen::Index b = std::min<Eigen::Index>(n - 1, k + 1);
-    const double dt = c.time[static_cast<std::size_t>(b)] - c.time[static_cast<std::size_t>(a)];
-    for (int j = 0; j < 3; ++j) {
-      w(k, j) = std::remainder(c.joint_angle(b, j) - c.joint_angle(a, j), 2.0 * kPi) / dt;
-    }
-  }
-  return w;
-}
-
 // Checks the rules a trace must satisfy to be written or after it is read. `ctx` prefixes
 // every message ("cycle <id> (/cycles/000): ").
 Status ValidateTrace(const ForceTrace& t, const std::string& ctx) {
@@ -303,6 +287,20 @@ bool ParseRateSource(const std::string& name, RateSource* out) noexcept {
     return false;
   }
   return true;
+}
+
+LogMatrixX3 AngleDifferenceRates(const LogCycle& c) {
+  const auto n = static_cast<Eigen::Index>(c.size());
+  LogMatrixX3 w(n, 3);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const Eigen::Index a = std::max<Eigen::Index>(0, k - 1);
+    const Eigen::Index b = std::min<Eigen::Index>(n - 1, k + 1);
+    const double dt = c.time[static_cast<std::size_t>(b)] - c.time[static_cast<std::size_t>(a)];
+    for (int j = 0; j < 3; ++j) {
+      w(k, j) = std::remainder(c.joint_angle(b, j) - c.joint_angle(a, j), 2.0 * kPi) / dt;
+    }
+  }
+  return w;
 }
 
 bool ObserverSampleAccepted(ObserverStatus status) noexcept {

@@ -48,6 +48,10 @@ enum class RateSource { kJointVelocity = 0, kAngleDifferences };
 const char* RateSourceName(RateSource source) noexcept;
 /// Parses a RateSourceName; false if unknown.
 bool ParseRateSource(const std::string& name, RateSource* out) noexcept;
+/// The rates of kAngleDifferences: central differences of the cycle's joint angles over its
+/// logged time stamps (one-sided at the ends), each difference wrapped into [-pi, pi] (any 2 pi
+/// representative of an angle is allowed) [rad/s]. Needs at least 2 samples.
+LogMatrixX3 AngleDifferenceRates(const LogCycle& cycle);
 
 /// True for the statuses whose sample carries an estimate (kOk, kStarted, kTimeGap: see the file
 /// comment).
