@@ -71,7 +71,11 @@ struct EvalOptions {
   /// Keep every k-th azimuth of the scan (the data set's decimation; see dataset.cc).
   int scan_decimation = 4;
   int weigher_window = 50;         ///< PayloadWeigher window [samples]
-  double weigher_max_rate = 0.02;  ///< PayloadWeigher rate limit [rad/s]
+  /// PayloadWeigher rate limit [rad/s]. Above the weigher's own default (0.02): the simulated
+  /// machine's rate noise (5e-3 rad/s) and its micro-motion at the held pose emptied the
+  /// 50-sample window so often that it filled in 26 of 66 rounds of the suite (62 of 66 at
+  /// 0.05; docs/evaluation.md).
+  double weigher_max_rate = 0.05;
   bool traces = true;              ///< record the 100 Hz traces
   /// Simulated machine (noise, PI); its seed is replaced by the case's.
   MachineSimOptions machine;
