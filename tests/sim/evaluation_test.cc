@@ -3,6 +3,7 @@
 // modulated; the targets are checked on it. XCV_EVAL_MODEL names another model file.
 #include "xcv/sim/evaluation.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -11,6 +12,8 @@
 #include <string>
 
 #include <gtest/gtest.h>
+
+#include "xcv/offline/log.h"
 
 #include "support/temp_dir.h"
 
@@ -258,6 +261,57 @@ TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
   EXPECT_LT(modulated.excess(), nominal.excess());
   EXPECT_LT(modulated.peak_ratio(), nominal.peak_ratio());
   EXPECT_LE(modulated.peak_ratio(), 1.7);  // target 1.15, measured 1.59
+}
+
+// EvalOptions::expert_terrains: each round of a training terrain starts from the ground its
+// expert had (the log's truth/terrain_profile), not from the planner's previous round.
+TEST(EvaluationTest, ExpertTerrainsStartEachRoundFromTheExpertsGround) {
+  Model model;
+  ASSERT_TRUE(BuildModel(&model).ok());
+  EvalCase c = FlatCase();
+  c.rounds = 2;
+  EvalOptions options;
+  options.expert_terrains = kSource + "/data/logs";
+  EvalRun run;
+  const Status st = RunEvalCase(model, c, false, options, &run);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  offline::LogFile expert_log;
+  ASSERT_TRUE(
+      offline::ReadLog(kSource + "/data/logs/dig_flat_s1.h5", model.machine, &expert_log).ok());
+  ASSERT_EQ(run.rounds.size(), 2u);
+  for (std::size_t k = 0; k < 2; ++k) {
+    const auto& truth = expert_log.cycles[k].truth;
+    const EvalRound& r = run.rounds[k];
+    double worst = 0.0;
+    for (std::size_t i = 0; i < r.profile_x.size(); ++i) {
+      // The log's profile is linear between its 5 cm samples.
+      const double x = r.profile_x[i];
+      std::size_t j = 1;
+      while (j + 1 < truth.terrain_profile_x.size() && truth.terrain_profile_x[j] < x) ++j;
+      const double x0 = truth.terrain_profile_x[j - 1], x1 = truth.terrain_profile_x[j];
+      const double w = std::clamp((x - x0) / (x1 - x0), 0.0, 1.0);
+      const double h = truth.terrain_profile_y[j - 1] +
+                       (truth.terrain_profile_y[j] - truth.terrain_profile_y[j - 1]) * w;
+      worst = std::max(worst, std::abs(r.profile_before[i] - h));
+    }
+    // Within the grid's re-interpolation (2 cm nodes under 5 cm samples, steep trench walls).
+    EXPECT_LT(worst, 0.03) << "round " << k + 1;
+  }
+  // Round 2 starts from the expert's ground, not from what the planner's round 1 left.
+  const double changed = (Eigen::Map<const Eigen::VectorXd>(
+                              run.rounds[1].profile_before.data(),
+                              static_cast<Eigen::Index>(run.rounds[1].profile_before.size())) -
+                          Eigen::Map<const Eigen::VectorXd>(
+                              run.rounds[0].profile_after.data(),
+                              static_cast<Eigen::Index>(run.rounds[0].profile_after.size())))
+                             .cwiseAbs()
+                             .maxCoeff();
+  EXPECT_GT(changed, 0.1);
+  // A directory without the case's log is an error naming the file.
+  options.expert_terrains = testing::TestTempDir("no_logs");
+  const Status bad = RunEvalCase(model, c, false, options, &run);
+  EXPECT_FALSE(bad.ok());
+  EXPECT_NE(bad.ToString().find("dig_flat_s1.h5"), std::string::npos) << bad.ToString();
 }
 
 }  // namespace

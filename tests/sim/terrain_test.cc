@@ -3,7 +3,6 @@
 // cuts through flat ground, area conservation of Deposit, the scanner's view outside the cut
 // strip, determinism, and no heap use on the per-step calls.
 #include "xcv/sim/terrain.h"
-#include "xcv/types.h"
 
 #include <algorithm>
 #include <cmath>
@@ -15,6 +14,8 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+
+#include "xcv/types.h"
 
 #include "support/alloc_guard.h"
 
@@ -183,6 +184,40 @@ TEST(TerrainTest, IsValidRejectsBadSpecsNamingTheField) {
     const Status st = Terrain::Make(s, &t);
     EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
     EXPECT_EQ(st.message(), why);
+  }
+}
+
+// SetProfile interpolates the samples onto the grid (exact for a piecewise-linear profile whose
+// breakpoints are samples), holds the end values outside them, keeps the original profile, and
+// rejects bad samples without touching the current one.
+TEST(TerrainTest, SetProfileInterpolatesTheSamplesAndRejectsBadOnes) {
+  Terrain t = MakeTerrain(Smooth());
+  const double x0 = t.spec().x_min + 3.0, x1 = x0 + 2.0, x2 = x0 + 5.0;
+  const std::vector<double> xs = {x0, x1, x2};
+  const std::vector<double> ys = {0.5, -1.0, 0.25};
+  ASSERT_TRUE(t.SetProfile(xs, ys).ok());
+  const auto hat = [&](double x) {
+    if (x <= x0) return 0.5;
+    if (x <= x1) return 0.5 + (x - x0) * (-1.5 / 2.0);
+    if (x <= x2) return -1.0 + (x - x1) * (1.25 / 3.0);
+    return 0.25;
+  };
+  for (double x = t.spec().x_min; x <= t.spec().x_max; x += 0.137) {
+    EXPECT_NEAR(t.Height(x), hat(x), 1e-9) << x;
+    EXPECT_NEAR(t.OriginalHeight(x), 0.0, 1e-12) << x;
+  }
+  const std::vector<double> before = t.profile();
+  const std::vector<std::pair<std::vector<double>, std::vector<double>>> bad = {
+      {{x0, x1}, {0.0}},                                            // sizes differ
+      {{x0}, {0.0}},                                                // one sample
+      {{x0, x0, x2}, {0.0, 0.0, 0.0}},                              // not ascending
+      {{x0, x1}, {0.0, std::numeric_limits<double>::quiet_NaN()}},  // not finite
+  };
+  for (const auto& [bx, by] : bad) {
+    const Status st = t.SetProfile(bx, by);
+    EXPECT_FALSE(st.ok());
+    EXPECT_NE(st.message().find("terrain profile"), std::string::npos) << st.ToString();
+    EXPECT_EQ(t.profile(), before);
   }
 }
 

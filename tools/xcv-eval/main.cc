@@ -61,6 +61,11 @@ int main(int argc, char** argv) {
   app.add_flag("--feedforward", options.rate_feedforward,
                "pass the planner's joint-target rate to the machine's joint controller as a "
                "feed-forward (default: position targets only)");
+  app.add_option("--expert-terrains", options.expert_terrains,
+                 "directory of the data set's dig logs (e.g. data/logs): each round of a "
+                 "training terrain starts from the terrain its expert had that round (session "
+                 "1), so planner and expert dig the same ground")
+      ->check(CLI::ExistingDirectory);
   app.add_option("--c1", c1, "override the model's coupling gain c1 of eq. (11) [m per unit C]");
   app.add_option("--c2", c2, "override the model's coupling gain c2 of eq. (10) [m s per unit C]");
   app.add_flag("--list", list, "list the suite's cases and exit");
@@ -154,6 +159,7 @@ int main(int argc, char** argv) {
   report["model"] = {{"path", model_path}, {"description", model.provenance.description}};
   report["suite"] = suite_name;
   report["rate_feedforward"] = options.rate_feedforward;
+  report["expert_terrains"] = options.expert_terrains;  // empty: the planner's own rounds
   report["coupling"] = {{"c1", model.trajectory.dmp.c1},
                         {"c2", model.trajectory.dmp.c2},
                         {"overridden", c1 >= 0.0 || c2 >= 0.0}};

@@ -297,8 +297,29 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
   EvalRun run;
   run.case_name = eval_case.name;
   run.modulation = modulation;
+  // The experts' terrains of this case, one per round (EvalOptions::expert_terrains).
+  offline::LogFile expert_log;
+  const bool expert_terrain = !options.expert_terrains.empty() && eval_case.training_like;
+  if (expert_terrain) {
+    TerrainCase tc;
+    tc.label = eval_case.name;
+    const std::string path = options.expert_terrains + "/" + DigFileName(tc, 1);
+    XCV_RETURN_IF_ERROR(
+        offline::ReadLog(path, machine, &expert_log).WithContext("expert_terrains"));
+    if (expert_log.cycles.size() < static_cast<std::size_t>(eval_case.rounds)) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           "expert_terrains: " + path + " has " +
+                               std::to_string(expert_log.cycles.size()) + " cycles, the case " +
+                               std::to_string(eval_case.rounds) + " rounds");
+    }
+  }
   LidarScan scan, kept;
   for (int k = 1; k <= eval_case.rounds; ++k) {
+    if (expert_terrain) {
+      const offline::LogCycle& c = expert_log.cycles[static_cast<std::size_t>(k - 1)];
+      XCV_RETURN_IF_ERROR(terrain.SetProfile(c.truth.terrain_profile_x, c.truth.terrain_profile_y)
+                              .WithContext("expert_terrains: cycle " + c.id));
+    }
     EvalRound r;
     r.round = k;
     for (double x = ts.x_min; x <= ts.x_max + 1e-9; x += options.profile_dx) {

@@ -141,4 +141,31 @@ void Terrain::Deposit(double x0, double x1, double area) noexcept {
   removed_area_ -= area;
 }
 
+Status Terrain::SetProfile(const std::vector<double>& xs, const std::vector<double>& ys) {
+  auto fail = [](const std::string& m) {
+    return Status::Error(StatusCode::kInvalidArgument, "terrain profile: " + m);
+  };
+  if (xs.size() != ys.size()) {
+    return fail(std::to_string(xs.size()) + " x values but " + std::to_string(ys.size()) +
+                " heights");
+  }
+  if (xs.size() < 2) return fail("at least 2 samples are needed");
+  for (std::size_t k = 0; k < xs.size(); ++k) {
+    if (!std::isfinite(xs[k]) || !std::isfinite(ys[k])) {
+      return fail("sample " + std::to_string(k) + " is not finite");
+    }
+    if (k > 0 && !(xs[k] > xs[k - 1])) {
+      return fail("x must be strictly ascending (sample " + std::to_string(k) + ")");
+    }
+  }
+  std::size_t k = 1;
+  for (std::size_t i = 0; i < height_.size(); ++i) {
+    const double x = GridX(i);
+    while (k + 1 < xs.size() && xs[k] < x) ++k;
+    const double w = std::clamp((x - xs[k - 1]) / (xs[k] - xs[k - 1]), 0.0, 1.0);
+    height_[i] = ys[k - 1] + (ys[k] - ys[k - 1]) * w;
+  }
+  return Status::Ok();
+}
+
 }  // namespace xcv::sim

@@ -70,13 +70,13 @@ struct EvalOptions {
   double max_dig_time = 30.0;  ///< a round's dig is cut off after this [s] (reported)
   /// Keep every k-th azimuth of the scan (the data set's decimation; see dataset.cc).
   int scan_decimation = 4;
-  int weigher_window = 50;         ///< PayloadWeigher window [samples]
+  int weigher_window = 50;  ///< PayloadWeigher window [samples]
   /// PayloadWeigher rate limit [rad/s]. Above the weigher's own default (0.02): the simulated
   /// machine's rate noise (5e-3 rad/s) and its micro-motion at the held pose emptied the
   /// 50-sample window so often that it filled in 26 of 66 rounds of the suite (62 of 66 at
   /// 0.05; docs/evaluation.md).
   double weigher_max_rate = 0.05;
-  bool traces = true;              ///< record the 100 Hz traces
+  bool traces = true;  ///< record the 100 Hz traces
   /// Simulated machine (noise, PI); its seed is replaced by the case's.
   MachineSimOptions machine;
   /// Spacing of the recorded terrain profiles [m].
@@ -87,6 +87,11 @@ struct EvalOptions {
   /// Pass the planner's joint-target rate (PlannerOutput::theta_d_target) to the machine's
   /// joint controller as a rate feed-forward (MachineSim::Step); false: position targets only.
   bool rate_feedforward = false;
+  /// Directory of the data set's dig logs (e.g. data/logs). If set, round k of a training-like
+  /// case starts from the terrain the expert of session 1 had in its round k (the log's
+  /// truth/terrain_profile; file DigFileName(case, 1)) instead of the planner's own earlier
+  /// rounds: planner against expert on the same ground. Other cases are unaffected.
+  std::string expert_terrains;
 
   bool IsValid(std::string* why) const;
 };

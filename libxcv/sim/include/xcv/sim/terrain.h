@@ -24,11 +24,11 @@ struct TerrainSpec {
   /// sigma of the pit [m]: the pit is d exp(-u^2 / 2) (1 + k u), u = (x - x_o) / sigma, with a
   /// seeded tilt |k| <= 0.125 that makes it irregular (eq. 8's c is 2 sigma^2).
   double pit_width = 1.2;
-  double roughness = 0.03;    ///< scale of the seeded smooth irregularity (peaks reach ~1.5x) [m]
-  double lateral = 0.04;      ///< scale of the lateral (z) variation seen by the scanner [m]
-  double cut_width = 1.6;     ///< width of the slice the bucket cuts (bucket width) [m]
+  double roughness = 0.03;  ///< scale of the seeded smooth irregularity (peaks reach ~1.5x) [m]
+  double lateral = 0.04;    ///< scale of the lateral (z) variation seen by the scanner [m]
+  double cut_width = 1.6;   ///< width of the slice the bucket cuts (bucket width) [m]
   double x_min = 0.0, x_max = 16.0;  ///< extent of the profile [m]
-  double dx = 0.02;           ///< profile grid spacing [m]
+  double dx = 0.02;                  ///< profile grid spacing [m]
   std::uint64_t seed = 1;
 
   /// True if every value is finite and in range; otherwise `why` names the field.
@@ -57,6 +57,12 @@ class Terrain {
 
   /// Raises the profile by `area` [m^2] spread evenly over [x0, x1] (spilled soil).
   void Deposit(double x0, double x1, double area) noexcept;
+
+  /// Replaces the current profile by the samples (xs ascending, at least 2, all finite; e.g. a
+  /// log's truth/terrain_profile), linear between them and held at the ends; the original
+  /// profile, the lateral variation and removed_area() stay. Errors name the bad sample; on an
+  /// error the profile is unchanged.
+  Status SetProfile(const std::vector<double>& xs, const std::vector<double>& ys);
 
   /// Cross-section area [m^2] removed so far (sum of cuts minus deposits).
   double removed_area() const noexcept { return removed_area_; }
