@@ -296,7 +296,17 @@ TEST(EvaluationTest, ExpertTerrainsStartEachRoundFromTheExpertsGround) {
     }
     // Within the grid's re-interpolation (2 cm nodes under 5 cm samples, steep trench walls).
     EXPECT_LT(worst, 0.03) << "round " << k + 1;
+    // The expert's own round on this ground, from its log.
+    double peak = 0.0, mass = 0.0;
+    for (Eigen::Index i = 0; i < truth.soil_force.rows(); ++i) {
+      peak = std::max(peak, std::hypot(truth.soil_force(i, 0), truth.soil_force(i, 1)) / 1e5);
+    }
+    for (double m : truth.bucket_soil_mass) mass = std::max(mass, m);
+    EXPECT_DOUBLE_EQ(r.expert_peak, peak) << "round " << k + 1;
+    EXPECT_NEAR(r.expert_fill, mass / (1850.0 * model.machine.bucket.rated_capacity), 1e-12);
   }
+  // Without the option there is no expert to compare with.
+  EXPECT_TRUE(std::isnan(EvalRound{}.expert_peak));
   // Round 2 starts from the expert's ground, not from what the planner's round 1 left.
   const double changed = (Eigen::Map<const Eigen::VectorXd>(
                               run.rounds[1].profile_before.data(),

@@ -116,6 +116,11 @@ Json RoundToJson(const EvalRound& r) {
   j["tracking_rms"] = Num(r.tracking_rms);
   j["tracking_max"] = Num(r.tracking_max);
   j["bucket_angle_issues"] = r.bucket_angle_issues;
+  if (std::isfinite(r.expert_peak)) {
+    j["expert"] = {{"peak_true", Num(r.expert_peak)},
+                   {"peak_ratio", Num(r.f_threshold > 0.0 ? r.expert_peak / r.f_threshold : 0.0)},
+                   {"fill", Num(r.expert_fill)}};
+  }
   return j;
 }
 
@@ -322,6 +327,15 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     }
     EvalRound r;
     r.round = k;
+    if (expert_terrain) {
+      const offline::LogCycle& c = expert_log.cycles[static_cast<std::size_t>(k - 1)];
+      if (c.truth.soil_force.rows() > 0 && !c.truth.bucket_soil_mass.empty()) {
+        r.expert_peak = c.truth.soil_force.rowwise().norm().maxCoeff() / kForceScale;
+        double mass = 0.0;
+        for (double m : c.truth.bucket_soil_mass) mass = std::max(mass, m);
+        r.expert_fill = mass / (soil_params.density * rated);
+      }
+    }
     for (double x = ts.x_min; x <= ts.x_max + 1e-9; x += options.profile_dx) {
       r.profile_x.push_back(x);
       r.profile_before.push_back(terrain.Height(x));
@@ -467,7 +481,11 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
                (r.reason != "none" ? " (" + r.reason + ")" : std::string()) +
                Fmt(", peak %.2f x F_th, excess %.3f, fill %.0f%%, %.1f s",
                    r.peak_true / std::max(r.f_threshold, 1e-12), r.excess_true, 100.0 * r.fill,
-                   r.cycle_time));
+                   r.cycle_time) +
+               (std::isfinite(r.expert_peak)
+                    ? Fmt(" (expert on this ground: peak %.2f x F_th, fill %.0f%%)",
+                          r.expert_peak / std::max(r.f_threshold, 1e-12), 100.0 * r.expert_fill)
+                    : std::string()));
     }
     run.rounds.push_back(std::move(r));
   }

@@ -27,6 +27,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -139,6 +140,11 @@ struct EvalRound {
   double tracking_rms = 0.0;         ///< RMS |commanded - true tooth| during the dig [m]
   double tracking_max = 0.0;         ///< its maximum [m]
   int bucket_angle_issues = 0;       ///< steps whose bucket angle was not kOk
+  /// With EvalOptions::expert_terrains: the expert's own round on the same ground (its log):
+  /// peak of truth/soil_force / 1e5 N, like peak_true [-], and its fill, the largest
+  /// truth/bucket_soil_mass / (soil density x rated capacity) [-]. NaN otherwise.
+  double expert_peak = std::numeric_limits<double>::quiet_NaN();
+  double expert_fill = std::numeric_limits<double>::quiet_NaN();
   std::vector<double> profile_x;     ///< terrain profile before the round, x [m]
   std::vector<double> profile_before, profile_after;  ///< heights [m]
   std::vector<double> nominal_x, nominal_y;           ///< the nominal plan's tooth path [m]
