@@ -119,10 +119,10 @@ int main(int argc, char** argv) {
     recorder = r.get();
     return std::unique_ptr<BucketContactModel>(std::move(r));
   };
-  // Progress reports each round after it ran ("<id>: ..."), then the written file.
+  // GenerateDigSession reports once per round, after it ran ("<id>: ...").
   const auto progress = [&](const std::string& line) {
     std::printf("%s\n", line.c_str());
-    if (recorder != nullptr && line.rfind("wrote ", 0) != 0) ++recorder->round;
+    if (recorder != nullptr) ++recorder->round;
   };
   const std::string log = std::string(argv[4]) + ".h5";
   st = GenerateDigSession(machine, spec, terrain_index, session, log, progress, hooks);

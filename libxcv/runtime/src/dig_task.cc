@@ -41,7 +41,8 @@ namespace {
 #define XCV_DIG_TASK_BANDS(D) D(trench_half_width) D(ground_z_min) D(ground_z_max)
 #define XCV_DIG_TASK_EXTRACTOR(D, I, B)                                                            \
   D(x_min)                                                                                         \
-  D(x_max) D(y_min) D(y_max) B(ray_binning) D(sensor_x) D(sensor_y) D(bin_angle) D(bin_width)      \
+  D(x_max)                                                                                         \
+  D(y_min) D(y_max) B(ray_binning) D(sensor_x) D(sensor_y) D(bin_angle) D(bin_width)               \
       I(min_points_per_bin) D(min_bin_fraction) I(bin_weight_cap) I(min_roi_points) I(min_bins)    \
           D(min_profile_extent) D(max_non_finite_fraction) D(min_ramp_length)                      \
               D(min_plateau_length) B(pit_on_ramp) D(pit_margin) D(pit_sigma_min) D(pit_sigma_max) \
@@ -49,6 +50,12 @@ namespace {
                       I(pit_sigma_grid_count) I(starts) D(tukey_c) D(min_residual_scale)           \
                           D(comparison_scale_min) I(max_irls_iterations) I(max_lm_iterations)      \
                               I(max_lm_trials)
+
+// Number of entries of DigTaskNumbers.
+#define XCV_ONE(m) +1
+constexpr std::size_t kDigTaskNumberCount =
+    0 XCV_DIG_TASK_BANDS(XCV_ONE) XCV_DIG_TASK_EXTRACTOR(XCV_ONE, XCV_ONE, XCV_ONE);
+#undef XCV_ONE
 
 Status Invalid(const std::string& field, const std::string& what) {
   return Status::Error(StatusCode::kInvalidArgument, field + ": " + what);
@@ -136,10 +143,9 @@ std::vector<double> DigTaskNumbers(const DigTaskParams& p) {
 
 Status DigTaskParamsFromNumbers(const double* v, std::size_t n, const std::string& path,
                                 DigTaskParams* out) {
-  const std::size_t expected = DigTaskNumberNames().size();
-  if (n != expected || (n > 0 && v == nullptr)) {
-    return Invalid(path, "expected " + std::to_string(expected) + " numbers, the data has " +
-                             std::to_string(n));
+  if (n != kDigTaskNumberCount || (n > 0 && v == nullptr)) {
+    return Invalid(path, "expected " + std::to_string(kDigTaskNumberCount) +
+                             " numbers, the data has " + std::to_string(n));
   }
   DigTaskParams p;
   std::size_t k = 0;

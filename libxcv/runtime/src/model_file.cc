@@ -461,14 +461,12 @@ Status ParseModel(const std::string& text, const std::string& source, Model* out
                                value + " (the file was changed or damaged after it was written)");
     }
     const std::string pp = "payload";
-    if (v2) {
-      XCV_RETURN_IF_ERROR(CheckKnownKeys(*payload, pp,
-                                         {"machine", "trajectory", "dynamics", "observer",
-                                          "planner", "provenance", "test_vectors"}));
-    } else {
-      XCV_RETURN_IF_ERROR(CheckKnownKeys(*payload, pp,
-                                         {"machine", "trajectory", "dynamics", "observer",
-                                          "dig_task", "planner", "provenance", "test_vectors"}));
+    XCV_RETURN_IF_ERROR(CheckKnownKeys(*payload, pp,
+                                       {"machine", "trajectory", "dynamics", "observer", "dig_task",
+                                        "planner", "provenance", "test_vectors"}));
+    if (v2 && payload->contains("dig_task")) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           FieldPath(pp, "dig_task") + ": unknown field (new in version 3)");
     }
     Model m;
     const Json* section = nullptr;

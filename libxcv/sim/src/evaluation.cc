@@ -320,15 +320,12 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
   }
   LidarScan scan, kept;
   for (int k = 1; k <= eval_case.rounds; ++k) {
-    if (expert_terrain) {
-      const offline::LogCycle& c = expert_log.cycles[static_cast<std::size_t>(k - 1)];
-      XCV_RETURN_IF_ERROR(terrain.SetProfile(c.truth.terrain_profile_x, c.truth.terrain_profile_y)
-                              .WithContext("expert_terrains: cycle " + c.id));
-    }
     EvalRound r;
     r.round = k;
     if (expert_terrain) {
       const offline::LogCycle& c = expert_log.cycles[static_cast<std::size_t>(k - 1)];
+      XCV_RETURN_IF_ERROR(terrain.SetProfile(c.truth.terrain_profile_x, c.truth.terrain_profile_y)
+                              .WithContext("expert_terrains: cycle " + c.id));
       if (c.truth.soil_force.rows() > 0 && !c.truth.bucket_soil_mass.empty()) {
         r.expert_peak = c.truth.soil_force.rowwise().norm().maxCoeff() / kForceScale;
         double mass = 0.0;
