@@ -3,7 +3,8 @@
 // planner over a whole dig of the flat training terrain (no soil), then replayed: every step of
 // every dig is timed on its own, and the median, 99th percentile and worst step are reported as
 // counters (the targets: median <= 5 us, worst <= 50 us), with the slowest step of the
-// dig as the median over the digs (what the algorithm costs without preemption).
+// dig as the median over the digs (what the algorithm costs without preemption). The step runs
+// with the model's bucket schedule (/0) and with the Sec. III-C rule on the same inputs (/1).
 // Run: build/release/bench/xcv_planner_bench [--benchmark_repetitions=5]
 #include <algorithm>
 #include <chrono>
@@ -83,6 +84,7 @@ void BM_PlannerStep(benchmark::State& state) {
   const Recording& rec = Recorded();
   xcv::Planner planner;
   Check(planner.Init(rec.model));
+  planner.options().bucket_rule = state.range(0) == 1;
   const std::size_t steps = rec.inputs.size() - 1;
   std::vector<double> us;  // [dig][step], every dig replays the same inputs
   us.reserve(steps * 2048);
@@ -119,7 +121,7 @@ void BM_PlannerStep(benchmark::State& state) {
   state.counters["slowest_step_median_us"] = worst_step_median;
   state.SetItemsProcessed(static_cast<std::int64_t>(us.size()));
 }
-BENCHMARK(BM_PlannerStep)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_PlannerStep)->ArgName("rule")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
 void BM_PlannerBegin(benchmark::State& state) {
   const Recording& rec = Recorded();

@@ -54,6 +54,8 @@ xcv_add_lib_test(common_goal_test xcv::offline offline/common_goal_test.cc)
 xcv_add_lib_test(mlp_trainer_test xcv::offline offline/mlp_trainer_test.cc)
 xcv_add_lib_test(dig_task_test xcv::sim runtime/dig_task_test.cc)
 xcv_add_lib_test(train_test xcv::offline offline/train_test.cc)
+# The bucket schedule is checked against the scripted expert's lever settings (xcv/sim/expert.h).
+target_link_libraries(train_test PRIVATE xcv::sim)
 xcv_add_lib_test(planner_test xcv::sim runtime/planner_test.cc)
 xcv_add_test(momentum_observer_test runtime/momentum_observer_test.cc)
 

@@ -105,6 +105,8 @@ TEST(ExportHeader, EveryNumberMatches) {
   ExpectAllNear(a.goal, b.goal, "goal");
   ExpectAllNear(a.start_model.coefficients, b.start_model.coefficients, "start_model");
   ExpectAllNear(a.force_threshold.coefficients, b.force_threshold.coefficients, "force_threshold");
+  EXPECT_EQ(a.bucket_schedule.knots, b.bucket_schedule.knots);
+  ExpectAllNear(a.bucket_schedule.coefficients, b.bucket_schedule.coefficients, "bucket_schedule");
   ExpectAllNear(a.mlp.w1, b.mlp.w1, "w1");
   ExpectAllNear(a.mlp.b1, b.mlp.b1, "b1");
   ExpectAllNear(a.mlp.w2, b.mlp.w2, "w2");

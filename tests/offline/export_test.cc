@@ -346,7 +346,20 @@ TEST_F(ExportTest, ModelFromDataReportsBadArrays) {
   const std::vector<double> mlp(kModelDataMlpSize - 1, 1.0);
   d.mlp = DoubleArray{mlp.data(), mlp.size()};
   Model out;
+  // A bucket schedule of one knot, or not of rows of 3, is named first.
+  const std::vector<double> one_knot = {-0.6, 0.0, 0.0};
+  d.bucket_schedule = DoubleArray{one_knot.data(), one_knot.size()};
   Status st = ModelFromData(d, &out);
+  EXPECT_NE(st.message().find("hand.h: bucket_schedule: expected 0 or 2 to 64 rows"),
+            std::string::npos)
+      << st.message();
+  d.bucket_schedule = DoubleArray{one_knot.data(), 2};
+  st = ModelFromData(d, &out);
+  EXPECT_NE(st.message().find("hand.h: bucket_schedule: expected a positive multiple of 3"),
+            std::string::npos)
+      << st.message();
+  d.bucket_schedule = DoubleArray{nullptr, 0};
+  st = ModelFromData(d, &out);
   EXPECT_EQ(st.message(), "hand.h: mlp: expected 1340 numbers, the data has 1339");
   d.mlp_activation2 = "sigmoid";
   st = ModelFromData(d, &out);

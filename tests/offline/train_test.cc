@@ -11,6 +11,8 @@
 
 #include <gtest/gtest.h>
 
+#include "xcv/sim/expert.h"
+
 #include "xcv/dmp.h"
 #include "xcv/json_io.h"
 #include "xcv/model_file.h"
@@ -147,6 +149,14 @@ TEST(TrainOptions, ValidationNamesTheField) {
   o.task.ground_z_min = 0.1;
   EXPECT_FALSE(o.IsValid(&why));
   EXPECT_NE(why.find("task"), std::string::npos) << why;
+  for (const int knots : {1, -1, 65}) {
+    o = TrainOptions{};
+    o.bucket_knots = knots;
+    EXPECT_FALSE(o.IsValid(&why)) << knots;
+    EXPECT_NE(why.find("bucket_knots"), std::string::npos) << why;
+  }
+  o.bucket_knots = 0;  // no schedule: the planner uses the Sec. III-C rule
+  EXPECT_TRUE(o.IsValid(&why)) << why;
 }
 
 // --- the whole pipeline on the shipped data set
@@ -212,6 +222,36 @@ TEST_F(ShippedTraining, ReproducesTheExpertsWithinTheIssueTargets) {
   EXPECT_LE(o.train.mean_rms_tip_error, 0.10);
   // The network learnt something: 15x below the loss of its initial weights.
   EXPECT_LT(o.network.best_train_loss, o.network.initial_train_loss / 15.0);
+}
+
+// The bucket schedule recovers the scripted expert's lever (xcv/sim/expert.h, ExpertParams: phi
+// - th2 from bucket_open at the start to bucket_dig_end at 75 % and bucket_curled at the end of
+// its dig) from the logged joint angles: within the machine's lag of its targets. Measured:
+// -0.600 / -1.654 (u = 0.7) / -2.488 rad for T = (20 deg, 0.7 m); RMS against the demos
+// 0.004-0.034 rad.
+TEST_F(ShippedTraining, BucketScheduleRecoversTheExpertsLever) {
+  ASSERT_TRUE(status_->ok()) << status_->ToString();
+  const TrainOutcome& o = *outcome_;
+  const BucketSchedule& b = o.trajectory.bucket_schedule;
+  ASSERT_EQ(b.knots, TrainOptions{}.bucket_knots);
+  const sim::ExpertParams expert;
+  for (const TaskParams t : {TaskParams{0.0, 0.4}, TaskParams{0.35, 0.7}, TaskParams{0.49, 1.0}}) {
+    EXPECT_NEAR(b.Predict(0.0, t), expert.bucket_open, 0.05);
+    EXPECT_NEAR(b.Predict(1.0, t), expert.bucket_curled, 0.08);
+    // The dig phase starts a few tenths of a second after the expert's u = 0 (the tooth reaches
+    // the surface), so the expert's u = 0.75 lies near 0.72-0.74 of the normalised dig.
+    EXPECT_NEAR(b.Predict(0.73, t), expert.bucket_dig_end, 0.1);
+    // The expert only ever curls: the schedule does not open the bucket again.
+    for (int k = 1; k < b.knots; ++k) {
+      const double u0 = (k - 1.0) / (b.knots - 1), u1 = k / (b.knots - 1.0);
+      EXPECT_LE(b.Predict(u1, t), b.Predict(u0, t) + 0.02) << k;
+    }
+  }
+  for (const Demo& d : o.demos) {
+    EXPECT_EQ(d.bucket.size(), d.tip.rows());
+    EXPECT_LT(d.rms_bucket_error, 0.05) << d.name;
+  }
+  EXPECT_GT(o.held_out.mean_rms_bucket_error, 0.0);
 }
 
 TEST_F(ShippedTraining, ModelFileRoundTripsAndReplansTheSame) {

@@ -618,6 +618,70 @@ TEST(NearestReachablePhi, BadInputReturnsFalseAndLeavesTheOutputs) {
 
 // --- Bad input and statuses --------------------------------------------------------------------
 
+// ArmRelativePhi against its definition, phi - th2(tooth, phi) = q (mod 2 pi), checked through
+// the inverse and the forward kinematics, and against a brute-force scan for the root over the
+// shipped workspace: wherever the scan finds one in reach of the guess, the search finds it.
+TEST(ArmRelativePhi, SolvesTheArmRelativeAttitudeOverTheShippedWorkspace) {
+  const Kinematics kin(testing::ShippedMachine());
+  auto residual = [&](const Vec2& tooth, double phi, double q, double* r) {
+    Vec3 th;
+    const IkStatus st = kin.Inverse(Vec3(tooth.x(), tooth.y(), phi), &th);
+    if (st != IkStatus::kOk && st != IkStatus::kOutsideJointLimits) return false;
+    *r = std::remainder(phi - th.y() - q, 2.0 * kPi);
+    return true;
+  };
+  int solved = 0, rooted = 0;
+  for (double x = 4.0; x <= 10.01; x += 0.5) {
+    for (double y = -2.5; y <= 2.01; y += 0.5) {
+      for (double q : {-2.45, -1.65, -0.6}) {
+        const Vec2 tooth(x, y);
+        // Brute force: a sign change of the residual (away from its +-pi wrap) on a 1 mrad grid
+        // over the reachable interval around the guess -pi/2 (a local search cannot cross a
+        // gap of the reach).
+        bool root = false;
+        for (const double dir : {-1.0, 1.0}) {
+          double prev = 0.0;
+          if (!residual(tooth, -kPi / 2.0, q, &prev)) break;
+          for (double d = 1e-3; d <= kPi && !root; d += 1e-3) {
+            double r = 0.0;
+            if (!residual(tooth, -kPi / 2.0 + dir * d, q, &r)) break;
+            if (prev * r <= 0.0 && std::abs(prev - r) < 0.1) root = true;
+            prev = r;
+          }
+        }
+        double phi = 0.0;
+        const bool ok = ArmRelativePhi(kin, tooth, q, -kPi / 2.0, &phi);
+        rooted += root ? 1 : 0;
+        if (root) {
+          EXPECT_TRUE(ok) << x << " " << y << " " << q;
+        }
+        if (!ok) continue;
+        ++solved;
+        Vec3 th;
+        const IkStatus st = kin.Inverse(Vec3(x, y, phi), &th);
+        ASSERT_TRUE(st == IkStatus::kOk || st == IkStatus::kOutsideJointLimits);
+        const Vec3 pose = kin.Forward(th);
+        EXPECT_LT((pose.head<2>() - tooth).norm(), 1e-9);
+        EXPECT_LT(std::abs(std::remainder(pose.z() - th.y() - q, 2.0 * kPi)), 1e-9)
+            << x << " " << y << " " << q;
+      }
+    }
+  }
+  EXPECT_GT(rooted, 150);  // of 13 x 10 x 3 = 390: the scan found roots over much of it
+  EXPECT_GE(solved, rooted);
+}
+
+TEST(ArmRelativePhi, BadInputReturnsFalseAndLeavesTheOutput) {
+  const Kinematics kin(testing::ShippedMachine());
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  double phi = 7.0;
+  EXPECT_FALSE(ArmRelativePhi(kin, Vec2(nan, 0.0), -1.0, -1.5, &phi));
+  EXPECT_FALSE(ArmRelativePhi(kin, Vec2(7.0, 0.0), nan, -1.5, &phi));
+  EXPECT_FALSE(ArmRelativePhi(kin, Vec2(7.0, 0.0), -1.0, nan, &phi));
+  EXPECT_FALSE(ArmRelativePhi(kin, Vec2(40.0, 0.0), -1.0, -1.5, &phi));  // out of reach
+  EXPECT_EQ(phi, 7.0);
+}
+
 TEST(BucketAngle, BadInputGivesDefinedStatuses) {
   const BucketAngleOptions o;
   const TerrainProfile p = Flat(0.0);

@@ -302,6 +302,59 @@ TEST_F(ModelFileTest, BadForceThreshold) {
                  "payload.test_vectors.force_threshold: empty");
 }
 
+// The optional bucket schedule: linear between knots of affine-in-T values, clamped outside
+// [0, 1]; round trip through the file; bad shapes and values named by field; absent when empty.
+TEST(BucketSchedule, InterpolatesItsKnotsAffinelyInTheTask) {
+  BucketSchedule b;
+  b.knots = 5;
+  for (int k = 0; k < 5; ++k) b.coefficients.row(k) << -0.5 - 0.4 * k, 0.1 * k, -0.2;
+  const TaskParams t{0.3, 0.8};
+  auto knot = [&](int k) { return -0.5 - 0.4 * k + 0.1 * k * 0.3 - 0.2 * 0.8; };
+  for (int k = 0; k < 5; ++k) EXPECT_NEAR(b.Predict(k / 4.0, t), knot(k), 1e-15) << k;
+  EXPECT_NEAR(b.Predict(0.3, t), knot(1) + 0.2 * (knot(2) - knot(1)), 1e-15);
+  EXPECT_EQ(b.Predict(-1.0, t), b.Predict(0.0, t));
+  EXPECT_EQ(b.Predict(2.0, t), b.Predict(1.0, t));
+}
+
+TEST_F(ModelFileTest, BucketScheduleRoundTripsAndBadOnesAreNamed) {
+  EXPECT_FALSE(AsJson(text_)["payload"]["trajectory"].contains("bucket_schedule"));
+  Model with = model_;
+  with.trajectory.bucket_schedule.knots = 3;
+  with.trajectory.bucket_schedule.coefficients.topRows(3) << -0.6, 0.1, 0.0, -1.6, 0.2, -0.1,
+      -2.4, 0.0, 0.05;
+  const std::string text = SerializeModel(with);
+  Model back;
+  const Status st = ParseModel(text, "model.json", &back);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EXPECT_EQ(back.trajectory.bucket_schedule.knots, 3);
+  EXPECT_EQ(back.trajectory.bucket_schedule.coefficients,
+            with.trajectory.bucket_schedule.coefficients);
+  EXPECT_EQ(SerializeModel(back), text);
+  const std::string field = "payload.trajectory.bucket_schedule.coefficients";
+  Json j = AsJson(text);
+  j["payload"]["trajectory"]["bucket_schedule"]["coefficients"] = Json::array({{-0.6, 0.0, 0.0}});
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, field + ": expected 2 to 64 rows");
+  j = AsJson(text);
+  j["payload"]["trajectory"]["bucket_schedule"]["coefficients"][1] = {-1.6, 0.2};
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, field + "[1]");
+  j = AsJson(text);
+  j["payload"]["trajectory"]["bucket_schedule"]["coefficients"] = Json::array();
+  for (int k = 0; k < 65; ++k) {
+    j["payload"]["trajectory"]["bucket_schedule"]["coefficients"].push_back({-1.0, 0.0, 0.0});
+  }
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, field + ": expected 2 to 64 rows");
+  j = AsJson(text);
+  j["payload"]["trajectory"]["bucket_schedule"]["knots"] = 3;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.trajectory.bucket_schedule.knots: unknown field");
+  Model nan_model = with;
+  nan_model.trajectory.bucket_schedule.coefficients(1, 2) = std::nan("");
+  const Status bad = VerifyModel(nan_model);
+  EXPECT_FALSE(bad.ok());
+  EXPECT_NE(bad.message().find("bucket_schedule.coefficients: must be finite"), std::string::npos)
+      << bad.ToString();
+}
+
 TEST_F(ModelFileTest, BadDynamics) {
   Json j = AsJson(text_);
   j["payload"]["dynamics"]["parameters"].erase("arm.j");

@@ -286,20 +286,84 @@ TEST(PlannerModel, UsesTheModelsObserverDiscretisationAndDigTask) {
   EXPECT_EQ(st.message().rfind("dig_task: ", 0), 0u) << st.message();
 }
 
-TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
-  Begin(1);  // warm
-  planner_.Reset();
-  const PlannerInput now = Sensors(ExampleModel(), 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
-  // Inputs precomputed: constructing them allocates nothing either, but keep the guard honest.
-  std::vector<PlannerInput> inputs;
-  for (int k = 1; k <= 820; ++k) {
-    inputs.push_back(Sensors(ExampleModel(), 0.01 * k, pose_, Vec3(0.7e5, 0.2e5, 0.0)));
+// The example model with a bucket schedule like the scripted expert's lever (phi - th2 from
+// -0.6 rad at the start to -2.4 rad at the end, a little steeper on slopes).
+const Model& ScheduledModel() {
+  static const Model m = [] {
+    Model out = ExampleModel();
+    BucketSchedule& b = out.trajectory.bucket_schedule;
+    b.knots = 9;
+    for (int k = 0; k < b.knots; ++k) b.coefficients.row(k) << -0.6 - 1.8 * k / 8.0, -0.1, 0.0;
+    return out;
+  }();
+  return m;
+}
+
+// With a schedule the commanded attitude is the schedule's, phi - th2 of the joint targets
+// (forward kinematics) = BucketSchedule::Predict(step / steps, T), from the start pose on; the
+// tooth still follows the plan; with PlannerOptions::bucket_rule the rule's angle is back.
+TEST(PlannerSchedule, CommandsTheModelsBucketScheduleUnlessTheRuleIsAsked) {
+  const Model& model = ScheduledModel();
+  for (const bool rule : {false, true}) {
+    Planner planner;
+    ASSERT_TRUE(planner.Init(model).ok());
+    planner.options().bucket_rule = rule;
+    const PlannerInput now = Sensors(model, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+    ASSERT_EQ(planner.Begin(FlatScan(), now, 0), PlannerState::kDigging);
+    EXPECT_EQ(planner.bucket_scheduled(), !rule);
+    const BucketSchedule& b = model.trajectory.bucket_schedule;
+    const Kinematics& kin = planner.kinematics();
+    const TaskParams t = planner.task();
+    const int n = planner.nominal().steps;
+    auto attitude_error = [&](const Vec3& theta, int k) {
+      const double rel = kin.Forward(theta).z() - theta.y();
+      return std::abs(std::remainder(rel - b.Predict(static_cast<double>(k) / n, t), 2.0 * kPi));
+    };
+    double worst = attitude_error(planner.start_pose(), 0);
+    const Vec3 pose = planner.start_pose();
+    int k = 1;
+    for (; k <= n; ++k) {
+      const PlannerOutput& out = planner.Step(Sensors(model, 0.01 * k, pose, Vec3::Zero()));
+      ASSERT_NE(out.state, PlannerState::kFault) << PlannerReasonName(out.reason) << " at " << k;
+      ASSERT_LT((kin.Forward(out.theta_target).head<2>() - out.tip_target).norm(), 1e-9) << k;
+      ASSERT_LT((out.tip_target - planner.nominal().position[static_cast<std::size_t>(k)]).norm(),
+                1e-9);
+      if (out.bucket == BucketAngleStatus::kOk) {
+        worst = std::max(worst, attitude_error(out.theta_target, k));
+      }
+      if (out.state == PlannerState::kDone) break;
+    }
+    EXPECT_EQ(k, n);
+    if (rule) {
+      EXPECT_GT(worst, 0.1);  // the Sec. III-C rule does not follow the lever schedule
+    } else {
+      EXPECT_LT(worst, 1e-8);
+    }
   }
-  testing::AllocationGuard guard;
-  planner_.Begin(FlatScan(), now, 1);
-  for (const PlannerInput& in : inputs) planner_.Step(in);
-  EXPECT_EQ(guard.allocations(), 0u);
-  EXPECT_EQ(planner_.state(), PlannerState::kDone) << PlannerReasonName(planner_.output().reason);
+}
+
+TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
+  // The Sec. III-C rule (the example model has no bucket schedule) and the schedule.
+  for (const Model* model : {&ExampleModel(), &ScheduledModel()}) {
+    Planner planner;
+    ASSERT_TRUE(planner.Init(*model).ok());
+    const PlannerInput now = Sensors(*model, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+    ASSERT_EQ(planner.Begin(FlatScan(), now, 1), PlannerState::kDigging);  // warm
+    const Vec3 pose = planner.start_pose();
+    planner.Reset();
+    // Inputs precomputed: constructing them allocates nothing either, but keep the guard
+    // honest.
+    std::vector<PlannerInput> inputs;
+    for (int k = 1; k <= 820; ++k) {
+      inputs.push_back(Sensors(*model, 0.01 * k, pose, Vec3(0.7e5, 0.2e5, 0.0)));
+    }
+    testing::AllocationGuard guard;
+    planner.Begin(FlatScan(), now, 1);
+    for (const PlannerInput& in : inputs) planner.Step(in);
+    EXPECT_EQ(guard.allocations(), 0u);
+    EXPECT_EQ(planner.state(), PlannerState::kDone) << PlannerReasonName(planner.output().reason);
+    EXPECT_EQ(planner.bucket_scheduled(), model == &ScheduledModel());
+  }
 }
 
 }  // namespace

@@ -58,6 +58,9 @@ int main(int argc, char** argv) {
   app.add_option("--bucket-rate", options.max_bucket_rate,
                  "largest commanded bucket-angle rate [rad/s] (0: unlimited; default: the "
                  "planner's)");
+  app.add_flag("--bucket-rule", options.bucket_rule,
+               "bucket angle by the Sec. III-C rule even when the model carries the experts' "
+               "bucket schedule (default: the schedule if the model has one)");
   app.add_flag("--feedforward", options.rate_feedforward,
                "pass the planner's joint-target rate to the machine's joint controller as a "
                "feed-forward (default: position targets only)");
@@ -159,6 +162,8 @@ int main(int argc, char** argv) {
   report["model"] = {{"path", model_path}, {"description", model.provenance.description}};
   report["suite"] = suite_name;
   report["rate_feedforward"] = options.rate_feedforward;
+  report["bucket_angle"] =
+      options.bucket_rule || model.trajectory.bucket_schedule.empty() ? "rule" : "schedule";
   report["expert_terrains"] = options.expert_terrains;  // empty: the planner's own rounds
   report["coupling"] = {{"c1", model.trajectory.dmp.c1},
                         {"c2", model.trajectory.dmp.c2},

@@ -39,6 +39,15 @@ void PrintSummary(const std::string& path, const xcv::Model& m) {
   const auto& f = t.force_threshold;
   std::printf("  threshold    F_th = max(%.4g, %.4g + %.4g slope + %.4g depth) N\n", f.min,
               f.coefficients(0), f.coefficients(1), f.coefficients(2));
+  const auto& b = t.bucket_schedule;
+  if (b.empty()) {
+    std::printf("  bucket       Sec. III-C rule (no bucket schedule)\n");
+  } else {
+    const xcv::TaskParams mid{0.5 * (t.task_range.slope_min + t.task_range.slope_max),
+                              0.5 * (t.task_range.depth_min + t.task_range.depth_max)};
+    std::printf("  bucket       schedule of %d knots, phi - th2 %.3f -> %.3f rad (mid-range T)\n",
+                b.knots, b.Predict(0.0, mid), b.Predict(1.0, mid));
+  }
   std::printf("  dynamics     %s (%s %s)\n", m.dynamics.provenance.method.c_str(),
               m.dynamics.provenance.tool.c_str(), m.dynamics.provenance.created.c_str());
   std::printf("  observer     gain %.4g/%.4g/%.4g 1/s, period %.3g s, max_dt %.3g s\n",

@@ -100,6 +100,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--c2", o.dmp.c2, "coupling gain at the acceleration level, eq. (10)")
       ->capture_default_str();
+  app.add_option("--bucket-knots", o.bucket_knots,
+                 "knots of the experts' bucket schedule the planner follows (0: none, the "
+                 "planner uses the Sec. III-C rule; docs/bucket_angle.md)")
+      ->capture_default_str();
   app.add_option("--epochs", o.trainer.max_epochs, "maximum epochs")->capture_default_str();
   app.add_option("--patience", o.trainer.patience, "early-stopping patience [epochs]")
       ->capture_default_str();

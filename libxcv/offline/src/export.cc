@@ -65,7 +65,8 @@ std::string Quote(const std::string& s) {
 
 // The arrays of a header, in the layout of xcv/model_data.h.
 struct HeaderArrays {
-  std::vector<double> machine, trajectory, mlp, dynamics, observer, dig_task, planner;
+  std::vector<double> machine, trajectory, bucket_schedule, mlp, dynamics, observer, dig_task,
+      planner;
   std::vector<double> mlp_vectors, rollout, force_vectors, observer_vectors;
   std::vector<std::string> source_keys, source_values, dynamics_provenance, provenance;
   std::string digest;
@@ -91,6 +92,7 @@ struct HeaderArrays {
     m.machine_source_keys = s(0, source_keys);
     m.machine_source_values = s(1, source_values);
     m.trajectory = d(trajectory);
+    m.bucket_schedule = d(bucket_schedule);
     m.mlp_activation1 = activation1.c_str();
     m.mlp_activation2 = activation2.c_str();
     m.mlp = d(mlp);
@@ -149,6 +151,7 @@ HeaderArrays ArraysOf(const Model& m) {
   Append(t.start_model.coefficients, &a.trajectory);
   Append(t.force_threshold.coefficients, &a.trajectory);
   a.trajectory.push_back(t.force_threshold.min);
+  Append(t.bucket_schedule.coefficients.topRows(t.bucket_schedule.knots), &a.bucket_schedule);
   a.activation1 = ActivationName(t.mlp.act1);
   a.activation2 = ActivationName(t.mlp.act2);
   Append(t.mlp.input_mean, &a.mlp);
@@ -200,6 +203,7 @@ HeaderArrays ArraysOf(const Model& m) {
 // number and its name per line when `names` is given.
 void PrintDoubles(const char* name, const char* comment, const std::vector<double>& v,
                   std::size_t per_line, const std::vector<std::string>* names, std::string* out) {
+  if (v.empty()) return;  // no zero-size arrays in C++: DoubleRef gives {nullptr, 0}
   *out += std::string("// ") + comment + " (" + std::to_string(v.size()) + ")\n";
   *out += std::string("inline constexpr double ") + name + "[] = {\n";
   for (std::size_t i = 0; i < v.size(); ++i) {
@@ -256,6 +260,9 @@ std::string HeaderText(const HeaderArrays& a, const Model& m, const std::string&
                "coupling_rate_filter), goal (x, y, radius), task range (slope min, max, depth "
                "min, max), start model (2 x 3), force threshold (c0, c_slope, c_depth, min)",
                a.trajectory, 4, nullptr, &h);
+  PrintDoubles("kBucketSchedule",
+               "bucket schedule: knots x (c0, c_slope, c_depth) of phi - th2 [rad], row-major",
+               a.bucket_schedule, 3, nullptr, &h);
   PrintDoubles("kMlp",
                "shaping MLP: input_mean, input_std, output_mean, output_std, W1 (64 x 3), b1, "
                "W2 (16 x 64), b2, W3 (2 x 16), b3; row-major",
@@ -299,6 +306,7 @@ std::string HeaderText(const HeaderArrays& a, const Model& m, const std::string&
   h += "    " + StringRef("kMachineSourceKeys", a.source_keys) + ",\n";
   h += "    " + StringRef("kMachineSourceValues", a.source_values) + ",\n";
   h += "    " + DoubleRef("kTrajectory", a.trajectory) + ",\n";
+  h += "    " + DoubleRef("kBucketSchedule", a.bucket_schedule) + ",\n";
   h += "    " + Quote(a.activation1) + ",  // mlp_activation1\n";
   h += "    " + Quote(a.activation2) + ",  // mlp_activation2\n";
   h += "    " + DoubleRef("kMlp", a.mlp) + ",\n";

@@ -45,8 +45,8 @@ double ProfileAt(const std::vector<double>& px, const std::vector<double>& py, d
   return (1.0 - u) * py[i - 1] + u * py[i];
 }
 
-// Position rows at fractional sample index q of `m` (rows at uniform spacing), linear.
-Vec2 RowAt(const Eigen::MatrixX2d& m, double q) {
+// Rows at fractional sample index q of `m` (rows at uniform spacing), linear.
+Vec3 RowAt(const Eigen::MatrixX3d& m, double q) {
   const double qmax = static_cast<double>(m.rows() - 1);
   q = std::clamp(q, 0.0, qmax);
   const auto i = static_cast<Eigen::Index>(std::min(std::floor(q), qmax - 1.0));
@@ -117,9 +117,14 @@ std::string PrepareDemo(const Kinematics& kin, const LogCycle& c, const TrainOpt
   const Status smooth = SmoothAngles(c, o, &grid, &theta);
   if (!smooth.ok()) return smooth.message();
   const auto m = static_cast<Eigen::Index>(grid.size());
-  Eigen::MatrixX2d tip(m, 2);
+  // (tooth x, y, phi - th2): the tooth by forward kinematics and its direction relative to the
+  // arm (the bucket schedule's angle), unwrapped over time.
+  Eigen::MatrixX3d tip(m, 3);
   for (Eigen::Index i = 0; i < m; ++i) {
-    tip.row(i) = kin.Forward(theta.row(i).transpose()).head<2>().transpose();
+    const Vec3 q = kin.Forward(theta.row(i).transpose());
+    double rel = std::remainder(q.z() - theta(i, 1), 2.0 * kPi);
+    if (i > 0) rel = tip(i - 1, 2) + std::remainder(rel - tip(i - 1, 2), 2.0 * kPi);
+    tip.row(i) = Eigen::RowVector3d(q.x(), q.y(), rel);
   }
   // Start of the swing, on the raw time stamps.
   double t_swing = -1.0;
@@ -155,12 +160,15 @@ std::string PrepareDemo(const Kinematics& kin, const LogCycle& c, const TrainOpt
   // Time normalisation onto steps + 1 samples.
   const int steps = o.dmp.NominalSteps();
   demo->tip.resize(steps + 1, 2);
+  demo->bucket.resize(steps + 1);
   const double q0 = static_cast<double>(entry);
   const double q1 = (t_swing - grid[0]) / dt;
   demo->exit_step = 0;
   for (int k = 0; k <= steps; ++k) {
     const double q = q0 + (q1 - q0) * static_cast<double>(k) / steps;
-    demo->tip.row(k) = RowAt(tip, q).transpose();
+    const Vec3 row = RowAt(tip, q);
+    demo->tip.row(k) = row.head<2>().transpose();
+    demo->bucket(k) = row.z();
     if (demo->tip(k, 1) <=
         ProfileAt(demo->profile_x, demo->profile_y, demo->tip(k, 0)) + o.entry_height) {
       demo->exit_step = k;
@@ -169,20 +177,52 @@ std::string PrepareDemo(const Kinematics& kin, const LogCycle& c, const TrainOpt
   return "";
 }
 
-// Least squares p0 = C (1, slope, depth) with a small ridge on the slope and depth columns.
-StartModel FitStartModel(const std::vector<const Demo*>& demos, double ridge) {
+// Least squares of `targets` (one row per demo) on (1, slope, depth) with a small ridge on the
+// slope and depth columns: the coefficients, one row per target column.
+Eigen::MatrixX3d AffineInTask(const std::vector<const Demo*>& demos, const Eigen::MatrixXd& targets,
+                              double ridge) {
   Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
-  Eigen::Matrix<double, 3, 2> atb = Eigen::Matrix<double, 3, 2>::Zero();
-  for (const Demo* d : demos) {
-    const Vec3 a(1.0, d->task.slope, d->task.depth);
+  Eigen::Matrix3Xd atb = Eigen::Matrix3Xd::Zero(3, targets.cols());
+  for (std::size_t i = 0; i < demos.size(); ++i) {
+    const Vec3 a(1.0, demos[i]->task.slope, demos[i]->task.depth);
     ata += a * a.transpose();
-    atb += a * d->tip.row(0);
+    atb += a * targets.row(static_cast<Eigen::Index>(i));
   }
   ata(1, 1) += ridge;
   ata(2, 2) += ridge;
+  return ata.ldlt().solve(atb).transpose();
+}
+
+// p0 = C (1, slope, depth).
+StartModel FitStartModel(const std::vector<const Demo*>& demos, double ridge) {
+  Eigen::MatrixXd starts(demos.size(), 2);
+  for (std::size_t i = 0; i < demos.size(); ++i) {
+    starts.row(static_cast<Eigen::Index>(i)) = demos[i]->tip.row(0);
+  }
   StartModel model;
-  model.coefficients = ata.ldlt().solve(atb).transpose();
+  model.coefficients = AffineInTask(demos, starts, ridge);
   return model;
+}
+
+// The demos' phi - th2 at `knots` points of the normalised time, each affine in the task.
+BucketSchedule FitBucketSchedule(const std::vector<const Demo*>& demos, int knots,
+                                 double ridge) {
+  BucketSchedule schedule;
+  if (knots == 0 || demos.empty()) return schedule;
+  Eigen::MatrixXd values(demos.size(), knots);
+  for (std::size_t i = 0; i < demos.size(); ++i) {
+    const Eigen::VectorXd& b = demos[i]->bucket;
+    const double last = static_cast<double>(b.size() - 1);
+    for (int k = 0; k < knots; ++k) {
+      const double q = last * k / (knots - 1);
+      const auto j = static_cast<Eigen::Index>(std::min(std::floor(q), last - 1.0));
+      const double w = q - static_cast<double>(j);
+      values(static_cast<Eigen::Index>(i), k) = (1.0 - w) * b(j) + w * b(j + 1);
+    }
+  }
+  schedule.knots = knots;
+  schedule.coefficients.topRows(knots) = AffineInTask(demos, values, ridge);
+  return schedule;
 }
 
 RoleErrors Summarise(const std::vector<Demo>& demos, DemoRole role) {
@@ -195,11 +235,13 @@ RoleErrors Summarise(const std::vector<Demo>& demos, DemoRole role) {
     e.mean_start_error += d.start_error;
     e.max_start_error = std::max(e.max_start_error, d.start_error);
     e.mean_rms_planned_error += d.rms_planned_error;
+    e.mean_rms_bucket_error += d.rms_bucket_error;
   }
   if (e.cycles > 0) {
     e.mean_rms_tip_error /= e.cycles;
     e.mean_start_error /= e.cycles;
     e.mean_rms_planned_error /= e.cycles;
+    e.mean_rms_bucket_error /= e.cycles;
   }
   return e;
 }
@@ -287,6 +329,9 @@ bool TrainOptions::IsValid(std::string* why) const {
     return fail("rest_start_time: must be in [0, tau / 2)");
   }
   if (!(start_ridge >= 0.0 && std::isfinite(start_ridge))) return fail("start_ridge: must be >= 0");
+  if (bucket_knots != 0 && (bucket_knots < 2 || bucket_knots > kMaxBucketKnots)) {
+    return fail("bucket_knots: must be 0 or in [2, 64]");
+  }
   TrainerOptions t = trainer;
   t.validation_groups.clear();
   if (!t.IsValid(&sub)) return fail("trainer." + sub);
@@ -532,6 +577,7 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   tm.goal_radius = out.goal.radius;
   tm.mlp = out.network.mlp;
   tm.start_model = FitStartModel(fit, options.start_ridge);
+  tm.bucket_schedule = FitBucketSchedule(fit, options.bucket_knots, options.start_ridge);
   TaskRange& range = tm.task_range;
   range.slope_min = range.depth_min = std::numeric_limits<double>::infinity();
   range.slope_max = range.depth_max = -std::numeric_limits<double>::infinity();
@@ -562,6 +608,15 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
       d.rms_planned_error = RmsDistance(d.planned, d.tip, rows, nullptr);
     }
     d.outside_range = !range.Contains(d.task);
+    if (!tm.bucket_schedule.empty()) {
+      double sum = 0.0;
+      for (Eigen::Index k = 0; k < rows; ++k) {
+        const double e =
+            tm.bucket_schedule.Predict(static_cast<double>(k) / static_cast<double>(rows - 1), d.task) - d.bucket(k);
+        sum += e * e;
+      }
+      d.rms_bucket_error = std::sqrt(sum / static_cast<double>(rows));
+    }
   }
   out.train = Summarise(out.demos, DemoRole::kTrain);
   out.validation = Summarise(out.demos, DemoRole::kValidation);
@@ -670,7 +725,8 @@ Json RoleJson(const RoleErrors& e) {
               {"max_rms_tip_error_m", e.max_rms_tip_error},
               {"mean_start_error_m", e.mean_start_error},
               {"max_start_error_m", e.max_start_error},
-              {"mean_rms_planned_error_m", e.mean_rms_planned_error}};
+              {"mean_rms_planned_error_m", e.mean_rms_planned_error},
+              {"mean_rms_bucket_error_rad", e.mean_rms_bucket_error}};
 }
 
 }  // namespace
@@ -706,6 +762,7 @@ Json TrainReportToJson(const TrainOutcome& o, const TrainOptions& options) {
                      {"rms_warped_error_m", d.rms_warped_error},
                      {"start_error_m", d.start_error},
                      {"rms_planned_error_m", d.rms_planned_error},
+                     {"rms_bucket_error_rad", d.rms_bucket_error},
                      {"outside_task_range", d.outside_range},
                      {"force_peak_N", d.has_force ? Json(d.force_peak) : Json(nullptr)},
                      {"force_plateau_N", d.has_force ? Json(d.force_plateau) : Json(nullptr)}});
@@ -868,9 +925,9 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
     if (e.cycles == 0) return;
     say(
         Format("%s (%d cycles): tip RMS mean %.3f m (max %.3f), start mean %.3f m (max %.3f), "
-               "planned from p0(T) %.3f m",
+               "planned from p0(T) %.3f m, bucket schedule RMS %.3f rad",
                name, e.cycles, e.mean_rms_tip_error, e.max_rms_tip_error, e.mean_start_error,
-               e.max_start_error, e.mean_rms_planned_error));
+               e.max_start_error, e.mean_rms_planned_error, e.mean_rms_bucket_error));
   };
   role("train", o.train);
   role("validation", o.validation);

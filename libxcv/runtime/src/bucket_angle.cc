@@ -527,4 +527,44 @@ bool NearestReachablePhi(const Kinematics& kin, const Vec2& tooth, double phi,
   return false;
 }
 
+bool ArmRelativePhi(const Kinematics& kin, const Vec2& tooth, double arm_relative,
+                    double phi_guess, double* phi) noexcept {
+  if (!Finite(tooth) || !std::isfinite(arm_relative) || !std::isfinite(phi_guess)) return false;
+  // Residual r(p) = p - th2(p) - arm_relative, wrapped; false where (tooth, p) has no inverse.
+  auto residual = [&](double p, double* r) noexcept {
+    Vec3 th;
+    const IkStatus st = kin.Inverse(Vec3(tooth.x(), tooth.y(), p), &th);
+    if (st != IkStatus::kOk && st != IkStatus::kOutsideJointLimits) return false;
+    *r = std::remainder(p - th.y() - arm_relative, 2.0 * kPi);
+    return true;
+  };
+  constexpr double kH = 1e-6;  // finite-difference step of the derivative [rad]
+  double p = phi_guess, r = 0.0;
+  if (!residual(p, &r)) return false;
+  for (int it = 0; it < ArmRelativeSearch::kMaxIterations; ++it) {
+    if (std::abs(r) <= ArmRelativeSearch::kTolerance) {
+      *phi = p;
+      return true;
+    }
+    // Newton on r with a one-sided difference (dr/dphi is 1 - dth2/dphi, about 1.5 on the
+    // shipped machine), backtracking while the step leaves the reach or does not reduce |r|.
+    double rh = 0.0, slope = 1.0;
+    if (residual(p + kH, &rh)) {
+      slope = (rh - r) / kH;
+    } else if (residual(p - kH, &rh)) {
+      slope = (r - rh) / kH;
+    }
+    if (!(std::abs(slope) > 1e-3) || !std::isfinite(slope)) slope = 1.0;
+    double step = -r / slope, next = r;
+    int half = 0;
+    while (!(residual(p + step, &next) && std::abs(next) < std::abs(r))) {
+      if (++half == ArmRelativeSearch::kMaxHalvings) return false;
+      step *= 0.5;
+    }
+    p += step;
+    r = next;
+  }
+  return false;
+}
+
 }  // namespace xcv

@@ -213,6 +213,20 @@ Status Build(const ModelData& d, Model* out) {
   tr.Fill(&t.start_model.coefficients);
   tr.Fill(&t.force_threshold.coefficients);
   t.force_threshold.min = tr.Next();
+  if (d.bucket_schedule.size != 0) {
+    XCV_RETURN_IF_ERROR(CheckStride(d.bucket_schedule, "bucket_schedule", 3));
+  }
+  const std::size_t knots = d.bucket_schedule.size / 3;
+  if (knots == 1 || knots > static_cast<std::size_t>(kMaxBucketKnots)) {
+    return Invalid("bucket_schedule", "expected 0 or 2 to " + std::to_string(kMaxBucketKnots) +
+                                          " rows of 3 numbers, the data has " +
+                                          std::to_string(knots));
+  }
+  t.bucket_schedule.knots = static_cast<int>(knots);
+  for (std::size_t i = 0; i < d.bucket_schedule.size; ++i) {
+    t.bucket_schedule.coefficients(static_cast<Eigen::Index>(i / 3),
+                                   static_cast<Eigen::Index>(i % 3)) = d.bucket_schedule.data[i];
+  }
 
   XCV_RETURN_IF_ERROR(GetActivation(d.mlp_activation1, "mlp_activation1", &t.mlp.act1));
   XCV_RETURN_IF_ERROR(GetActivation(d.mlp_activation2, "mlp_activation2", &t.mlp.act2));

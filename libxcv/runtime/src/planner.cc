@@ -148,11 +148,15 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
                                 kProfileNodes)) {
     return Fail(PlannerState::kFault, PlannerReason::kScanUnusable);
   }
-  // First bucket angle from the plan's early heading; the start pose must be reachable.
+  // First bucket angle: the schedule's at u = 0, or the rule's for the plan's early heading;
+  // the start pose must be reachable.
+  scheduled_ = !tm.bucket_schedule.empty() && !options_.bucket_rule;
+  steps_ = 0;
   const int hk = std::min(kHeadingStep, plan_->steps);
-  const BucketAngleResult b =
-      BucketAngle(start_, plan_->velocity[static_cast<std::size_t>(hk)], -kPi,
-                  *profile_, triangle_, options_.bucket, kin_.get());
+  // The previous angle: the rule unwraps its answer near it, the schedule starts its search
+  // from it (tooth straight down: the bucket pivot is in reach).
+  const BucketAngleResult b = WantedPhi(start_, plan_->velocity[static_cast<std::size_t>(hk)],
+                                        scheduled_ ? -kPi / 2.0 : -kPi);
   // Outside the joint limits (the bucket at its stop), the nearest reachable angle.
   Vec3 pose;
   double phi0 = b.phi;
@@ -171,7 +175,6 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   start_pose_ = pose;
   last_tip_ = start_;
   last_time_ = now.time;
-  steps_ = 0;
   out_ = PlannerOutput{};
   out_.state = PlannerState::kDigging;
   out_.reason = PlannerReason::kNone;
@@ -207,10 +210,24 @@ PlannerReason Planner::CheckInput(const PlannerInput& in) const noexcept {
   return PlannerReason::kNone;
 }
 
+BucketAngleResult Planner::WantedPhi(const Vec2& tip, const Vec2& velocity,
+                                     double last_phi) noexcept {
+  if (!scheduled_) {
+    return BucketAngle(tip, velocity, last_phi, *profile_, triangle_, options_.bucket,
+                       kin_.get());
+  }
+  const double u = static_cast<double>(steps_) / model_.trajectory.dmp.NominalSteps();
+  BucketAngleResult r{BucketAngleStatus::kOk, last_phi};
+  if (!ArmRelativePhi(*kin_, tip, model_.trajectory.bucket_schedule.Predict(u, task_.task),
+                      last_phi, &r.phi)) {
+    r.status = BucketAngleStatus::kNoReachableAngle;
+  }
+  return r;
+}
+
 bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept {
   if (carve) profile_->Carve(last_tip_, tip);
-  const BucketAngleResult b = carve ? BucketAngle(tip, velocity, out_.phi, *profile_, triangle_,
-                                                  options_.bucket, kin_.get())
+  const BucketAngleResult b = carve ? WantedPhi(tip, velocity, out_.phi)
                                     : BucketAngleResult{BucketAngleStatus::kHeld, out_.phi};
   Vec3 theta;
   double phi = b.phi;

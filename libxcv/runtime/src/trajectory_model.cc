@@ -1,5 +1,6 @@
 #include "xcv/trajectory_model.h"
 
+#include <algorithm>
 #include <cmath>
 
 namespace xcv {
@@ -41,9 +42,18 @@ DmpStatus TrajectoryModel::Rollout(const TaskParams& t, const Vec2& start,
   return DmpStatus::kOk;
 }
 
+double BucketSchedule::Predict(double u, const TaskParams& t) const noexcept {
+  const double x = std::clamp(u, 0.0, 1.0) * (knots - 1);
+  const int i = std::min(static_cast<int>(x), knots - 2);
+  const double w = x - i;
+  const Vec3 a(1.0, t.slope, t.depth);
+  return (1.0 - w) * coefficients.row(i).dot(a) + w * coefficients.row(i + 1).dot(a);
+}
+
 Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryModel* out) {
   XCV_RETURN_IF_ERROR(CheckKnownKeys(
-      j, path, {"dmp", "goal", "task_range", "start_model", "force_threshold", "mlp"}));
+      j, path,
+      {"dmp", "goal", "task_range", "start_model", "force_threshold", "mlp", "bucket_schedule"}));
   TrajectoryModel m;
   const Json* dmp = nullptr;
   const std::string dp = FieldPath(path, "dmp");
@@ -104,6 +114,28 @@ Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryMo
   const Json* mlp = nullptr;
   XCV_RETURN_IF_ERROR(GetObject(j, path, "mlp", &mlp));
   XCV_RETURN_IF_ERROR(ParseMlp(*mlp, FieldPath(path, "mlp"), &m.mlp));
+
+  if (j.contains("bucket_schedule")) {
+    const Json* bucket = nullptr;
+    const std::string bp = FieldPath(path, "bucket_schedule");
+    XCV_RETURN_IF_ERROR(GetObject(j, path, "bucket_schedule", &bucket));
+    XCV_RETURN_IF_ERROR(CheckKnownKeys(*bucket, bp, {"description", "coefficients"}));
+    const Json* rows = nullptr;
+    XCV_RETURN_IF_ERROR(GetArray(*bucket, bp, "coefficients", &rows));
+    if (rows->size() < 2 || rows->size() > static_cast<std::size_t>(kMaxBucketKnots)) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           bp + ".coefficients: expected 2 to " +
+                               std::to_string(kMaxBucketKnots) + " rows of 3 numbers, got " +
+                               std::to_string(rows->size()));
+    }
+    m.bucket_schedule.knots = static_cast<int>(rows->size());
+    for (std::size_t r = 0; r < rows->size(); ++r) {
+      double row[3];
+      XCV_RETURN_IF_ERROR(
+          ReadNumbers((*rows)[r], bp + ".coefficients[" + std::to_string(r) + "]", 3, row));
+      for (int c = 0; c < 3; ++c) m.bucket_schedule.coefficients(static_cast<int>(r), c) = row[c];
+    }
+  }
   XCV_RETURN_IF_ERROR(ValidateTrajectoryModel(m, path));
   *out = m;
   return Status::Ok();
@@ -136,13 +168,21 @@ Status ValidateTrajectoryModel(const TrajectoryModel& m, const std::string& path
   }
   if (!m.force_threshold.IsValid(&why)) return invalid("force_threshold." + why, "");
   if (!m.mlp.IsValid(&why)) return invalid(why, "");
+  const BucketSchedule& b = m.bucket_schedule;
+  if (b.knots != 0 && (b.knots < 2 || b.knots > kMaxBucketKnots)) {
+    return invalid("bucket_schedule.coefficients",
+                   ": expected 0 or 2 to " + std::to_string(kMaxBucketKnots) + " knots");
+  }
+  if (!b.coefficients.topRows(b.knots).allFinite()) {
+    return invalid("bucket_schedule.coefficients", ": must be finite");
+  }
   return Status::Ok();
 }
 
 Json TrajectoryModelToJson(const TrajectoryModel& m) {
   const auto& c = m.start_model.coefficients;
   const auto& f = m.force_threshold.coefficients;
-  return Json{{"dmp",
+  Json j{{"dmp",
                {{"tau", m.dmp.tau},
                 {"dt", m.dmp.dt},
                 {"alpha_y", m.dmp.alpha_y},
@@ -163,6 +203,17 @@ Json TrajectoryModelToJson(const TrajectoryModel& m) {
                 {"coefficients", {f(0, 0), f(0, 1), f(0, 2)}},
                 {"min", m.force_threshold.min}}},
               {"mlp", MlpToJson(m.mlp)}};
+  const BucketSchedule& b = m.bucket_schedule;
+  if (!b.empty()) {
+    Json rows = Json::array();
+    for (int k = 0; k < b.knots; ++k) {
+      rows.push_back({b.coefficients(k, 0), b.coefficients(k, 1), b.coefficients(k, 2)});
+    }
+    j["bucket_schedule"] = {
+        {"description", "phi - th2 [rad] at u = k / (knots - 1) of the dig: c_k (1, slope, depth)"},
+        {"coefficients", std::move(rows)}};
+  }
+  return j;
 }
 
 }  // namespace xcv

@@ -296,6 +296,7 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
   if (options.max_bucket_rate >= 0.0)
     planner_model.planner.max_bucket_rate = options.max_bucket_rate;
   XCV_RETURN_IF_ERROR(planner->Init(planner_model).WithContext("planner"));
+  planner->options().bucket_rule = options.bucket_rule;
   const double dt = sim->options().control_period;
   const double rated = machine.bucket.rated_capacity;
 
@@ -497,9 +498,11 @@ std::vector<EvalCheck> CheckTargets(const std::vector<EvalComparison>& results,
     const double peak = c.modulated.peak_ratio();
     checks.push_back({c.case_name, "modulated peak / F_th", peak, targets.max_peak_ratio,
                       peak <= targets.max_peak_ratio});
+    // A modulated run without any excess meets it whatever the nominal did (ratio 1 when
+    // neither run exceeds F_th: nothing to reduce).
     const double ratio = c.excess_ratio();
     checks.push_back({c.case_name, "excess nominal / modulated", ratio, targets.min_excess_ratio,
-                      ratio >= targets.min_excess_ratio});
+                      ratio >= targets.min_excess_ratio || c.modulated.excess() == 0.0});
     if (c.training_like) {
       const double fill = c.modulated.mean_fill();
       checks.push_back(

@@ -217,4 +217,22 @@ bool NearestReachablePhi(const Kinematics& kin, const Vec2& tooth, double phi,
                          const ReachablePhiSearch& search, double* phi_out,
                          Vec3* theta) noexcept;
 
+/// The bucket angle phi at which the tooth at `tooth` (frame O) points at `arm_relative` [rad]
+/// from the arm, phi - th2 = arm_relative (mod 2 pi), th2 the arm's absolute angle of the pose
+/// (tooth, phi): the attitude of a BucketSchedule (xcv/trajectory_model.h). th2 depends on phi
+/// through the bucket pivot, so this solves phi - th2(phi) = arm_relative by Newton steps (a
+/// finite-difference derivative, backtracking by halving while a step leaves the reach or does
+/// not reduce the residual) from `phi_guess` (a previous answer, or -pi/2: tooth straight down),
+/// to 1e-10 rad; at most 1 + kMaxIterations (2 + kMaxHalvings) inverse-kinematics calls. Joint
+/// limits are not applied (NearestReachablePhi does that). Returns false (output unchanged) if
+/// an input is not finite, the guess has no inverse at all, or it does not converge. noexcept,
+/// no allocation.
+struct ArmRelativeSearch {
+  static constexpr int kMaxIterations = 12;
+  static constexpr int kMaxHalvings = 8;
+  static constexpr double kTolerance = 1e-10;  ///< [rad]
+};
+bool ArmRelativePhi(const Kinematics& kin, const Vec2& tooth, double arm_relative,
+                    double phi_guess, double* phi) noexcept;
+
 }  // namespace xcv

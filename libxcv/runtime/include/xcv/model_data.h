@@ -23,6 +23,8 @@
 //   trajectory (25)  dmp: tau, dt, alpha_y, beta_y, alpha_s, c1, c2, coupling_rate_filter;
 //                    goal x, y, radius; task range slope min, max, depth min, max;
 //                    start model C (2 x 3, row-major); force threshold c0, c_slope, c_depth, min
+//   bucket_schedule  knots x 3: the schedule's coefficients (c0, c_slope, c_depth), row-major;
+//                    empty (0) when the model has none
 //   mlp (1340)       input_mean (3), input_std (3), output_mean (2), output_std (2),
 //                    W1 (64 x 3), b1 (64), W2 (16 x 64), b2 (16), W3 (2 x 16), b3 (2);
 //                    weights row-major [out][in] as in the JSON
@@ -88,6 +90,7 @@ struct ModelData {
   StringArray machine_source_keys;
   StringArray machine_source_values;
   DoubleArray trajectory;
+  DoubleArray bucket_schedule;
   const char* mlp_activation1;  ///< "tanh", "relu" or "linear"
   const char* mlp_activation2;
   DoubleArray mlp;

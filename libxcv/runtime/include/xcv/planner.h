@@ -6,8 +6,8 @@
 //   Begin(scan, sensors)             T from the scan (xcv/dig_task.h), start p0(T), nominal plan
 //                                    (preview), terrain profile for the bucket angle; -> kDigging
 //   Step(sensors) every 10 ms        checks -> observer -> F_xcv -> C (eq. 12-13) -> DMP step
-//                                    (eq. 10-11) -> carve + bucket angle (Sec. III-C) -> IK
-//                                    -> joint targets
+//                                    (eq. 10-11) -> carve + bucket angle (Sec. III-C, or
+//                                    the model's bucket schedule) -> IK -> joint targets
 //
 // State machine:
 //   kIdle --Begin ok--> kDigging --tau elapsed--> kDone
@@ -95,6 +95,9 @@ struct PlannerOptions {
   double angle_margin = 0.05;
   /// Retreat: raise the tooth target this far along the terrain's upward normal [m].
   double retreat_lift = 0.3;
+  /// Use the Sec. III-C rule for the bucket angle even when the model carries a bucket schedule
+  /// (TrajectoryModel::bucket_schedule; read at Begin).
+  bool bucket_rule = false;
   BucketAngleOptions bucket;
 };
 
@@ -139,11 +142,16 @@ class Planner {
   const MomentumObserver& observer() const noexcept { return *observer_; }
   const Kinematics& kinematics() const noexcept { return *kin_; }
   bool modulation() const noexcept { return modulation_; }
+  /// Whether this dig's bucket angle follows the model's bucket schedule (else the rule).
+  bool bucket_scheduled() const noexcept { return scheduled_; }
 
  private:
   PlannerState Fail(PlannerState state, PlannerReason reason) noexcept;
   PlannerReason CheckInput(const PlannerInput& in) const noexcept;
   bool Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept;
+  // The bucket angle the dig asks for at `tip` moving with `velocity` after `steps_` steps: the
+  // schedule's (kOk; kNoReachableAngle with last_phi if it has no solution) or the rule's.
+  BucketAngleResult WantedPhi(const Vec2& tip, const Vec2& velocity, double last_phi) noexcept;
 
   bool ready_ = false;
   Model model_;
@@ -160,6 +168,7 @@ class Planner {
   DigTask task_;
   bool in_range_ = false;
   bool modulation_ = true;
+  bool scheduled_ = false;
   Vec2 start_ = Vec2::Zero();
   Vec3 start_pose_ = Vec3::Zero();
   Vec2 last_tip_ = Vec2::Zero();

@@ -57,6 +57,26 @@ struct ForceThresholdModel {
   bool IsValid(std::string* why) const;
 };
 
+/// Upper bound on the knots of a BucketSchedule.
+inline constexpr int kMaxBucketKnots = 64;
+
+/// The experts' bucket attitude over the dig, learnt from the demonstrations (an addition to
+/// the paper, which computes the angle by the Sec. III-C rule; docs/bucket_angle.md): the tooth
+/// direction relative to the arm, phi - th2 [rad], at `knots` equally spaced points of the
+/// normalised dig time u = k / steps in [0, 1], each affine in (1, slope, depth), linear between
+/// knots. knots == 0: no schedule, the planner uses the rule.
+struct BucketSchedule {
+  int knots = 0;
+  /// Row k: (c0 [rad], dc/dslope [rad/rad], dc/ddepth [rad/m]) at u = k / (knots - 1).
+  Eigen::Matrix<double, kMaxBucketKnots, 3> coefficients =
+      Eigen::Matrix<double, kMaxBucketKnots, 3>::Zero();
+
+  bool empty() const noexcept { return knots == 0; }
+  /// phi - th2 at dig time u (clamped to [0, 1]) for task T [rad]. Requires knots >= 2.
+  /// noexcept, no allocation.
+  double Predict(double u, const TaskParams& t) const noexcept;
+};
+
 /// Upper bound on the steps of one plan (tau / dt), so plans have a fixed size.
 inline constexpr int kMaxPlanSteps = 2000;
 
@@ -77,6 +97,7 @@ struct TrajectoryModel {
   StartModel start_model;
   ForceThresholdModel force_threshold;
   Mlp mlp;
+  BucketSchedule bucket_schedule;  ///< optional (empty: the Sec. III-C rule)
 
   /// The shaping term h at phase s for task T.
   Vec2 Shaping(double s, const TaskParams& t) const noexcept {
@@ -90,13 +111,15 @@ struct TrajectoryModel {
 };
 
 /// Reads the "trajectory" object of a model file (fields "dmp", "goal", "task_range",
-/// "start_model", "force_threshold", "mlp"; all required) and validates it with
+/// "start_model", "force_threshold", "mlp", all required; "bucket_schedule" optional: {
+/// "description", "coefficients": [[c0, c_slope, c_depth] x knots]}) and validates it with
 /// ValidateTrajectoryModel. `path` names the object in messages ("payload.trajectory").
 Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryModel* out);
 Json TrajectoryModelToJson(const TrajectoryModel& m);
 
 /// Every value check of ParseTrajectoryModel on an in-memory model (DMP constants and the plan
-/// length, goal radius > 0, task range min <= max, finite start model, force threshold, MLP);
+/// length, goal radius > 0, task range min <= max, finite start model, force threshold, MLP,
+/// bucket schedule: 0 or 2..kMaxBucketKnots knots of finite coefficients);
 /// the message names the field under `path`.
 Status ValidateTrajectoryModel(const TrajectoryModel& m, const std::string& path);
 

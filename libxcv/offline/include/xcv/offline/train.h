@@ -114,6 +114,10 @@ struct TrainOptions {
   }
   // --- start model
   double start_ridge = 1e-6;  ///< Tikhonov term of the start-model fit (slope and depth) [m^2]
+  /// Knots of the bucket schedule (TrajectoryModel::bucket_schedule, the demos' phi - th2 over
+  /// the normalised dig, affine in T, fitted like the start model); 0: none (the planner uses
+  /// the Sec. III-C rule). 41: one knot per 0.2 s of an 8 s dig.
+  int bucket_knots = 41;
 
   /// Every value finite and in range; otherwise `why` (optional) names the field.
   bool IsValid(std::string* why) const;
@@ -134,6 +138,7 @@ struct Demo {
   double t_swing = 0.0;                      ///< log time of the start of the swing [s]
   int exit_step = 0;                         ///< last normalised step with the tooth in the soil
   Eigen::Matrix<double, Eigen::Dynamic, 2> tip;         ///< expert tooth path, normalised
+  Eigen::VectorXd bucket;  ///< tooth direction relative to the arm, phi - th2, normalised [rad]
   Eigen::Matrix<double, Eigen::Dynamic, 2> warped;      ///< warped to the goal, started at rest
   Eigen::Matrix<double, Eigen::Dynamic, 2> reproduced;  ///< model rollout from tip(0)
   Eigen::Matrix<double, Eigen::Dynamic, 2> planned;     ///< rollout from the start model
@@ -144,6 +149,7 @@ struct Demo {
   double rms_warped_error = 0.0;   ///< RMS |reproduced - warped|
   double start_error = 0.0;        ///< |p0(T) - tip(0)|
   double rms_planned_error = 0.0;  ///< RMS |planned - tip|
+  double rms_bucket_error = 0.0;   ///< RMS of the bucket schedule - bucket [rad] (0: none)
   double goal_offset = 0.0;        ///< |p_g - tip(N)|: how far the warp moved the end
   bool outside_range = false;      ///< T outside the model's task range (held-out only)
   // Expert force (FitForceThreshold), from the observer's replay over the dig phase [N].
@@ -164,6 +170,7 @@ struct RoleErrors {
   double mean_rms_tip_error = 0.0, max_rms_tip_error = 0.0;
   double mean_start_error = 0.0, max_start_error = 0.0;
   double mean_rms_planned_error = 0.0;
+  double mean_rms_bucket_error = 0.0;  ///< [rad]
 };
 
 struct TrainOutcome {

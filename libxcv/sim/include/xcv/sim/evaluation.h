@@ -88,6 +88,9 @@ struct EvalOptions {
   /// Pass the planner's joint-target rate (PlannerOutput::theta_d_target) to the machine's
   /// joint controller as a rate feed-forward (MachineSim::Step); false: position targets only.
   bool rate_feedforward = false;
+  /// Bucket angle by the Sec. III-C rule even when the model has a bucket schedule
+  /// (PlannerOptions::bucket_rule).
+  bool bucket_rule = false;
   /// Directory of the data set's dig logs (e.g. data/logs). If set, round k of a training-like
   /// case starts from the terrain the expert of session 1 had in its round k (the log's
   /// truth/terrain_profile; file DigFileName(case, 1)) instead of the planner's own earlier
@@ -192,7 +195,7 @@ struct EvalComparison {
 /// The targets on a set of comparisons.
 struct EvalTargets {
   double max_peak_ratio = 1.15;   ///< modulated peak <= this x F_th
-  double min_excess_ratio = 4.0;  ///< nominal excess >= this x modulated excess
+  double min_excess_ratio = 4.0;  ///< nominal excess >= this x modulated excess (or none)
   double min_fill = 0.90;         ///< on training-like terrains, both modes [-]
 };
 
