@@ -20,8 +20,9 @@ if [[ "${1:-}" == "--ship" ]]; then
   shift
 fi
 # The coupling gains of the shipped model: the paper's c1 = 0.03 moves the tooth by millimetres
-# in our units; 10 is the calibration of docs/evaluation.md.
-c1=10
+# in our units; 60 is the calibration of docs/evaluation.md (with the experts' bucket schedule
+# that xcv-train learns by default; 10 was the calibration with the Sec. III-C rule).
+c1=60
 # The shipped observer: pressures as period means (exact zero-order hold) at 5 Hz, the most
 # accurate replay against the simulator's truth (docs/identification.md). xcv-train carries the
 # force traces' observer into the model, so the planner runs the observer F_th was learnt with.

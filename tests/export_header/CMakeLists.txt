@@ -29,3 +29,7 @@ target_include_directories(export_header_no_exceptions PRIVATE ${_gen})
 target_link_libraries(export_header_no_exceptions PRIVATE xcv::runtime xcv_warnings)
 target_compile_options(export_header_no_exceptions PRIVATE -fno-exceptions)
 add_test(NAME export_header_no_exceptions COMMAND export_header_no_exceptions)
+
+# The committed header of the shipped model against the committed JSON model.
+xcv_add_test(shipped_header_test shipped_header_test.cc)
+target_include_directories(shipped_header_test PRIVATE ${PROJECT_SOURCE_DIR}/models)

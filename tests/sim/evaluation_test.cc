@@ -22,8 +22,8 @@ namespace {
 
 const std::string kSource = XCV_SOURCE_DIR;
 
-// The shipped model (scripts/run.sh --ship: identify, replay, train with the force threshold
-// and c1 = 10, export), or the file XCV_EVAL_MODEL names.
+// The shipped model (scripts/run.sh --ship: identify, replay, train with the force threshold,
+// the bucket schedule and c1 = 60, export), or the file XCV_EVAL_MODEL names.
 Status BuildModel(Model* model) {
   const char* env = std::getenv("XCV_EVAL_MODEL");
   const std::string path =
@@ -105,24 +105,20 @@ void FillsTheBucketOnTrainingTerrain([[maybe_unused]] const Model* model,
   EXPECT_LE(result->modulated.rounds[0].fill, 1.0 + 1e-9);  // spill beyond rated
 }
 
-// Target: modulated peak <= 1.15 F_th. Round 1 on flat ground: measured 1.15 F_th (nominal
-// 1.15) with the shipped model (c1 = 10, bucket rate limit 0.7 rad/s); over three rounds the
-// target is NOT met (1.59, docs/evaluation.md). The peak comes at the turn from
-// penetration to drag while the tooth stalls behind its target (docs/evaluation.md).
-// Asserted as a regression bound until the planner meets it.
-void ModulatedPeakRegressionBound([[maybe_unused]] const Model* model,
-                                  const EvalComparison* result) {
+// Target: modulated peak <= 1.15 F_th. Round 1 on flat ground, shipped model (the experts'
+// bucket schedule, c1 = 60): measured 0.79 F_th in both modes (met); over three rounds it is
+// not (ThreeRoundsOnFlatGround, docs/evaluation.md).
+void ModulatedPeakWithinTarget([[maybe_unused]] const Model* model,
+                               const EvalComparison* result) {
   const double peak = result->modulated.peak_ratio();
-  EXPECT_LE(peak, 1.25);  // target 1.15, measured 1.15
+  EXPECT_LE(peak, 1.15);
   EXPECT_LE(peak, result->nominal.peak_ratio());
 }
 
-// Target: accumulated excess at least 4x lower modulated than nominal. NOT MET: round 1 barely
-// exceeds F_th in either mode (0.047 vs 0.045 x 1e5 N s, ratio 1.04; the paper: 1.72 and 2.40).
-// Regression bound: the modulation does not add excess.
-void ExcessRatioRegressionBound([[maybe_unused]] const Model* model, const EvalComparison* result) {
-  EXPECT_GT(result->nominal.excess(), 0.0);
-  EXPECT_LE(result->modulated.excess(), result->nominal.excess());  // target: 4x lower
+// Target: accumulated excess at least 4x lower modulated than nominal. Round 1 on flat ground
+// stays below F_th in both modes (measured: no excess in either), which meets it.
+void ExcessRatioWithinTarget([[maybe_unused]] const Model* model, const EvalComparison* result) {
+  EXPECT_LE(result->modulated.excess(), result->nominal.excess() / 4.0);
 }
 
 // The metrics agree with the traces they come from, and the observer sees the true force.
@@ -162,6 +158,9 @@ void ReportAndTargets([[maybe_unused]] const Model* model, const EvalComparison*
   const std::vector<EvalComparison> results = {*result};
   const std::vector<EvalCheck> checks = CheckTargets(results);
   ASSERT_EQ(checks.size(), 4u);  // peak, excess, fill (training-like), faults (clean)
+  // Round 1 on flat ground meets all four (with no excess in either mode, the excess check
+  // passes although the ratio is 1).
+  for (const EvalCheck& k : checks) EXPECT_TRUE(k.pass) << k.target << " = " << k.value;
   const Json j = EvalReportToJson(results, checks);
   EXPECT_EQ(j["format"], "xcv-eval-report");
   ASSERT_EQ(j["cases"].size(), 1u);
@@ -206,11 +205,11 @@ TEST(EvaluationTest, FlatTrainingTerrain) {
   }
   {
     SCOPED_TRACE("modulated peak");
-    ModulatedPeakRegressionBound(m, r);
+    ModulatedPeakWithinTarget(m, r);
   }
   {
     SCOPED_TRACE("excess ratio");
-    ExcessRatioRegressionBound(m, r);
+    ExcessRatioWithinTarget(m, r);
   }
   {
     SCOPED_TRACE("metrics vs traces");
@@ -230,9 +229,12 @@ TEST(EvaluationTest, FlatTrainingTerrain) {
 // Target: no fault on a clean terrain, over consecutive rounds. The nominal plan's third round on
 // flat ground ends its drag with the bucket asked to open past its stop; the planner rides at the
 // nearest reachable angle (NearestReachablePhi) instead of faulting (target_unreachable before).
-// Targets on the force, NOT MET (docs/evaluation.md): modulated peak 1.59 F_th (target 1.15;
-// nominal 1.74), excess 0.711 vs 0.837 x 1e5 N s nominal (ratio 1.18, target 4). Asserted: the
-// modulation lowers both, and a regression bound on the peak.
+// Shipped model (the experts' bucket schedule, c1 = 60), measured: modulated peak 1.30 F_th
+// (target 1.15: NOT met; nominal 1.63), excess 0.073 vs 0.649 x 1e5 N s nominal (ratio 8.9,
+// target 4: met), fill 100 % in every round of both modes. Asserted: the modulation lowers both,
+// the excess target, a regression bound on the peak. With the Sec. III-C rule instead
+// (PlannerOptions::bucket_rule) the same model peaks at 1.56 F_th with 0.256 x 1e5 N s and fills
+// 81 %: the schedule must beat it on all three.
 TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
   Model model;
   const Status st = BuildModel(&model);
@@ -258,9 +260,20 @@ TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
   std::printf(
       "evaluation: flat x3 peak %.3f / %.3f F_th, excess %.3f / %.3f (nominal / modulated)\n",
       nominal.peak_ratio(), modulated.peak_ratio(), nominal.excess(), modulated.excess());
-  EXPECT_LT(modulated.excess(), nominal.excess());
+  EXPECT_LT(modulated.excess(), nominal.excess() / 4.0);
   EXPECT_LT(modulated.peak_ratio(), nominal.peak_ratio());
-  EXPECT_LE(modulated.peak_ratio(), 1.7);  // target 1.15, measured 1.59
+  EXPECT_LE(modulated.peak_ratio(), 1.4);  // target 1.15, measured 1.30
+  EXPECT_GE(modulated.mean_fill(), 0.9);
+  ASSERT_GE(model.trajectory.bucket_schedule.knots, 2);
+  options.bucket_rule = true;
+  EvalRun rule;
+  ASSERT_TRUE(RunEvalCase(model, c, true, options, &rule).ok());
+  std::printf("evaluation: flat x3 modulated, Sec. III-C rule: peak %.3f F_th, excess %.3f, fill "
+              "%.2f\n",
+              rule.peak_ratio(), rule.excess(), rule.mean_fill());
+  EXPECT_LT(modulated.peak_ratio(), rule.peak_ratio());
+  EXPECT_LT(modulated.excess(), rule.excess());
+  EXPECT_GT(modulated.mean_fill(), rule.mean_fill());
 }
 
 // EvalOptions::expert_terrains: each round of a training terrain starts from the ground its
