@@ -4,6 +4,7 @@
 // own dynamics: static holding pressures plus a chosen external force at the tooth.
 #include "xcv/planner.h"
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
 
@@ -102,7 +103,10 @@ TEST_F(PlannerTest, BeginPlansFromTheScan) {
   const TrajectoryModel& tm = ExampleModel().trajectory;
   EXPECT_NEAR(planner_.task().slope, 0.0, 2.0 * kPi / 180.0);
   EXPECT_GT(planner_.task().depth, 0.3);
-  EXPECT_LT((planner_.start() - tm.start_model.Predict(planner_.task())).norm(), 1e-12);
+  // p0(T), lowered onto the scanned surface where it lies above it.
+  const Vec2 p0 = tm.start_model.Predict(planner_.task());
+  EXPECT_EQ(planner_.start().x(), p0.x());
+  EXPECT_EQ(planner_.start().y(), std::min(p0.y(), planner_.profile().Height(p0.x())));
   EXPECT_EQ(planner_.nominal().steps, tm.dmp.NominalSteps());
   // The start pose puts the tooth on the start point.
   const Vec3 q = planner_.kinematics().Forward(planner_.start_pose());
@@ -284,6 +288,41 @@ TEST(PlannerModel, UsesTheModelsObserverDiscretisationAndDigTask) {
   const Status st = ps.Init(strict);
   EXPECT_FALSE(st.ok());
   EXPECT_EQ(st.message().rfind("dig_task: ", 0), 0u) << st.message();
+}
+
+// A start model that predicts p0 above the ground starts on the scanned surface instead (the
+// simulated terrain's height there, to the scan's resolution); one that predicts it below keeps
+// it; PlannerOptions::start_on_surface = false keeps p0(T) as predicted.
+TEST(PlannerStart, NeverAboveTheScannedSurface) {
+  sim::TerrainSpec ts;
+  ts.pit_depth = 0.5;
+  sim::Terrain terrain;
+  ASSERT_TRUE(sim::Terrain::Make(ts, &terrain).ok());
+  for (const double lift : {0.5, -0.5}) {
+    for (const bool on_surface : {true, false}) {
+      Model model = ExampleModel();
+      model.trajectory.start_model.coefficients(1, 0) += lift;
+      Planner planner;
+      ASSERT_TRUE(planner.Init(model).ok());
+      planner.options().start_on_surface = on_surface;
+      const PlannerInput now = Sensors(model, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+      ASSERT_EQ(planner.Begin(FlatScan(), now, 0), PlannerState::kDigging)
+          << PlannerReasonName(planner.output().reason);
+      const Vec2 p0 = model.trajectory.start_model.Predict(planner.task());
+      const double ground = terrain.Height(p0.x());
+      EXPECT_EQ(planner.start().x(), p0.x());
+      if (on_surface && p0.y() > ground) {
+        EXPECT_NEAR(planner.start().y(), ground, 0.03) << lift;
+        EXPECT_EQ(planner.start().y(), planner.profile().Height(p0.x()));
+      } else {
+        EXPECT_EQ(planner.start().y(), p0.y()) << lift << " " << on_surface;
+      }
+      // The case is the one it claims.
+      EXPECT_TRUE(lift > 0.0 ? p0.y() > ground + 0.3 : p0.y() < ground - 0.05) << p0.y();
+      // The plan starts where the planner starts.
+      EXPECT_LT((planner.nominal().position[0] - planner.start()).norm(), 1e-12);
+    }
+  }
 }
 
 // The example model with a bucket schedule like the scripted expert's lever (phi - th2 from

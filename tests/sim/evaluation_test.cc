@@ -23,7 +23,8 @@ namespace {
 const std::string kSource = XCV_SOURCE_DIR;
 
 // The shipped model (scripts/run.sh --ship: identify, replay, train with the force threshold,
-// the bucket schedule and c1 = 60, export), or the file XCV_EVAL_MODEL names.
+// the bucket schedule and c1 = 60, export), or the file XCV_EVAL_MODEL names. The planner runs
+// with its default options (bucket schedule, start on the scanned surface).
 Status BuildModel(Model* model) {
   const char* env = std::getenv("XCV_EVAL_MODEL");
   const std::string path =
@@ -106,8 +107,8 @@ void FillsTheBucketOnTrainingTerrain([[maybe_unused]] const Model* model,
 }
 
 // Target: modulated peak <= 1.15 F_th. Round 1 on flat ground, shipped model (the experts'
-// bucket schedule, c1 = 60): measured 0.79 F_th in both modes (met); over three rounds it is
-// not (ThreeRoundsOnFlatGround, docs/evaluation.md).
+// bucket schedule, c1 = 60, start on the scanned surface): measured 0.95 F_th in both modes
+// (met); over three rounds it is not (ThreeRoundsOnFlatGround, docs/evaluation.md).
 void ModulatedPeakWithinTarget([[maybe_unused]] const Model* model,
                                const EvalComparison* result) {
   const double peak = result->modulated.peak_ratio();
@@ -229,12 +230,12 @@ TEST(EvaluationTest, FlatTrainingTerrain) {
 // Target: no fault on a clean terrain, over consecutive rounds. The nominal plan's third round on
 // flat ground ends its drag with the bucket asked to open past its stop; the planner rides at the
 // nearest reachable angle (NearestReachablePhi) instead of faulting (target_unreachable before).
-// Shipped model (the experts' bucket schedule, c1 = 60), measured: modulated peak 1.30 F_th
-// (target 1.15: NOT met; nominal 1.63), excess 0.073 vs 0.649 x 1e5 N s nominal (ratio 8.9,
-// target 4: met), fill 100 % in every round of both modes. Asserted: the modulation lowers both,
-// the excess target, a regression bound on the peak. With the Sec. III-C rule instead
-// (PlannerOptions::bucket_rule) the same model peaks at 1.56 F_th with 0.256 x 1e5 N s and fills
-// 81 %: the schedule must beat it on all three.
+// Shipped model (the experts' bucket schedule, c1 = 60, start on the scanned surface),
+// measured: modulated peak 1.27 F_th (target 1.15: NOT met; nominal 1.50), excess 0.067 vs 0.457
+// x 1e5 N s nominal (ratio 6.8, target 4: met), fill 100 % in every round of both modes.
+// Asserted: the modulation lowers both, the excess target, a regression bound on the peak. With
+// the Sec. III-C rule instead (PlannerOptions::bucket_rule) the same model peaks at 1.56 F_th
+// with 0.292 x 1e5 N s and fills 76 %: the schedule must beat it on all three.
 TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
   Model model;
   const Status st = BuildModel(&model);
@@ -262,7 +263,7 @@ TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
       nominal.peak_ratio(), modulated.peak_ratio(), nominal.excess(), modulated.excess());
   EXPECT_LT(modulated.excess(), nominal.excess() / 4.0);
   EXPECT_LT(modulated.peak_ratio(), nominal.peak_ratio());
-  EXPECT_LE(modulated.peak_ratio(), 1.4);  // target 1.15, measured 1.30
+  EXPECT_LE(modulated.peak_ratio(), 1.4);  // target 1.15, measured 1.27
   EXPECT_GE(modulated.mean_fill(), 0.9);
   ASSERT_GE(model.trajectory.bucket_schedule.knots, 2);
   options.bucket_rule = true;

@@ -61,6 +61,9 @@ int main(int argc, char** argv) {
   app.add_flag("--bucket-rule", options.bucket_rule,
                "bucket angle by the Sec. III-C rule even when the model carries the experts' "
                "bucket schedule (default: the schedule if the model has one)");
+  app.add_flag("--start-above-surface", options.start_above_surface,
+               "start at p0(T) as the start model predicts it, even above the scanned surface "
+               "(default: lowered onto it)");
   app.add_flag("--feedforward", options.rate_feedforward,
                "pass the planner's joint-target rate to the machine's joint controller as a "
                "feed-forward (default: position targets only)");
@@ -162,6 +165,7 @@ int main(int argc, char** argv) {
   report["model"] = {{"path", model_path}, {"description", model.provenance.description}};
   report["suite"] = suite_name;
   report["rate_feedforward"] = options.rate_feedforward;
+  report["start_above_surface"] = options.start_above_surface;
   report["bucket_angle"] =
       options.bucket_rule || model.trajectory.bucket_schedule.empty() ? "rule" : "schedule";
   report["expert_terrains"] = options.expert_terrains;  // empty: the planner's own rounds

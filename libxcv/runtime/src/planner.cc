@@ -133,10 +133,6 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   }
   const TrajectoryModel& tm = model_.trajectory;
   in_range_ = tm.task_range.Contains(task_.task);
-  start_ = tm.start_model.Predict(task_.task);
-  if (tm.Rollout(task_.task, start_, plan_.get()) != DmpStatus::kOk) {
-    return Fail(PlannerState::kFault, PlannerReason::kPlanFailed);
-  }
   // The terrain the bucket angle sees: the trench profile of this scan.
   const TerrainFeatureExtractor& trench = extractor_->trench();
   const int n = std::min(trench.profile_size(), kMaxProfileBins);
@@ -147,6 +143,14 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   if (!profile_->SetFromSamples(profile_x_.data(), profile_y_.data(), n, kProfileX0, kProfileDx,
                                 kProfileNodes)) {
     return Fail(PlannerState::kFault, PlannerReason::kScanUnusable);
+  }
+  // p0(T), lowered onto the scanned surface if it lies above it: a demo's dig starts where its
+  // tooth reaches the scanned surface (xcv-train's segmentation), never in the air.
+  start_ = tm.start_model.Predict(task_.task);
+  const double surface = profile_->Height(start_.x());  // NaN off the profile: kept
+  if (options_.start_on_surface && surface < start_.y()) start_.y() = surface;
+  if (tm.Rollout(task_.task, start_, plan_.get()) != DmpStatus::kOk) {
+    return Fail(PlannerState::kFault, PlannerReason::kPlanFailed);
   }
   // First bucket angle: the schedule's at u = 0, or the rule's for the plan's early heading;
   // the start pose must be reachable.

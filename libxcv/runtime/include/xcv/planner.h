@@ -3,8 +3,9 @@
 // build up past the expert's level.
 //
 //   Init(model)                      set-up: allocates everything (observer, extractor, plan)
-//   Begin(scan, sensors)             T from the scan (xcv/dig_task.h), start p0(T), nominal plan
-//                                    (preview), terrain profile for the bucket angle; -> kDigging
+//   Begin(scan, sensors)             T from the scan (xcv/dig_task.h), terrain profile, start
+//                                    p0(T) (not above the scanned surface), nominal plan
+//                                    (preview); -> kDigging
 //   Step(sensors) every 10 ms        checks -> observer -> F_xcv -> C (eq. 12-13) -> DMP step
 //                                    (eq. 10-11) -> carve + bucket angle (Sec. III-C, or
 //                                    the model's bucket schedule) -> IK -> joint targets
@@ -98,6 +99,10 @@ struct PlannerOptions {
   /// Use the Sec. III-C rule for the bucket angle even when the model carries a bucket schedule
   /// (TrajectoryModel::bucket_schedule; read at Begin).
   bool bucket_rule = false;
+  /// Lower the start point p0(T) onto the scanned surface where it lies above it (the demos'
+  /// digs start where the tooth reaches the scanned surface; docs/evaluation.md). false: p0(T)
+  /// as the start model predicts it.
+  bool start_on_surface = true;
   BucketAngleOptions bucket;
 };
 
@@ -114,8 +119,9 @@ class Planner {
   /// Allocates.
   Status Init(const Model& model, std::size_t max_scan_points = 40000);
 
-  /// Starts a dig. From the scan ([M, 3] frame O): T (xcv/dig_task.h), p0 = start_model(T), the
-  /// nominal plan (nominal()), the terrain profile (the trench's), the DMP at p0 at rest; the
+  /// Starts a dig. From the scan ([M, 3] frame O): T (xcv/dig_task.h), the terrain profile (the
+  /// trench's), p0 = start_model(T) (not above that profile, PlannerOptions::start_on_surface),
+  /// the nominal plan (nominal()), the DMP at p0 at rest; the
   /// observer restarts at `now`. Returns kDigging, or kFault with the reason. noexcept, no
   /// allocation. `modulation` < 0 keeps PlannerOptions::modulation, 0 off, 1 on.
   PlannerState Begin(const Eigen::Ref<const TerrainPoints>& scan, const PlannerInput& now,

@@ -91,6 +91,9 @@ struct EvalOptions {
   /// Bucket angle by the Sec. III-C rule even when the model has a bucket schedule
   /// (PlannerOptions::bucket_rule).
   bool bucket_rule = false;
+  /// Start at p0(T) as the start model predicts it, even above the scanned surface
+  /// (PlannerOptions::start_on_surface = false).
+  bool start_above_surface = false;
   /// Directory of the data set's dig logs (e.g. data/logs). If set, round k of a training-like
   /// case starts from the terrain the expert of session 1 had in its round k (the log's
   /// truth/terrain_profile; file DigFileName(case, 1)) instead of the planner's own earlier
