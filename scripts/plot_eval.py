@@ -8,7 +8,10 @@ For every case it writes
                            each round and after the last, commanded and actual tooth paths, for
                            the nominal and the modulated run side by side;
   <out>_<case>_force.png   force traces nominal vs modulated with the threshold F_th (paper
-                           Fig. 11 / 13): true force (solid), observed F_xcv (dashed), per round.
+                           Fig. 11 / 13): true force (solid), observed F_xcv (dashed), per round;
+                           on the right axis the bucket angle phi (thin), which with the experts'
+                           bucket schedule or the Sec. III-C rule shapes the force
+                           (docs/bucket_angle.md).
 Files are written atomically.
 """
 
@@ -19,6 +22,7 @@ import sys
 
 import h5py
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -81,6 +85,7 @@ def plot_force(name, case, path):
     colors = {"nominal": "tab:red", "modulated": "tab:blue"}
     for k in range(nrounds):
         ax = axes[k][0]
+        ax_phi = ax.twinx()
         t, th = [], []
         for mode in MODES:
             if mode not in case:
@@ -94,10 +99,13 @@ def plot_force(name, case, path):
                     label=f"{mode}: true (peak {r.attrs['peak_true']:.2f})")
             ax.plot(t, r["f_observed"][:], color=colors[mode], lw=1.0, ls="--",
                     label=f"{mode}: observed F_xcv")
+            if "phi" in r:
+                ax_phi.plot(t, np.degrees(r["phi"][:]), color=colors[mode], lw=0.6, alpha=0.5)
             th = r["f_threshold"][:]
         if len(t) and len(th):
             ax.plot(t, th, color="k", lw=1.0, ls=":", label="F_th")
         ax.set_ylabel("|F| / 1e5 N")
+        ax_phi.set_ylabel("bucket angle phi [deg] (thin)")
         ax.set_title(f"{name} round {k + 1}")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper left")
