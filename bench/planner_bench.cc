@@ -121,7 +121,12 @@ void BM_PlannerStep(benchmark::State& state) {
   state.counters["slowest_step_median_us"] = worst_step_median;
   state.SetItemsProcessed(static_cast<std::int64_t>(us.size()));
 }
-BENCHMARK(BM_PlannerStep)->ArgName("rule")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_PlannerStep)
+    ->ArgName("rule")
+    ->Arg(0)
+    ->Arg(1)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(2.0);
 
 void BM_PlannerBegin(benchmark::State& state) {
   const Recording& rec = Recorded();

@@ -11,11 +11,10 @@
 
 #include <gtest/gtest.h>
 
-#include "xcv/sim/expert.h"
-
 #include "xcv/dmp.h"
 #include "xcv/json_io.h"
 #include "xcv/model_file.h"
+#include "xcv/sim/expert.h"
 #include "xcv/types.h"
 
 #include "support/shipped_machine.h"

@@ -320,8 +320,8 @@ TEST_F(ModelFileTest, BucketScheduleRoundTripsAndBadOnesAreNamed) {
   EXPECT_FALSE(AsJson(text_)["payload"]["trajectory"].contains("bucket_schedule"));
   Model with = model_;
   with.trajectory.bucket_schedule.knots = 3;
-  with.trajectory.bucket_schedule.coefficients.topRows(3) << -0.6, 0.1, 0.0, -1.6, 0.2, -0.1,
-      -2.4, 0.0, 0.05;
+  with.trajectory.bucket_schedule.coefficients.topRows(3) << -0.6, 0.1, 0.0, -1.6, 0.2, -0.1, -2.4,
+      0.0, 0.05;
   const std::string text = SerializeModel(with);
   Model back;
   const Status st = ParseModel(text, "model.json", &back);

@@ -109,8 +109,7 @@ void FillsTheBucketOnTrainingTerrain([[maybe_unused]] const Model* model,
 // Target: modulated peak <= 1.15 F_th. Round 1 on flat ground, shipped model (the experts'
 // bucket schedule, c1 = 60, start on the scanned surface): measured 0.95 F_th in both modes
 // (met); over three rounds it is not (ThreeRoundsOnFlatGround, docs/evaluation.md).
-void ModulatedPeakWithinTarget([[maybe_unused]] const Model* model,
-                               const EvalComparison* result) {
+void ModulatedPeakWithinTarget([[maybe_unused]] const Model* model, const EvalComparison* result) {
   const double peak = result->modulated.peak_ratio();
   EXPECT_LE(peak, 1.15);
   EXPECT_LE(peak, result->nominal.peak_ratio());
@@ -269,9 +268,10 @@ TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
   options.bucket_rule = true;
   EvalRun rule;
   ASSERT_TRUE(RunEvalCase(model, c, true, options, &rule).ok());
-  std::printf("evaluation: flat x3 modulated, Sec. III-C rule: peak %.3f F_th, excess %.3f, fill "
-              "%.2f\n",
-              rule.peak_ratio(), rule.excess(), rule.mean_fill());
+  std::printf(
+      "evaluation: flat x3 modulated, Sec. III-C rule: peak %.3f F_th, excess %.3f, fill "
+      "%.2f\n",
+      rule.peak_ratio(), rule.excess(), rule.mean_fill());
   EXPECT_LT(modulated.peak_ratio(), rule.peak_ratio());
   EXPECT_LT(modulated.excess(), rule.excess());
   EXPECT_GT(modulated.mean_fill(), rule.mean_fill());

@@ -205,8 +205,7 @@ StartModel FitStartModel(const std::vector<const Demo*>& demos, double ridge) {
 }
 
 // The demos' phi - th2 at `knots` points of the normalised time, each affine in the task.
-BucketSchedule FitBucketSchedule(const std::vector<const Demo*>& demos, int knots,
-                                 double ridge) {
+BucketSchedule FitBucketSchedule(const std::vector<const Demo*>& demos, int knots, double ridge) {
   BucketSchedule schedule;
   if (knots == 0 || demos.empty()) return schedule;
   Eigen::MatrixXd values(demos.size(), knots);
@@ -611,8 +610,9 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
     if (!tm.bucket_schedule.empty()) {
       double sum = 0.0;
       for (Eigen::Index k = 0; k < rows; ++k) {
-        const double e =
-            tm.bucket_schedule.Predict(static_cast<double>(k) / static_cast<double>(rows - 1), d.task) - d.bucket(k);
+        const double e = tm.bucket_schedule.Predict(
+                             static_cast<double>(k) / static_cast<double>(rows - 1), d.task) -
+                         d.bucket(k);
         sum += e * e;
       }
       d.rms_bucket_error = std::sqrt(sum / static_cast<double>(rows));

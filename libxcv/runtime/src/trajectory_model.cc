@@ -124,9 +124,8 @@ Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryMo
     XCV_RETURN_IF_ERROR(GetArray(*bucket, bp, "coefficients", &rows));
     if (rows->size() < 2 || rows->size() > static_cast<std::size_t>(kMaxBucketKnots)) {
       return Status::Error(StatusCode::kInvalidArgument,
-                           bp + ".coefficients: expected 2 to " +
-                               std::to_string(kMaxBucketKnots) + " rows of 3 numbers, got " +
-                               std::to_string(rows->size()));
+                           bp + ".coefficients: expected 2 to " + std::to_string(kMaxBucketKnots) +
+                               " rows of 3 numbers, got " + std::to_string(rows->size()));
     }
     m.bucket_schedule.knots = static_cast<int>(rows->size());
     for (std::size_t r = 0; r < rows->size(); ++r) {
@@ -183,26 +182,26 @@ Json TrajectoryModelToJson(const TrajectoryModel& m) {
   const auto& c = m.start_model.coefficients;
   const auto& f = m.force_threshold.coefficients;
   Json j{{"dmp",
-               {{"tau", m.dmp.tau},
-                {"dt", m.dmp.dt},
-                {"alpha_y", m.dmp.alpha_y},
-                {"beta_y", m.dmp.beta_y},
-                {"alpha_s", m.dmp.alpha_s},
-                {"c1", m.dmp.c1},
-                {"c2", m.dmp.c2},
-                {"coupling_rate_filter", m.dmp.coupling_rate_filter}}},
-              {"goal", {{"position", {m.goal.x(), m.goal.y()}}, {"radius", m.goal_radius}}},
-              {"task_range",
-               {{"slope", {m.task_range.slope_min, m.task_range.slope_max}},
-                {"depth", {m.task_range.depth_min, m.task_range.depth_max}}}},
-              {"start_model",
-               {{"description", "p0 = C (1, slope, depth)"},
-                {"coefficients", {{c(0, 0), c(0, 1), c(0, 2)}, {c(1, 0), c(1, 1), c(1, 2)}}}}},
-              {"force_threshold",
-               {{"description", "F_th = max(min, c (1, slope, depth)) [N]"},
-                {"coefficients", {f(0, 0), f(0, 1), f(0, 2)}},
-                {"min", m.force_threshold.min}}},
-              {"mlp", MlpToJson(m.mlp)}};
+          {{"tau", m.dmp.tau},
+           {"dt", m.dmp.dt},
+           {"alpha_y", m.dmp.alpha_y},
+           {"beta_y", m.dmp.beta_y},
+           {"alpha_s", m.dmp.alpha_s},
+           {"c1", m.dmp.c1},
+           {"c2", m.dmp.c2},
+           {"coupling_rate_filter", m.dmp.coupling_rate_filter}}},
+         {"goal", {{"position", {m.goal.x(), m.goal.y()}}, {"radius", m.goal_radius}}},
+         {"task_range",
+          {{"slope", {m.task_range.slope_min, m.task_range.slope_max}},
+           {"depth", {m.task_range.depth_min, m.task_range.depth_max}}}},
+         {"start_model",
+          {{"description", "p0 = C (1, slope, depth)"},
+           {"coefficients", {{c(0, 0), c(0, 1), c(0, 2)}, {c(1, 0), c(1, 1), c(1, 2)}}}}},
+         {"force_threshold",
+          {{"description", "F_th = max(min, c (1, slope, depth)) [N]"},
+           {"coefficients", {f(0, 0), f(0, 1), f(0, 2)}},
+           {"min", m.force_threshold.min}}},
+         {"mlp", MlpToJson(m.mlp)}};
   const BucketSchedule& b = m.bucket_schedule;
   if (!b.empty()) {
     Json rows = Json::array();

@@ -137,7 +137,7 @@ struct Demo {
   double t_entry = 0.0;                      ///< log time of the tooth entering the surface [s]
   double t_swing = 0.0;                      ///< log time of the start of the swing [s]
   int exit_step = 0;                         ///< last normalised step with the tooth in the soil
-  Eigen::Matrix<double, Eigen::Dynamic, 2> tip;         ///< expert tooth path, normalised
+  Eigen::Matrix<double, Eigen::Dynamic, 2> tip;  ///< expert tooth path, normalised
   Eigen::VectorXd bucket;  ///< tooth direction relative to the arm, phi - th2, normalised [rad]
   Eigen::Matrix<double, Eigen::Dynamic, 2> warped;      ///< warped to the goal, started at rest
   Eigen::Matrix<double, Eigen::Dynamic, 2> reproduced;  ///< model rollout from tip(0)
