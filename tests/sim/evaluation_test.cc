@@ -265,7 +265,7 @@ TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
   EXPECT_LE(modulated.peak_ratio(), 1.4);  // target 1.15, measured 1.27
   EXPECT_GE(modulated.mean_fill(), 0.9);
   ASSERT_GE(model.trajectory.bucket_schedule.knots, 2);
-  options.bucket_rule = true;
+  options.planner.bucket_rule = true;
   EvalRun rule;
   ASSERT_TRUE(RunEvalCase(model, c, true, options, &rule).ok());
   std::printf(

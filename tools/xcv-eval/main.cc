@@ -58,10 +58,11 @@ int main(int argc, char** argv) {
   app.add_option("--bucket-rate", options.max_bucket_rate,
                  "largest commanded bucket-angle rate [rad/s] (0: unlimited; default: the "
                  "planner's)");
-  app.add_flag("--bucket-rule", options.bucket_rule,
+  app.add_flag("--bucket-rule", options.planner.bucket_rule,
                "bucket angle by the Sec. III-C rule even when the model carries the experts' "
                "bucket schedule (default: the schedule if the model has one)");
-  app.add_flag("--start-above-surface", options.start_above_surface,
+  bool start_above_surface = false;
+  app.add_flag("--start-above-surface", start_above_surface,
                "start at p0(T) as the start model predicts it, even above the scanned surface "
                "(default: lowered onto it)");
   app.add_flag("--feedforward", options.rate_feedforward,
@@ -77,6 +78,7 @@ int main(int argc, char** argv) {
   app.add_flag("--list", list, "list the suite's cases and exit");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
   CLI11_PARSE(app, argc, argv);
+  options.planner.start_on_surface = !start_above_surface;
 
   std::vector<xcv::sim::EvalCase> suite;
   if (suite_name == "default") {
@@ -165,9 +167,9 @@ int main(int argc, char** argv) {
   report["model"] = {{"path", model_path}, {"description", model.provenance.description}};
   report["suite"] = suite_name;
   report["rate_feedforward"] = options.rate_feedforward;
-  report["start_above_surface"] = options.start_above_surface;
+  report["start_above_surface"] = !options.planner.start_on_surface;
   report["bucket_angle"] =
-      options.bucket_rule || model.trajectory.bucket_schedule.empty() ? "rule" : "schedule";
+      options.planner.bucket_rule || model.trajectory.bucket_schedule.empty() ? "rule" : "schedule";
   report["expert_terrains"] = options.expert_terrains;  // empty: the planner's own rounds
   report["coupling"] = {{"c1", model.trajectory.dmp.c1},
                         {"c2", model.trajectory.dmp.c2},

@@ -230,7 +230,8 @@ BucketAngleResult Planner::WantedPhi(const Vec2& tip, const Vec2& velocity,
 }
 
 bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept {
-  if (carve) profile_->Carve(last_tip_, tip);
+  // The carved profile is the rule's terrain; the schedule does not read it.
+  if (carve && !scheduled_) profile_->Carve(last_tip_, tip);
   const BucketAngleResult b = carve ? WantedPhi(tip, velocity, out_.phi)
                                     : BucketAngleResult{BucketAngleStatus::kHeld, out_.phi};
   Vec3 theta;

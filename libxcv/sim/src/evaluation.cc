@@ -295,9 +295,8 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
   Model planner_model = model;
   if (options.max_bucket_rate >= 0.0)
     planner_model.planner.max_bucket_rate = options.max_bucket_rate;
+  planner->options() = options.planner;  // Init checks them
   XCV_RETURN_IF_ERROR(planner->Init(planner_model).WithContext("planner"));
-  planner->options().bucket_rule = options.bucket_rule;
-  planner->options().start_on_surface = !options.start_above_surface;
   const double dt = sim->options().control_period;
   const double rated = machine.bucket.rated_capacity;
 

@@ -144,6 +144,7 @@ class Planner {
   const Vec2& start() const noexcept { return start_; }
   const Vec3& start_pose() const noexcept { return start_pose_; }
   const NominalPlan& nominal() const noexcept { return *plan_; }
+  /// The scan's trench profile; carved along the dig only when the bucket angle is the rule's.
   const TerrainProfile& profile() const noexcept { return *profile_; }
   const MomentumObserver& observer() const noexcept { return *observer_; }
   const Kinematics& kinematics() const noexcept { return *kin_; }

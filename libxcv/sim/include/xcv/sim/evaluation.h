@@ -88,12 +88,9 @@ struct EvalOptions {
   /// Pass the planner's joint-target rate (PlannerOutput::theta_d_target) to the machine's
   /// joint controller as a rate feed-forward (MachineSim::Step); false: position targets only.
   bool rate_feedforward = false;
-  /// Bucket angle by the Sec. III-C rule even when the model has a bucket schedule
-  /// (PlannerOptions::bucket_rule).
-  bool bucket_rule = false;
-  /// Start at p0(T) as the start model predicts it, even above the scanned surface
-  /// (PlannerOptions::start_on_surface = false).
-  bool start_above_surface = false;
+  /// The planner's run-time options (bucket rule or schedule, start on the surface, ...), set
+  /// before its Init; `modulation` is each run's.
+  PlannerOptions planner;
   /// Directory of the data set's dig logs (e.g. data/logs). If set, round k of a training-like
   /// case starts from the terrain the expert of session 1 had in its round k (the log's
   /// truth/terrain_profile; file DigFileName(case, 1)) instead of the planner's own earlier
