@@ -30,6 +30,7 @@ add_library(xcv_runtime
   src/model_file.cc
   src/model_data.cc
   src/planner_params.cc
+  src/force_lead.cc
   src/joint_plan.cc
   src/terrain_features.cc
   src/dig_task.cc

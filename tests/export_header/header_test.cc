@@ -140,6 +140,9 @@ TEST(ExportHeader, EveryNumberMatches) {
   EXPECT_EQ(h.planner.modulation, j.planner.modulation);
   EXPECT_TRUE(Near(h.planner.retreat_factor, j.planner.retreat_factor));
   EXPECT_TRUE(Near(h.planner.max_sensor_age, j.planner.max_sensor_age));
+  EXPECT_TRUE(Near(h.planner.max_bucket_rate, j.planner.max_bucket_rate));
+  EXPECT_TRUE(Near(h.planner.force_lead, j.planner.force_lead));
+  EXPECT_TRUE(Near(h.planner.force_lead_filter, j.planner.force_lead_filter));
   EXPECT_EQ(h.provenance.description, j.provenance.description);
   EXPECT_EQ(h.provenance.created, j.provenance.created);
   // Embedded test vectors.

@@ -155,9 +155,27 @@ TEST(PlannerParams, DefaultsAndChecks) {
   PlannerParams back;
   p = PlannerParams();
   p.modulation = false;
+  p.force_lead = 0.25;
+  p.force_lead_filter = 0.02;
   ASSERT_TRUE(ParsePlannerParams(PlannerParamsToJson(p), "planner", &back).ok());
   EXPECT_FALSE(back.modulation);
   EXPECT_EQ(back.retreat_factor, p.retreat_factor);
+  EXPECT_EQ(back.force_lead, 0.25);
+  EXPECT_EQ(back.force_lead_filter, 0.02);
+  // A file written before the lead: the paper's modulation (no lead), the default filter.
+  Json old = PlannerParamsToJson(p);
+  old.erase("force_lead");
+  old.erase("force_lead_filter");
+  ASSERT_TRUE(ParsePlannerParams(old, "planner", &back).ok());
+  EXPECT_EQ(back.force_lead, 0.0);
+  EXPECT_EQ(back.force_lead_filter, PlannerParams{}.force_lead_filter);
+  p.force_lead = -0.1;
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_EQ(why.rfind("force_lead:", 0), 0u) << why;
+  p.force_lead = 0.1;
+  p.force_lead_filter = 1.5;
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_EQ(why.rfind("force_lead_filter:", 0), 0u) << why;
 }
 
 TEST(MomentumObserverOptionsJson, RoundTripAndNamedErrors) {
@@ -413,6 +431,13 @@ TEST_F(ModelFileTest, BadPlannerParams) {
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
                  "payload.planner.max_sensor_age: 0.0050000000000000001 s is shorter than one "
                  "DMP step");
+  j = AsJson(text_);
+  j["payload"]["planner"]["force_lead"] = 2.0;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.planner.force_lead: must be in [0, 1] s");
+  j = AsJson(text_);
+  j["payload"]["planner"]["force_lead_filter"] = "0.05";
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.planner.force_lead_filter");
   j = AsJson(text_);
   j["payload"]["planner"]["modulation"] = 1;
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.planner.modulation");

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <memory>
 
 #include <Eigen/LU>
@@ -175,6 +176,44 @@ TEST_F(PlannerTest, ExcessForceMakesTheDigShallower) {
     const PlannerOutput& out = StepWith(k, Vec3(0.8 * fth, 0.0, 0.0));
     ASSERT_LT((out.tip_target - plan.position[static_cast<std::size_t>(k)]).norm(), 1e-9) << k;
   }
+}
+
+TEST_F(PlannerTest, ForceLeadBringsTheModulationForward) {
+  // A force ramp from 0 to 1.5 x threshold over 1.5 s. Without the lead the modulation starts
+  // when the observed force passes the threshold (eq. 12); with planner.force_lead it acts on
+  // f + lead * rate (xcv/force_lead.h) and starts earlier, and never acts on less than f.
+  Model model = ExampleModel();
+  model.trajectory.dmp.c1 = 3.0;
+  model.trajectory.dmp.c2 = 0.0;
+  int first[2] = {0, 0};
+  for (int lead = 0; lead < 2; ++lead) {
+    model.planner.force_lead = lead == 1 ? 0.1 : 0.0;
+    ASSERT_TRUE(planner_.Init(model).ok());
+    ASSERT_EQ(Begin(1), PlannerState::kDigging);
+    const double fth = planner_.output().f_threshold * kForceScale;
+    for (int k = 1; k <= 150 && first[lead] == 0; ++k) {
+      const PlannerOutput& out = StepWith(k, Vec3(1.5 * fth * k / 150.0, 0.0, 0.0));
+      ASSERT_EQ(out.state, PlannerState::kDigging) << PlannerReasonName(out.reason);
+      if (lead == 0) {
+        ASSERT_EQ(out.f_modulation, out.f_xcv) << k;
+      } else {
+        ASSERT_GE(out.f_modulation, out.f_xcv) << k;
+      }
+      if (out.coupling.norm() > 0.0) {
+        first[lead] = k;
+        EXPECT_GT(out.f_modulation, out.f_threshold) << k;
+      } else {
+        EXPECT_LE(out.f_modulation, out.f_threshold) << k;
+      }
+    }
+  }
+  ASSERT_GT(first[0], 0);
+  ASSERT_GT(first[1], 0);
+  // The ramp rises by 0.01 x threshold per step: a lead of 0.1 s on its rate (1 x threshold
+  // per second) brings the start forward by about 10 steps once the filter has caught up.
+  std::printf("planner: modulation starts at step %d with the lead, %d without\n", first[1],
+              first[0]);
+  EXPECT_LT(first[1], first[0] - 5);
 }
 
 TEST_F(PlannerTest, ForceFarAboveTheThresholdRetreats) {

@@ -229,12 +229,13 @@ TEST(EvaluationTest, FlatTrainingTerrain) {
 // Target: no fault on a clean terrain, over consecutive rounds. The nominal plan's third round on
 // flat ground ends its drag with the bucket asked to open past its stop; the planner rides at the
 // nearest reachable angle (NearestReachablePhi) instead of faulting (target_unreachable before).
-// Shipped model (the experts' bucket schedule, c1 = 60, start on the scanned surface),
-// measured: modulated peak 1.27 F_th (target 1.15: NOT met; nominal 1.50), excess 0.067 vs 0.457
-// x 1e5 N s nominal (ratio 6.8, target 4: met), fill 100 % in every round of both modes.
-// Asserted: the modulation lowers both, the excess target, a regression bound on the peak. With
-// the Sec. III-C rule instead (PlannerOptions::bucket_rule) the same model peaks at 1.56 F_th
-// with 0.292 x 1e5 N s and fills 76 %: the schedule must beat it on all three.
+// Shipped model (the experts' bucket schedule, c1 = 60, start on the scanned surface, force lead
+// 0.1 s), measured: modulated peak 1.10 F_th (target 1.15: met; nominal 1.50), excess 0.016 vs
+// 0.457 x 1e5 N s nominal (ratio 29, target 4: met), fill 100 % in every round of both modes.
+// Asserted: the peak, excess and fill targets. Without the lead (planner.force_lead = 0, the
+// paper's eq. 12 on F_xcv) the same model peaks at 1.27 F_th with 0.067 x 1e5 N s; with the
+// Sec. III-C rule instead of the schedule (PlannerOptions::bucket_rule) at 1.43 F_th with
+// 0.152 x 1e5 N s and fills 76 %: the shipped planner must beat both.
 TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
   Model model;
   const Status st = BuildModel(&model);
@@ -261,9 +262,17 @@ TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
       "evaluation: flat x3 peak %.3f / %.3f F_th, excess %.3f / %.3f (nominal / modulated)\n",
       nominal.peak_ratio(), modulated.peak_ratio(), nominal.excess(), modulated.excess());
   EXPECT_LT(modulated.excess(), nominal.excess() / 4.0);
-  EXPECT_LT(modulated.peak_ratio(), nominal.peak_ratio());
-  EXPECT_LE(modulated.peak_ratio(), 1.4);  // target 1.15, measured 1.27
+  EXPECT_LE(modulated.peak_ratio(), 1.15);
   EXPECT_GE(modulated.mean_fill(), 0.9);
+  ASSERT_GT(model.planner.force_lead, 0.0);
+  Model no_lead = model;
+  no_lead.planner.force_lead = 0.0;
+  EvalRun paper;
+  ASSERT_TRUE(RunEvalCase(no_lead, c, true, options, &paper).ok());
+  std::printf("evaluation: flat x3 modulated without the force lead: peak %.3f F_th, excess %.3f\n",
+              paper.peak_ratio(), paper.excess());
+  EXPECT_LT(modulated.peak_ratio(), paper.peak_ratio());
+  EXPECT_LT(modulated.excess(), paper.excess());
   ASSERT_GE(model.trajectory.bucket_schedule.knots, 2);
   options.planner.bucket_rule = true;
   EvalRun rule;

@@ -45,7 +45,7 @@ int main(int argc, char** argv) {
               report_path = "out/eval_report.json", traces_path;
   int rounds = 0;
   bool quiet = false, list = false;
-  double c1 = -1.0, c2 = -1.0;
+  double c1 = -1.0, c2 = -1.0, force_lead = -1.0, force_lead_filter = -1.0;
   xcv::sim::EvalOptions options;
   app.add_option("--model", model_path, "model file (xcv-model v2 or v3)")->capture_default_str();
   app.add_option("--suite", suite_name, "default or quick")->capture_default_str();
@@ -75,6 +75,12 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingDirectory);
   app.add_option("--c1", c1, "override the model's coupling gain c1 of eq. (11) [m per unit C]");
   app.add_option("--c2", c2, "override the model's coupling gain c2 of eq. (10) [m s per unit C]");
+  app.add_option("--force-lead", force_lead,
+                 "override the model's planner.force_lead: the modulation acts on F_xcv + lead "
+                 "* its rising rate [s] (0: the paper's F_xcv; xcv/force_lead.h)");
+  app.add_option("--force-lead-filter", force_lead_filter,
+                 "override the model's planner.force_lead_filter: time constant of that rate's "
+                 "low-pass [s]");
   app.add_flag("--list", list, "list the suite's cases and exit");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
   CLI11_PARSE(app, argc, argv);
@@ -120,9 +126,15 @@ int main(int argc, char** argv) {
   if (xcv::Status st = xcv::ReadModel(model_path, &model); !st.ok()) return Fail(st.ToString());
   if (c1 >= 0.0) model.trajectory.dmp.c1 = c1;
   if (c2 >= 0.0) model.trajectory.dmp.c2 = c2;
+  if (force_lead >= 0.0) model.planner.force_lead = force_lead;
+  if (force_lead_filter >= 0.0) model.planner.force_lead_filter = force_lead_filter;
+  if (std::string why; !model.planner.IsValid(&why)) return Fail("--force-lead*: " + why);
   if (!quiet) {
     std::printf("xcv-eval: coupling c1 = %g, c2 = %g%s\n", model.trajectory.dmp.c1,
                 model.trajectory.dmp.c2, c1 >= 0.0 || c2 >= 0.0 ? " (overridden)" : "");
+    std::printf("xcv-eval: force lead %g s, filter %g s%s\n", model.planner.force_lead,
+                model.planner.force_lead_filter,
+                force_lead >= 0.0 || force_lead_filter >= 0.0 ? " (overridden)" : "");
     std::printf("xcv-eval: %s (%s), %zu cases, nominal and modulated\n", model_path.c_str(),
                 model.provenance.description.c_str(), suite.size());
     std::fflush(stdout);

@@ -175,7 +175,8 @@ HeaderArrays ArraysOf(const Model& m) {
                      m.observer.max_pressure, static_cast<double>(m.observer.discretisation)});
   a.dig_task = DigTaskNumbers(m.dig_task);
   a.modulation = m.planner.modulation;
-  a.planner = {m.planner.retreat_factor, m.planner.max_sensor_age, m.planner.max_bucket_rate};
+  a.planner = {m.planner.retreat_factor, m.planner.max_sensor_age, m.planner.max_bucket_rate,
+               m.planner.force_lead, m.planner.force_lead_filter};
   const Provenance& p = m.provenance;
   a.provenance = {p.tool, p.tool_version, p.created, p.description, p.training_data_digest};
   for (const MlpTestVector& v : m.mlp_vectors) {
@@ -280,8 +281,10 @@ std::string HeaderText(const HeaderArrays& a, const Model& m, const std::string&
                a.observer, 3, nullptr, &h);
   const std::vector<std::string> task_names = DigTaskNumberNames();
   PrintDoubles("kDigTask", "dig task extraction (DigTaskParams)", a.dig_task, 1, &task_names, &h);
-  PrintDoubles("kPlanner", "planner: retreat_factor, max_sensor_age, max_bucket_rate", a.planner, 3,
-               nullptr, &h);
+  PrintDoubles("kPlanner",
+               "planner: retreat_factor, max_sensor_age, max_bucket_rate, force_lead, "
+               "force_lead_filter",
+               a.planner, 5, nullptr, &h);
   PrintStrings("kProvenance",
                "provenance: tool, tool_version, created, description, training_data_digest",
                a.provenance, &h);

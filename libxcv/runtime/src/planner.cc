@@ -177,6 +177,7 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
                                           : PlannerReason::kObserverFault);
   }
   start_pose_ = pose;
+  lead_.Reset(params_.force_lead, params_.force_lead_filter, tm.dmp.dt);
   last_tip_ = start_;
   last_time_ = now.time;
   out_ = PlannerOutput{};
@@ -281,6 +282,7 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
     return out_;
   }
   out_.f_xcv = observer_->output().f_xcv;
+  out_.f_modulation = lead_.Update(out_.f_xcv);
   if (st != PlannerState::kDigging) return out_;  // done or retreating: hold, keep observing
 
   const TaskParams& t = task_.task;
@@ -291,7 +293,8 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
     return out_;
   }
   out_.coupling = modulation_
-                      ? ModulationTerm(out_.f_xcv, out_.f_threshold, dmp_.frame_angle(), t.slope)
+                      ? ModulationTerm(out_.f_modulation, out_.f_threshold, dmp_.frame_angle(),
+                                       t.slope)
                       : Vec2::Zero();
   const Vec2 h = model_.trajectory.Shaping(dmp_.NextMidPhase(), t);
   if (dmp_.Step(h, out_.coupling) != DmpStatus::kOk) {

@@ -18,6 +18,12 @@ bool PlannerParams::IsValid(std::string* why) const {
   if (!std::isfinite(max_bucket_rate) || max_bucket_rate < 0.0) {
     return fail("max_bucket_rate: must be finite and >= 0");
   }
+  if (!std::isfinite(force_lead) || force_lead < 0.0 || force_lead > 1.0) {
+    return fail("force_lead: must be in [0, 1] s");
+  }
+  if (!std::isfinite(force_lead_filter) || force_lead_filter < 0.0 || force_lead_filter > 1.0) {
+    return fail("force_lead_filter: must be in [0, 1] s");
+  }
   return true;
 }
 
@@ -26,12 +32,23 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
     return Status::Error(StatusCode::kInvalidArgument, path + ": expected an object");
   }
   XCV_RETURN_IF_ERROR(CheckKnownKeys(
-      j, path, {"modulation", "retreat_factor", "max_sensor_age", "max_bucket_rate"}));
+      j, path,
+      {"modulation", "retreat_factor", "max_sensor_age", "max_bucket_rate", "force_lead",
+       "force_lead_filter"}));
   PlannerParams p;
+  // Files written before the lead: the paper's modulation.
+  p.force_lead = 0.0;
+  p.force_lead_filter = PlannerParams{}.force_lead_filter;
   XCV_RETURN_IF_ERROR(GetBool(j, path, "modulation", &p.modulation));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "retreat_factor", &p.retreat_factor));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_sensor_age", &p.max_sensor_age));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_bucket_rate", &p.max_bucket_rate));
+  if (j.contains("force_lead")) {
+    XCV_RETURN_IF_ERROR(GetNumber(j, path, "force_lead", &p.force_lead));
+  }
+  if (j.contains("force_lead_filter")) {
+    XCV_RETURN_IF_ERROR(GetNumber(j, path, "force_lead_filter", &p.force_lead_filter));
+  }
   std::string why;
   if (!p.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, why));
   *out = p;
@@ -42,7 +59,9 @@ Json PlannerParamsToJson(const PlannerParams& p) {
   return Json{{"modulation", p.modulation},
               {"retreat_factor", p.retreat_factor},
               {"max_sensor_age", p.max_sensor_age},
-              {"max_bucket_rate", p.max_bucket_rate}};
+              {"max_bucket_rate", p.max_bucket_rate},
+              {"force_lead", p.force_lead},
+              {"force_lead_filter", p.force_lead_filter}};
 }
 
 }  // namespace xcv

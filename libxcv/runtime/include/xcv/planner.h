@@ -6,7 +6,8 @@
 //   Begin(scan, sensors)             T from the scan (xcv/dig_task.h), terrain profile, start
 //                                    p0(T) (not above the scanned surface), nominal plan
 //                                    (preview); -> kDigging
-//   Step(sensors) every 10 ms        checks -> observer -> F_xcv -> C (eq. 12-13) -> DMP step
+//   Step(sensors) every 10 ms        checks -> observer -> F_xcv -> lead (xcv/force_lead.h)
+//                                    -> C (eq. 12-13) -> DMP step
 //                                    (eq. 10-11) -> carve + bucket angle (Sec. III-C, or
 //                                    the model's bucket schedule) -> IK -> joint targets
 //
@@ -31,6 +32,7 @@
 
 #include "xcv/bucket_angle.h"
 #include "xcv/dig_task.h"
+#include "xcv/force_lead.h"
 #include "xcv/kinematics.h"
 #include "xcv/model_file.h"
 #include "xcv/momentum_observer.h"
@@ -82,6 +84,9 @@ struct PlannerOutput {
   Vec2 tip_target = Vec2::Zero();  ///< tooth target, frame O [m]
   double phi = 0.0;                ///< bucket angle of the target [rad]
   double f_xcv = 0.0;              ///< observed |(Fx, Fy)| / 1e5 N [-]
+  /// What eq. (12) compares with F_th: f_xcv + planner.force_lead * its rising rate
+  /// (xcv/force_lead.h); f_xcv when the lead is 0 [-]
+  double f_modulation = 0.0;
   double f_threshold = 0.0;        ///< F_th(T) / 1e5 N [-]
   Vec2 coupling = Vec2::Zero();    ///< C in the DMP frame (eq. 13)
   double phase = 1.0;              ///< DMP phase s [-]
@@ -172,6 +177,7 @@ class Planner {
   std::vector<double> profile_x_, profile_y_;  // trench bins for SetFromSamples, sized by Init
   CollisionTriangle triangle_;
   Dmp2 dmp_;
+  ForceLead lead_;
   DigTask task_;
   bool in_range_ = false;
   bool modulation_ = true;

@@ -6,7 +6,11 @@
 //   {"modulation": true,        // force-feedback modulation (eq. 12-13) on by default
 //    "retreat_factor": 2.0,     // retreat when F > retreat_factor * F_th(T)
 //    "max_sensor_age": 0.05,    // [s] sensor input older than this is stale
-//    "max_bucket_rate": 0.7}    // [rad/s] limit of the commanded bucket angle, 0: none
+//    "max_bucket_rate": 0.7,    // [rad/s] limit of the commanded bucket angle, 0: none
+//    "force_lead": 0.1,         // [s] the modulation acts on F + force_lead * rising dF/dt
+//    "force_lead_filter": 0.05} // [s] time constant of that dF/dt's low-pass
+// force_lead and force_lead_filter are optional (files written before them: force_lead 0, the
+// paper's modulation, and force_lead_filter 0.05).
 #pragma once
 
 #include <string>
@@ -31,6 +35,12 @@ struct PlannerParams {
   /// bucket cylinder cannot follow and the lagging bucket ploughs into the soil
   /// (docs/evaluation.md). >= 0.
   double max_bucket_rate = 0.7;
+  /// Lead of the modulation's force [s] (xcv/force_lead.h): eq. (12) compares F_xcv + force_lead
+  /// * max(0, dF_xcv/dt) with F_th, so the modulation acts while the force climbs; 0: the
+  /// paper's F_xcv. The default is the calibration of docs/evaluation.md. In [0, 1].
+  double force_lead = 0.1;
+  /// Time constant of the low-pass on dF_xcv/dt [s]; in [0, 1].
+  double force_lead_filter = 0.05;
 
   /// True if every value is finite and in range; otherwise `why` (optional) names the field
   /// ("retreat_factor: must be > 1").
@@ -38,7 +48,7 @@ struct PlannerParams {
 };
 
 /// Reads the JSON form above; `path` names the object in messages ("payload.planner").
-/// Every field is required; unknown fields are errors.
+/// Every field but force_lead and force_lead_filter is required; unknown fields are errors.
 Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams* out);
 Json PlannerParamsToJson(const PlannerParams& params);
 
