@@ -217,18 +217,29 @@ TEST_F(PlannerTest, ForceLeadBringsTheModulationForward) {
 }
 
 TEST_F(PlannerTest, ForceFarAboveTheThresholdRetreats) {
+  // The ground pushes the bucket back toward the machine and up at 3 x threshold: the retreat
+  // target is the measured tooth moved retreat_lift that way (the applied force's direction,
+  // within the observer's accuracy), not the DMP target raised.
   ASSERT_EQ(Begin(1), PlannerState::kDigging);
   const double fth = planner_.output().f_threshold * kForceScale;
-  const Vec2 before = planner_.output().tip_target;
+  const double angle = 2.0 * kPi / 3.0;
+  const Vec2 dir(std::cos(angle), std::sin(angle));
   PlannerState st = PlannerState::kDigging;
   int k = 1;
-  for (; k < 200 && st == PlannerState::kDigging; ++k)
-    st = StepWith(k, Vec3(3.0 * fth, 0, 0)).state;
+  for (; k < 200 && st == PlannerState::kDigging; ++k) {
+    st = StepWith(k, Vec3(3.0 * fth * dir.x(), 3.0 * fth * dir.y(), 0)).state;
+  }
   ASSERT_EQ(st, PlannerState::kRetreat);
   EXPECT_EQ(planner_.output().reason, PlannerReason::kForceLimit);
   EXPECT_EQ(planner_.output().theta_d_target, Vec3::Zero());  // the retreat target is held
-  const Vec2 normal(-std::sin(planner_.task().slope), std::cos(planner_.task().slope));
-  EXPECT_GT((planner_.output().tip_target - before).dot(normal), 0.2);
+  const Vec2 tooth = planner_.kinematics().Forward(pose_).head<2>();
+  const Vec2 expected = tooth + planner_.options().retreat_lift * dir;
+  EXPECT_LT((planner_.output().tip_target - expected).norm(),
+            planner_.options().retreat_lift * std::sin(5.0 * kPi / 180.0))
+      << planner_.output().tip_target.transpose() << " vs " << expected.transpose();
+  // The joint target reaches it.
+  const Vec3 q = planner_.kinematics().Forward(planner_.output().theta_target);
+  EXPECT_LT((q.head<2>() - planner_.output().tip_target).norm(), 1e-9);
   // Latched: a calm sample does not resume digging.
   EXPECT_EQ(StepWith(k + 1, Vec3::Zero()).state, PlannerState::kRetreat);
 }

@@ -287,9 +287,15 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
 
   const TaskParams& t = task_.task;
   if (out_.f_xcv > params_.retreat_factor * out_.f_threshold) {
-    const Vec2 normal(-std::sin(t.slope), std::cos(t.slope));
     Fail(PlannerState::kRetreat, PlannerReason::kForceLimit);
-    Target(out_.tip_target + options_.retreat_lift * normal, Vec2::Zero(), false);
+    // Back off from where the tooth is (the target may be far from a stalled tooth), the way
+    // the ground pushes it: away from a buried obstacle above or in front of the bucket, where
+    // a lift along the normal would pull the bucket against it.
+    const Vec2 from = kin_->Forward(in.theta).head<2>();
+    const Vec2 f = observer_->output().f_ext.head<2>();
+    const double fn = f.norm();
+    const Vec2 dir = fn > 0.0 ? Vec2(f / fn) : Vec2(-std::sin(t.slope), std::cos(t.slope));
+    Target(from + options_.retreat_lift * dir, Vec2::Zero(), false);
     return out_;
   }
   out_.coupling = modulation_

@@ -14,8 +14,9 @@
 // State machine:
 //   kIdle --Begin ok--> kDigging --tau elapsed--> kDone
 //   kDigging --bad sensor input / unreachable--> kFault (hold the last target)
-//   kDigging --F > retreat_factor F_th--> kRetreat (tooth target raised along the terrain
-//                                         normal by retreat_lift, held)
+//   kDigging --F > retreat_factor F_th--> kRetreat (tooth target: the measured tooth moved by
+//                                         retreat_lift along the observed force, the way the
+//                                         ground pushes the bucket; held)
 //   any --Reset()--> kIdle;  Begin is accepted in kIdle, kDone, kFault and kRetreat.
 // A fault or retreat is latched with its reason until Begin or Reset; commands stay defined
 // (the last finite joint target) in every state.
@@ -99,7 +100,9 @@ struct PlannerOptions {
   bool modulation = true;
   /// Relative joint angles may exceed the limits by this before a fault [rad].
   double angle_margin = 0.05;
-  /// Retreat: raise the tooth target this far along the terrain's upward normal [m].
+  /// Retreat: the tooth target is the measured tooth moved this far along the observed force on
+  /// it, the way the ground pushes the bucket (along the terrain's upward normal if that force
+  /// is zero) [m].
   double retreat_lift = 0.3;
   /// Use the Sec. III-C rule for the bucket angle even when the model carries a bucket schedule
   /// (TrajectoryModel::bucket_schedule; read at Begin).
