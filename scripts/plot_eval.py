@@ -99,6 +99,9 @@ def plot_force(name, case, path):
                     label=f"{mode}: true (peak {r.attrs['peak_true']:.2f})")
             ax.plot(t, r["f_observed"][:], color=colors[mode], lw=1.0, ls="--",
                     label=f"{mode}: observed F_xcv")
+            if mode == "modulated" and "f_modulation" in r:
+                ax.plot(t, r["f_modulation"][:], color=colors[mode], lw=0.7, ls=":",
+                        label=f"{mode}: F_xcv with the force lead (eq. 12's input)")
             if "phi" in r:
                 ax_phi.plot(t, np.degrees(r["phi"][:]), color=colors[mode], lw=0.6, alpha=0.5)
             th = r["f_threshold"][:]

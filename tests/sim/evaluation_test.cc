@@ -130,6 +130,9 @@ void MetricsMatchTraces([[maybe_unused]] const Model* model, const EvalCompariso
     ASSERT_GT(n, 800u);
     ASSERT_EQ(t.f_true.size(), n);
     ASSERT_EQ(t.f_observed.size(), n);
+    ASSERT_EQ(t.f_modulation.size(), n);
+    // The force lead only ever adds (xcv/force_lead.h).
+    for (std::size_t i = 0; i < n; ++i) ASSERT_GE(t.f_modulation[i], t.f_observed[i]) << i;
     ASSERT_EQ(t.tooth_x.size(), n);
     double peak = 0.0, excess = 0.0, above = 0.0;
     for (std::size_t i = 0; i < n; ++i) {

@@ -431,6 +431,7 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
         tr.f_true.push_back(f_true);
         tr.f_soil.push_back(f_soil);
         tr.f_observed.push_back(f_obs);
+        tr.f_modulation.push_back(o.f_modulation);
         tr.f_threshold.push_back(r.f_threshold);
         tr.phi_target.push_back(o.phi);
         tr.phi.push_back(sim->kinematics().Forward(sim->theta()).z());
@@ -658,6 +659,7 @@ Status WriteEvalTraces(const std::string& path, const std::vector<EvalComparison
         tree.AddVector(g + "/f_true", tr.f_true);
         tree.AddVector(g + "/f_soil", tr.f_soil);
         tree.AddVector(g + "/f_observed", tr.f_observed);
+        tree.AddVector(g + "/f_modulation", tr.f_modulation);
         tree.AddVector(g + "/f_threshold", tr.f_threshold);
         tree.AddVector(g + "/phi_target", tr.phi_target);
         tree.AddVector(g + "/phi", tr.phi);

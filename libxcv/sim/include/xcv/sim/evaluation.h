@@ -108,6 +108,7 @@ struct EvalTrace {
   std::vector<double> f_true;              ///< |true external force| / 1e5 N [-]
   std::vector<double> f_soil;              ///< same without the payload's weight [-]
   std::vector<double> f_observed;          ///< planner's F_xcv [-]
+  std::vector<double> f_modulation;        ///< what eq. (12) compared with F_th (force lead) [-]
   std::vector<double> f_threshold;         ///< F_th(T) / 1e5 N [-]
   std::vector<double> phi_target, phi;     ///< commanded and true bucket angle [rad]
   std::vector<double> phase;               ///< DMP phase s [-]
@@ -221,8 +222,9 @@ std::string EvalTable(const std::vector<EvalComparison>& results);
 
 /// Writes the traces, terrain profiles and nominal paths of every round to an HDF5 file
 /// (offline::H5Tree, atomically): cases/<case>/<nominal|modulated>/round_<k>/{time, target,
-/// tooth, f_true, f_soil, f_observed, f_threshold, phi_target, phi, phase, fill, state, profile_x,
-/// profile_before, profile_after, nominal} with the round's metrics as attributes.
+/// tooth, f_true, f_soil, f_observed, f_modulation, f_threshold, phi_target, phi, phase, fill,
+/// state, profile_x, profile_before, profile_after, nominal} with the round's metrics as
+/// attributes.
 Status WriteEvalTraces(const std::string& path, const std::vector<EvalComparison>& results);
 
 }  // namespace xcv::sim
