@@ -81,6 +81,11 @@ int main(int argc, char** argv) {
   app.add_option("--force-lead-filter", force_lead_filter,
                  "override the model's planner.force_lead_filter: time constant of that rate's "
                  "low-pass [s]");
+  app.add_option("--pressure-noise", options.machine.pressure_noise,
+                 "sigma of the simulated cylinder-pressure sensors' noise [Pa] (robustness of "
+                 "the observer and the force lead)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   app.add_flag("--list", list, "list the suite's cases and exit");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
   CLI11_PARSE(app, argc, argv);
