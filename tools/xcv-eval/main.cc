@@ -191,6 +191,10 @@ int main(int argc, char** argv) {
   report["coupling"] = {{"c1", model.trajectory.dmp.c1},
                         {"c2", model.trajectory.dmp.c2},
                         {"overridden", c1 >= 0.0 || c2 >= 0.0}};
+  report["force_lead"] = {{"lead", model.planner.force_lead},
+                          {"filter", model.planner.force_lead_filter},
+                          {"overridden", force_lead >= 0.0 || force_lead_filter >= 0.0}};
+  report["pressure_noise"] = options.machine.pressure_noise;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
     return Fail(st.ToString());
   }
