@@ -162,12 +162,15 @@ TEST(PlannerParams, DefaultsAndChecks) {
   EXPECT_EQ(back.retreat_factor, p.retreat_factor);
   EXPECT_EQ(back.force_lead, 0.25);
   EXPECT_EQ(back.force_lead_filter, 0.02);
+  EXPECT_EQ(back.force_blend, p.force_blend);
   // A file written before the lead: the paper's modulation (no lead), the default filter.
   Json old = PlannerParamsToJson(p);
   old.erase("force_lead");
   old.erase("force_lead_filter");
+  old.erase("force_blend");
   ASSERT_TRUE(ParsePlannerParams(old, "planner", &back).ok());
   EXPECT_EQ(back.force_lead, 0.0);
+  EXPECT_EQ(back.force_blend, 0.0);
   EXPECT_EQ(back.force_lead_filter, PlannerParams{}.force_lead_filter);
   p.force_lead = -0.1;
   EXPECT_FALSE(p.IsValid(&why));
@@ -176,6 +179,10 @@ TEST(PlannerParams, DefaultsAndChecks) {
   p.force_lead_filter = 1.5;
   EXPECT_FALSE(p.IsValid(&why));
   EXPECT_EQ(why.rfind("force_lead_filter:", 0), 0u) << why;
+  p.force_lead_filter = 0.05;
+  p.force_blend = -0.5;
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_EQ(why.rfind("force_blend:", 0), 0u) << why;
 }
 
 TEST(MomentumObserverOptionsJson, RoundTripAndNamedErrors) {
@@ -435,6 +442,10 @@ TEST_F(ModelFileTest, BadPlannerParams) {
   j["payload"]["planner"]["force_lead"] = 2.0;
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
                  "payload.planner.force_lead: must be in [0, 1] s");
+  j = AsJson(text_);
+  j["payload"]["planner"]["force_blend"] = 1.5;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.planner.force_blend: must be in [0, 1]");
   j = AsJson(text_);
   j["payload"]["planner"]["force_lead_filter"] = "0.05";
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.planner.force_lead_filter");

@@ -178,6 +178,38 @@ TEST_F(PlannerTest, ExcessForceMakesTheDigShallower) {
   }
 }
 
+TEST_F(PlannerTest, ForceBlendTurnsTheModulationTowardTheObservedForce) {
+  // Excess force pushing back toward the machine and up (150 deg): with planner.force_blend b
+  // the dig bends along unit((1 - b) n + b f_hat) (n the slope's upward normal, f_hat the
+  // applied force's direction). Both DMP axes have the same linear dynamics, so a C of fixed
+  // direction moves the target off the plan along that direction.
+  Model model = ExampleModel();
+  model.trajectory.dmp.c1 = 3.0;
+  model.trajectory.dmp.c2 = 0.0;
+  const double angle = 150.0 * kPi / 180.0;
+  const Vec2 f_hat(std::cos(angle), std::sin(angle));
+  for (double blend : {0.0, 0.5, 1.0}) {
+    SCOPED_TRACE(blend);
+    model.planner.force_blend = blend;
+    ASSERT_TRUE(planner_.Init(model).ok());
+    ASSERT_EQ(Begin(1), PlannerState::kDigging);
+    const NominalPlan& plan = planner_.nominal();
+    const double fth = planner_.output().f_threshold * kForceScale;
+    const Vec2 force = 1.3 * fth * f_hat;
+    Vec2 offset = Vec2::Zero();
+    for (int k = 1; k <= 300; ++k) {
+      const PlannerOutput& out = StepWith(k, Vec3(force.x(), force.y(), 0.0));
+      ASSERT_EQ(out.state, PlannerState::kDigging) << PlannerReasonName(out.reason);
+      offset = out.tip_target - plan.position[static_cast<std::size_t>(k)];
+    }
+    const Vec2 normal(-std::sin(planner_.task().slope), std::cos(planner_.task().slope));
+    const Vec2 expected = ((1.0 - blend) * normal + blend * f_hat).normalized();
+    EXPECT_GT(offset.norm(), 0.03);
+    EXPECT_GT(offset.normalized().dot(expected), std::cos(2.0 * kPi / 180.0))
+        << offset.transpose() << " vs " << expected.transpose();
+  }
+}
+
 TEST_F(PlannerTest, ForceLeadBringsTheModulationForward) {
   // A force ramp from 0 to 1.5 x threshold over 1.5 s. Without the lead the modulation starts
   // when the observed force passes the threshold (eq. 12); with planner.force_lead it acts on

@@ -302,6 +302,15 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
                       ? ModulationTerm(out_.f_modulation, out_.f_threshold, dmp_.frame_angle(),
                                        t.slope)
                       : Vec2::Zero();
+  // planner.force_blend: turn C from the slope normal toward the observed force's direction
+  // (the way the ground pushes the bucket), its magnitude unchanged.
+  const Vec2 f_ext = observer_->output().f_ext.head<2>();
+  if (params_.force_blend > 0.0 && out_.coupling.squaredNorm() > 0.0 && f_ext.norm() > 0.0) {
+    const Vec2 normal(-std::sin(t.slope), std::cos(t.slope));
+    const Vec2 dir = (1.0 - params_.force_blend) * normal + params_.force_blend * f_ext.normalized();
+    const double dn = dir.norm();
+    if (dn > 1e-9) out_.coupling = dmp_.frame().transpose() * (out_.coupling.norm() / dn * dir);
+  }
   const Vec2 h = model_.trajectory.Shaping(dmp_.NextMidPhase(), t);
   if (dmp_.Step(h, out_.coupling) != DmpStatus::kOk) {
     Fail(PlannerState::kFault, PlannerReason::kNotFinite);

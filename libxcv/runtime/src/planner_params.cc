@@ -24,6 +24,9 @@ bool PlannerParams::IsValid(std::string* why) const {
   if (!std::isfinite(force_lead_filter) || force_lead_filter < 0.0 || force_lead_filter > 1.0) {
     return fail("force_lead_filter: must be in [0, 1] s");
   }
+  if (!std::isfinite(force_blend) || force_blend < 0.0 || force_blend > 1.0) {
+    return fail("force_blend: must be in [0, 1]");
+  }
   return true;
 }
 
@@ -34,10 +37,11 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
   XCV_RETURN_IF_ERROR(CheckKnownKeys(
       j, path,
       {"modulation", "retreat_factor", "max_sensor_age", "max_bucket_rate", "force_lead",
-       "force_lead_filter"}));
+       "force_lead_filter", "force_blend"}));
   PlannerParams p;
-  // Files written before the lead: the paper's modulation.
+  // Files written before the lead and the blend: the paper's modulation.
   p.force_lead = 0.0;
+  p.force_blend = 0.0;
   p.force_lead_filter = PlannerParams{}.force_lead_filter;
   XCV_RETURN_IF_ERROR(GetBool(j, path, "modulation", &p.modulation));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "retreat_factor", &p.retreat_factor));
@@ -48,6 +52,9 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
   }
   if (j.contains("force_lead_filter")) {
     XCV_RETURN_IF_ERROR(GetNumber(j, path, "force_lead_filter", &p.force_lead_filter));
+  }
+  if (j.contains("force_blend")) {
+    XCV_RETURN_IF_ERROR(GetNumber(j, path, "force_blend", &p.force_blend));
   }
   std::string why;
   if (!p.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, why));
@@ -61,7 +68,8 @@ Json PlannerParamsToJson(const PlannerParams& p) {
               {"max_sensor_age", p.max_sensor_age},
               {"max_bucket_rate", p.max_bucket_rate},
               {"force_lead", p.force_lead},
-              {"force_lead_filter", p.force_lead_filter}};
+              {"force_lead_filter", p.force_lead_filter},
+              {"force_blend", p.force_blend}};
 }
 
 }  // namespace xcv

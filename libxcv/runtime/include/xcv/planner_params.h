@@ -8,9 +8,11 @@
 //    "max_sensor_age": 0.05,    // [s] sensor input older than this is stale
 //    "max_bucket_rate": 0.7,    // [rad/s] limit of the commanded bucket angle, 0: none
 //    "force_lead": 0.1,         // [s] the modulation acts on F + force_lead * rising dF/dt
-//    "force_lead_filter": 0.05} // [s] time constant of that dF/dt's low-pass
-// force_lead and force_lead_filter are optional (files written before them: force_lead 0, the
-// paper's modulation, and force_lead_filter 0.05).
+//    "force_lead_filter": 0.05, // [s] time constant of that dF/dt's low-pass
+//    "force_blend": 0.5}        // modulation direction: 0 the slope normal (eq. 13), 1 the
+//                               // observed force's direction
+// force_lead, force_lead_filter and force_blend are optional (files written before them:
+// force_lead 0 and force_blend 0, the paper's modulation, and force_lead_filter 0.05).
 #pragma once
 
 #include <string>
@@ -41,6 +43,11 @@ struct PlannerParams {
   double force_lead = 0.1;
   /// Time constant of the low-pass on dF_xcv/dt [s]; in [0, 1].
   double force_lead_filter = 0.05;
+  /// Direction of the modulation term: unit((1 - b) n + b f_hat) with n the slope's upward
+  /// normal (eq. 13) and f_hat the observed force on the tooth's direction (the way the ground
+  /// pushes the bucket); 0: the paper's normal. The default is the calibration of
+  /// docs/evaluation.md. In [0, 1].
+  double force_blend = 0.5;
 
   /// True if every value is finite and in range; otherwise `why` (optional) names the field
   /// ("retreat_factor: must be > 1").
@@ -48,7 +55,8 @@ struct PlannerParams {
 };
 
 /// Reads the JSON form above; `path` names the object in messages ("payload.planner").
-/// Every field but force_lead and force_lead_filter is required; unknown fields are errors.
+/// Every field but force_lead, force_lead_filter and force_blend is required; unknown fields are
+/// errors.
 Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams* out);
 Json PlannerParamsToJson(const PlannerParams& params);
 
