@@ -39,10 +39,10 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
       {"modulation", "retreat_factor", "max_sensor_age", "max_bucket_rate", "force_lead",
        "force_lead_filter", "force_blend"}));
   PlannerParams p;
-  // Files written before the lead and the blend: the paper's modulation.
+  // Files written before the lead and the blend: the paper's modulation (the filter keeps its
+  // default).
   p.force_lead = 0.0;
   p.force_blend = 0.0;
-  p.force_lead_filter = PlannerParams{}.force_lead_filter;
   XCV_RETURN_IF_ERROR(GetBool(j, path, "modulation", &p.modulation));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "retreat_factor", &p.retreat_factor));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_sensor_age", &p.max_sensor_age));
