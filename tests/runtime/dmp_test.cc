@@ -280,12 +280,35 @@ TEST(Dmp, ModulationTermIsNormalToTheSlopeAndOnlyForExcessForce) {
   Dmp2 d;
   ASSERT_EQ(d.Reset(DmpParams{}, Vec2(8.0, 0.0), Vec2(5.0, 2.0)), DmpStatus::kOk);
   const double slope = 0.35;
-  EXPECT_EQ(ModulationTerm(0.9, 1.0, d.frame_angle(), slope), Vec2::Zero());
-  EXPECT_EQ(ModulationTerm(1.0, 1.0, d.frame_angle(), slope), Vec2::Zero());
-  const Vec2 c = ModulationTerm(1.6, 1.0, d.frame_angle(), slope);
+  const Vec2 n = TerrainNormal(slope);
+  EXPECT_EQ(ModulationTerm(0.9, 1.0, d.frame(), n), Vec2::Zero());
+  EXPECT_EQ(ModulationTerm(1.0, 1.0, d.frame(), n), Vec2::Zero());
+  const Vec2 c = ModulationTerm(1.6, 1.0, d.frame(), n);
+  // Eq. (13) in the DMP frame, written with the frame's angle as the paper does.
+  const double a = d.frame_angle() - slope;
+  EXPECT_NEAR(c.x(), 0.6 * std::sin(a), 1e-12);
+  EXPECT_NEAR(c.y(), 0.6 * std::cos(a), 1e-12);
   const Vec2 world = d.frame() * c;
   EXPECT_NEAR(world.x(), -0.6 * std::sin(slope), 1e-12);
   EXPECT_NEAR(world.y(), 0.6 * std::cos(slope), 1e-12);
+  // Perpendicular to the ground line (cos slope, sin slope) and pointing up.
+  EXPECT_NEAR(world.dot(Vec2(std::cos(slope), std::sin(slope))), 0.0, 1e-12);
+  EXPECT_GT(world.y(), 0.0);
+}
+
+TEST(Dmp, ModulationDirectionBisectsTheNormalAndTheForce) {
+  const Vec2 n = TerrainNormal(0.0);  // straight up
+  const Vec2 back(-3.0e5, 0.0);       // the ground pushes the bucket back (-x)
+  EXPECT_EQ(ModulationDirection(n, back, 0.0), n);
+  EXPECT_NEAR((ModulationDirection(n, back, 1.0) - Vec2(-1.0, 0.0)).norm(), 0.0, 1e-15);
+  // Equal weights on two perpendicular unit vectors: 45 deg between them, unit length.
+  const Vec2 half = ModulationDirection(n, back, 0.5);
+  EXPECT_NEAR(half.x(), -std::sqrt(0.5), 1e-15);
+  EXPECT_NEAR(half.y(), std::sqrt(0.5), 1e-15);
+  // No force, a non-finite force, or a force straight against the normal: the normal.
+  EXPECT_EQ(ModulationDirection(n, Vec2::Zero(), 0.5), n);
+  EXPECT_EQ(ModulationDirection(n, Vec2(std::nan(""), 1.0), 0.5), n);
+  EXPECT_EQ(ModulationDirection(n, Vec2(0.0, -2.0), 0.5), n);
 }
 
 TEST(Dmp, Expm2MatchesSeries) {

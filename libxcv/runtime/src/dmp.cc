@@ -164,12 +164,23 @@ DmpStatus Dmp2::Step(const Vec2& h, const Vec2& coupling) noexcept {
   return DmpStatus::kOk;
 }
 
-Vec2 ModulationTerm(double f_xcv, double f_threshold, double theta_dmp,
-                    double theta_slope) noexcept {
+Vec2 TerrainNormal(double slope) noexcept {
+  return Vec2(-std::sin(slope), std::cos(slope));
+}
+
+Vec2 ModulationDirection(const Vec2& normal, const Vec2& f_ext, double blend) noexcept {
+  const double f_norm = f_ext.norm();
+  if (!(blend > 0.0) || !(f_norm > 0.0) || !std::isfinite(f_norm)) return normal;
+  const Vec2 dir = (1.0 - blend) * normal + (blend / f_norm) * f_ext;
+  const double dn = dir.norm();
+  return dn > 1e-9 ? Vec2(dir / dn) : normal;
+}
+
+Vec2 ModulationTerm(double f_xcv, double f_threshold, const Mat2& frame,
+                    const Vec2& direction) noexcept {
   const double w = f_xcv - f_threshold;
   const double c = w > 0.0 ? w : 0.0;  // eq. (12); NaN gives 0 here, callers check inputs
-  const double a = theta_dmp - theta_slope;
-  return Vec2(c * std::sin(a), c * std::cos(a));
+  return c * (frame.transpose() * direction);
 }
 
 }  // namespace xcv

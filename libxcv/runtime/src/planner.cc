@@ -286,32 +286,25 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
   if (st != PlannerState::kDigging) return out_;  // done or retreating: hold, keep observing
 
   const TaskParams& t = task_.task;
-  // The terrain's upward normal and the direction of the observed force on the tooth (the way
-  // the ground pushes the bucket; the normal when there is no force): retreat and modulation.
-  const Vec2 normal(-std::sin(t.slope), std::cos(t.slope));
+  // The terrain's upward normal and the observed force on the tooth (the way the ground pushes
+  // the bucket) set the directions of the retreat and the modulation.
+  const Vec2 normal = TerrainNormal(t.slope);
   const Vec2 f_ext = observer_->output().f_ext.head<2>();
-  const double f_norm = f_ext.norm();
-  const Vec2 f_hat = f_norm > 0.0 ? Vec2(f_ext / f_norm) : normal;
   if (out_.f_xcv > params_.retreat_factor * out_.f_threshold) {
     Fail(PlannerState::kRetreat, PlannerReason::kForceLimit);
-    // Back off from where the tooth is (the target may be far from a stalled tooth), the way
-    // the ground pushes it: away from a buried obstacle above or in front of the bucket, where
-    // a lift along the normal would pull the bucket against it.
+    // Back off from where the tooth is (the target may be far from a stalled tooth) along the
+    // observed force (blend 1; the normal without a force): away from a buried obstacle above
+    // or in front of the bucket, where a lift along the normal would pull the bucket against it.
     const Vec2 from = kin_->Forward(in.theta).head<2>();
-    Target(from + options_.retreat_lift * f_hat, Vec2::Zero(), false);
+    Target(from + options_.retreat_lift * ModulationDirection(normal, f_ext, 1.0), Vec2::Zero(),
+           false);
     return out_;
   }
-  out_.coupling = modulation_
-                      ? ModulationTerm(out_.f_modulation, out_.f_threshold, dmp_.frame_angle(),
-                                       t.slope)
-                      : Vec2::Zero();
-  // planner.force_blend: turn C from the slope normal toward the observed force's direction
-  // (the way the ground pushes the bucket), its magnitude unchanged.
-  if (params_.force_blend > 0.0 && out_.coupling.squaredNorm() > 0.0 && f_norm > 0.0) {
-    const Vec2 dir = (1.0 - params_.force_blend) * normal + params_.force_blend * f_hat;
-    const double dn = dir.norm();
-    if (dn > 1e-9) out_.coupling = dmp_.frame().transpose() * (out_.coupling.norm() / dn * dir);
-  }
+  // Eq. (12)-(13), along the normal turned toward the observed force by planner.force_blend.
+  out_.coupling = modulation_ ? ModulationTerm(out_.f_modulation, out_.f_threshold, dmp_.frame(),
+                                               ModulationDirection(normal, f_ext,
+                                                                   params_.force_blend))
+                              : Vec2::Zero();
   const Vec2 h = model_.trajectory.Shaping(dmp_.NextMidPhase(), t);
   if (dmp_.Step(h, out_.coupling) != DmpStatus::kOk) {
     Fail(PlannerState::kFault, PlannerReason::kNotFinite);

@@ -116,17 +116,26 @@ class Dmp2 {
   double mid_decay_ = 1.0;
 };
 
+/// The terrain's upward normal n = (-sin slope, cos slope) in frame O (slope counter-clockwise
+/// from +x [rad]): the direction that makes the dig shallower (Sec. IV-B, Fig. 9).
+Vec2 TerrainNormal(double slope) noexcept;
+
+/// The direction of the modulation in frame O (unit): the paper's normal n (blend = 0), turned
+/// toward the direction of the observed force on the tooth f_ext (the way the ground pushes the
+/// bucket) as unit((1 - blend) n + blend f_ext / |f_ext|) (planner.force_blend, an addition to
+/// the paper). n itself when blend <= 0, f_ext is zero or not finite, or the two cancel.
+Vec2 ModulationDirection(const Vec2& normal, const Vec2& f_ext, double blend) noexcept;
+
 /// Eq. (12)-(13): the modulation term in the DMP frame. w = f_xcv - f_threshold (normalised
 /// force, dimensionless); only excess force (w > 0) modulates, C = max(w, 0). The term points
-/// along the terrain's upward normal n = (-sin theta_slope, cos theta_slope) (frame O), the
-/// direction that makes the dig shallower (Sec. IV-B, Fig. 9), expressed in the DMP frame:
-///   C_DMP = C (sin(theta_dmp - theta_slope), cos(theta_dmp - theta_slope)).
-/// Angles are counter-clockwise from +x [rad]. The paper prints -sin for the first component,
-/// which is the same vector with theta measured clockwise; we follow the stated intent (C
-/// perpendicular to the ground), which tests check in frame O. A NaN w gives zero: callers
-/// validate the force before this point.
-Vec2 ModulationTerm(double f_xcv, double f_threshold, double theta_dmp,
-                    double theta_slope) noexcept;
+/// along `direction` (unit, frame O; the paper: TerrainNormal), expressed in the DMP frame
+/// whose axes are the columns of `frame` (Dmp2::frame): C_DMP = C frame^T direction. With the
+/// normal this is C (sin(theta_dmp - theta_slope), cos(theta_dmp - theta_slope)); the paper
+/// prints -sin for the first component, which is the same vector with theta measured
+/// clockwise; we follow the stated intent (C perpendicular to the ground), which tests check
+/// in frame O. A NaN w gives zero: callers validate the force before this point.
+Vec2 ModulationTerm(double f_xcv, double f_threshold, const Mat2& frame,
+                    const Vec2& direction) noexcept;
 
 /// exp(m) of a real 2x2 matrix in closed form (Cayley-Hamilton).
 Mat2 Expm2(const Mat2& m) noexcept;
