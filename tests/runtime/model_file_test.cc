@@ -157,20 +157,24 @@ TEST(PlannerParams, DefaultsAndChecks) {
   p.modulation = false;
   p.force_lead = 0.25;
   p.force_lead_filter = 0.02;
+  p.modulation_onset = 0.8;
   ASSERT_TRUE(ParsePlannerParams(PlannerParamsToJson(p), "planner", &back).ok());
   EXPECT_FALSE(back.modulation);
   EXPECT_EQ(back.retreat_factor, p.retreat_factor);
   EXPECT_EQ(back.force_lead, 0.25);
   EXPECT_EQ(back.force_lead_filter, 0.02);
   EXPECT_EQ(back.force_blend, p.force_blend);
+  EXPECT_EQ(back.modulation_onset, 0.8);
   // A file written before the lead: the paper's modulation (no lead), the default filter.
   Json old = PlannerParamsToJson(p);
   old.erase("force_lead");
   old.erase("force_lead_filter");
   old.erase("force_blend");
+  old.erase("modulation_onset");
   ASSERT_TRUE(ParsePlannerParams(old, "planner", &back).ok());
   EXPECT_EQ(back.force_lead, 0.0);
   EXPECT_EQ(back.force_blend, 0.0);
+  EXPECT_EQ(back.modulation_onset, 1.0);
   EXPECT_EQ(back.force_lead_filter, PlannerParams{}.force_lead_filter);
   p.force_lead = -0.1;
   EXPECT_FALSE(p.IsValid(&why));
@@ -183,6 +187,10 @@ TEST(PlannerParams, DefaultsAndChecks) {
   p.force_blend = -0.5;
   EXPECT_FALSE(p.IsValid(&why));
   EXPECT_EQ(why.rfind("force_blend:", 0), 0u) << why;
+  p.force_blend = 0.5;
+  p.modulation_onset = 0.4;
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_EQ(why.rfind("modulation_onset:", 0), 0u) << why;
 }
 
 TEST(MomentumObserverOptionsJson, RoundTripAndNamedErrors) {
@@ -446,6 +454,10 @@ TEST_F(ModelFileTest, BadPlannerParams) {
   j["payload"]["planner"]["force_blend"] = 1.5;
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
                  "payload.planner.force_blend: must be in [0, 1]");
+  j = AsJson(text_);
+  j["payload"]["planner"]["modulation_onset"] = 1.2;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.planner.modulation_onset: must be in [0.5, 1]");
   j = AsJson(text_);
   j["payload"]["planner"]["force_lead_filter"] = "0.05";
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.planner.force_lead_filter");

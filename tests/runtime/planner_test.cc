@@ -95,6 +95,24 @@ class PlannerTest : public ::testing::Test {
   const PlannerOutput& StepWith(int k, const Vec3& f) {
     return planner_.Step(Sensors(ExampleModel(), 0.01 * k, pose_, f));
   }
+  // Init with `model` (c1 = 3, c2 = 0), Begin, then a force ramp from 0 to 1.5 x threshold over
+  // 1.5 s (+x) until C becomes non-zero; check(k, out) sees every step. Returns that step (0:
+  // none within the ramp).
+  template <class Check>
+  int RampUntilModulated(Model model, Check check) {
+    model.trajectory.dmp.c1 = 3.0;
+    model.trajectory.dmp.c2 = 0.0;
+    EXPECT_TRUE(planner_.Init(model).ok());
+    EXPECT_EQ(Begin(1), PlannerState::kDigging);
+    const double fth = planner_.output().f_threshold * kForceScale;
+    for (int k = 1; k <= 150; ++k) {
+      const PlannerOutput& out = StepWith(k, Vec3(1.5 * fth * k / 150.0, 0.0, 0.0));
+      EXPECT_EQ(out.state, PlannerState::kDigging) << PlannerReasonName(out.reason);
+      check(k, out);
+      if (out.coupling.norm() > 0.0) return k;
+    }
+    return 0;
+  }
   Planner planner_;
   Vec3 pose_ = Vec3::Zero();
 };
@@ -211,33 +229,26 @@ TEST_F(PlannerTest, ForceBlendTurnsTheModulationTowardTheObservedForce) {
 }
 
 TEST_F(PlannerTest, ForceLeadBringsTheModulationForward) {
-  // A force ramp from 0 to 1.5 x threshold over 1.5 s. Without the lead the modulation starts
-  // when the observed force passes the threshold (eq. 12); with planner.force_lead it acts on
-  // f + lead * rate (xcv/force_lead.h) and starts earlier, and never acts on less than f.
+  // A force ramp. Without the lead the modulation starts when the observed force passes the
+  // threshold (eq. 12); with planner.force_lead it acts on f + lead * rate (xcv/force_lead.h)
+  // and starts earlier, and never acts on less than f.
   Model model = ExampleModel();
-  model.trajectory.dmp.c1 = 3.0;
-  model.trajectory.dmp.c2 = 0.0;
+  model.planner.modulation_onset = 1.0;  // the paper's eq. (12)
   int first[2] = {0, 0};
   for (int lead = 0; lead < 2; ++lead) {
     model.planner.force_lead = lead == 1 ? 0.1 : 0.0;
-    ASSERT_TRUE(planner_.Init(model).ok());
-    ASSERT_EQ(Begin(1), PlannerState::kDigging);
-    const double fth = planner_.output().f_threshold * kForceScale;
-    for (int k = 1; k <= 150 && first[lead] == 0; ++k) {
-      const PlannerOutput& out = StepWith(k, Vec3(1.5 * fth * k / 150.0, 0.0, 0.0));
-      ASSERT_EQ(out.state, PlannerState::kDigging) << PlannerReasonName(out.reason);
+    first[lead] = RampUntilModulated(model, [lead](int k, const PlannerOutput& out) {
       if (lead == 0) {
-        ASSERT_EQ(out.f_modulation, out.f_xcv) << k;
+        EXPECT_EQ(out.f_modulation, out.f_xcv) << k;
       } else {
-        ASSERT_GE(out.f_modulation, out.f_xcv) << k;
+        EXPECT_GE(out.f_modulation, out.f_xcv) << k;
       }
       if (out.coupling.norm() > 0.0) {
-        first[lead] = k;
         EXPECT_GT(out.f_modulation, out.f_threshold) << k;
       } else {
         EXPECT_LE(out.f_modulation, out.f_threshold) << k;
       }
-    }
+    });
   }
   ASSERT_GT(first[0], 0);
   ASSERT_GT(first[1], 0);
@@ -246,6 +257,33 @@ TEST_F(PlannerTest, ForceLeadBringsTheModulationForward) {
   std::printf("planner: modulation starts at step %d with the lead, %d without\n", first[1],
               first[0]);
   EXPECT_LT(first[1], first[0] - 5);
+}
+
+TEST_F(PlannerTest, ModulationStartsAtTheOnsetFractionOfTheThreshold) {
+  // The same ramp without the lead: the modulation starts at the first step where the observed
+  // force exceeds modulation_onset x F_th, with |C| = the excess over it (eq. 12), and the ramp
+  // (0.01 F_th per step) reaches 0.9 / 0.7 F_th 10 / 30 steps before F_th, so the start moves
+  // that much earlier (the observer's lag is the same).
+  Model model = ExampleModel();
+  model.planner.force_lead = 0.0;
+  const double onsets[3] = {1.0, 0.9, 0.7};
+  int first[3] = {0, 0, 0};
+  for (int i = 0; i < 3; ++i) {
+    model.planner.modulation_onset = onsets[i];
+    const double onset = onsets[i];
+    first[i] = RampUntilModulated(model, [onset](int k, const PlannerOutput& out) {
+      const double w = out.f_xcv - onset * out.f_threshold;
+      if (out.coupling.norm() > 0.0) {
+        EXPECT_GT(w, 0.0) << k;
+        EXPECT_NEAR(out.coupling.norm(), w, 1e-12) << k;
+      } else {
+        EXPECT_LE(w, 0.0) << k;
+      }
+    });
+    ASSERT_GT(first[i], 0) << onset;
+  }
+  EXPECT_NEAR(first[0] - first[1], 10, 2);
+  EXPECT_NEAR(first[0] - first[2], 30, 2);
 }
 
 TEST_F(PlannerTest, ForceFarAboveTheThresholdRetreats) {

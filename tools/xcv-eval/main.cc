@@ -45,7 +45,8 @@ int main(int argc, char** argv) {
               report_path = "out/eval_report.json", traces_path;
   int rounds = 0;
   bool quiet = false, list = false;
-  double c1 = -1.0, c2 = -1.0, force_lead = -1.0, force_lead_filter = -1.0, force_blend = -1.0;
+  double c1 = -1.0, c2 = -1.0, force_lead = -1.0, force_lead_filter = -1.0, force_blend = -1.0,
+         modulation_onset = -1.0;
   xcv::sim::EvalOptions options;
   app.add_option("--model", model_path, "model file (xcv-model v2 or v3)")->capture_default_str();
   app.add_option("--suite", suite_name, "default or quick")->capture_default_str();
@@ -84,6 +85,9 @@ int main(int argc, char** argv) {
   app.add_option("--force-blend", force_blend,
                  "override the model's planner.force_blend: the modulation's direction, 0 the "
                  "slope normal of eq. (13), 1 the observed force's direction");
+  app.add_option("--modulation-onset", modulation_onset,
+                 "override the model's planner.modulation_onset: eq. (12) modulates above this "
+                 "fraction of F_th (1: the paper) [-]");
   app.add_option("--pressure-noise", options.machine.pressure_noise,
                  "sigma of the simulated cylinder-pressure sensors' noise [Pa] (robustness of "
                  "the observer and the force lead)")
@@ -137,16 +141,18 @@ int main(int argc, char** argv) {
   if (force_lead >= 0.0) model.planner.force_lead = force_lead;
   if (force_lead_filter >= 0.0) model.planner.force_lead_filter = force_lead_filter;
   if (force_blend >= 0.0) model.planner.force_blend = force_blend;
+  if (modulation_onset >= 0.0) model.planner.modulation_onset = modulation_onset;
   if (std::string why; !model.planner.IsValid(&why)) {
-    return Fail("--force-lead / --force-blend: " + why);
+    return Fail("--force-lead / --force-blend / --modulation-onset: " + why);
   }
   if (!quiet) {
     std::printf("xcv-eval: coupling c1 = %g, c2 = %g%s\n", model.trajectory.dmp.c1,
                 model.trajectory.dmp.c2, c1 >= 0.0 || c2 >= 0.0 ? " (overridden)" : "");
-    std::printf("xcv-eval: force lead %g s, filter %g s, force blend %g%s\n",
+    std::printf("xcv-eval: force lead %g s, filter %g s, force blend %g, onset %g x F_th%s\n",
                 model.planner.force_lead, model.planner.force_lead_filter,
-                model.planner.force_blend,
-                force_lead >= 0.0 || force_lead_filter >= 0.0 || force_blend >= 0.0
+                model.planner.force_blend, model.planner.modulation_onset,
+                force_lead >= 0.0 || force_lead_filter >= 0.0 || force_blend >= 0.0 ||
+                        modulation_onset >= 0.0
                     ? " (overridden)"
                     : "");
     std::printf("xcv-eval: %s (%s), %zu cases, nominal and modulated\n", model_path.c_str(),
@@ -205,6 +211,8 @@ int main(int argc, char** argv) {
                           {"overridden", force_lead >= 0.0 || force_lead_filter >= 0.0}};
   report["force_blend"] = {{"blend", model.planner.force_blend},
                            {"overridden", force_blend >= 0.0}};
+  report["modulation_onset"] = {{"onset", model.planner.modulation_onset},
+                                {"overridden", modulation_onset >= 0.0}};
   report["pressure_noise"] = options.machine.pressure_noise;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
     return Fail(st.ToString());

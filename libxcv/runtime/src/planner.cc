@@ -300,8 +300,11 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
            false);
     return out_;
   }
-  // Eq. (12)-(13), along the normal turned toward the observed force by planner.force_blend.
-  out_.coupling = modulation_ ? ModulationTerm(out_.f_modulation, out_.f_threshold, dmp_.frame(),
+  // Eq. (12)-(13) from planner.modulation_onset x F_th, along the normal turned toward the
+  // observed force by planner.force_blend.
+  out_.coupling = modulation_ ? ModulationTerm(out_.f_modulation,
+                                               params_.modulation_onset * out_.f_threshold,
+                                               dmp_.frame(),
                                                ModulationDirection(normal, f_ext,
                                                                    params_.force_blend))
                               : Vec2::Zero();

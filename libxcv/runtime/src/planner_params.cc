@@ -27,6 +27,9 @@ bool PlannerParams::IsValid(std::string* why) const {
   if (!std::isfinite(force_blend) || force_blend < 0.0 || force_blend > 1.0) {
     return fail("force_blend: must be in [0, 1]");
   }
+  if (!std::isfinite(modulation_onset) || modulation_onset < 0.5 || modulation_onset > 1.0) {
+    return fail("modulation_onset: must be in [0.5, 1]");
+  }
   return true;
 }
 
@@ -37,12 +40,13 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
   XCV_RETURN_IF_ERROR(CheckKnownKeys(
       j, path,
       {"modulation", "retreat_factor", "max_sensor_age", "max_bucket_rate", "force_lead",
-       "force_lead_filter", "force_blend"}));
+       "force_lead_filter", "force_blend", "modulation_onset"}));
   PlannerParams p;
-  // Files written before the lead and the blend: the paper's modulation (the filter keeps its
-  // default).
+  // Files written before the lead, the blend and the onset: the paper's modulation (the filter
+  // keeps its default).
   p.force_lead = 0.0;
   p.force_blend = 0.0;
+  p.modulation_onset = 1.0;
   XCV_RETURN_IF_ERROR(GetBool(j, path, "modulation", &p.modulation));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "retreat_factor", &p.retreat_factor));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_sensor_age", &p.max_sensor_age));
@@ -55,6 +59,9 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
   }
   if (j.contains("force_blend")) {
     XCV_RETURN_IF_ERROR(GetNumber(j, path, "force_blend", &p.force_blend));
+  }
+  if (j.contains("modulation_onset")) {
+    XCV_RETURN_IF_ERROR(GetNumber(j, path, "modulation_onset", &p.modulation_onset));
   }
   std::string why;
   if (!p.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, why));
@@ -69,7 +76,8 @@ Json PlannerParamsToJson(const PlannerParams& p) {
               {"max_bucket_rate", p.max_bucket_rate},
               {"force_lead", p.force_lead},
               {"force_lead_filter", p.force_lead_filter},
-              {"force_blend", p.force_blend}};
+              {"force_blend", p.force_blend},
+              {"modulation_onset", p.modulation_onset}};
 }
 
 }  // namespace xcv

@@ -7,7 +7,8 @@
 //                                    p0(T) (not above the scanned surface), nominal plan
 //                                    (preview); -> kDigging
 //   Step(sensors) every 10 ms        checks -> observer -> F_xcv -> lead (xcv/force_lead.h)
-//                                    -> C (eq. 12-13; turned toward the observed force by
+//                                    -> C (eq. 12-13; from planner.modulation_onset x F_th,
+//                                    turned toward the observed force by
 //                                    planner.force_blend) -> DMP step
 //                                    (eq. 10-11) -> carve + bucket angle (Sec. III-C, or
 //                                    the model's bucket schedule) -> IK -> joint targets
@@ -86,10 +87,10 @@ struct PlannerOutput {
   Vec2 tip_target = Vec2::Zero();  ///< tooth target, frame O [m]
   double phi = 0.0;                ///< bucket angle of the target [rad]
   double f_xcv = 0.0;              ///< observed |(Fx, Fy)| / 1e5 N [-]
-  /// What eq. (12) compares with F_th: f_xcv + planner.force_lead * its rising rate
-  /// (xcv/force_lead.h); f_xcv when the lead is 0 [-]
+  /// What eq. (12) compares with planner.modulation_onset x F_th: f_xcv + planner.force_lead
+  /// * its rising rate (xcv/force_lead.h); f_xcv when the lead is 0 [-]
   double f_modulation = 0.0;
-  double f_threshold = 0.0;        ///< F_th(T) / 1e5 N [-]
+  double f_threshold = 0.0;        ///< F_th(T) / 1e5 N, the expert's level [-]
   Vec2 coupling = Vec2::Zero();    ///< C in the DMP frame (eq. 13, planner.force_blend)
   double phase = 1.0;              ///< DMP phase s [-]
   int step = 0;                    ///< DMP steps since Begin

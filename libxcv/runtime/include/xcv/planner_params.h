@@ -9,10 +9,12 @@
 //    "max_bucket_rate": 0.7,    // [rad/s] limit of the commanded bucket angle, 0: none
 //    "force_lead": 0.1,         // [s] the modulation acts on F + force_lead * rising dF/dt
 //    "force_lead_filter": 0.05, // [s] time constant of that dF/dt's low-pass
-//    "force_blend": 0.5}        // modulation direction: 0 the slope normal (eq. 13), 1 the
+//    "force_blend": 0.5,        // modulation direction: 0 the slope normal (eq. 13), 1 the
 //                               // observed force's direction
-// force_lead, force_lead_filter and force_blend are optional (files written before them:
-// force_lead 0 and force_blend 0, the paper's modulation, and force_lead_filter 0.05).
+//    "modulation_onset": 0.94}  // eq. (12) modulates above modulation_onset x F_th
+// force_lead, force_lead_filter, force_blend and modulation_onset are optional (files written
+// before them: force_lead 0, force_blend 0 and modulation_onset 1, the paper's modulation, and
+// force_lead_filter 0.05).
 #pragma once
 
 #include <string>
@@ -48,6 +50,13 @@ struct PlannerParams {
   /// pushes the bucket); 0: the paper's normal. The default is the calibration of
   /// docs/evaluation.md. In [0, 1].
   double force_blend = 0.5;
+  /// Where the modulation starts, as a fraction of F_th(T): eq. (12) takes w = F - onset x
+  /// F_th. Eq. (11) is a proportional law: to hold the target up against the DMP's pull it
+  /// needs some excess, so with onset 1 (the paper) the force regulates at 1.05-1.15 F_th;
+  /// a lower onset regulates nearer the expert's level at the cost of some fill. The expert
+  /// threshold itself (PlannerOutput::f_threshold, the retreat's reference) is unchanged. The
+  /// default is the calibration of docs/evaluation.md. In [0.5, 1].
+  double modulation_onset = 0.94;
 
   /// True if every value is finite and in range; otherwise `why` (optional) names the field
   /// ("retreat_factor: must be > 1").
@@ -55,8 +64,8 @@ struct PlannerParams {
 };
 
 /// Reads the JSON form above; `path` names the object in messages ("payload.planner").
-/// Every field but force_lead, force_lead_filter and force_blend is required; unknown fields are
-/// errors.
+/// Every field but force_lead, force_lead_filter, force_blend and modulation_onset is required;
+/// unknown fields are errors.
 Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams* out);
 Json PlannerParamsToJson(const PlannerParams& params);
 
