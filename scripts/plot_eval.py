@@ -107,6 +107,11 @@ def plot_force(name, case, path):
             th = r["f_threshold"][:]
         if len(t) and len(th):
             ax.plot(t, th, color="k", lw=1.0, ls=":", label="F_th")
+            onset = float(case["modulated"].attrs.get("modulation_onset", 1.0)) \
+                if "modulated" in case else 1.0
+            if onset < 1.0:
+                ax.plot(t, onset * th, color="0.5", lw=0.8, ls=":",
+                        label=f"modulation onset ({onset:.2f} F_th)")
         ax.set_ylabel("|F| / 1e5 N")
         ax_phi.set_ylabel("bucket angle phi [deg] (thin)")
         ax.set_title(f"{name} round {k + 1}")

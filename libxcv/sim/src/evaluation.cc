@@ -303,6 +303,7 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
   EvalRun run;
   run.case_name = eval_case.name;
   run.modulation = modulation;
+  run.modulation_onset = model.planner.modulation_onset;
   // The experts' terrains of this case, one per round (EvalOptions::expert_terrains).
   offline::LogFile expert_log;
   const bool expert_terrain = !options.expert_terrains.empty() && eval_case.training_like;
@@ -616,6 +617,7 @@ Status WriteEvalTraces(const std::string& path, const std::vector<EvalComparison
     for (const EvalRun* run : {&c.nominal, &c.modulated}) {
       const std::string mg = cg + (run->modulation ? "/modulated" : "/nominal");
       tree.SetAttribute(mg, "modulation", static_cast<long long>(run->modulation));
+      tree.SetAttribute(mg, "modulation_onset", run->modulation_onset);
       for (const EvalRound& r : run->rounds) {
         const std::string g = mg + "/round_" + std::to_string(r.round);
         tree.SetAttribute(g, "begun", static_cast<long long>(r.begun));

@@ -159,6 +159,8 @@ struct EvalRound {
 struct EvalRun {
   std::string case_name;
   bool modulation = false;
+  /// planner.modulation_onset of the run's model: eq. (12) modulates above this x F_th [-]
+  double modulation_onset = 1.0;
   std::vector<EvalRound> rounds;
 
   // Aggregates over the rounds that began.
