@@ -145,6 +145,8 @@ TEST(ExportHeader, EveryNumberMatches) {
   EXPECT_TRUE(Near(h.planner.force_lead_filter, j.planner.force_lead_filter));
   EXPECT_TRUE(Near(h.planner.force_blend, j.planner.force_blend));
   EXPECT_TRUE(Near(h.planner.modulation_onset, j.planner.modulation_onset));
+  EXPECT_TRUE(Near(h.planner.recovery_time, j.planner.recovery_time));
+  EXPECT_TRUE(Near(h.planner.recovery_band, j.planner.recovery_band));
   EXPECT_EQ(h.provenance.description, j.provenance.description);
   EXPECT_EQ(h.provenance.created, j.provenance.created);
   // Embedded test vectors.

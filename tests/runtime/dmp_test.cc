@@ -311,6 +311,68 @@ TEST(Dmp, ModulationDirectionBisectsTheNormalAndTheForce) {
   EXPECT_EQ(ModulationDirection(n, Vec2(0.0, -2.0), 0.5), n);
 }
 
+TEST(Dmp, RecoveryTermMovesThePositionBackAtOffsetOverTheTimeConstant) {
+  Dmp2 d;
+  DmpParams p;
+  p.c1 = 3.0;
+  ASSERT_EQ(d.Reset(p, Vec2(8.0, 0.0), Vec2(5.0, 2.0)), DmpStatus::kOk);
+  const Vec2 offset(0.05, 0.12);
+  const Vec2 c = RecoveryTerm(offset, d.frame(), p, 0.5);
+  // Eq. (11): the coupling's share of dy/dt is c1 C / tau (DMP frame); in frame O it must be
+  // -offset / 0.5 s.
+  EXPECT_LT((d.frame() * (p.c1 * c / p.tau) + offset / 0.5).norm(), 1e-14);
+  EXPECT_EQ(RecoveryTerm(offset, d.frame(), p, 0.0), Vec2::Zero());
+  p.c1 = 0.0;
+  EXPECT_EQ(RecoveryTerm(offset, d.frame(), p, 0.5), Vec2::Zero());
+}
+
+TEST(Dmp, RecoveryPullsADisplacedDmpBackLikeTheLinearOde) {
+  // Two DMPs with the same shape and goal; b is pushed off by a constant C for 0.5 s, then
+  // pulled back with RecoveryTerm (held over each step, as the planner applies it). Their
+  // difference (e, e_z) obeys, per axis, tau e' = e_z + c1 C, tau e_z' = -alpha beta e - alpha
+  // e_z (c2 = 0): integrated here with RK4 at dt / 20, independent of Dmp2's exact
+  // discretisation.
+  DmpParams p;
+  p.c1 = 3.0;
+  p.c2 = 0.0;
+  const double time_constant = 0.5;
+  Dmp2 a, b;
+  ASSERT_EQ(a.Reset(p, Vec2(8.0, 0.0), Vec2(5.0, 2.0)), DmpStatus::kOk);
+  ASSERT_EQ(b.Reset(p, Vec2(8.0, 0.0), Vec2(5.0, 2.0)), DmpStatus::kOk);
+  const Vec2 push(0.0, 0.4);
+  for (int k = 0; k < 50; ++k) {
+    a.Step(TestShape(a.NextMidPhase()), Vec2::Zero());
+    b.Step(TestShape(b.NextMidPhase()), push);
+  }
+  Vec2 e = b.local_position() - a.local_position();
+  Vec2 ez = p.tau * (b.local_velocity() - a.local_velocity()) - p.c1 * push;
+  const double e0 = e.norm();
+  ASSERT_GT(e0, 0.01);
+  const auto rhs = [&p](const Vec2& y, const Vec2& yz, const Vec2& c, Vec2* dy, Vec2* dyz) {
+    *dy = (yz + p.c1 * c) / p.tau;
+    *dyz = (-p.alpha_y * p.beta_y * y - p.alpha_y * yz) / p.tau;
+  };
+  for (int k = 0; k < 150; ++k) {
+    const Vec2 offset = b.position() - a.position();
+    const Vec2 c = RecoveryTerm(offset, b.frame(), p, time_constant);
+    a.Step(TestShape(a.NextMidPhase()), Vec2::Zero());
+    b.Step(TestShape(b.NextMidPhase()), c);
+    const double h = p.dt / 20.0;
+    for (int i = 0; i < 20; ++i) {
+      Vec2 k1, k1z, k2, k2z, k3, k3z, k4, k4z;
+      rhs(e, ez, c, &k1, &k1z);
+      rhs(e + 0.5 * h * k1, ez + 0.5 * h * k1z, c, &k2, &k2z);
+      rhs(e + 0.5 * h * k2, ez + 0.5 * h * k2z, c, &k3, &k3z);
+      rhs(e + h * k3, ez + h * k3z, c, &k4, &k4z);
+      e += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+      ez += h / 6.0 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z);
+    }
+    ASSERT_LT((b.local_position() - a.local_position() - e).norm(), 1e-6 * e0) << k;
+  }
+  // 1.5 s = 3 time constants later the displacement is a small fraction of what it was.
+  EXPECT_LT((b.position() - a.position()).norm(), 0.1 * e0);
+}
+
 TEST(Dmp, Expm2MatchesSeries) {
   for (const Mat2& m : {Mat2((Mat2() << 0.1, 0.3, -0.7, -0.2).finished()),
                         Mat2((Mat2() << 0.0, 0.01, -0.0625, -0.05).finished()),

@@ -158,6 +158,8 @@ TEST(PlannerParams, DefaultsAndChecks) {
   p.force_lead = 0.25;
   p.force_lead_filter = 0.02;
   p.modulation_onset = 0.8;
+  p.recovery_time = 1.5;
+  p.recovery_band = 0.4;
   ASSERT_TRUE(ParsePlannerParams(PlannerParamsToJson(p), "planner", &back).ok());
   EXPECT_FALSE(back.modulation);
   EXPECT_EQ(back.retreat_factor, p.retreat_factor);
@@ -165,16 +167,22 @@ TEST(PlannerParams, DefaultsAndChecks) {
   EXPECT_EQ(back.force_lead_filter, 0.02);
   EXPECT_EQ(back.force_blend, p.force_blend);
   EXPECT_EQ(back.modulation_onset, 0.8);
+  EXPECT_EQ(back.recovery_time, 1.5);
+  EXPECT_EQ(back.recovery_band, 0.4);
   // A file written before the lead: the paper's modulation (no lead), the default filter.
   Json old = PlannerParamsToJson(p);
   old.erase("force_lead");
   old.erase("force_lead_filter");
   old.erase("force_blend");
   old.erase("modulation_onset");
+  old.erase("recovery_time");
+  old.erase("recovery_band");
   ASSERT_TRUE(ParsePlannerParams(old, "planner", &back).ok());
   EXPECT_EQ(back.force_lead, 0.0);
   EXPECT_EQ(back.force_blend, 0.0);
   EXPECT_EQ(back.modulation_onset, 1.0);
+  EXPECT_EQ(back.recovery_time, 0.0);
+  EXPECT_EQ(back.recovery_band, PlannerParams{}.recovery_band);
   EXPECT_EQ(back.force_lead_filter, PlannerParams{}.force_lead_filter);
   p.force_lead = -0.1;
   EXPECT_FALSE(p.IsValid(&why));
@@ -191,6 +199,14 @@ TEST(PlannerParams, DefaultsAndChecks) {
   p.modulation_onset = 0.4;
   EXPECT_FALSE(p.IsValid(&why));
   EXPECT_EQ(why.rfind("modulation_onset:", 0), 0u) << why;
+  p.modulation_onset = 0.9;
+  p.recovery_time = 0.01;  // shorter than a few steps: rejected
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_EQ(why.rfind("recovery_time:", 0), 0u) << why;
+  p.recovery_time = 0.5;
+  p.recovery_band = 0.95;  // above the onset
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_EQ(why.rfind("recovery_band:", 0), 0u) << why;
 }
 
 TEST(MomentumObserverOptionsJson, RoundTripAndNamedErrors) {
@@ -458,6 +474,10 @@ TEST_F(ModelFileTest, BadPlannerParams) {
   j["payload"]["planner"]["modulation_onset"] = 1.2;
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
                  "payload.planner.modulation_onset: must be in [0.5, 1]");
+  j = AsJson(text_);
+  j["payload"]["planner"]["recovery_time"] = -1.0;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.planner.recovery_time: must be 0 (off) or in [0.05, 10] s");
   j = AsJson(text_);
   j["payload"]["planner"]["force_lead_filter"] = "0.05";
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.planner.force_lead_filter");

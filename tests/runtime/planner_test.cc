@@ -228,6 +228,47 @@ TEST_F(PlannerTest, ForceBlendTurnsTheModulationTowardTheObservedForce) {
   }
 }
 
+TEST_F(PlannerTest, RecoveryReturnsTheDigToItsPlanAfterTheForceFalls) {
+  // 0.5 s at 1.3 x threshold lifts the dig off its plan; then no force. Without the recovery
+  // only the DMP's own spring-damper brings the lift back (eq. 11 integrates C into the
+  // position); with planner.recovery_time 0.5 s the target also moves back toward the nominal
+  // plan at the same step at lift / 0.5 s, so 0.5 s later the lift is a fraction of the
+  // spring's alone. Between recovery_band and the onset neither acts.
+  Model model = ExampleModel();
+  model.trajectory.dmp.c1 = 3.0;
+  model.trajectory.dmp.c2 = 0.0;
+  model.planner.force_lead = 0.0;
+  double lift_at_release[2] = {0.0, 0.0}, lift_after[2] = {0.0, 0.0};
+  double lift_half[2] = {0.0, 0.0};
+  for (int recover = 0; recover < 2; ++recover) {
+    model.planner.recovery_time = recover == 1 ? 0.5 : 0.0;
+    ASSERT_TRUE(planner_.Init(model).ok());
+    ASSERT_EQ(Begin(1), PlannerState::kDigging);
+    const NominalPlan& plan = planner_.nominal();
+    const double fth = planner_.output().f_threshold * kForceScale;
+    for (int k = 1; k <= 250; ++k) {
+      const double f = k <= 50 ? 1.3 * fth : 0.0;
+      const PlannerOutput& out = StepWith(k, Vec3(f, 0.0, 0.0));
+      ASSERT_EQ(out.state, PlannerState::kDigging) << PlannerReasonName(out.reason);
+      const double lift = (out.tip_target - plan.position[static_cast<std::size_t>(k)]).norm();
+      if (k == 80) lift_at_release[recover] = lift;  // the observer has let go (5 Hz)
+      if (k == 130) lift_half[recover] = lift;
+      if (k == 250) lift_after[recover] = lift;
+      if (out.f_modulation >= model.planner.recovery_band * out.f_threshold &&
+          out.f_modulation <= model.planner.modulation_onset * out.f_threshold) {
+        EXPECT_EQ(out.coupling, Vec2::Zero()) << k;
+      }
+    }
+  }
+  std::printf("planner: lift 0.3 / 0.8 / 2 s after the force %.4f / %.4f / %.4f m without "
+              "the recovery, %.4f / %.4f / %.4f m with it\n",
+              lift_at_release[0], lift_half[0], lift_after[0], lift_at_release[1], lift_half[1],
+              lift_after[1]);
+  ASSERT_GT(lift_at_release[0], 0.01);
+  EXPECT_LT(lift_half[1], 0.5 * lift_half[0]);
+  EXPECT_LT(lift_after[1], 0.2 * lift_after[0]);
+}
+
 TEST_F(PlannerTest, ForceLeadBringsTheModulationForward) {
   // A force ramp. Without the lead the modulation starts when the observed force passes the
   // threshold (eq. 12); with planner.force_lead it acts on f + lead * rate (xcv/force_lead.h)

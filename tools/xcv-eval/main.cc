@@ -46,7 +46,7 @@ int main(int argc, char** argv) {
   int rounds = 0;
   bool quiet = false, list = false;
   double c1 = -1.0, c2 = -1.0, force_lead = -1.0, force_lead_filter = -1.0, force_blend = -1.0,
-         modulation_onset = -1.0;
+         modulation_onset = -1.0, recovery_time = -1.0, recovery_band = -1.0;
   xcv::sim::EvalOptions options;
   app.add_option("--model", model_path, "model file (xcv-model v2 or v3)")->capture_default_str();
   app.add_option("--suite", suite_name, "default or quick")->capture_default_str();
@@ -88,6 +88,12 @@ int main(int argc, char** argv) {
   app.add_option("--modulation-onset", modulation_onset,
                  "override the model's planner.modulation_onset: eq. (12) modulates above this "
                  "fraction of F_th (1: the paper) [-]");
+  app.add_option("--recovery-time", recovery_time,
+                 "override the model's planner.recovery_time: time constant of the return to "
+                 "the nominal plan [s] (0: off, the paper)");
+  app.add_option("--recovery-band", recovery_band,
+                 "override the model's planner.recovery_band: the return acts below this "
+                 "fraction of F_th [-]");
   app.add_option("--pressure-noise", options.machine.pressure_noise,
                  "sigma of the simulated cylinder-pressure sensors' noise [Pa] (robustness of "
                  "the observer and the force lead)")
@@ -142,19 +148,23 @@ int main(int argc, char** argv) {
   if (force_lead_filter >= 0.0) model.planner.force_lead_filter = force_lead_filter;
   if (force_blend >= 0.0) model.planner.force_blend = force_blend;
   if (modulation_onset >= 0.0) model.planner.modulation_onset = modulation_onset;
+  if (recovery_time >= 0.0) model.planner.recovery_time = recovery_time;
+  if (recovery_band >= 0.0) model.planner.recovery_band = recovery_band;
+  const bool planner_overridden = force_lead >= 0.0 || force_lead_filter >= 0.0 ||
+                                  force_blend >= 0.0 || modulation_onset >= 0.0 ||
+                                  recovery_time >= 0.0 || recovery_band >= 0.0;
   if (std::string why; !model.planner.IsValid(&why)) {
-    return Fail("--force-lead / --force-blend / --modulation-onset: " + why);
+    return Fail("planner overrides: " + why);
   }
   if (!quiet) {
     std::printf("xcv-eval: coupling c1 = %g, c2 = %g%s\n", model.trajectory.dmp.c1,
                 model.trajectory.dmp.c2, c1 >= 0.0 || c2 >= 0.0 ? " (overridden)" : "");
-    std::printf("xcv-eval: force lead %g s, filter %g s, force blend %g, onset %g x F_th%s\n",
-                model.planner.force_lead, model.planner.force_lead_filter,
-                model.planner.force_blend, model.planner.modulation_onset,
-                force_lead >= 0.0 || force_lead_filter >= 0.0 || force_blend >= 0.0 ||
-                        modulation_onset >= 0.0
-                    ? " (overridden)"
-                    : "");
+    std::printf(
+        "xcv-eval: force lead %g s, filter %g s, force blend %g, onset %g x F_th, recovery %g s "
+        "below %g x F_th%s\n",
+        model.planner.force_lead, model.planner.force_lead_filter, model.planner.force_blend,
+        model.planner.modulation_onset, model.planner.recovery_time, model.planner.recovery_band,
+        planner_overridden ? " (overridden)" : "");
     std::printf("xcv-eval: %s (%s), %zu cases, nominal and modulated\n", model_path.c_str(),
                 model.provenance.description.c_str(), suite.size());
     std::fflush(stdout);
@@ -213,6 +223,9 @@ int main(int argc, char** argv) {
                            {"overridden", force_blend >= 0.0}};
   report["modulation_onset"] = {{"onset", model.planner.modulation_onset},
                                 {"overridden", modulation_onset >= 0.0}};
+  report["recovery"] = {{"time", model.planner.recovery_time},
+                        {"band", model.planner.recovery_band},
+                        {"overridden", recovery_time >= 0.0 || recovery_band >= 0.0}};
   report["pressure_noise"] = options.machine.pressure_noise;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
     return Fail(st.ToString());

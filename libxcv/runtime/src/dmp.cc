@@ -47,6 +47,12 @@ const char* DmpStatusName(DmpStatus status) noexcept {
   return "unknown";
 }
 
+Vec2 RecoveryTerm(const Vec2& offset, const Mat2& frame, const DmpParams& params,
+                  double time_constant) noexcept {
+  if (!(time_constant > 0.0) || !(params.c1 > 0.0)) return Vec2::Zero();
+  return (-params.tau / (params.c1 * time_constant)) * (frame.transpose() * offset);
+}
+
 Mat2 Expm2(const Mat2& m) noexcept {
   // exp(M) = e^mu [c I + s (M - mu I)], mu = tr/2, delta^2 = mu^2 - det.
   const double mu = 0.5 * m.trace();

@@ -308,6 +308,14 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
                                                ModulationDirection(normal, f_ext,
                                                                    params_.force_blend))
                               : Vec2::Zero();
+  // planner.recovery_time: with the force well below the threshold, back toward the nominal
+  // plan at the same step (eq. 11 integrates C into the position for good otherwise).
+  if (modulation_ && params_.recovery_time > 0.0 &&
+      out_.f_modulation < params_.recovery_band * out_.f_threshold) {
+    const Vec2& planned = plan_->position[static_cast<std::size_t>(std::min(steps_, plan_->steps))];
+    out_.coupling = RecoveryTerm(dmp_.position() - planned, dmp_.frame(), model_.trajectory.dmp,
+                                 params_.recovery_time);
+  }
   const Vec2 h = model_.trajectory.Shaping(dmp_.NextMidPhase(), t);
   if (dmp_.Step(h, out_.coupling) != DmpStatus::kOk) {
     Fail(PlannerState::kFault, PlannerReason::kNotFinite);

@@ -30,6 +30,14 @@ bool PlannerParams::IsValid(std::string* why) const {
   if (!std::isfinite(modulation_onset) || modulation_onset < 0.5 || modulation_onset > 1.0) {
     return fail("modulation_onset: must be in [0.5, 1]");
   }
+  if (!std::isfinite(recovery_time) || recovery_time < 0.0 || recovery_time > 10.0 ||
+      (recovery_time > 0.0 && recovery_time < 0.05)) {
+    return fail("recovery_time: must be 0 (off) or in [0.05, 10] s");
+  }
+  if (!std::isfinite(recovery_band) || recovery_band < 0.0 ||
+      recovery_band > modulation_onset) {
+    return fail("recovery_band: must be in [0, modulation_onset]");
+  }
   return true;
 }
 
@@ -40,13 +48,14 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
   XCV_RETURN_IF_ERROR(CheckKnownKeys(
       j, path,
       {"modulation", "retreat_factor", "max_sensor_age", "max_bucket_rate", "force_lead",
-       "force_lead_filter", "force_blend", "modulation_onset"}));
+       "force_lead_filter", "force_blend", "modulation_onset", "recovery_time", "recovery_band"}));
   PlannerParams p;
-  // Files written before the lead, the blend and the onset: the paper's modulation (the filter
-  // keeps its default).
+  // Files written before the lead, the blend, the onset and the recovery: the paper's
+  // modulation (the lead's filter and the recovery band keep their defaults).
   p.force_lead = 0.0;
   p.force_blend = 0.0;
   p.modulation_onset = 1.0;
+  p.recovery_time = 0.0;
   XCV_RETURN_IF_ERROR(GetBool(j, path, "modulation", &p.modulation));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "retreat_factor", &p.retreat_factor));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_sensor_age", &p.max_sensor_age));
@@ -63,6 +72,12 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
   if (j.contains("modulation_onset")) {
     XCV_RETURN_IF_ERROR(GetNumber(j, path, "modulation_onset", &p.modulation_onset));
   }
+  if (j.contains("recovery_time")) {
+    XCV_RETURN_IF_ERROR(GetNumber(j, path, "recovery_time", &p.recovery_time));
+  }
+  if (j.contains("recovery_band")) {
+    XCV_RETURN_IF_ERROR(GetNumber(j, path, "recovery_band", &p.recovery_band));
+  }
   std::string why;
   if (!p.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, why));
   *out = p;
@@ -77,7 +92,9 @@ Json PlannerParamsToJson(const PlannerParams& p) {
               {"force_lead", p.force_lead},
               {"force_lead_filter", p.force_lead_filter},
               {"force_blend", p.force_blend},
-              {"modulation_onset", p.modulation_onset}};
+              {"modulation_onset", p.modulation_onset},
+              {"recovery_time", p.recovery_time},
+              {"recovery_band", p.recovery_band}};
 }
 
 }  // namespace xcv

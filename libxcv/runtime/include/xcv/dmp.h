@@ -137,6 +137,14 @@ Vec2 ModulationDirection(const Vec2& normal, const Vec2& f_ext, double blend) no
 Vec2 ModulationTerm(double f_xcv, double f_threshold, const Mat2& frame,
                     const Vec2& direction) noexcept;
 
+/// The coupling term that pulls a modulated DMP back onto its nominal plan (planner.recovery_time,
+/// an addition to the paper): `offset` = DMP position - nominal plan position at the same step
+/// (frame O, [m]); through eq. (11) the term moves the position by -offset / time_constant per
+/// second, i.e. C = -(tau / (c1 time_constant)) frame^T offset (c2 of eq. 10 acts on its rate
+/// as on any C). Zero if time_constant or c1 is not > 0.
+Vec2 RecoveryTerm(const Vec2& offset, const Mat2& frame, const DmpParams& params,
+                  double time_constant) noexcept;
+
 /// exp(m) of a real 2x2 matrix in closed form (Cayley-Hamilton).
 Mat2 Expm2(const Mat2& m) noexcept;
 

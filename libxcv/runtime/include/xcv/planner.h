@@ -9,7 +9,8 @@
 //   Step(sensors) every 10 ms        checks -> observer -> F_xcv -> lead (xcv/force_lead.h)
 //                                    -> C (eq. 12-13; from planner.modulation_onset x F_th,
 //                                    turned toward the observed force by
-//                                    planner.force_blend) -> DMP step
+//                                    planner.force_blend; below planner.recovery_band x
+//                                    F_th back toward the nominal plan) -> DMP step
 //                                    (eq. 10-11) -> carve + bucket angle (Sec. III-C, or
 //                                    the model's bucket schedule) -> IK -> joint targets
 //
@@ -91,7 +92,8 @@ struct PlannerOutput {
   /// * its rising rate (xcv/force_lead.h); f_xcv when the lead is 0 [-]
   double f_modulation = 0.0;
   double f_threshold = 0.0;        ///< F_th(T) / 1e5 N, the expert's level [-]
-  Vec2 coupling = Vec2::Zero();    ///< C in the DMP frame (eq. 13, planner.force_blend)
+  /// C in the DMP frame (eq. 13, planner.force_blend), or the recovery term (RecoveryTerm)
+  Vec2 coupling = Vec2::Zero();
   double phase = 1.0;              ///< DMP phase s [-]
   int step = 0;                    ///< DMP steps since Begin
   BucketAngleStatus bucket = BucketAngleStatus::kOk;

@@ -11,10 +11,12 @@
 //    "force_lead_filter": 0.05, // [s] time constant of that dF/dt's low-pass
 //    "force_blend": 0.5,        // modulation direction: 0 the slope normal (eq. 13), 1 the
 //                               // observed force's direction
-//    "modulation_onset": 0.94}  // eq. (12) modulates above modulation_onset x F_th
-// force_lead, force_lead_filter, force_blend and modulation_onset are optional (files written
-// before them: force_lead 0, force_blend 0 and modulation_onset 1, the paper's modulation, and
-// force_lead_filter 0.05).
+//    "modulation_onset": 0.9,   // eq. (12) modulates above modulation_onset x F_th
+//    "recovery_time": 0.5,      // [s] back to the nominal plan below recovery_band x F_th
+//    "recovery_band": 0.6}
+// The last six are optional (files written before them: force_lead 0, force_blend 0,
+// modulation_onset 1 and recovery_time 0, the paper's modulation; force_lead_filter 0.05 and
+// recovery_band 0.6).
 #pragma once
 
 #include <string>
@@ -56,7 +58,15 @@ struct PlannerParams {
   /// a lower onset regulates nearer the expert's level at the cost of some fill. The expert
   /// threshold itself (PlannerOutput::f_threshold, the retreat's reference) is unchanged. The
   /// default is the calibration of docs/evaluation.md. In [0.5, 1].
-  double modulation_onset = 0.94;
+  double modulation_onset = 0.9;
+  /// Time constant [s] with which the DMP returns to the nominal plan once the force is below
+  /// recovery_band x F_th (xcv/dmp.h RecoveryTerm, through eq. 11's coupling): eq. (11)
+  /// integrates C into the DMP's position, so a short force peak in the plunge left the rest of
+  /// the drag shallower (slope28 round 2: 0.13 m above its plan for 2 s, half a bucket). 0: off
+  /// (the paper). 0 or in [0.05, 10].
+  double recovery_time = 0.5;
+  /// Fraction of F_th(T) below which the recovery acts; in [0, modulation_onset].
+  double recovery_band = 0.6;
 
   /// True if every value is finite and in range; otherwise `why` (optional) names the field
   /// ("retreat_factor: must be > 1").
@@ -64,8 +74,8 @@ struct PlannerParams {
 };
 
 /// Reads the JSON form above; `path` names the object in messages ("payload.planner").
-/// Every field but force_lead, force_lead_filter, force_blend and modulation_onset is required;
-/// unknown fields are errors.
+/// modulation, retreat_factor, max_sensor_age and max_bucket_rate are required, the others
+/// optional; unknown fields are errors.
 Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams* out);
 Json PlannerParamsToJson(const PlannerParams& params);
 
