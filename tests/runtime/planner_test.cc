@@ -233,17 +233,25 @@ TEST_F(PlannerTest, RecoveryReturnsTheDigToItsPlanAfterTheForceFalls) {
   // only the DMP's own spring-damper brings the lift back (eq. 11 integrates C into the
   // position); with planner.recovery_time 0.5 s the target also moves back toward the nominal
   // plan at the same step at lift / 0.5 s, so 0.5 s later the lift is a fraction of the
-  // spring's alone. Between recovery_band and the onset neither acts.
+  // spring's alone. Between recovery_band and the onset neither acts. For a task more than 2 deg
+  // outside the trained slopes the plan is an extrapolation and the recovery stays off.
   Model model = ExampleModel();
   model.trajectory.dmp.c1 = 3.0;
   model.trajectory.dmp.c2 = 0.0;
   model.planner.force_lead = 0.0;
-  double lift_at_release[2] = {0.0, 0.0}, lift_after[2] = {0.0, 0.0};
-  double lift_half[2] = {0.0, 0.0};
-  for (int recover = 0; recover < 2; ++recover) {
-    model.planner.recovery_time = recover == 1 ? 0.5 : 0.0;
+  double lift_at_release[3] = {0.0, 0.0, 0.0}, lift_after[3] = {0.0, 0.0, 0.0};
+  double lift_half[3] = {0.0, 0.0, 0.0};
+  for (int recover = 0; recover < 3; ++recover) {
+    model.planner.recovery_time = recover >= 1 ? 0.5 : 0.0;
+    if (recover == 2) {  // trained on 10-12 deg only; the flat scan is about 10 deg below
+      model.trajectory.task_range.slope_min = 10.0 * kPi / 180.0;
+      model.trajectory.task_range.slope_max = 12.0 * kPi / 180.0;
+    }
     ASSERT_TRUE(planner_.Init(model).ok());
     ASSERT_EQ(Begin(1), PlannerState::kDigging);
+    if (recover == 2) {
+      ASSERT_FALSE(planner_.task_in_range());
+    }
     const NominalPlan& plan = planner_.nominal();
     const double fth = planner_.output().f_threshold * kForceScale;
     for (int k = 1; k <= 250; ++k) {
@@ -267,6 +275,8 @@ TEST_F(PlannerTest, RecoveryReturnsTheDigToItsPlanAfterTheForceFalls) {
   ASSERT_GT(lift_at_release[0], 0.01);
   EXPECT_LT(lift_half[1], 0.5 * lift_half[0]);
   EXPECT_LT(lift_after[1], 0.2 * lift_after[0]);
+  EXPECT_EQ(lift_half[2], lift_half[0]);
+  EXPECT_EQ(lift_after[2], lift_after[0]);
 }
 
 TEST_F(PlannerTest, ForceLeadBringsTheModulationForward) {

@@ -16,6 +16,12 @@ constexpr int kProfileNodes = 701;
 constexpr int kMaxProfileBins = 4096;
 // Heading for the first bucket angle: the nominal plan's velocity this many steps in.
 constexpr int kHeadingStep = 20;
+// The recovery trusts the nominal plan: only for tasks within these margins of the trained
+// range (beyond them the plan is the network's extrapolation; slope35, 6.5 deg outside, peaked
+// at 1.66 F_th with the recovery and 1.34 without). The margins keep a re-scan of the trained
+// ground (1e-6 deg outside after round 2 of slope28) and a trench a few centimetres deeper.
+constexpr double kRecoverySlopeMargin = 2.0 * kPi / 180.0;  // [rad]
+constexpr double kRecoveryDepthMargin = 0.1;                // [m]
 
 bool Finite(const Vec3& v) noexcept { return v.allFinite(); }
 
@@ -133,6 +139,8 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   }
   const TrajectoryModel& tm = model_.trajectory;
   in_range_ = tm.task_range.Contains(task_.task);
+  recover_ = params_.recovery_time > 0.0 &&
+             tm.task_range.Near(task_.task, kRecoverySlopeMargin, kRecoveryDepthMargin);
   // The terrain the bucket angle sees: the trench profile of this scan.
   const TerrainFeatureExtractor& trench = extractor_->trench();
   const int n = std::min(trench.profile_size(), kMaxProfileBins);
@@ -310,7 +318,7 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
                               : Vec2::Zero();
   // planner.recovery_time: with the force well below the threshold, back toward the nominal
   // plan at the same step (eq. 11 integrates C into the position for good otherwise).
-  if (modulation_ && params_.recovery_time > 0.0 &&
+  if (modulation_ && recover_ &&
       out_.f_modulation < params_.recovery_band * out_.f_threshold) {
     const Vec2& planned = plan_->position[static_cast<std::size_t>(std::min(steps_, plan_->steps))];
     out_.coupling = RecoveryTerm(dmp_.position() - planned, dmp_.frame(), model_.trajectory.dmp,

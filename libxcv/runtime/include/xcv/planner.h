@@ -187,6 +187,7 @@ class Planner {
   ForceLead lead_;
   DigTask task_;
   bool in_range_ = false;
+  bool recover_ = false;  // planner.recovery_time on and T near the trained range
   bool modulation_ = true;
   bool scheduled_ = false;
   Vec2 start_ = Vec2::Zero();

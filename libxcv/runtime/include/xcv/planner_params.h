@@ -62,8 +62,9 @@ struct PlannerParams {
   /// Time constant [s] with which the DMP returns to the nominal plan once the force is below
   /// recovery_band x F_th (xcv/dmp.h RecoveryTerm, through eq. 11's coupling): eq. (11)
   /// integrates C into the DMP's position, so a short force peak in the plunge left the rest of
-  /// the drag shallower (slope28 round 2: 0.13 m above its plan for 2 s, half a bucket). 0: off
-  /// (the paper). 0 or in [0.05, 10].
+  /// the drag shallower (slope28 round 2: 0.13 m above its plan for 2 s, half a bucket). Only
+  /// for tasks within 2 deg / 0.1 m of the trained range (beyond, the plan is extrapolated).
+  /// 0: off (the paper). 0 or in [0.05, 10].
   double recovery_time = 0.5;
   /// Fraction of F_th(T) below which the recovery acts; in [0, modulation_onset].
   double recovery_band = 0.6;

@@ -24,9 +24,11 @@ struct TaskParams {
 struct TaskRange {
   double slope_min = 0.0, slope_max = 0.0;  ///< [rad]
   double depth_min = 0.0, depth_max = 0.0;  ///< [m]
-  bool Contains(const TaskParams& t) const noexcept {
-    return t.slope >= slope_min && t.slope <= slope_max && t.depth >= depth_min &&
-           t.depth <= depth_max;
+  bool Contains(const TaskParams& t) const noexcept { return Near(t, 0.0, 0.0); }
+  /// Inside the range widened by the margins on each side [rad, m].
+  bool Near(const TaskParams& t, double slope_margin, double depth_margin) const noexcept {
+    return t.slope >= slope_min - slope_margin && t.slope <= slope_max + slope_margin &&
+           t.depth >= depth_min - depth_margin && t.depth <= depth_max + depth_margin;
   }
 };
 
