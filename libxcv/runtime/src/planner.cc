@@ -17,9 +17,9 @@ constexpr int kMaxProfileBins = 4096;
 // Heading for the first bucket angle: the nominal plan's velocity this many steps in.
 constexpr int kHeadingStep = 20;
 // The recovery trusts the nominal plan: only for tasks within these margins of the trained
-// range (beyond them the plan is the network's extrapolation; slope35, 6.5 deg outside, peaked
-// at 1.66 F_th with the recovery and 1.34 without). The margins keep a re-scan of the trained
-// ground (1e-6 deg outside after round 2 of slope28) and a trench a few centimetres deeper.
+// range (beyond them the plan is the network's extrapolation; slope35, about 5 deg outside,
+// peaked at 1.66 F_th with the recovery and 1.34 without). The margins keep a re-scan of the
+// trained ground (1e-6 deg outside after round 2 of slope28) and a trench a little deeper.
 constexpr double kRecoverySlopeMargin = 2.0 * kPi / 180.0;  // [rad]
 constexpr double kRecoveryDepthMargin = 0.1;                // [m]
 
