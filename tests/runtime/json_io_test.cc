@@ -52,6 +52,19 @@ TEST(JsonIo, TypedAccessNamesTheField) {
   EXPECT_EQ(GetObject(*boom, "boom", "name", &boom).message(), "boom.name: expected an object");
 }
 
+TEST(JsonIo, OptionalNumbersKeepTheValueWhenAbsent) {
+  const Json j = Parse(R"({"lead": 0.25, "bad": "x"})");
+  double v = 7.0;
+  EXPECT_TRUE(GetOptionalNumber(j, "planner", "missing", &v).ok());
+  EXPECT_EQ(v, 7.0);
+  EXPECT_TRUE(GetOptionalNumber(j, "planner", "lead", &v).ok());
+  EXPECT_EQ(v, 0.25);
+  const Status st = GetOptionalNumber(j, "planner", "bad", &v);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(st.message(), "planner.bad: expected a number");
+  EXPECT_EQ(v, 0.25);
+}
+
 TEST(JsonIo, ArrayElementsAreNamed) {
   const Json j = Parse(R"({"w": [[1, 2], [3, null]]})");
   double row[2];

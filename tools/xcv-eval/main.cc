@@ -45,8 +45,40 @@ int main(int argc, char** argv) {
               report_path = "out/eval_report.json", traces_path;
   int rounds = 0;
   bool quiet = false, list = false;
-  double c1 = -1.0, c2 = -1.0, force_lead = -1.0, force_lead_filter = -1.0, force_blend = -1.0,
-         modulation_onset = -1.0, recovery_time = -1.0, recovery_band = -1.0;
+  double c1 = -1.0, c2 = -1.0;
+  // Overrides of the model's planner constants (PlannerParams), for experiments; a negative
+  // value keeps the model's.
+  struct PlannerOverride {
+    const char* flag;
+    const char* field_name;
+    double xcv::PlannerParams::*field;
+    const char* help;
+    double value = -1.0;
+    bool given() const { return value >= 0.0; }
+  };
+  using P = xcv::PlannerParams;
+  PlannerOverride planner_overrides[] = {
+      {"--force-lead", "force_lead", &P::force_lead,
+       "the modulation acts on F_xcv + lead * its rising rate [s] (0: the paper's F_xcv; "
+       "xcv/force_lead.h)"},
+      {"--force-lead-filter", "force_lead_filter", &P::force_lead_filter,
+       "time constant of that rate's low-pass [s]"},
+      {"--force-blend", "force_blend", &P::force_blend,
+       "the modulation's direction, 0 the slope normal of eq. (13), 1 the observed force's "
+       "direction"},
+      {"--modulation-onset", "modulation_onset", &P::modulation_onset,
+       "eq. (12) modulates above this fraction of F_th (1: the paper) [-]"},
+      {"--recovery-time", "recovery_time", &P::recovery_time,
+       "time constant of the return to the nominal plan [s] (0: off, the paper)"},
+      {"--recovery-band", "recovery_band", &P::recovery_band,
+       "the return acts below this fraction of F_th [-]"},
+  };
+  const auto overridden = [&planner_overrides](double P::*field) {
+    for (const PlannerOverride& o : planner_overrides) {
+      if (o.field == field && o.given()) return true;
+    }
+    return false;
+  };
   xcv::sim::EvalOptions options;
   app.add_option("--model", model_path, "model file (xcv-model v2 or v3)")->capture_default_str();
   app.add_option("--suite", suite_name, "default or quick")->capture_default_str();
@@ -76,24 +108,10 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingDirectory);
   app.add_option("--c1", c1, "override the model's coupling gain c1 of eq. (11) [m per unit C]");
   app.add_option("--c2", c2, "override the model's coupling gain c2 of eq. (10) [m s per unit C]");
-  app.add_option("--force-lead", force_lead,
-                 "override the model's planner.force_lead: the modulation acts on F_xcv + lead "
-                 "* its rising rate [s] (0: the paper's F_xcv; xcv/force_lead.h)");
-  app.add_option("--force-lead-filter", force_lead_filter,
-                 "override the model's planner.force_lead_filter: time constant of that rate's "
-                 "low-pass [s]");
-  app.add_option("--force-blend", force_blend,
-                 "override the model's planner.force_blend: the modulation's direction, 0 the "
-                 "slope normal of eq. (13), 1 the observed force's direction");
-  app.add_option("--modulation-onset", modulation_onset,
-                 "override the model's planner.modulation_onset: eq. (12) modulates above this "
-                 "fraction of F_th (1: the paper) [-]");
-  app.add_option("--recovery-time", recovery_time,
-                 "override the model's planner.recovery_time: time constant of the return to "
-                 "the nominal plan [s] (0: off, the paper)");
-  app.add_option("--recovery-band", recovery_band,
-                 "override the model's planner.recovery_band: the return acts below this "
-                 "fraction of F_th [-]");
+  for (PlannerOverride& o : planner_overrides) {
+    app.add_option(o.flag, o.value,
+                   std::string("override the model's planner.") + o.field_name + ": " + o.help);
+  }
   app.add_option("--pressure-noise", options.machine.pressure_noise,
                  "sigma of the simulated cylinder-pressure sensors' noise [Pa] (robustness of "
                  "the observer and the force lead)")
@@ -144,15 +162,12 @@ int main(int argc, char** argv) {
   if (xcv::Status st = xcv::ReadModel(model_path, &model); !st.ok()) return Fail(st.ToString());
   if (c1 >= 0.0) model.trajectory.dmp.c1 = c1;
   if (c2 >= 0.0) model.trajectory.dmp.c2 = c2;
-  if (force_lead >= 0.0) model.planner.force_lead = force_lead;
-  if (force_lead_filter >= 0.0) model.planner.force_lead_filter = force_lead_filter;
-  if (force_blend >= 0.0) model.planner.force_blend = force_blend;
-  if (modulation_onset >= 0.0) model.planner.modulation_onset = modulation_onset;
-  if (recovery_time >= 0.0) model.planner.recovery_time = recovery_time;
-  if (recovery_band >= 0.0) model.planner.recovery_band = recovery_band;
-  const bool planner_overridden = force_lead >= 0.0 || force_lead_filter >= 0.0 ||
-                                  force_blend >= 0.0 || modulation_onset >= 0.0 ||
-                                  recovery_time >= 0.0 || recovery_band >= 0.0;
+  bool planner_overridden = false;
+  for (const PlannerOverride& o : planner_overrides) {
+    if (!o.given()) continue;
+    model.planner.*o.field = o.value;
+    planner_overridden = true;
+  }
   if (std::string why; !model.planner.IsValid(&why)) {
     return Fail("planner overrides: " + why);
   }
@@ -218,14 +233,16 @@ int main(int argc, char** argv) {
                         {"overridden", c1 >= 0.0 || c2 >= 0.0}};
   report["force_lead"] = {{"lead", model.planner.force_lead},
                           {"filter", model.planner.force_lead_filter},
-                          {"overridden", force_lead >= 0.0 || force_lead_filter >= 0.0}};
+                          {"overridden",
+                           overridden(&P::force_lead) || overridden(&P::force_lead_filter)}};
   report["force_blend"] = {{"blend", model.planner.force_blend},
-                           {"overridden", force_blend >= 0.0}};
+                           {"overridden", overridden(&P::force_blend)}};
   report["modulation_onset"] = {{"onset", model.planner.modulation_onset},
-                                {"overridden", modulation_onset >= 0.0}};
+                                {"overridden", overridden(&P::modulation_onset)}};
   report["recovery"] = {{"time", model.planner.recovery_time},
                         {"band", model.planner.recovery_band},
-                        {"overridden", recovery_time >= 0.0 || recovery_band >= 0.0}};
+                        {"overridden",
+                         overridden(&P::recovery_time) || overridden(&P::recovery_band)}};
   report["pressure_noise"] = options.machine.pressure_noise;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
     return Fail(st.ToString());

@@ -107,6 +107,11 @@ Status GetNumber(const Json& obj, const std::string& path, const char* key, doub
   return Finite(*out, FieldPath(path, key));
 }
 
+Status GetOptionalNumber(const Json& obj, const std::string& path, const char* key, double* out) {
+  if (!obj.is_object() || !obj.contains(key)) return Status::Ok();
+  return GetNumber(obj, path, key, out);
+}
+
 Status GetInt(const Json& obj, const std::string& path, const char* key, long long* out) {
   const Json* v = nullptr;
   XCV_RETURN_IF_ERROR(Member(obj, path, key, &v));

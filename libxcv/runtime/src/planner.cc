@@ -308,21 +308,21 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
            false);
     return out_;
   }
-  // Eq. (12)-(13) from planner.modulation_onset x F_th, along the normal turned toward the
-  // observed force by planner.force_blend.
-  out_.coupling = modulation_ ? ModulationTerm(out_.f_modulation,
-                                               params_.modulation_onset * out_.f_threshold,
-                                               dmp_.frame(),
-                                               ModulationDirection(normal, f_ext,
-                                                                   params_.force_blend))
-                              : Vec2::Zero();
-  // planner.recovery_time: with the force well below the threshold, back toward the nominal
-  // plan at the same step (eq. 11 integrates C into the position for good otherwise).
-  if (modulation_ && recover_ &&
-      out_.f_modulation < params_.recovery_band * out_.f_threshold) {
+  if (!modulation_) {
+    out_.coupling = Vec2::Zero();
+  } else if (recover_ && out_.f_modulation < params_.recovery_band * out_.f_threshold) {
+    // planner.recovery_time: with the force well below the threshold (below the onset too,
+    // recovery_band <= modulation_onset, so eq. 12 gives zero here), back toward the nominal
+    // plan at the same step (eq. 11 integrates C into the position for good otherwise).
     const Vec2& planned = plan_->position[static_cast<std::size_t>(std::min(steps_, plan_->steps))];
     out_.coupling = RecoveryTerm(dmp_.position() - planned, dmp_.frame(), model_.trajectory.dmp,
                                  params_.recovery_time);
+  } else {
+    // Eq. (12)-(13) from planner.modulation_onset x F_th, along the normal turned toward the
+    // observed force by planner.force_blend.
+    out_.coupling = ModulationTerm(out_.f_modulation, params_.modulation_onset * out_.f_threshold,
+                                   dmp_.frame(),
+                                   ModulationDirection(normal, f_ext, params_.force_blend));
   }
   const Vec2 h = model_.trajectory.Shaping(dmp_.NextMidPhase(), t);
   if (dmp_.Step(h, out_.coupling) != DmpStatus::kOk) {

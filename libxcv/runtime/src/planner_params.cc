@@ -60,24 +60,12 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "retreat_factor", &p.retreat_factor));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_sensor_age", &p.max_sensor_age));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_bucket_rate", &p.max_bucket_rate));
-  if (j.contains("force_lead")) {
-    XCV_RETURN_IF_ERROR(GetNumber(j, path, "force_lead", &p.force_lead));
-  }
-  if (j.contains("force_lead_filter")) {
-    XCV_RETURN_IF_ERROR(GetNumber(j, path, "force_lead_filter", &p.force_lead_filter));
-  }
-  if (j.contains("force_blend")) {
-    XCV_RETURN_IF_ERROR(GetNumber(j, path, "force_blend", &p.force_blend));
-  }
-  if (j.contains("modulation_onset")) {
-    XCV_RETURN_IF_ERROR(GetNumber(j, path, "modulation_onset", &p.modulation_onset));
-  }
-  if (j.contains("recovery_time")) {
-    XCV_RETURN_IF_ERROR(GetNumber(j, path, "recovery_time", &p.recovery_time));
-  }
-  if (j.contains("recovery_band")) {
-    XCV_RETURN_IF_ERROR(GetNumber(j, path, "recovery_band", &p.recovery_band));
-  }
+  XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "force_lead", &p.force_lead));
+  XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "force_lead_filter", &p.force_lead_filter));
+  XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "force_blend", &p.force_blend));
+  XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "modulation_onset", &p.modulation_onset));
+  XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "recovery_time", &p.recovery_time));
+  XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "recovery_band", &p.recovery_band));
   std::string why;
   if (!p.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, why));
   *out = p;

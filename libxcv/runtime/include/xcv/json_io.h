@@ -35,6 +35,8 @@ std::string DumpJson(const Json& value, int indent = -1);
 Status GetObject(const Json& obj, const std::string& path, const char* key, const Json** out);
 Status GetArray(const Json& obj, const std::string& path, const char* key, const Json** out);
 Status GetNumber(const Json& obj, const std::string& path, const char* key, double* out);
+/// GetNumber for an optional member: absent leaves *out as it is.
+Status GetOptionalNumber(const Json& obj, const std::string& path, const char* key, double* out);
 Status GetInt(const Json& obj, const std::string& path, const char* key, long long* out);
 Status GetString(const Json& obj, const std::string& path, const char* key, std::string* out);
 Status GetBool(const Json& obj, const std::string& path, const char* key, bool* out);
