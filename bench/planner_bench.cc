@@ -4,10 +4,13 @@
 // every dig is timed on its own, and the median, 99th percentile and worst step are reported as
 // counters (the targets: median <= 5 us, worst <= 50 us), with the slowest step of the
 // dig as the median over the digs (what the algorithm costs without preemption). The step runs
-// with the model's bucket schedule (/0) and with the Sec. III-C rule on the same inputs (/1).
+// with the model's bucket schedule (/0) and with the Sec. III-C rule on the same inputs (/1);
+// BM_FixedKernel times a fixed arithmetic kernel the same way, in the same run: the machine's
+// own worst case for a step of that length.
 // Run: build/release/bench/xcv_planner_bench [--benchmark_repetitions=5]
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
@@ -80,30 +83,25 @@ const Recording& Recorded() {
   return *rec;
 }
 
-void BM_PlannerStep(benchmark::State& state) {
-  const Recording& rec = Recorded();
-  xcv::Planner planner;
-  Check(planner.Init(rec.model));
-  planner.options().bucket_rule = state.range(0) == 1;
-  const std::size_t steps = rec.inputs.size() - 1;
+// Times every step of every replayed dig on its own and reports the median, 99th and 99.99th
+// percentile, the worst step, and the slowest step of the dig as the median over the digs of
+// each step's time: a step that is slow every time is the algorithm's worst case, one slow once
+// was the machine. begin() runs untimed before every dig, step(k) is step k of steps.
+template <typename Begin, typename StepFn>
+void TimeDigs(benchmark::State& state, std::size_t steps, Begin begin, StepFn step) {
   std::vector<double> us;  // [dig][step], every dig replays the same inputs
-  us.reserve(steps * 2048);
+  us.reserve(steps * 4096);
   for (auto _ : state) {
     state.PauseTiming();
-    planner.Reset();
-    planner.Begin(rec.scan, rec.inputs[0], 1);
+    begin();
     state.ResumeTiming();
     for (std::size_t k = 1; k <= steps; ++k) {
       const auto t0 = std::chrono::steady_clock::now();
-      const xcv::PlannerOutput& out = planner.Step(rec.inputs[k]);
+      step(k);
       const auto t1 = std::chrono::steady_clock::now();
-      benchmark::DoNotOptimize(&out);
       us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
     }
   }
-  // The worst step whatever its cause (preemption included), and the slowest step of the dig
-  // as the median over the digs of each step's time: a step that is slow every time is the
-  // algorithm's worst case, one slow once was the machine.
   const std::size_t digs = us.size() / steps;
   std::vector<double> per_dig(digs);
   double worst_step_median = 0.0;
@@ -121,12 +119,45 @@ void BM_PlannerStep(benchmark::State& state) {
   state.counters["slowest_step_median_us"] = worst_step_median;
   state.SetItemsProcessed(static_cast<std::int64_t>(us.size()));
 }
+
+void BM_PlannerStep(benchmark::State& state) {
+  const Recording& rec = Recorded();
+  xcv::Planner planner;
+  Check(planner.Init(rec.model));
+  planner.options().bucket_rule = state.range(0) == 1;
+  TimeDigs(
+      state, rec.inputs.size() - 1,
+      [&] {
+        planner.Reset();
+        planner.Begin(rec.scan, rec.inputs[0], 1);
+      },
+      [&](std::size_t k) {
+        const xcv::PlannerOutput& out = planner.Step(rec.inputs[k]);
+        benchmark::DoNotOptimize(&out);
+      });
+}
 BENCHMARK(BM_PlannerStep)
     ->ArgName("rule")
     ->Arg(0)
     ->Arg(1)
     ->Unit(benchmark::kMillisecond)
     ->MinTime(2.0);
+
+// The machine's floor for the same measurement: a fixed arithmetic kernel of about the planner
+// step's median (a chain of 60 sin calls, no memory traffic, no branches that depend on data),
+// timed step by step exactly like the planner, as many steps per dig. Whatever its worst step
+// exceeds its median by is the machine (preemption, hypervisor pauses), not the code.
+void BM_FixedKernel(benchmark::State& state) {
+  const Recording& rec = Recorded();
+  double x = 0.5;
+  TimeDigs(
+      state, rec.inputs.size() - 1, [] {},
+      [&](std::size_t) {
+        for (int i = 0; i < 60; ++i) x = std::sin(x) + 0.5;
+        benchmark::DoNotOptimize(x);
+      });
+}
+BENCHMARK(BM_FixedKernel)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
 void BM_PlannerBegin(benchmark::State& state) {
   const Recording& rec = Recorded();

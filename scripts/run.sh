@@ -9,10 +9,12 @@
 # Reports: out/identify_report.json, out/train_report.json, out/eval_report.json.
 # The shipped model models/dx380lc.json is what this job writes to out/model.json
 # (`scripts/run.sh --ship` copies it there). Extra arguments go to xcv-eval (e.g. --suite quick).
+# XCV_BUILD_ROOT (default build/) and XCV_OUT (default out/) move the build tree and the outputs.
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build=${XCV_BUILD_ROOT:-$root/build}/release
+out=${XCV_OUT:-out}  # where the reports, the model and the plots go
 cd "$root"
 ship=0
 if [[ "${1:-}" == "--ship" ]]; then
@@ -30,31 +32,32 @@ observer=(--discretisation period_mean --bandwidth 5)
 
 bash scripts/install-deps.sh
 echo "== build ($build)"
-cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release > "$build.configure.log" 2>&1 ||
-  { cat "$build.configure.log"; exit 1; }
+mkdir -p "$build"
+cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release > "$build/configure.log" 2>&1 ||
+  { cat "$build/configure.log"; exit 1; }
 cmake --build "$build" --target xcv-identify xcv-train xcv-export xcv-eval xcv-model -j "$(nproc)"
 t="$build/tools"
-mkdir -p out
+mkdir -p "$out"
 
 echo "== 1/6 identify the dynamics (data/logs/excitation.h5)"
-"$t/xcv-identify" --logs data/logs/excitation.h5 -o out/dynamics.json \
-  --report out/identify_report.json
+"$t/xcv-identify" --logs data/logs/excitation.h5 -o "$out"/dynamics.json \
+  --report "$out"/identify_report.json
 echo "== 2/6 replay the observer over the expert digs"
-"$t/xcv-identify" replay --dynamics out/dynamics.json data/logs -o out/forces.h5 "${observer[@]}"
+"$t/xcv-identify" replay --dynamics "$out"/dynamics.json data/logs -o "$out"/forces.h5 "${observer[@]}"
 echo "== 3/6 train the trajectory model and the force threshold"
-"$t/xcv-train" data/logs --forces out/forces.h5 --c1 "$c1" -o out/trajectory.json \
-  --report out/train_report.json --training-set out/training_set.h5
+"$t/xcv-train" data/logs --forces "$out"/forces.h5 --c1 "$c1" -o "$out"/trajectory.json \
+  --report "$out"/train_report.json --training-set "$out"/training_set.h5
 echo "== 4/6 export the model"
-"$t/xcv-export" --trajectory out/trajectory.json --dynamics out/dynamics.json \
-  -o out/model.json --header out/model.h
+"$t/xcv-export" --trajectory "$out"/trajectory.json --dynamics "$out"/dynamics.json \
+  -o "$out"/model.json --header "$out"/model.h
 echo "== 5/6 evaluate in closed loop"
-"$t/xcv-eval" --model out/model.json -o out/eval_report.json --traces out/eval_traces.h5 "$@"
+"$t/xcv-eval" --model "$out"/model.json -o "$out"/eval_report.json --traces "$out"/eval_traces.h5 "$@"
 echo "== 6/6 plots"
-/usr/bin/python3 scripts/plot_training.py out/training_set.h5 -o out
-/usr/bin/python3 scripts/plot_eval.py out/eval_traces.h5 -o out/eval
+/usr/bin/python3 scripts/plot_training.py "$out"/training_set.h5 -o "$out"
+/usr/bin/python3 scripts/plot_eval.py "$out"/eval_traces.h5 -o "$out"/eval
 if [[ $ship == 1 ]]; then
-  cp out/model.json models/dx380lc.json
-  cp out/model.h models/dx380lc.h
+  cp "$out"/model.json models/dx380lc.json
+  cp "$out"/model.h models/dx380lc.h
   echo "shipped models/dx380lc.json and models/dx380lc.h"
 fi
-echo "== done: reports and plots in out/"
+echo "== done: reports and plots in $out/"

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds and runs the whole xcv test suite on a fresh machine. Installs the system dependencies
 # first (scripts/install-deps.sh), then runs three configurations:
-#   release   Release, -Werror: every test (unit, golden, consumer builds), benchmarks built
+#   release   Release, -Werror: every test (unit, golden, consumer builds), benchmarks built,
+#             then the main job (scripts/run.sh --suite quick) on that tree
 #   sanitize  AddressSanitizer + UndefinedBehaviorSanitizer: every unit test (-g1: line tables
 #             are enough for the reports and build faster than full -g)
 #   noexcept  the runtime alone, as a firmware tree would add it, with -fno-exceptions -Werror
@@ -45,6 +46,17 @@ configure_build() {  # configure_build <name> <source dir> <build dir> [cmake ar
 configure_build release "$root" "$build_root/release" \
   -DCMAKE_BUILD_TYPE=Release -DXCV_WERROR=ON
 run_ctest release "$build_root/release"
+
+# The README's first command on the release tree just built (no rebuild: the same build type, the
+# cache keeps -Werror), with the quick suite, its outputs in the build tree, not in out/.
+echo "== main job: scripts/run.sh --suite quick"
+if XCV_BUILD_ROOT="$build_root" XCV_OUT="$build_root/main-job" bash "$root/scripts/run.sh" \
+     --suite quick && [[ -s "$build_root/main-job/eval_report.json" ]]; then
+  passed=$((passed + 1))
+else
+  echo "test: main job failed" >&2
+  failed=$((failed + 1))
+fi
 
 configure_build sanitize "$root" "$build_root/sanitize" \
   -DCMAKE_BUILD_TYPE=RelWithDebInfo -DXCV_SANITIZE=address,undefined \
