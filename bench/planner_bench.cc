@@ -144,7 +144,7 @@ BENCHMARK(BM_PlannerStep)
     ->MinTime(2.0);
 
 // The machine's floor for the same measurement: a fixed arithmetic kernel of about the planner
-// step's median (a chain of 60 sin calls, no memory traffic, no branches that depend on data),
+// step's median (a chain of 200 sin calls, no memory traffic, no branches that depend on data),
 // timed step by step exactly like the planner, as many steps per dig. Whatever its worst step
 // exceeds its median by is the machine (preemption, hypervisor pauses), not the code.
 void BM_FixedKernel(benchmark::State& state) {
@@ -153,7 +153,7 @@ void BM_FixedKernel(benchmark::State& state) {
   TimeDigs(
       state, rec.inputs.size() - 1, [] {},
       [&](std::size_t) {
-        for (int i = 0; i < 60; ++i) x = std::sin(x) + 0.5;
+        for (int i = 0; i < 200; ++i) x = std::sin(x) + 0.5;
         benchmark::DoNotOptimize(x);
       });
 }
