@@ -147,6 +147,7 @@ TEST(ExportHeader, EveryNumberMatches) {
   EXPECT_TRUE(Near(h.planner.modulation_onset, j.planner.modulation_onset));
   EXPECT_TRUE(Near(h.planner.recovery_time, j.planner.recovery_time));
   EXPECT_TRUE(Near(h.planner.recovery_band, j.planner.recovery_band));
+  EXPECT_TRUE(Near(h.planner.min_cut_area, j.planner.min_cut_area));
   EXPECT_EQ(h.provenance.description, j.provenance.description);
   EXPECT_EQ(h.provenance.created, j.provenance.created);
   // Embedded test vectors.

@@ -3,6 +3,7 @@
 // targets, determinism, and bad input.
 #include "xcv/offline/train.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -156,6 +157,16 @@ TEST(TrainOptions, ValidationNamesTheField) {
   }
   o.bucket_knots = 0;  // no schedule: the planner uses the Sec. III-C rule
   EXPECT_TRUE(o.IsValid(&why)) << why;
+  for (const double area : {0.05, 11.0, std::nan("")}) {
+    o = TrainOptions{};
+    o.min_cut_area = area;
+    EXPECT_FALSE(o.IsValid(&why)) << area;
+    EXPECT_NE(why.find("min_cut_area"), std::string::npos) << why;
+  }
+  for (const double area : {-1.0, 0.0, 1.2}) {
+    o.min_cut_area = area;
+    EXPECT_TRUE(o.IsValid(&why)) << why;
+  }
 }
 
 // --- the whole pipeline on the shipped data set
@@ -251,6 +262,47 @@ TEST_F(ShippedTraining, BucketScheduleRecoversTheExpertsLever) {
     EXPECT_LT(d.rms_bucket_error, 0.05) << d.name;
   }
   EXPECT_GT(o.held_out.mean_rms_bucket_error, 0.0);
+}
+
+// The experts' cuts (their tooth paths on their own scans' profiles), recomputed here from the
+// demo's profile samples (linear, ends held) with the trapezoid rule: every expert filled a
+// bucket (1.9 m^3 over a 1.55 m cut width: 1.23 m^2 of section), none cut twice that; the model's
+// planner.min_cut_area is their median.
+TEST_F(ShippedTraining, TheMinimumCutIsTheExpertsMedianCut) {
+  ASSERT_TRUE(status_->ok()) << status_->ToString();
+  const TrainOutcome& o = *outcome_;
+  auto height = [](const Demo& d, double x) {
+    const std::vector<double>& xs = d.profile_x;
+    const std::vector<double>& ys = d.profile_y;
+    if (x <= xs.front()) return ys.front();
+    if (x >= xs.back()) return ys.back();
+    const auto i = static_cast<std::size_t>(std::upper_bound(xs.begin(), xs.end(), x) -
+                                            xs.begin());
+    const double t = (x - xs[i - 1]) / (xs[i] - xs[i - 1]);
+    return ys[i - 1] + t * (ys[i] - ys[i - 1]);
+  };
+  std::vector<double> fitted;
+  for (const Demo& d : o.demos) {
+    double area = 0.0;
+    for (Eigen::Index k = 1; k < d.tip.rows(); ++k) {
+      const double d0 = std::max(0.0, height(d, d.tip(k - 1, 0)) - d.tip(k - 1, 1));
+      const double d1 = std::max(0.0, height(d, d.tip(k, 0)) - d.tip(k, 1));
+      area += 0.5 * (d0 + d1) * std::abs(d.tip(k, 0) - d.tip(k - 1, 0));
+    }
+    EXPECT_NEAR(d.cut_area, area, 0.01 * area) << d.name;  // the planner's 2 cm grid
+    EXPECT_GT(d.cut_area, 1.0) << d.name;
+    EXPECT_LT(d.cut_area, 2.5) << d.name;
+    EXPECT_GT(d.planned_cut_area, 0.0) << d.name;
+    if (d.role != DemoRole::kHeldOut) fitted.push_back(d.cut_area);
+  }
+  std::sort(fitted.begin(), fitted.end());
+  const std::size_t n = fitted.size();
+  const double median = n % 2 == 1 ? fitted[n / 2] : 0.5 * (fitted[n / 2 - 1] + fitted[n / 2]);
+  EXPECT_EQ(o.expert_cut_area, median);
+  EXPECT_EQ(o.min_cut_area, median);  // TrainOptions::min_cut_area < 0: the experts'
+  Model model;
+  ASSERT_TRUE(ModelFromOutcome(o, Machine(), "test", &model).ok());
+  EXPECT_EQ(model.planner.min_cut_area, median);
 }
 
 TEST_F(ShippedTraining, ModelFileRoundTripsAndReplansTheSame) {

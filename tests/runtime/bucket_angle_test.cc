@@ -185,6 +185,58 @@ TEST(TerrainProfile, GridSetUpAndHeight) {
   EXPECT_FALSE(p.SetFromSamples(nullptr, ys, 3, 2.0, 0.25, 25));
 }
 
+// CutArea against closed forms: a box-shaped dig, a parabola below flat ground and below a
+// slope (the integral of the depth over x), paths above or off the ground, a second pass.
+TEST(CutArea, MatchesTheClosedFormSections) {
+  TerrainProfile flat;
+  ASSERT_TRUE(flat.Reset(0.0, 0.02, 701, 0.0));  // y = 0 over x = 0-14 m
+  // Down 0.5 m at x = 2, drag to x = 5, up: 3 m x 0.5 m (the vertical legs add nothing).
+  const Vec2 box[] = {{2.0, 0.0}, {2.0, -0.5}, {5.0, -0.5}, {5.0, 0.0}};
+  EXPECT_NEAR(CutArea(flat, box, 4), 1.5, 1e-12);
+  // The same drag the other way (toward the machine, as a dig goes) cuts the same.
+  const Vec2 back[] = {{5.0, 0.0}, {5.0, -0.5}, {2.0, -0.5}, {2.0, 0.0}};
+  EXPECT_NEAR(CutArea(flat, back, 4), 1.5, 1e-12);
+  // y = -(x - 2)(6 - x) / 4 on [2, 6]: the integral of the depth is 4^3 / 24 = 8/3 m^2; 801
+  // points, the trapezoid rule's error (4^3 / 12 / 800^2 x |y''| = 0.5) is about 4e-6.
+  std::vector<Vec2> parabola(801);
+  for (std::size_t k = 0; k < parabola.size(); ++k) {
+    const double x = 2.0 + 4.0 * static_cast<double>(k) / 800.0;
+    parabola[k] = Vec2(x, -(x - 2.0) * (6.0 - x) / 4.0);
+  }
+  EXPECT_NEAR(CutArea(flat, parabola.data(), parabola.size()), 8.0 / 3.0, 1e-5);
+  // Below a 20 deg slope through (2, 0): the same parabola hung from the slope cuts the same.
+  TerrainProfile slope;
+  ASSERT_TRUE(slope.Reset(0.0, 0.02, 701, 0.0));
+  const double a = std::tan(20.0 * kDeg);
+  for (int i = 0; i < slope.nodes(); ++i) {
+    ASSERT_TRUE(slope.SetNodeHeight(i, a * (slope.node_x(i) - 2.0)));
+  }
+  std::vector<Vec2> hung = parabola;
+  for (Vec2& p : hung) p.y() += a * (p.x() - 2.0);
+  EXPECT_NEAR(CutArea(slope, hung.data(), hung.size()), 8.0 / 3.0, 1e-5);
+  // Above the ground: nothing; half of the box above: half of it.
+  std::vector<Vec2> above = parabola;
+  for (Vec2& p : above) p.y() = 1.0 - p.y();
+  EXPECT_EQ(CutArea(flat, above.data(), above.size()), 0.0);
+  const Vec2 half[] = {{2.0, -0.5}, {3.5, -0.5}, {3.5, 0.5}, {5.0, 0.5}};
+  EXPECT_NEAR(CutArea(flat, half, 4), 0.75, 1e-12);
+  // Off the profile (x > 14 m) a point's depth is 0: a segment from 1 m deep at x = 13 to off
+  // the profile at x = 16 counts as a trapezoid from 1 to 0 over 3 m.
+  const Vec2 off[] = {{13.0, -1.0}, {16.0, -1.0}};
+  EXPECT_NEAR(CutArea(flat, off, 2), 1.5, 1e-12);
+  const Vec2 inside_then_off[] = {{12.0, -1.0}, {14.0, -1.0}, {16.0, -1.0}};
+  EXPECT_NEAR(CutArea(flat, inside_then_off, 3), 2.0 + 0.5 * 2.0, 1e-12);
+  // A second pass over the same x counts again.
+  const Vec2 twice[] = {{2.0, -0.5}, {5.0, -0.5}, {2.0, -0.5}};
+  EXPECT_NEAR(CutArea(flat, twice, 3), 3.0, 1e-12);
+  // Degenerate input.
+  EXPECT_EQ(CutArea(flat, box, 1), 0.0);
+  EXPECT_EQ(CutArea(flat, nullptr, 4), 0.0);
+  const Vec2 nan_point[] = {{2.0, -0.5}, {kNaN, -0.5}, {5.0, -0.5}};
+  EXPECT_EQ(CutArea(flat, nan_point, 3), 0.0);
+  EXPECT_EQ(CutArea(TerrainProfile{}, box, 4), 0.0);
+}
+
 TEST(TerrainProfile, CarveRemovesTheSoilUnderThePathOnly) {
   TerrainProfile p = Flat(0.0);
   // Above the surface: nothing changes.

@@ -160,6 +160,7 @@ TEST(PlannerParams, DefaultsAndChecks) {
   p.modulation_onset = 0.8;
   p.recovery_time = 1.5;
   p.recovery_band = 0.4;
+  p.min_cut_area = 1.25;
   ASSERT_TRUE(ParsePlannerParams(PlannerParamsToJson(p), "planner", &back).ok());
   EXPECT_FALSE(back.modulation);
   EXPECT_EQ(back.retreat_factor, p.retreat_factor);
@@ -169,6 +170,7 @@ TEST(PlannerParams, DefaultsAndChecks) {
   EXPECT_EQ(back.modulation_onset, 0.8);
   EXPECT_EQ(back.recovery_time, 1.5);
   EXPECT_EQ(back.recovery_band, 0.4);
+  EXPECT_EQ(back.min_cut_area, 1.25);
   // A file written before the lead: the paper's modulation (no lead), the default filter.
   Json old = PlannerParamsToJson(p);
   old.erase("force_lead");
@@ -177,7 +179,9 @@ TEST(PlannerParams, DefaultsAndChecks) {
   old.erase("modulation_onset");
   old.erase("recovery_time");
   old.erase("recovery_band");
+  old.erase("min_cut_area");
   ASSERT_TRUE(ParsePlannerParams(old, "planner", &back).ok());
+  EXPECT_EQ(back.min_cut_area, 0.0);
   EXPECT_EQ(back.force_lead, 0.0);
   EXPECT_EQ(back.force_blend, 0.0);
   EXPECT_EQ(back.modulation_onset, 1.0);
@@ -207,6 +211,17 @@ TEST(PlannerParams, DefaultsAndChecks) {
   p.recovery_band = 0.95;  // above the onset
   EXPECT_FALSE(p.IsValid(&why));
   EXPECT_EQ(why.rfind("recovery_band:", 0), 0u) << why;
+  p.recovery_band = 0.6;
+  p.min_cut_area = 0.05;  // below any bucket's section: rejected
+  EXPECT_FALSE(p.IsValid(&why));
+  EXPECT_EQ(why.rfind("min_cut_area:", 0), 0u) << why;
+  p.min_cut_area = -1.0;
+  EXPECT_FALSE(p.IsValid(&why));
+  Json wrong = PlannerParamsToJson(PlannerParams{});
+  wrong["min_cut_area"] = 20.0;
+  const Status st = ParsePlannerParams(wrong, "payload.planner", &back);
+  EXPECT_NE(st.message().find("payload.planner.min_cut_area"), std::string::npos)
+      << st.ToString();
 }
 
 TEST(MomentumObserverOptionsJson, RoundTripAndNamedErrors) {

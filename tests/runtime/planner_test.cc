@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
+#include <utility>
 
 #include <Eigen/LU>
 #include <gtest/gtest.h>
@@ -496,6 +497,62 @@ TEST(PlannerStart, NeverAboveTheScannedSurface) {
   }
 }
 
+// planner.min_cut_area: a plan that cuts A < min_cut_area of the scanned ground is deepened
+// below it by the factor 1 + min(0.5, min_cut_area / A - 1), ramped in from u = 0.2 to 0.35;
+// points above the ground stay; the preview is the deepened plan and, without modulation, the
+// dig commands it; a minimum below the plan's own cut changes nothing.
+TEST(PlannerCut, MinCutAreaDeepensAPlanThatCutsLess) {
+  Model model = ExampleModel();
+  const PlannerInput now = Sensors(model, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+  Planner plain;
+  ASSERT_TRUE(plain.Init(model).ok());
+  ASSERT_EQ(plain.Begin(FlatScan(), now, 0), PlannerState::kDigging);
+  const NominalPlan& base = plain.nominal();
+  const auto points = static_cast<std::size_t>(base.steps) + 1;
+  const double a0 = plain.plan_cut_area();
+  EXPECT_EQ(a0, CutArea(plain.profile(), base.position.data(), points));
+  ASSERT_GT(a0, 0.2);  // the example's plan digs into the flat scan
+  EXPECT_EQ(plain.plan_deepening(), 0.0);
+  int below = 0;  // points of the deepened part of the plan below the ground
+  const std::pair<double, double> cases[] = {{1.2, 0.2}, {3.0, 0.5}, {0.8, 0.0}};
+  for (const auto& [factor, deepening] : cases) {
+    model.planner.min_cut_area = factor * a0;
+    Planner p;
+    ASSERT_TRUE(p.Init(model).ok());
+    ASSERT_EQ(p.Begin(FlatScan(), now, 0), PlannerState::kDigging);
+    EXPECT_EQ(p.plan_cut_area(), a0);
+    EXPECT_NEAR(p.plan_deepening(), deepening, 1e-12) << factor;
+    const NominalPlan& plan = p.nominal();
+    for (std::size_t k = 0; k < points; ++k) {
+      const Vec2& q = base.position[k];
+      const double u = static_cast<double>(k) / base.steps;
+      const double ramp = std::clamp((u - 0.2) / 0.15, 0.0, 1.0);
+      const double h = plain.profile().Height(q.x());
+      const double y = h > q.y() ? q.y() - ramp * deepening * (h - q.y()) : q.y();
+      if (deepening == 0.0) {
+        ASSERT_EQ(plan.position[k], q) << k;
+      } else {
+        ASSERT_EQ(plan.position[k].x(), q.x()) << k;
+        ASSERT_NEAR(plan.position[k].y(), y, 1e-12) << k;
+      }
+      if (ramp == 1.0 && h > q.y() + 0.05) ++below;
+    }
+    if (deepening > 0.0) {
+      EXPECT_GT(CutArea(plain.profile(), plan.position.data(), points), a0 * 1.05) << factor;
+    }
+    // Without modulation the dig commands the deepened preview.
+    Vec3 pose = p.start_pose();
+    for (int k = 1; k <= plan.steps; ++k) {
+      const PlannerOutput& out = p.Step(Sensors(model, 0.01 * k, pose, Vec3::Zero()));
+      ASSERT_NE(out.state, PlannerState::kFault) << PlannerReasonName(out.reason) << " at " << k;
+      ASSERT_LT((out.tip_target - plan.position[static_cast<std::size_t>(k)]).norm(), 1e-9) << k;
+      if (out.state == PlannerState::kDone) break;
+    }
+    EXPECT_EQ(p.state(), PlannerState::kDone);
+  }
+  EXPECT_GT(below, 100);  // the check above saw a deepened drag
+}
+
 // The example model with a bucket schedule like the scripted expert's lever (phi - th2 from
 // -0.6 rad at the start to -2.4 rad at the end, a little steeper on slopes).
 const Model& ScheduledModel() {
@@ -553,8 +610,12 @@ TEST(PlannerSchedule, CommandsTheModelsBucketScheduleUnlessTheRuleIsAsked) {
 }
 
 TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
-  // The Sec. III-C rule (the example model has no bucket schedule) and the schedule.
-  for (const Model* model : {&ExampleModel(), &ScheduledModel()}) {
+  // The Sec. III-C rule (the example model has no bucket schedule), the schedule, and the
+  // schedule with a deepened plan (planner.min_cut_area far above the plan's cut).
+  Model deepened = ScheduledModel();
+  deepened.planner.min_cut_area = 10.0;
+  const Model* models[] = {&ExampleModel(), &ScheduledModel(), &deepened};
+  for (const Model* model : models) {
     Planner planner;
     ASSERT_TRUE(planner.Init(*model).ok());
     const PlannerInput now = Sensors(*model, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
@@ -572,7 +633,8 @@ TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
     for (const PlannerInput& in : inputs) planner.Step(in);
     EXPECT_EQ(guard.allocations(), 0u);
     EXPECT_EQ(planner.state(), PlannerState::kDone) << PlannerReasonName(planner.output().reason);
-    EXPECT_EQ(planner.bucket_scheduled(), model == &ScheduledModel());
+    EXPECT_EQ(planner.bucket_scheduled(), model != &ExampleModel());
+    EXPECT_EQ(planner.plan_deepening() > 0.0, model == &deepened);
   }
 }
 

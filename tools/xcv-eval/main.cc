@@ -72,6 +72,9 @@ int main(int argc, char** argv) {
        "time constant of the return to the nominal plan [s] (0: off, the paper)"},
       {"--recovery-band", "recovery_band", &P::recovery_band,
        "the return acts below this fraction of F_th [-]"},
+      {"--min-cut-area", "min_cut_area", &P::min_cut_area,
+       "deepen a plan that cuts less than this section of the scanned ground [m^2] (0: off, the "
+       "paper)"},
   };
   const auto overridden = [&planner_overrides](double P::*field) {
     for (const PlannerOverride& o : planner_overrides) {
@@ -176,10 +179,10 @@ int main(int argc, char** argv) {
                 model.trajectory.dmp.c2, c1 >= 0.0 || c2 >= 0.0 ? " (overridden)" : "");
     std::printf(
         "xcv-eval: force lead %g s, filter %g s, force blend %g, onset %g x F_th, recovery %g s "
-        "below %g x F_th%s\n",
+        "below %g x F_th, min cut area %g m^2%s\n",
         model.planner.force_lead, model.planner.force_lead_filter, model.planner.force_blend,
         model.planner.modulation_onset, model.planner.recovery_time, model.planner.recovery_band,
-        planner_overridden ? " (overridden)" : "");
+        model.planner.min_cut_area, planner_overridden ? " (overridden)" : "");
     std::printf("xcv-eval: %s (%s), %zu cases, nominal and modulated\n", model_path.c_str(),
                 model.provenance.description.c_str(), suite.size());
     std::fflush(stdout);
@@ -243,6 +246,8 @@ int main(int argc, char** argv) {
                         {"band", model.planner.recovery_band},
                         {"overridden",
                          overridden(&P::recovery_time) || overridden(&P::recovery_band)}};
+  report["min_cut_area"] = {{"area", model.planner.min_cut_area},
+                            {"overridden", overridden(&P::min_cut_area)}};
   report["pressure_noise"] = options.machine.pressure_noise;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
     return Fail(st.ToString());

@@ -56,11 +56,12 @@ void PrintSummary(const std::string& path, const xcv::Model& m) {
   std::printf(
       "  planner      modulation %s, retreat above %.3g x F_th, sensor age <= %.3g s, bucket "
       "rate <= %.3g rad/s, force lead %.3g s (dF/dt filter %.3g s), force blend %.3g, "
-      "modulation from %.3g x F_th, recovery %.3g s below %.3g x F_th\n",
+      "modulation from %.3g x F_th, recovery %.3g s below %.3g x F_th, min cut area %.3g "
+      "m^2\n",
       m.planner.modulation ? "on" : "off", m.planner.retreat_factor, m.planner.max_sensor_age,
       m.planner.max_bucket_rate, m.planner.force_lead, m.planner.force_lead_filter,
       m.planner.force_blend, m.planner.modulation_onset, m.planner.recovery_time,
-      m.planner.recovery_band);
+      m.planner.recovery_band, m.planner.min_cut_area);
   std::printf("  provenance   %s %s, %s\n", m.provenance.tool.c_str(),
               m.provenance.tool_version.c_str(), m.provenance.created.c_str());
   std::printf("  description  %s\n", m.provenance.description.c_str());

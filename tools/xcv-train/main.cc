@@ -104,6 +104,10 @@ int main(int argc, char** argv) {
                  "knots of the experts' bucket schedule the planner follows (0: none, the "
                  "planner uses the Sec. III-C rule; docs/bucket_angle.md)")
       ->capture_default_str();
+  app.add_option("--min-cut-area", o.min_cut_area,
+                 "the model's planner.min_cut_area [m^2]: the planner deepens a plan that cuts "
+                 "less of the scanned ground; < 0: the experts' median cut, 0: off")
+      ->capture_default_str();
   app.add_option("--epochs", o.trainer.max_epochs, "maximum epochs")->capture_default_str();
   app.add_option("--patience", o.trainer.patience, "early-stopping patience [epochs]")
       ->capture_default_str();

@@ -177,7 +177,8 @@ HeaderArrays ArraysOf(const Model& m) {
   a.modulation = m.planner.modulation;
   a.planner = {m.planner.retreat_factor, m.planner.max_sensor_age, m.planner.max_bucket_rate,
                m.planner.force_lead, m.planner.force_lead_filter, m.planner.force_blend,
-               m.planner.modulation_onset, m.planner.recovery_time, m.planner.recovery_band};
+               m.planner.modulation_onset, m.planner.recovery_time, m.planner.recovery_band,
+               m.planner.min_cut_area};
   const Provenance& p = m.provenance;
   a.provenance = {p.tool, p.tool_version, p.created, p.description, p.training_data_digest};
   for (const MlpTestVector& v : m.mlp_vectors) {
@@ -284,8 +285,9 @@ std::string HeaderText(const HeaderArrays& a, const Model& m, const std::string&
   PrintDoubles("kDigTask", "dig task extraction (DigTaskParams)", a.dig_task, 1, &task_names, &h);
   PrintDoubles("kPlanner",
                "planner: retreat_factor, max_sensor_age, max_bucket_rate, force_lead, "
-               "force_lead_filter, force_blend, modulation_onset, recovery_time, recovery_band",
-               a.planner, 9, nullptr, &h);
+               "force_lead_filter, force_blend, modulation_onset, recovery_time, recovery_band, "
+               "min_cut_area",
+               a.planner, 10, nullptr, &h);
   PrintStrings("kProvenance",
                "provenance: tool, tool_version, created, description, training_data_digest",
                a.provenance, &h);

@@ -10,10 +10,12 @@
 
 #include <Eigen/Cholesky>
 
+#include "xcv/bucket_angle.h"
 #include "xcv/kinematics.h"
 #include "xcv/offline/h5_tree.h"
 #include "xcv/offline/identify.h"
 #include "xcv/offline/model_draft.h"
+#include "xcv/planner.h"
 #include "xcv/sha256.h"
 #include "xcv/types.h"
 
@@ -205,6 +207,21 @@ StartModel FitStartModel(const std::vector<const Demo*>& demos, double ridge) {
 }
 
 // The demos' phi - th2 at `knots` points of the normalised time, each affine in the task.
+// What `path` (rows (x, y), frame O) cuts out of the demo's scanned ground, as the planner
+// measures its own plan (planner.min_cut_area); 0 if the scan has no usable profile.
+double CutOfScan(const Demo& d, const Eigen::Matrix<double, Eigen::Dynamic, 2>& path) {
+  auto ground = std::make_unique<TerrainProfile>();
+  if (!PlannerGroundProfile(d.profile_x.data(), d.profile_y.data(),
+                            static_cast<int>(d.profile_x.size()), ground.get())) {
+    return 0.0;
+  }
+  std::vector<Vec2> points(static_cast<std::size_t>(path.rows()));
+  for (Eigen::Index k = 0; k < path.rows(); ++k) {
+    points[static_cast<std::size_t>(k)] = path.row(k).transpose();
+  }
+  return CutArea(*ground, points.data(), points.size());
+}
+
 BucketSchedule FitBucketSchedule(const std::vector<const Demo*>& demos, int knots, double ridge) {
   BucketSchedule schedule;
   if (knots == 0 || demos.empty()) return schedule;
@@ -330,6 +347,10 @@ bool TrainOptions::IsValid(std::string* why) const {
   if (!(start_ridge >= 0.0 && std::isfinite(start_ridge))) return fail("start_ridge: must be >= 0");
   if (bucket_knots != 0 && (bucket_knots < 2 || bucket_knots > kMaxBucketKnots)) {
     return fail("bucket_knots: must be 0 or in [2, 64]");
+  }
+  if (!std::isfinite(min_cut_area) ||
+      (min_cut_area > 0.0 && (min_cut_area < 0.1 || min_cut_area > 10.0))) {
+    return fail("min_cut_area: must be < 0 (the experts'), 0 (off) or in [0.1, 10] m^2");
   }
   TrainerOptions t = trainer;
   t.validation_groups.clear();
@@ -605,7 +626,9 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
     if (tm.Rollout(d.task, p0, plan.get()) == DmpStatus::kOk) {
       d.planned = PlanPositions(*plan);
       d.rms_planned_error = RmsDistance(d.planned, d.tip, rows, nullptr);
+      d.planned_cut_area = CutOfScan(d, d.planned);
     }
+    d.cut_area = CutOfScan(d, d.tip);
     d.outside_range = !range.Contains(d.task);
     if (!tm.bucket_schedule.empty()) {
       double sum = 0.0;
@@ -618,6 +641,22 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
       d.rms_bucket_error = std::sqrt(sum / static_cast<double>(rows));
     }
   }
+  // planner.min_cut_area: the experts' median cut (the fitted demos').
+  std::vector<double> cuts;
+  for (const Demo* d : fit) cuts.push_back(d->cut_area);
+  std::sort(cuts.begin(), cuts.end());
+  const std::size_t mid = cuts.size() / 2;
+  out.expert_cut_area = cuts.size() % 2 == 1 ? cuts[mid] : 0.5 * (cuts[mid - 1] + cuts[mid]);
+  out.min_cut_area = options.min_cut_area < 0.0 ? out.expert_cut_area : options.min_cut_area;
+  if (out.min_cut_area > 0.0 && !(out.min_cut_area >= 0.1 && out.min_cut_area <= 10.0)) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         Format("the experts' median cut is %.3g m^2, outside [0.1, 10]: check "
+                                "the scans' profiles, or set min_cut_area",
+                                out.min_cut_area));
+  }
+  say(Format("experts' cut of their scans: median %.3f m^2 (%.3f to %.3f); planner.min_cut_area "
+             "%.3f m^2",
+             out.expert_cut_area, cuts.front(), cuts.back(), out.min_cut_area));
   out.train = Summarise(out.demos, DemoRole::kTrain);
   out.validation = Summarise(out.demos, DemoRole::kValidation);
   out.held_out = Summarise(out.demos, DemoRole::kHeldOut);
@@ -702,6 +741,7 @@ Status ModelFromOutcome(const TrainOutcome& outcome, const MachineConfig& machin
   m.machine = machine;
   m.trajectory = outcome.trajectory;
   m.dig_task = outcome.dig_task;
+  m.planner.min_cut_area = outcome.min_cut_area;
   m.provenance.tool = "xcv-train";
 #ifdef XCV_VERSION
   m.provenance.tool_version = XCV_VERSION;
@@ -756,6 +796,8 @@ Json TrainReportToJson(const TrainOutcome& o, const TrainOptions& options) {
                      {"exit_step", d.exit_step},
                      {"start", {d.tip(0, 0), d.tip(0, 1)}},
                      {"goal_offset_m", d.goal_offset},
+                     {"cut_area_m2", d.cut_area},
+                     {"planned_cut_area_m2", d.planned_cut_area},
                      {"rms_tip_error_m", d.rms_tip_error},
                      {"max_tip_error_m", d.max_tip_error},
                      {"rms_in_soil_error_m", d.rms_in_soil_error},
@@ -788,6 +830,8 @@ Json TrainReportToJson(const TrainOutcome& o, const TrainOptions& options) {
        {{"slope_deg",
          {tm.task_range.slope_min * 180.0 / kPi, tm.task_range.slope_max * 180.0 / kPi}},
         {"depth_m", {tm.task_range.depth_min, tm.task_range.depth_max}}}},
+      {"cut_area",
+       {{"expert_median_m2", o.expert_cut_area}, {"min_cut_area_m2", o.min_cut_area}}},
       {"force_threshold",
        {{"source", o.force_threshold_source},
         {"coefficients",

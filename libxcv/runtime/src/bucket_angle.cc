@@ -272,6 +272,23 @@ double TerrainProfile::Height(double x) const noexcept {
   return h_[Index(i)] + t * (h_[Index(i + 1)] - h_[Index(i)]);
 }
 
+double CutArea(const TerrainProfile& ground, const Vec2* points, std::size_t n) noexcept {
+  if (points == nullptr || n < 2) return 0.0;
+  auto depth = [&ground](const Vec2& p) {
+    const double h = ground.Height(p.x());
+    return h > p.y() ? h - p.y() : 0.0;  // NaN (off the profile): 0
+  };
+  double area = 0.0;
+  double d_prev = depth(points[0]);
+  for (std::size_t k = 1; k < n; ++k) {
+    if (!points[k].allFinite()) return 0.0;
+    const double d = depth(points[k]);
+    area += 0.5 * (d + d_prev) * std::abs(points[k].x() - points[k - 1].x());
+    d_prev = d;
+  }
+  return points[0].allFinite() ? area : 0.0;
+}
+
 // ---------------------------------------------------------------------------------------------
 // CollisionTriangle
 

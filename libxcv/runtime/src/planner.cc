@@ -22,6 +22,12 @@ constexpr int kHeadingStep = 20;
 // trained ground (1e-6 deg outside after round 2 of slope28) and a trench a little deeper.
 constexpr double kRecoverySlopeMargin = 2.0 * kPi / 180.0;  // [rad]
 constexpr double kRecoveryDepthMargin = 0.1;                // [m]
+// planner.min_cut_area: the largest deepening below the scanned ground [-] and the phase over
+// which it ramps in (0 before u = kDeepenStart, full from kDeepenFull): the plunge stays as
+// planned, the drag goes deeper (docs/evaluation.md).
+constexpr double kDeepenMax = 0.5;
+constexpr double kDeepenStart = 0.2;
+constexpr double kDeepenFull = 0.35;
 
 bool Finite(const Vec3& v) noexcept { return v.allFinite(); }
 
@@ -102,6 +108,7 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
   XCV_RETURN_IF_ERROR(extractor_->Init(model_.dig_task, max_scan_points).WithContext("dig_task"));
   plan_ = std::make_unique<NominalPlan>();
   profile_ = std::make_unique<TerrainProfile>();
+  ground_ = std::make_unique<TerrainProfile>();
   profile_x_.assign(kMaxProfileBins, 0.0);
   profile_y_.assign(kMaxProfileBins, 0.0);
   triangle_ = CollisionTriangle::FromBucket(model_.machine.bucket);
@@ -148,10 +155,10 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
     profile_x_[static_cast<std::size_t>(i)] = trench.profile_x(i);
     profile_y_[static_cast<std::size_t>(i)] = trench.profile_y(i);
   }
-  if (!profile_->SetFromSamples(profile_x_.data(), profile_y_.data(), n, kProfileX0, kProfileDx,
-                                kProfileNodes)) {
+  if (!PlannerGroundProfile(profile_x_.data(), profile_y_.data(), n, profile_.get())) {
     return Fail(PlannerState::kFault, PlannerReason::kScanUnusable);
   }
+  *ground_ = *profile_;
   // p0(T), lowered onto the scanned surface if it lies above it: a demo's dig starts where its
   // tooth reaches the scanned surface (xcv-train's segmentation), never in the air.
   start_ = tm.start_model.Predict(task_.task);
@@ -159,6 +166,16 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   if (options_.start_on_surface && surface < start_.y()) start_.y() = surface;
   if (tm.Rollout(task_.task, start_, plan_.get()) != DmpStatus::kOk) {
     return Fail(PlannerState::kFault, PlannerReason::kPlanFailed);
+  }
+  // planner.min_cut_area: a plan that cuts less than that is deepened below the scan (the
+  // preview too, so the recovery and the evaluation see the plan the dig follows).
+  const auto points = static_cast<std::size_t>(plan_->steps) + 1;
+  cut_area_ = CutArea(*ground_, plan_->position.data(), points);
+  deepen_ = params_.min_cut_area > 0.0 && cut_area_ > 0.0
+                ? std::clamp(params_.min_cut_area / cut_area_ - 1.0, 0.0, kDeepenMax)
+                : 0.0;
+  for (std::size_t k = 0; k < points && deepen_ > 0.0; ++k) {
+    plan_->position[k] = Deepened(plan_->position[k], static_cast<int>(k));
   }
   // First bucket angle: the schedule's at u = 0, or the rule's for the plan's early heading;
   // the start pose must be reachable.
@@ -238,6 +255,20 @@ BucketAngleResult Planner::WantedPhi(const Vec2& tip, const Vec2& velocity,
   return r;
 }
 
+bool PlannerGroundProfile(const double* xs, const double* ys, int n,
+                          TerrainProfile* out) noexcept {
+  return out != nullptr && out->SetFromSamples(xs, ys, n, kProfileX0, kProfileDx, kProfileNodes);
+}
+
+Vec2 Planner::Deepened(const Vec2& p, int step) const noexcept {
+  if (!(deepen_ > 0.0)) return p;
+  const double u = static_cast<double>(step) / model_.trajectory.dmp.NominalSteps();
+  const double ramp = std::clamp((u - kDeepenStart) / (kDeepenFull - kDeepenStart), 0.0, 1.0);
+  const double h = ground_->Height(p.x());
+  if (!(h > p.y())) return p;  // above the ground or off the profile (NaN)
+  return Vec2(p.x(), p.y() - ramp * deepen_ * (h - p.y()));
+}
+
 bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept {
   // The carved profile is the rule's terrain; the schedule does not read it.
   if (carve && !scheduled_) profile_->Carve(last_tip_, tip);
@@ -315,8 +346,8 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
     // recovery_band <= modulation_onset, so eq. 12 gives zero here), back toward the nominal
     // plan at the same step (eq. 11 integrates C into the position for good otherwise).
     const Vec2& planned = plan_->position[static_cast<std::size_t>(std::min(steps_, plan_->steps))];
-    out_.coupling = RecoveryTerm(dmp_.position() - planned, dmp_.frame(), model_.trajectory.dmp,
-                                 params_.recovery_time);
+    out_.coupling = RecoveryTerm(Deepened(dmp_.position(), steps_) - planned, dmp_.frame(),
+                                 model_.trajectory.dmp, params_.recovery_time);
   } else {
     // Eq. (12)-(13) from planner.modulation_onset x F_th, along the normal turned toward the
     // observed force by planner.force_blend.
@@ -332,7 +363,7 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
   ++steps_;
   out_.step = steps_;
   out_.phase = dmp_.phase();
-  if (!Target(dmp_.position(), dmp_.velocity(), true)) {
+  if (!Target(Deepened(dmp_.position(), steps_), dmp_.velocity(), true)) {
     Fail(PlannerState::kFault, PlannerReason::kTargetUnreachable);
     return out_;
   }

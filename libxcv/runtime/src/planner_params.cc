@@ -38,6 +38,10 @@ bool PlannerParams::IsValid(std::string* why) const {
       recovery_band > modulation_onset) {
     return fail("recovery_band: must be in [0, modulation_onset]");
   }
+  if (!std::isfinite(min_cut_area) || min_cut_area < 0.0 || min_cut_area > 10.0 ||
+      (min_cut_area > 0.0 && min_cut_area < 0.1)) {
+    return fail("min_cut_area: must be 0 (off) or in [0.1, 10] m^2");
+  }
   return true;
 }
 
@@ -48,10 +52,12 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
   XCV_RETURN_IF_ERROR(CheckKnownKeys(
       j, path,
       {"modulation", "retreat_factor", "max_sensor_age", "max_bucket_rate", "force_lead",
-       "force_lead_filter", "force_blend", "modulation_onset", "recovery_time", "recovery_band"}));
+       "force_lead_filter", "force_blend", "modulation_onset", "recovery_time", "recovery_band",
+       "min_cut_area"}));
   PlannerParams p;
-  // Files written before the lead, the blend, the onset and the recovery: the paper's
-  // modulation (the lead's filter and the recovery band keep their defaults).
+  // Files written before the lead, the blend, the onset, the recovery and the cut area: the
+  // paper's planner (the lead's filter and the recovery band keep their defaults;
+  // min_cut_area's default is already 0).
   p.force_lead = 0.0;
   p.force_blend = 0.0;
   p.modulation_onset = 1.0;
@@ -66,6 +72,7 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
   XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "modulation_onset", &p.modulation_onset));
   XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "recovery_time", &p.recovery_time));
   XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "recovery_band", &p.recovery_band));
+  XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "min_cut_area", &p.min_cut_area));
   std::string why;
   if (!p.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, why));
   *out = p;
@@ -82,7 +89,8 @@ Json PlannerParamsToJson(const PlannerParams& p) {
               {"force_blend", p.force_blend},
               {"modulation_onset", p.modulation_onset},
               {"recovery_time", p.recovery_time},
-              {"recovery_band", p.recovery_band}};
+              {"recovery_band", p.recovery_band},
+              {"min_cut_area", p.min_cut_area}};
 }
 
 }  // namespace xcv

@@ -93,6 +93,14 @@ class TerrainProfile {
   std::array<double, kMaxNodes> h_{};
 };
 
+/// The section [m^2] a path of `n` points (frame O [m]) cuts out of `ground`: the sum over its
+/// segments of |dx| times the mean depth of their end points below the ground (max(0, h - y);
+/// 0 where the ground is NaN, i.e. off the profile). What the path would remove if the bucket
+/// kept all of it; a path that passes the same x twice below the ground counts it twice. The
+/// planner's minimum cut (planner.min_cut_area) and xcv-train's measure of the experts' cuts.
+/// 0 for n < 2 or any non-finite point. At most n height look-ups.
+double CutArea(const TerrainProfile& ground, const Vec2* points, std::size_t n) noexcept;
+
 /// Collision triangle of the bucket: the config's triangle (tooth, heel, back) of the bucket
 /// frame (origin P3, x toward the tooth; BucketSpec), stored relative to the tooth tip because
 /// the search rotates the bucket about the tooth. The tooth vertex is the origin.

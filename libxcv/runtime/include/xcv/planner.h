@@ -5,13 +5,15 @@
 //   Init(model)                      set-up: allocates everything (observer, extractor, plan)
 //   Begin(scan, sensors)             T from the scan (xcv/dig_task.h), terrain profile, start
 //                                    p0(T) (not above the scanned surface), nominal plan
-//                                    (preview); -> kDigging
+//                                    (preview; deepened below the scan if it cuts less than
+//                                    planner.min_cut_area); -> kDigging
 //   Step(sensors) every 10 ms        checks -> observer -> F_xcv -> lead (xcv/force_lead.h)
 //                                    -> C (eq. 12-13; from planner.modulation_onset x F_th,
 //                                    turned toward the observed force by
 //                                    planner.force_blend; below planner.recovery_band x
 //                                    F_th back toward the nominal plan) -> DMP step
-//                                    (eq. 10-11) -> carve + bucket angle (Sec. III-C, or
+//                                    (eq. 10-11; + the plan's deepening) -> carve + bucket
+//                                    angle (Sec. III-C, or
 //                                    the model's bucket schedule) -> IK -> joint targets
 //
 // State machine:
@@ -118,6 +120,13 @@ struct PlannerOptions {
   BucketAngleOptions bucket;
 };
 
+/// The planner's terrain profile of a scan's binned trench profile (TerrainFeatureExtractor::
+/// profile_x / profile_y: n >= 2 samples, x ascending): 2 cm nodes over x = 1-15 m of frame O,
+/// the end samples' heights held beyond them. What the bucket angle and planner.min_cut_area
+/// see; xcv-train measures the experts' cuts on the same. False (profile empty) on bad input.
+bool PlannerGroundProfile(const double* xs, const double* ys, int n,
+                          TerrainProfile* out) noexcept;
+
 class Planner {
  public:
   Planner();
@@ -158,6 +167,11 @@ class Planner {
   const NominalPlan& nominal() const noexcept { return *plan_; }
   /// The scan's trench profile; carved along the dig only when the bucket angle is the rule's.
   const TerrainProfile& profile() const noexcept { return *profile_; }
+  /// The network's plan's cut of the scanned ground [m^2] (CutArea) and the factor by which the
+  /// plan was deepened below it for planner.min_cut_area (0: not deepened; nominal() and the
+  /// targets include it).
+  double plan_cut_area() const noexcept { return cut_area_; }
+  double plan_deepening() const noexcept { return deepen_; }
   const MomentumObserver& observer() const noexcept { return *observer_; }
   const Kinematics& kinematics() const noexcept { return *kin_; }
   bool modulation() const noexcept { return modulation_; }
@@ -171,6 +185,8 @@ class Planner {
   // The bucket angle the dig asks for at `tip` moving with `velocity` after `steps_` steps: the
   // schedule's (kOk; kNoReachableAngle with last_phi if it has no solution) or the rule's.
   BucketAngleResult WantedPhi(const Vec2& tip, const Vec2& velocity, double last_phi) noexcept;
+  // `p` of step `step` deepened below the scanned ground for planner.min_cut_area.
+  Vec2 Deepened(const Vec2& p, int step) const noexcept;
 
   bool ready_ = false;
   Model model_;
@@ -181,6 +197,7 @@ class Planner {
   std::unique_ptr<DigTaskExtractor> extractor_;
   std::unique_ptr<NominalPlan> plan_;
   std::unique_ptr<TerrainProfile> profile_;
+  std::unique_ptr<TerrainProfile> ground_;  // the scanned profile, never carved
   std::vector<double> profile_x_, profile_y_;  // trench bins for SetFromSamples, sized by Init
   CollisionTriangle triangle_;
   Dmp2 dmp_;
@@ -188,6 +205,8 @@ class Planner {
   DigTask task_;
   bool in_range_ = false;
   bool recover_ = false;  // planner.recovery_time on and T near the trained range
+  double cut_area_ = 0.0;  // [m^2] the network's plan's
+  double deepen_ = 0.0;    // planner.min_cut_area's factor, 0: off
   bool modulation_ = true;
   bool scheduled_ = false;
   Vec2 start_ = Vec2::Zero();

@@ -13,10 +13,11 @@
 //                               // observed force's direction
 //    "modulation_onset": 0.9,   // eq. (12) modulates above modulation_onset x F_th
 //    "recovery_time": 0.5,      // [s] back to the nominal plan below recovery_band x F_th
-//    "recovery_band": 0.6}
-// The last six are optional (files written before them: force_lead 0, force_blend 0,
-// modulation_onset 1 and recovery_time 0, the paper's modulation; force_lead_filter 0.05 and
-// recovery_band 0.6).
+//    "recovery_band": 0.6,
+//    "min_cut_area": 1.45}      // [m^2] deepen a plan that cuts less; xcv-train: the experts'
+// The last seven are optional (files written before them: force_lead 0, force_blend 0,
+// modulation_onset 1, recovery_time 0 and min_cut_area 0, the paper's planner;
+// force_lead_filter 0.05 and recovery_band 0.6).
 #pragma once
 
 #include <string>
@@ -68,6 +69,15 @@ struct PlannerParams {
   double recovery_time = 0.5;
   /// Fraction of F_th(T) below which the recovery acts; in [0, modulation_onset].
   double recovery_band = 0.6;
+  /// Smallest cut [m^2] of the nominal plan (xcv/bucket_angle.h CutArea: the section between
+  /// the scanned ground and the plan). A plan for the scan that cuts A < min_cut_area is
+  /// deepened below the scanned ground by the factor 1 + min(0.5, min_cut_area / A - 1), ramped
+  /// in over the phase 0.2-0.35 so that the plunge stays as planned (the preview plan included):
+  /// the network's plan for some task parameters cuts far less than the experts did (slope28's
+  /// held-out cycle: 0.52 against the expert's 1.27 m^2). xcv-train sets it to the median of
+  /// the experts' cuts (their tooth paths on their scans); 0: off (the paper). 0 or in
+  /// [0.1, 10].
+  double min_cut_area = 0.0;
 
   /// True if every value is finite and in range; otherwise `why` (optional) names the field
   /// ("retreat_factor: must be > 1").

@@ -118,6 +118,9 @@ struct TrainOptions {
   /// the normalised dig, affine in T, fitted like the start model); 0: none (the planner uses
   /// the Sec. III-C rule). 41: one knot per 0.2 s of an 8 s dig.
   int bucket_knots = 41;
+  /// The model's planner.min_cut_area [m^2]: < 0 the median of the fitted demos' cuts (the
+  /// experts' tooth paths on their scans, CutArea on PlannerGroundProfile), 0 off, > 0 this.
+  double min_cut_area = -1.0;
 
   /// Every value finite and in range; otherwise `why` (optional) names the field.
   bool IsValid(std::string* why) const;
@@ -151,6 +154,8 @@ struct Demo {
   double rms_planned_error = 0.0;  ///< RMS |planned - tip|
   double rms_bucket_error = 0.0;   ///< RMS of the bucket schedule - bucket [rad] (0: none)
   double goal_offset = 0.0;        ///< |p_g - tip(N)|: how far the warp moved the end
+  double cut_area = 0.0;           ///< the expert's cut of its scanned ground [m^2] (CutArea)
+  double planned_cut_area = 0.0;   ///< the planned dig's (from p0(T)) of the same ground [m^2]
   bool outside_range = false;      ///< T outside the model's task range (held-out only)
   // Expert force (FitForceThreshold), from the observer's replay over the dig phase [N].
   bool has_force = false;
@@ -193,6 +198,8 @@ struct TrainOutcome {
   /// default (MomentumObserverOptions, period = the DMP step).
   std::optional<MomentumObserverOptions> observer;
   double force_threshold_rms = 0.0;  ///< RMS of plateau - F_th(T) over the fitted demos [N]
+  double expert_cut_area = 0.0;  ///< median of the fitted demos' cut_area [m^2]
+  double min_cut_area = 0.0;     ///< the model's planner.min_cut_area [m^2] (options.min_cut_area)
   double load_seconds = 0.0, prepare_seconds = 0.0, train_seconds = 0.0, evaluate_seconds = 0.0,
          total_seconds = 0.0;
 };
