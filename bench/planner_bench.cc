@@ -4,7 +4,8 @@
 // every dig is timed on its own, and the median, 99th percentile and worst step are reported as
 // counters (the targets: median <= 5 us, worst <= 50 us), with the slowest step of the
 // dig as the median over the digs (what the algorithm costs without preemption). The step runs
-// with the model's bucket schedule (/0) and with the Sec. III-C rule on the same inputs (/1);
+// with the model's bucket schedule (/0), with the Sec. III-C rule on the same inputs (/1) and
+// with the schedule and a deepened plan (/2, planner.min_cut_area);
 // BM_FixedKernel times a fixed arithmetic kernel the same way, in the same run: the machine's
 // own worst case for a step of that length.
 // Run: build/release/bench/xcv_planner_bench [--benchmark_repetitions=5]
@@ -123,7 +124,11 @@ void TimeDigs(benchmark::State& state, std::size_t steps, Begin begin, StepFn st
 void BM_PlannerStep(benchmark::State& state) {
   const Recording& rec = Recorded();
   xcv::Planner planner;
-  Check(planner.Init(rec.model));
+  // /2: the schedule with the plan deepened (planner.min_cut_area far above the recorded
+  // dig's cut, 1.58 m^2, which the shipped minimum leaves as it is).
+  xcv::Model model = rec.model;
+  if (state.range(0) == 2) model.planner.min_cut_area = 10.0;
+  Check(planner.Init(model));
   planner.options().bucket_rule = state.range(0) == 1;
   TimeDigs(
       state, rec.inputs.size() - 1,
@@ -140,6 +145,7 @@ BENCHMARK(BM_PlannerStep)
     ->ArgName("rule")
     ->Arg(0)
     ->Arg(1)
+    ->Arg(2)
     ->Unit(benchmark::kMillisecond)
     ->MinTime(2.0);
 

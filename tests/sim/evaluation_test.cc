@@ -95,6 +95,10 @@ void NoFaultOnCleanTrainingTerrain([[maybe_unused]] const Model* model,
     EXPECT_EQ(r.end_state, "done");
     EXPECT_NEAR(r.cycle_time, model->trajectory.dmp.tau, 0.02);
     EXPECT_TRUE(r.in_range);
+    // The round reports the plan's cut and the minimum cut's deepening of it.
+    EXPECT_GT(r.plan_cut_area, 0.5);
+    EXPECT_NEAR(r.plan_deepening,
+                std::clamp(model->planner.min_cut_area / r.plan_cut_area - 1.0, 0.0, 0.5), 1e-12);
   }
 }
 

@@ -95,6 +95,8 @@ Json RoundToJson(const EvalRound& r) {
   j["timed_out"] = r.timed_out;
   j["task"] = {
       {"slope_deg", Num(r.slope / kDeg)}, {"depth", Num(r.depth)}, {"in_range", r.in_range}};
+  j["plan_cut_area"] = Num(r.plan_cut_area);
+  j["plan_deepening"] = Num(r.plan_deepening);
   j["start"] = {Num(r.start.x()), Num(r.start.y())};
   j["f_threshold"] = Num(r.f_threshold);
   j["peak_true"] = Num(r.peak_true);
@@ -373,6 +375,8 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     r.slope = planner->task().slope;
     r.depth = planner->task().depth;
     r.in_range = planner->task_in_range();
+    r.plan_cut_area = planner->plan_cut_area();
+    r.plan_deepening = planner->plan_deepening();
     r.start = planner->start();
     r.f_threshold = o0.f_threshold;
     const NominalPlan& plan = planner->nominal();
@@ -625,6 +629,8 @@ Status WriteEvalTraces(const std::string& path, const std::vector<EvalComparison
         tree.SetAttribute(g, "reason", r.reason);
         tree.SetAttribute(g, "slope", r.slope);
         tree.SetAttribute(g, "depth", r.depth);
+        tree.SetAttribute(g, "plan_cut_area", r.plan_cut_area);
+        tree.SetAttribute(g, "plan_deepening", r.plan_deepening);
         tree.SetAttribute(g, "f_threshold", r.f_threshold);
         tree.SetAttribute(g, "peak_true", r.peak_true);
         tree.SetAttribute(g, "peak_observed", r.peak_observed);
