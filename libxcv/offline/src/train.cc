@@ -206,7 +206,6 @@ StartModel FitStartModel(const std::vector<const Demo*>& demos, double ridge) {
   return model;
 }
 
-// The demos' phi - th2 at `knots` points of the normalised time, each affine in the task.
 // What `path` (rows (x, y), frame O) cuts out of the demo's scanned ground, as the planner
 // measures its own plan (planner.min_cut_area); 0 if the scan has no usable profile.
 double CutOfScan(const Demo& d, const Eigen::Matrix<double, Eigen::Dynamic, 2>& path) {
@@ -222,6 +221,7 @@ double CutOfScan(const Demo& d, const Eigen::Matrix<double, Eigen::Dynamic, 2>& 
   return CutArea(*ground, points.data(), points.size());
 }
 
+// The demos' phi - th2 at `knots` points of the normalised time, each affine in the task.
 BucketSchedule FitBucketSchedule(const std::vector<const Demo*>& demos, int knots, double ridge) {
   BucketSchedule schedule;
   if (knots == 0 || demos.empty()) return schedule;
