@@ -206,19 +206,22 @@ StartModel FitStartModel(const std::vector<const Demo*>& demos, double ridge) {
   return model;
 }
 
-// What `path` (rows (x, y), frame O) cuts out of the demo's scanned ground, as the planner
-// measures its own plan (planner.min_cut_area); 0 if the scan has no usable profile.
-double CutOfScan(const Demo& d, const Eigen::Matrix<double, Eigen::Dynamic, 2>& path) {
-  auto ground = std::make_unique<TerrainProfile>();
-  if (!PlannerGroundProfile(d.profile_x.data(), d.profile_y.data(),
-                            static_cast<int>(d.profile_x.size()), ground.get())) {
-    return 0.0;
-  }
+// What `path` (rows (x, y), frame O) cuts out of `ground` (a demo's scan as the planner sees it,
+// PlannerGroundProfile), as the planner measures its own plan (planner.min_cut_area).
+double CutOf(const TerrainProfile& ground, const Eigen::Matrix<double, Eigen::Dynamic, 2>& path) {
   std::vector<Vec2> points(static_cast<std::size_t>(path.rows()));
   for (Eigen::Index k = 0; k < path.rows(); ++k) {
     points[static_cast<std::size_t>(k)] = path.row(k).transpose();
   }
-  return CutArea(*ground, points.data(), points.size());
+  return CutArea(ground, points.data(), points.size());
+}
+
+// planner.min_cut_area's range (PlannerParams::IsValid) for `area`; empty if it is valid.
+std::string MinCutAreaError(double area) {
+  PlannerParams p;
+  p.min_cut_area = area;
+  std::string why;
+  return p.IsValid(&why) ? std::string() : why;
 }
 
 // The demos' phi - th2 at `knots` points of the normalised time, each affine in the task.
@@ -348,9 +351,9 @@ bool TrainOptions::IsValid(std::string* why) const {
   if (bucket_knots != 0 && (bucket_knots < 2 || bucket_knots > kMaxBucketKnots)) {
     return fail("bucket_knots: must be 0 or in [2, 64]");
   }
-  if (!std::isfinite(min_cut_area) ||
-      (min_cut_area > 0.0 && (min_cut_area < 0.1 || min_cut_area > 10.0))) {
-    return fail("min_cut_area: must be < 0 (the experts'), 0 (off) or in [0.1, 10] m^2");
+  if (!std::isfinite(min_cut_area)) return fail("min_cut_area: must be finite");
+  if (min_cut_area >= 0.0 && !MinCutAreaError(min_cut_area).empty()) {
+    return fail(MinCutAreaError(min_cut_area) + " (or < 0: the experts')");
   }
   TrainerOptions t = trainer;
   t.validation_groups.clear();
@@ -610,7 +613,10 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
 
   // Evaluation.
   auto plan = std::make_unique<NominalPlan>();
+  auto ground = std::make_unique<TerrainProfile>();  // each demo's scan, as the planner sees it
   for (Demo& d : out.demos) {
+    const bool scanned = PlannerGroundProfile(d.profile_x.data(), d.profile_y.data(),
+                                              static_cast<int>(d.profile_x.size()), ground.get());
     const Eigen::Index rows = d.tip.rows();
     const DmpStatus st = tm.Rollout(d.task, d.tip.row(0).transpose(), plan.get());
     if (st != DmpStatus::kOk || plan->steps + 1 != rows) {
@@ -626,9 +632,9 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
     if (tm.Rollout(d.task, p0, plan.get()) == DmpStatus::kOk) {
       d.planned = PlanPositions(*plan);
       d.rms_planned_error = RmsDistance(d.planned, d.tip, rows, nullptr);
-      d.planned_cut_area = CutOfScan(d, d.planned);
+      d.planned_cut_area = scanned ? CutOf(*ground, d.planned) : 0.0;
     }
-    d.cut_area = CutOfScan(d, d.tip);
+    d.cut_area = scanned ? CutOf(*ground, d.tip) : 0.0;
     d.outside_range = !range.Contains(d.task);
     if (!tm.bucket_schedule.empty()) {
       double sum = 0.0;
@@ -648,11 +654,11 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   const std::size_t mid = cuts.size() / 2;
   out.expert_cut_area = cuts.size() % 2 == 1 ? cuts[mid] : 0.5 * (cuts[mid - 1] + cuts[mid]);
   out.min_cut_area = options.min_cut_area < 0.0 ? out.expert_cut_area : options.min_cut_area;
-  if (out.min_cut_area > 0.0 && !(out.min_cut_area >= 0.1 && out.min_cut_area <= 10.0)) {
+  if (const std::string bad = MinCutAreaError(out.min_cut_area); !bad.empty()) {
     return Status::Error(StatusCode::kInvalidArgument,
-                         Format("the experts' median cut is %.3g m^2, outside [0.1, 10]: check "
-                                "the scans' profiles, or set min_cut_area",
-                                out.min_cut_area));
+                         Format("the experts' median cut is %.3g m^2 (%s): check the scans' "
+                                "profiles, or set min_cut_area",
+                                out.min_cut_area, bad.c_str()));
   }
   say(Format("experts' cut of their scans: median %.3f m^2 (%.3f to %.3f); planner.min_cut_area "
              "%.3f m^2",

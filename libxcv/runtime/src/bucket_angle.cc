@@ -273,7 +273,7 @@ double TerrainProfile::Height(double x) const noexcept {
 }
 
 double CutArea(const TerrainProfile& ground, const Vec2* points, std::size_t n) noexcept {
-  if (points == nullptr || n < 2) return 0.0;
+  if (points == nullptr || n < 2 || !points[0].allFinite()) return 0.0;
   auto depth = [&ground](const Vec2& p) {
     const double h = ground.Height(p.x());
     return h > p.y() ? h - p.y() : 0.0;  // NaN (off the profile): 0
@@ -286,7 +286,7 @@ double CutArea(const TerrainProfile& ground, const Vec2* points, std::size_t n) 
     area += 0.5 * (d + d_prev) * std::abs(points[k].x() - points[k - 1].x());
     d_prev = d;
   }
-  return points[0].allFinite() ? area : 0.0;
+  return area;
 }
 
 // ---------------------------------------------------------------------------------------------
