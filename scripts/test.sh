@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # Builds and runs the whole xcv test suite on a fresh machine. Installs the system dependencies
-# first (scripts/install-deps.sh), then runs three configurations:
-#   release   Release, -Werror: every test (unit, golden, consumer builds), benchmarks built,
-#             then the main job (scripts/run.sh --suite quick) on that tree
-#   sanitize  AddressSanitizer + UndefinedBehaviorSanitizer: every unit test (-g1: line tables
-#             are enough for the reports and build faster than full -g)
-#   noexcept  the runtime alone, as a firmware tree would add it, with -fno-exceptions -Werror
+# first (scripts/install-deps.sh), then runs two configurations:
+#   release   Release, -Werror: every test (unit, golden, and the consumer builds, one of which
+#             adds the runtime alone as a firmware tree would, with -fno-exceptions -Werror),
+#             benchmarks built, then the main job (scripts/run.sh --suite quick) on that tree
+#   sanitize  AddressSanitizer + UndefinedBehaviorSanitizer: every unit test. -O1 -g1: line
+#             tables are enough for the reports; -O1 builds in 60 % of -O2's time and the tests
+#             run about twice as long, a net gain of about 5 minutes on 2 cores.
 # Build trees go to $XCV_BUILD_ROOT (default: build/ in the repo). Ends with one summary line
 # "test: N passed, N failed".
 set -euo pipefail
@@ -60,21 +61,10 @@ fi
 
 configure_build sanitize "$root" "$build_root/sanitize" \
   -DCMAKE_BUILD_TYPE=RelWithDebInfo -DXCV_SANITIZE=address,undefined \
-  "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O2 -g1 -DNDEBUG" \
+  "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1 -DNDEBUG" \
   -DXCV_BUILD_BENCHMARKS=OFF -DXCV_BUILD_TOOLS=OFF -DXCV_WERROR=ON
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
   run_ctest sanitize "$build_root/sanitize" -LE consumer
-
-configure_build noexcept "$root/libxcv/runtime" "$build_root/noexcept" \
-  -DCMAKE_BUILD_TYPE=Release -DXCV_RUNTIME_NO_EXCEPTIONS=ON -DXCV_WERROR=ON \
-  -DCMAKE_CXX_FLAGS=-fno-exceptions
-if [[ -f "$build_root/noexcept/libxcv.a" ]]; then
-  echo "== noexcept: runtime built with -fno-exceptions"
-  passed=$((passed + 1))
-else
-  echo "== noexcept: libxcv.a missing" >&2
-  failed=$((failed + 1))
-fi
 
 echo "test: $passed passed, $failed failed"
 [[ $failed -eq 0 ]]

@@ -8,15 +8,25 @@ target_link_libraries(xcv_test_support PUBLIC GTest::gtest PRIVATE xcv_warnings)
 set(XCV_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
 set(XCV_SOURCE_DIR ${PROJECT_SOURCE_DIR})
 
-# xcv_add_test(<name> <sources...>): one gtest binary, registered with ctest test by test.
+# xcv_add_test(<name> [ONE_PROCESS <suite>] <sources...>): one gtest binary, registered with
+# ctest test by test (one process each). The tests of a ONE_PROCESS suite are registered as one
+# ctest test <suite> instead, so a costly SetUpTestSuite runs once, not once per test.
 function(xcv_add_test name)
-  add_executable(${name} ${ARGN})
+  cmake_parse_arguments(PARSE_ARGV 1 arg "" "ONE_PROCESS" "")
+  add_executable(${name} ${arg_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE xcv::runtime xcv_test_support GTest::gtest_main xcv_warnings)
   # The allocation guard's operator new must be linked into the executable itself.
   target_link_libraries(${name} PRIVATE $<TARGET_OBJECTS:xcv_alloc_guard_obj>)
   target_compile_definitions(${name} PRIVATE
     XCV_TEST_DATA_DIR="${XCV_TEST_DATA_DIR}" XCV_SOURCE_DIR="${XCV_SOURCE_DIR}")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  if(arg_ONE_PROCESS)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${arg_ONE_PROCESS}.*")
+    add_test(NAME ${arg_ONE_PROCESS} COMMAND ${name} --gtest_filter=${arg_ONE_PROCESS}.*)
+    # A filter that selects nothing (the suite renamed) must not pass.
+    set_tests_properties(${arg_ONE_PROCESS} PROPERTIES FAIL_REGULAR_EXPRESSION "Running 0 tests")
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  endif()
 endfunction()
 
 add_library(xcv_alloc_guard_obj OBJECT support/alloc_guard_new.cc)
@@ -54,7 +64,9 @@ xcv_add_lib_test(terrain_features_test xcv::sim runtime/terrain_features_test.cc
 xcv_add_lib_test(common_goal_test xcv::offline offline/common_goal_test.cc)
 xcv_add_lib_test(mlp_trainer_test xcv::offline offline/mlp_trainer_test.cc)
 xcv_add_lib_test(dig_task_test xcv::sim runtime/dig_task_test.cc)
-xcv_add_lib_test(train_test xcv::offline offline/train_test.cc)
+# ShippedTraining trains on the whole shipped data set once for its five tests (6 s in release,
+# about 30 s under the sanitizers).
+xcv_add_lib_test(train_test xcv::offline ONE_PROCESS ShippedTraining offline/train_test.cc)
 # The bucket schedule is checked against the scripted expert's lever settings (xcv/sim/expert.h).
 target_link_libraries(train_test PRIVATE xcv::sim)
 xcv_add_lib_test(planner_test xcv::sim runtime/planner_test.cc)

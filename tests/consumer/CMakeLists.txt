@@ -1,5 +1,6 @@
 # A firmware project can use the runtime through find_package(xcv) or add_subdirectory; these
-# tests build a tiny consumer both ways (the second with -fno-exceptions, as firmware would).
+# tests build a tiny consumer both ways (the second with -fno-exceptions, as firmware would, and
+# -Werror when this tree has it: CI's check that the runtime builds without exceptions).
 set(_run ${CMAKE_CURRENT_SOURCE_DIR}/run_consumer.sh)
 add_test(NAME consumer_find_package
   COMMAND bash ${_run} package ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}
@@ -7,6 +8,7 @@ add_test(NAME consumer_find_package
 add_test(NAME consumer_add_subdirectory_no_exceptions
   COMMAND bash ${_run} subdirectory ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}
           ${CMAKE_CURRENT_BINARY_DIR}/subdirectory
-          -DCMAKE_CXX_FLAGS=-fno-exceptions -DXCV_RUNTIME_NO_EXCEPTIONS=ON)
+          -DCMAKE_CXX_FLAGS=-fno-exceptions -DXCV_RUNTIME_NO_EXCEPTIONS=ON
+          -DXCV_WERROR=${XCV_WERROR})
 set_tests_properties(consumer_find_package consumer_add_subdirectory_no_exceptions
   PROPERTIES LABELS consumer TIMEOUT 300)
