@@ -22,8 +22,10 @@ function(xcv_add_test name)
   if(arg_ONE_PROCESS)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_FILTER "-${arg_ONE_PROCESS}.*")
     add_test(NAME ${arg_ONE_PROCESS} COMMAND ${name} --gtest_filter=${arg_ONE_PROCESS}.*)
-    # A filter that selects nothing (the suite renamed) must not pass.
-    set_tests_properties(${arg_ONE_PROCESS} PROPERTIES FAIL_REGULAR_EXPRESSION "Running 0 tests")
+    # A filter that selects nothing (the suite renamed) must not pass. COST: ctest -j starts it
+    # first on a fresh tree (it has no timings yet) instead of last, alone, on one core.
+    set_tests_properties(${arg_ONE_PROCESS} PROPERTIES FAIL_REGULAR_EXPRESSION "Running 0 tests"
+                         COST 1000)
   else()
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
   endif()
