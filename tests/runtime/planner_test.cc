@@ -497,10 +497,11 @@ TEST(PlannerStart, NeverAboveTheScannedSurface) {
   }
 }
 
-// planner.min_cut_area: a plan that cuts A < min_cut_area of the scanned ground is deepened
-// below it by the factor 1 + min(0.5, min_cut_area / A - 1), ramped in from u = 0.2 to 0.35;
-// points above the ground stay; the preview is the deepened plan and, without modulation, the
-// dig commands it; a minimum below the plan's own cut changes nothing.
+// planner.min_cut_area: a plan that cuts A < min_cut_area of the scanned ground is deepened:
+// each point below the ground by min(d, its depth), ramped in from u = 0.2 to 0.35, with the
+// offset d that makes the deepened plan cut min_cut_area (CutArea measured here on the preview),
+// at most 0.3 m; points above the ground stay; the preview is the deepened plan and, without
+// modulation, the dig commands it; a minimum below the plan's own cut changes nothing.
 TEST(PlannerCut, MinCutAreaDeepensAPlanThatCutsLess) {
   Model model = ExampleModel();
   const PlannerInput now = Sensors(model, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
@@ -514,21 +515,32 @@ TEST(PlannerCut, MinCutAreaDeepensAPlanThatCutsLess) {
   ASSERT_GT(a0, 0.2);  // the example's plan digs into the flat scan
   EXPECT_EQ(plain.plan_deepening(), 0.0);
   int below = 0;  // points of the deepened part of the plan below the ground
-  const std::pair<double, double> cases[] = {{1.2, 0.2}, {3.0, 0.5}, {0.8, 0.0}};
-  for (const auto& [factor, deepening] : cases) {
+  for (const double factor : {1.2, 3.0, 0.8}) {
     model.planner.min_cut_area = factor * a0;
     Planner p;
     ASSERT_TRUE(p.Init(model).ok());
     ASSERT_EQ(p.Begin(FlatScan(), now, 0), PlannerState::kDigging);
     EXPECT_EQ(p.plan_cut_area(), a0);
-    EXPECT_NEAR(p.plan_deepening(), deepening, 1e-12) << factor;
+    const double deepening = p.plan_deepening();
     const NominalPlan& plan = p.nominal();
+    const double cut = CutArea(plain.profile(), plan.position.data(), points);
+    if (factor < 1.0) {
+      EXPECT_EQ(deepening, 0.0);
+    } else if (factor == 1.2) {  // reachable: the preview cuts the minimum
+      EXPECT_GT(deepening, 0.01);
+      EXPECT_LT(deepening, 0.3);
+      EXPECT_NEAR(cut, model.planner.min_cut_area, 1e-4 * a0);
+    } else {  // 3x is out of reach: the largest offset, and it still cuts less
+      EXPECT_NEAR(deepening, 0.3, 1e-6);
+      EXPECT_LT(cut, model.planner.min_cut_area);
+      EXPECT_GT(cut, a0 * 1.2);
+    }
     for (std::size_t k = 0; k < points; ++k) {
       const Vec2& q = base.position[k];
       const double u = static_cast<double>(k) / base.steps;
       const double ramp = std::clamp((u - 0.2) / 0.15, 0.0, 1.0);
       const double h = plain.profile().Height(q.x());
-      const double y = h > q.y() ? q.y() - ramp * deepening * (h - q.y()) : q.y();
+      const double y = h > q.y() ? q.y() - ramp * std::min(deepening, h - q.y()) : q.y();
       if (deepening == 0.0) {
         ASSERT_EQ(plan.position[k], q) << k;
       } else {
@@ -536,9 +548,6 @@ TEST(PlannerCut, MinCutAreaDeepensAPlanThatCutsLess) {
         ASSERT_NEAR(plan.position[k].y(), y, 1e-12) << k;
       }
       if (ramp == 1.0 && h > q.y() + 0.05) ++below;
-    }
-    if (deepening > 0.0) {
-      EXPECT_GT(CutArea(plain.profile(), plan.position.data(), points), a0 * 1.05) << factor;
     }
     // Without modulation the dig commands the deepened preview.
     Vec3 pose = p.start_pose();

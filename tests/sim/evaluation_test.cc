@@ -97,8 +97,12 @@ void NoFaultOnCleanTrainingTerrain([[maybe_unused]] const Model* model,
     EXPECT_TRUE(r.in_range);
     // The round reports the plan's cut and the minimum cut's deepening of it.
     EXPECT_GT(r.plan_cut_area, 0.5);
-    EXPECT_NEAR(r.plan_deepening,
-                std::clamp(model->planner.min_cut_area / r.plan_cut_area - 1.0, 0.0, 0.5), 1e-12);
+    if (r.plan_cut_area >= model->planner.min_cut_area) {
+      EXPECT_EQ(r.plan_deepening, 0.0);
+    } else {  // the offset [m] that makes the plan cut the minimum, at most 0.3 m
+      EXPECT_GT(r.plan_deepening, 0.0);
+      EXPECT_LE(r.plan_deepening, 0.3);
+    }
   }
 }
 

@@ -22,12 +22,14 @@ constexpr int kHeadingStep = 20;
 // trained ground (1e-6 deg outside after round 2 of slope28) and a trench a little deeper.
 constexpr double kRecoverySlopeMargin = 2.0 * kPi / 180.0;  // [rad]
 constexpr double kRecoveryDepthMargin = 0.1;                // [m]
-// planner.min_cut_area: the largest deepening below the scanned ground [-] and the phase over
-// which it ramps in (0 before u = kDeepenStart, full from kDeepenFull): the plunge stays as
-// planned, the drag goes deeper (docs/evaluation.md).
-constexpr double kDeepenMax = 0.5;
+// planner.min_cut_area: the largest offset below the plan [m] (each point goes down by at most
+// its own depth below the scan, so at most twice as deep), the phase over which it ramps in
+// (0 before u = kDeepenStart, full from kDeepenFull: the plunge stays as planned, the drag goes
+// deeper; docs/evaluation.md) and the bisection steps that find it (resolution 0.3 m / 2^20).
+constexpr double kDeepenMax = 0.3;
 constexpr double kDeepenStart = 0.2;
 constexpr double kDeepenFull = 0.35;
+constexpr int kDeepenIterations = 20;
 
 bool Finite(const Vec3& v) noexcept { return v.allFinite(); }
 
@@ -107,6 +109,7 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
   // The settings T was extracted with in training (xcv-train), so the machine's T is the same.
   XCV_RETURN_IF_ERROR(extractor_->Init(model_.dig_task, max_scan_points).WithContext("dig_task"));
   plan_ = std::make_unique<NominalPlan>();
+  deepened_ = std::make_unique<NominalPlan>();
   profile_ = std::make_unique<TerrainProfile>();
   ground_ = std::make_unique<TerrainProfile>();
   profile_x_.assign(kMaxProfileBins, 0.0);
@@ -171,11 +174,25 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   // preview too, so the recovery and the evaluation see the plan the dig follows).
   const auto points = static_cast<std::size_t>(plan_->steps) + 1;
   cut_area_ = CutArea(*ground_, plan_->position.data(), points);
-  deepen_ = params_.min_cut_area > 0.0 && cut_area_ > 0.0
-                ? std::clamp(params_.min_cut_area / cut_area_ - 1.0, 0.0, kDeepenMax)
-                : 0.0;
-  for (std::size_t k = 0; k < points && deepen_ > 0.0; ++k) {
-    plan_->position[k] = Deepened(plan_->position[k], static_cast<int>(k));
+  deepen_ = 0.0;
+  if (params_.min_cut_area > 0.0 && cut_area_ > 0.0 && cut_area_ < params_.min_cut_area) {
+    // The cut grows with the offset: bisect for the one that cuts min_cut_area (kDeepenMax if
+    // even that cuts less).
+    double lo = 0.0;
+    double hi = kDeepenMax;
+    for (int i = 0; i < kDeepenIterations; ++i) {
+      deepen_ = 0.5 * (lo + hi);
+      for (std::size_t k = 0; k < points; ++k) {
+        deepened_->position[k] = Deepened(plan_->position[k], static_cast<int>(k));
+      }
+      const bool short_of_it =
+          CutArea(*ground_, deepened_->position.data(), points) < params_.min_cut_area;
+      (short_of_it ? lo : hi) = deepen_;
+    }
+    deepen_ = hi;
+    for (std::size_t k = 0; k < points; ++k) {
+      plan_->position[k] = Deepened(plan_->position[k], static_cast<int>(k));
+    }
   }
   // First bucket angle: the schedule's at u = 0, or the rule's for the plan's early heading;
   // the start pose must be reachable.
@@ -266,7 +283,7 @@ Vec2 Planner::Deepened(const Vec2& p, int step) const noexcept {
   const double ramp = std::clamp((u - kDeepenStart) / (kDeepenFull - kDeepenStart), 0.0, 1.0);
   const double h = ground_->Height(p.x());
   if (!(h > p.y())) return p;  // above the ground or off the profile (NaN)
-  return Vec2(p.x(), p.y() - ramp * deepen_ * (h - p.y()));
+  return Vec2(p.x(), p.y() - ramp * std::min(deepen_, h - p.y()));
 }
 
 bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept {

@@ -167,8 +167,8 @@ class Planner {
   const NominalPlan& nominal() const noexcept { return *plan_; }
   /// The scan's trench profile; carved along the dig only when the bucket angle is the rule's.
   const TerrainProfile& profile() const noexcept { return *profile_; }
-  /// The network's plan's cut of the scanned ground [m^2] (CutArea) and the factor by which the
-  /// plan was deepened below it for planner.min_cut_area (0: not deepened; nominal() and the
+  /// The network's plan's cut of the scanned ground [m^2] (CutArea) and the offset [m] by which
+  /// the plan was deepened below it for planner.min_cut_area (0: not deepened; nominal() and the
   /// targets include it).
   double plan_cut_area() const noexcept { return cut_area_; }
   double plan_deepening() const noexcept { return deepen_; }
@@ -196,6 +196,7 @@ class Planner {
   std::unique_ptr<MomentumObserver> observer_;
   std::unique_ptr<DigTaskExtractor> extractor_;
   std::unique_ptr<NominalPlan> plan_;
+  std::unique_ptr<NominalPlan> deepened_;  // Begin's scratch for planner.min_cut_area
   std::unique_ptr<TerrainProfile> profile_;
   std::unique_ptr<TerrainProfile> ground_;  // the scanned profile, never carved
   std::vector<double> profile_x_, profile_y_;  // trench bins for SetFromSamples, sized by Init
@@ -206,7 +207,7 @@ class Planner {
   bool in_range_ = false;
   bool recover_ = false;  // planner.recovery_time on and T near the trained range
   double cut_area_ = 0.0;  // [m^2] the network's plan's
-  double deepen_ = 0.0;    // planner.min_cut_area's factor, 0: off
+  double deepen_ = 0.0;    // planner.min_cut_area's offset [m], 0: off
   bool modulation_ = true;
   bool scheduled_ = false;
   Vec2 start_ = Vec2::Zero();

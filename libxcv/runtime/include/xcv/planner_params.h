@@ -71,8 +71,9 @@ struct PlannerParams {
   double recovery_band = 0.6;
   /// Smallest cut [m^2] of the nominal plan (xcv/bucket_angle.h CutArea: the section between
   /// the scanned ground and the plan). A plan for the scan that cuts A < min_cut_area is
-  /// deepened below the scanned ground by the factor 1 + min(0.5, min_cut_area / A - 1), ramped
-  /// in over the phase 0.2-0.35 so that the plunge stays as planned (the preview plan included):
+  /// deepened: every point below the scanned ground goes down by min(d, its depth below it),
+  /// ramped in over the phase 0.2-0.35 so that the plunge stays as planned, with the offset d
+  /// (at most 0.3 m) that makes the plan cut min_cut_area (the preview plan included):
   /// the network's plan for some task parameters cuts far less than the experts did (slope28's
   /// held-out cycle: 0.52 against the expert's 1.27 m^2). xcv-train sets it to the median of
   /// the experts' cuts (their tooth paths on their scans); 0: off (the paper). 0 or in

@@ -126,7 +126,7 @@ struct EvalRound {
   double slope = 0.0, depth = 0.0;   ///< T the planner extracted [rad], [m]
   bool in_range = false;             ///< T inside the model's trained range
   double plan_cut_area = 0.0;        ///< the network's plan's cut of the scan [m^2]
-  double plan_deepening = 0.0;       ///< planner.min_cut_area's deepening of it [-] (0: none)
+  double plan_deepening = 0.0;       ///< planner.min_cut_area's offset below it [m] (0: none)
   Vec2 start = Vec2::Zero();         ///< p0(T) [m]
   double f_threshold = 0.0;          ///< F_th(T) / 1e5 N [-]
   double peak_true = 0.0;            ///< peak true force [-]
