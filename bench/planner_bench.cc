@@ -165,17 +165,21 @@ void BM_FixedKernel(benchmark::State& state) {
 }
 BENCHMARK(BM_FixedKernel)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
+// /1: with the minimum cut's bisection (planner.min_cut_area far above the recorded dig's cut).
 void BM_PlannerBegin(benchmark::State& state) {
   const Recording& rec = Recorded();
   xcv::Planner planner;
-  Check(planner.Init(rec.model));
+  xcv::Model model = rec.model;
+  if (state.range(0) == 1) model.planner.min_cut_area = 10.0;
+  Check(planner.Init(model));
   for (auto _ : state) {
     planner.Reset();
     benchmark::DoNotOptimize(planner.Begin(rec.scan, rec.inputs[0], 1));
   }
   state.counters["scan_points"] = static_cast<double>(rec.scan.rows());
+  state.counters["deepening_m"] = planner.plan_deepening();
 }
-BENCHMARK(BM_PlannerBegin)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PlannerBegin)->ArgName("deepened")->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 
