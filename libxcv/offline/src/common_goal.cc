@@ -53,17 +53,6 @@ std::string Num(double v) {
   return os.str();
 }
 
-// Median of `d` (reorders it); for an even size, the midpoint of the two middle values.
-double Median(std::vector<double>* d) {
-  const std::size_t n = d->size();
-  const auto mid = d->begin() + static_cast<std::ptrdiff_t>(n / 2);
-  std::nth_element(d->begin(), mid, d->end());
-  const double upper = *mid;
-  if (n % 2 == 1) return upper;
-  const double lower = *std::max_element(d->begin(), mid);
-  return 0.5 * (lower + upper);
-}
-
 // f(g) = sum_i |d_i - median(d)|, the objective of eq. (9) minimised over p_r for fixed g.
 double ReducedObjective(const std::vector<Vec2>& starts, const Vec2& g,
                         std::vector<double>* scratch, double* radius) {
@@ -278,6 +267,16 @@ nlopt_result RunPolish(ProblemData* data, const CommonGoalBounds& b, const Vec2&
 }
 
 }  // namespace
+
+double Median(std::vector<double>* d) {
+  const std::size_t n = d->size();
+  const auto mid = d->begin() + static_cast<std::ptrdiff_t>(n / 2);
+  std::nth_element(d->begin(), mid, d->end());
+  const double upper = *mid;
+  if (n % 2 == 1) return upper;
+  const double lower = *std::max_element(d->begin(), mid);
+  return 0.5 * (lower + upper);
+}
 
 bool CommonGoalBounds::IsValid(std::string* error) const {
   auto fail = [error](const std::string& msg) {

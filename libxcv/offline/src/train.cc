@@ -12,6 +12,7 @@
 
 #include "xcv/bucket_angle.h"
 #include "xcv/kinematics.h"
+#include "xcv/offline/common_goal.h"
 #include "xcv/offline/h5_tree.h"
 #include "xcv/offline/identify.h"
 #include "xcv/offline/model_draft.h"
@@ -650,9 +651,9 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   // planner.min_cut_area: the experts' median cut (the fitted demos').
   std::vector<double> cuts;
   for (const Demo* d : fit) cuts.push_back(d->cut_area);
-  std::sort(cuts.begin(), cuts.end());
-  const std::size_t mid = cuts.size() / 2;
-  out.expert_cut_area = cuts.size() % 2 == 1 ? cuts[mid] : 0.5 * (cuts[mid - 1] + cuts[mid]);
+  const auto [cut_min, cut_max] = std::minmax_element(cuts.begin(), cuts.end());
+  const double cut_lo = *cut_min, cut_hi = *cut_max;
+  out.expert_cut_area = Median(&cuts);
   out.min_cut_area = options.min_cut_area < 0.0 ? out.expert_cut_area : options.min_cut_area;
   if (const std::string bad = MinCutAreaError(out.min_cut_area); !bad.empty()) {
     return Status::Error(StatusCode::kInvalidArgument,
@@ -662,7 +663,7 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   }
   say(Format("experts' cut of their scans: median %.3f m^2 (%.3f to %.3f); planner.min_cut_area "
              "%.3f m^2",
-             out.expert_cut_area, cuts.front(), cuts.back(), out.min_cut_area));
+             out.expert_cut_area, cut_lo, cut_hi, out.min_cut_area));
   out.train = Summarise(out.demos, DemoRole::kTrain);
   out.validation = Summarise(out.demos, DemoRole::kValidation);
   out.held_out = Summarise(out.demos, DemoRole::kHeldOut);

@@ -176,23 +176,25 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   cut_area_ = CutArea(*ground_, plan_->position.data(), points);
   deepen_ = 0.0;
   if (params_.min_cut_area > 0.0 && cut_area_ > 0.0 && cut_area_ < params_.min_cut_area) {
+    // The network's plan deepened by deepen_ into `out` (each point reads only its own).
+    const auto deepen_into = [this, points](NominalPlan* out) {
+      for (std::size_t k = 0; k < points; ++k) {
+        out->position[k] = Deepened(plan_->position[k], static_cast<int>(k));
+      }
+    };
     // The cut grows with the offset: bisect for the one that cuts min_cut_area (kDeepenMax if
     // even that cuts less).
     double lo = 0.0;
     double hi = kDeepenMax;
     for (int i = 0; i < kDeepenIterations; ++i) {
       deepen_ = 0.5 * (lo + hi);
-      for (std::size_t k = 0; k < points; ++k) {
-        deepened_->position[k] = Deepened(plan_->position[k], static_cast<int>(k));
-      }
+      deepen_into(deepened_.get());
       const bool short_of_it =
           CutArea(*ground_, deepened_->position.data(), points) < params_.min_cut_area;
       (short_of_it ? lo : hi) = deepen_;
     }
     deepen_ = hi;
-    for (std::size_t k = 0; k < points; ++k) {
-      plan_->position[k] = Deepened(plan_->position[k], static_cast<int>(k));
-    }
+    deepen_into(plan_.get());
   }
   // First bucket angle: the schedule's at u = 0, or the rule's for the plan's early heading;
   // the start pose must be reachable.

@@ -11,6 +11,10 @@
 
 namespace xcv::offline {
 
+/// Median of `d`, not empty (reorders it); for an even size, the midpoint of the two middle
+/// values (eq. 9's p_r; also xcv-train's experts' median cut).
+double Median(std::vector<double>* d);
+
 /// The box of eq. (9) that the goal must lie in: x_lo <= g_x <= x_hi, y_lo <= g_y <= y_hi, in
 /// metres, frame O.
 struct CommonGoalBounds {
