@@ -60,6 +60,9 @@ def plot_rounds(name, case, path):
             x = r["profile_x"][:]
             ax.plot(x, r["profile_before"][:], color=c, lw=1.0, alpha=0.8,
                     label=f"terrain before {rn.replace('_', ' ')}")
+            if "profile_scanned" in r:  # what the planner saw (the scan's shadows run along rays)
+                ax.plot(x, r["profile_scanned"][:], color=c, lw=0.8, ls=":",
+                        label=f"scanned before {rn.replace('_', ' ')}")
             if "target" in r and r["target"].shape[0] > 0:
                 tg = r["target"][:]
                 to = r["tooth"][:]

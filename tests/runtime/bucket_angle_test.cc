@@ -179,10 +179,19 @@ TEST(TerrainProfile, GridSetUpAndHeight) {
   EXPECT_DOUBLE_EQ(p.Height(3.5), 0.5);
   EXPECT_DOUBLE_EQ(p.Height(5.0), 0.5);
   EXPECT_DOUBLE_EQ(p.Height(8.0), 0.0);
+  // Every failure leaves the profile empty, whatever it held.
   const double unsorted[] = {3.0, 3.0, 6.0};
-  EXPECT_FALSE(p.SetFromSamples(unsorted, ys, 3, 2.0, 0.25, 25));
-  EXPECT_FALSE(p.SetFromSamples(xs, ys, 1, 2.0, 0.25, 25));
-  EXPECT_FALSE(p.SetFromSamples(nullptr, ys, 3, 2.0, 0.25, 25));
+  auto fails_empty = [&](bool result) {
+    EXPECT_FALSE(result);
+    EXPECT_TRUE(p.empty());
+    ASSERT_TRUE(p.SetFromSamples(xs, ys, 3, 2.0, 0.25, 25));
+  };
+  fails_empty(p.SetFromSamples(unsorted, ys, 3, 2.0, 0.25, 25));
+  fails_empty(p.SetFromSamples(xs, ys, 1, 2.0, 0.25, 25));
+  fails_empty(p.SetFromSamples(nullptr, ys, 3, 2.0, 0.25, 25));
+  fails_empty(p.SetFromSamples(xs, ys, 3, 2.0, 0.0, 25));
+  fails_empty(p.Reset(0.0, 0.1, 10, kNaN));
+  fails_empty(p.Reset(0.0, 0.1, 1, 0.0));
 }
 
 // CutArea against closed forms: a box-shaped dig, a parabola below flat ground and below a

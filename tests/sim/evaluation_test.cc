@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -269,6 +270,27 @@ TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
       EXPECT_FALSE(r.fault) << "round " << r.round << ": " << r.reason;
       EXPECT_TRUE(r.end_state == "done" || (r.end_state == "retreat" && r.reason == "force_limit"))
           << "round " << r.round << ": " << r.end_state << " " << r.reason;
+      // The planner's ground from the scan against the simulator's terrain over x = 4.7-10 m
+      // (the ground the scanner's rings reach): within centimetres on the flat ground of round
+      // 1; on a trench the same, except the near wall's shadow, where the scan's profile runs
+      // along the ray over the wall's edge (measured 0.33-0.62 m above the wall).
+      ASSERT_EQ(r.profile_scanned.size(), r.profile_x.size());
+      std::vector<double> error;
+      for (std::size_t i = 0; i < r.profile_x.size(); ++i) {
+        if (r.profile_x[i] > 4.7 && r.profile_x[i] < 10.0) {
+          error.push_back(r.profile_scanned[i] - r.profile_before[i]);
+        }
+      }
+      ASSERT_GT(error.size(), 100u);
+      const double above = *std::max_element(error.begin(), error.end());
+      for (double& e : error) e = std::abs(e);
+      std::nth_element(error.begin(), error.begin() + error.size() / 2, error.end());
+      EXPECT_LT(error[error.size() / 2], 0.05) << "round " << r.round;
+      if (r.round == 1) {
+        EXPECT_LT(*std::max_element(error.begin(), error.end()), 0.05);
+      } else {
+        EXPECT_GT(above, 0.25) << "round " << r.round;
+      }
     }
   }
   std::printf(

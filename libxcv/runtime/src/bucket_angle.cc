@@ -197,6 +197,7 @@ bool TerrainProfile::SetGrid(double x0, double dx, int nodes) noexcept {
 }
 
 bool TerrainProfile::Reset(double x0, double dx, int nodes, double height) noexcept {
+  nodes_ = 0;  // empty on every failure
   if (!Finite(height) || !SetGrid(x0, dx, nodes)) return false;
   for (int i = 0; i < nodes; ++i) h_[Index(i)] = height;
   nodes_ = nodes;
@@ -217,6 +218,7 @@ bool TerrainProfile::SetFromSurface(const TerrainSurface& surface, double x0, do
 
 bool TerrainProfile::SetFromSamples(const double* xs, const double* ys, int n, double x0, double dx,
                                     int nodes) noexcept {
+  nodes_ = 0;  // empty on every failure
   if (xs == nullptr || ys == nullptr || n < 2 || !SetGrid(x0, dx, nodes)) return false;
   for (int k = 0; k < n; ++k) {
     if (!Finite(xs[k]) || !Finite(ys[k])) return false;

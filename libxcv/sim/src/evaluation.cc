@@ -376,6 +376,7 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     r.depth = planner->task().depth;
     r.in_range = planner->task_in_range();
     r.plan_cut_area = planner->plan_cut_area();
+    for (double x : r.profile_x) r.profile_scanned.push_back(planner->profile().Height(x));
     r.plan_deepening = planner->plan_deepening();
     r.start = planner->start();
     r.f_threshold = o0.f_threshold;
@@ -650,6 +651,7 @@ Status WriteEvalTraces(const std::string& path, const std::vector<EvalComparison
           nominal.push_back(r.nominal_y[i]);
         }
         tree.AddArray(g + "/nominal", std::move(nominal), r.nominal_x.size(), 2);
+        tree.AddVector(g + "/profile_scanned", r.profile_scanned);
         const EvalTrace& tr = r.trace;
         const std::size_t n = tr.time.size();
         std::vector<double> target, tooth;
