@@ -243,10 +243,10 @@ TEST(EvaluationTest, FlatTrainingTerrain) {
 // nearest reachable angle (NearestReachablePhi) instead of faulting (target_unreachable before).
 // Shipped model (the experts' bucket schedule, c1 = 60, start on the scanned surface, force lead
 // 0.1 s, force blend 0.5, modulation from 0.9 F_th, recovery 0.5 s below 0.6 F_th, minimum cut
-// 1.46 m^2), measured: modulated peak 1.03 F_th (target 1.15: met; nominal 1.61), excess 0.001
-// vs 0.564 x 1e5 N s nominal (ratio 499, target 4: met), fill 100 % in every round of both
+// 1.46 m^2 as an offset), measured: modulated peak 1.02 F_th (target 1.15: met; nominal 1.64),
+// excess 0.001 vs 0.598 x 1e5 N s nominal (target 4x: met), fill 100 % in every round of both
 // modes. Asserted: the peak, excess and fill targets. Without the lead (planner.force_lead = 0,
-// eq. 12 on F_xcv) the same model peaks at 1.18 F_th with 0.040 x 1e5 N s; with the Sec. III-C
+// eq. 12 on F_xcv) the same model peaks at 1.20 F_th with 0.042 x 1e5 N s; with the Sec. III-C
 // rule instead of the schedule (PlannerOptions::bucket_rule) at 1.14 F_th with 0.027 x 1e5 N s
 // and fills 82 %:
 // the shipped planner must beat both.
