@@ -262,6 +262,41 @@ TEST_F(ExportTest, AFailedRunLeavesThePreviousModelInPlace) {
   EXPECT_EQ(CountFiles(dir_ / "out"), 2) << "no temporary files left behind";
 }
 
+// PrepareOutputFile (every tool's outputs, before the work): creates the directories above the
+// file, leaves nothing behind and an existing file as it was; refuses a directory and a path
+// below a regular file, naming the path.
+TEST_F(ExportTest, PrepareOutputFileCreatesTheDirectoryAndRefusesWhatCannotBeWritten) {
+  const fs::path nested = dir_ / "new" / "deeper" / "model.json";
+  ASSERT_TRUE(PrepareOutputFile(nested.string()).ok());
+  EXPECT_TRUE(fs::is_directory(nested.parent_path()));
+  EXPECT_TRUE(fs::is_empty(nested.parent_path())) << "the probe is removed";
+  const std::string existing = (dir_ / "in" / "dynamics.json").string();
+  const std::string before = Slurp(existing);
+  ASSERT_TRUE(PrepareOutputFile(existing).ok());
+  EXPECT_EQ(Slurp(existing), before);
+  for (const std::string& bad : {(dir_ / "out").string(), existing + "/below_a_file.json"}) {
+    const Status st = PrepareOutputFile(bad);
+    EXPECT_EQ(st.code(), StatusCode::kIoError) << bad;
+    EXPECT_NE(st.message().find(bad), std::string::npos) << st.message();
+  }
+  EXPECT_FALSE(PrepareOutputFile("").ok());
+}
+
+// A header that cannot be written fails the export before the model file is replaced: the
+// model and its header stay the pair they were.
+TEST_F(ExportTest, AnUnwritableHeaderLeavesTheModelFileAsItWas) {
+  ASSERT_TRUE(ExportModel(options_, nullptr).ok());
+  const std::string json = Slurp(options_.output_path);
+  options_.observer_bandwidth = 2.0;  // a different model, were it written
+  options_.header_path = dynamics_path_ + "/model.h";  // below a regular file
+  const Status st = ExportModel(options_, nullptr);
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(st.message().find(options_.header_path), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("nothing written"), std::string::npos) << st.message();
+  EXPECT_EQ(Slurp(options_.output_path), json);
+  EXPECT_EQ(CountFiles(dir_ / "out"), 2) << "no temporary files left behind";
+}
+
 TEST_F(ExportTest, AVersion1TrajectoryModelIsRefusedWithAHint) {
   Json j;
   ASSERT_TRUE(ParseJson(Slurp(kExample), "example", &j).ok());

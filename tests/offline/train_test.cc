@@ -388,6 +388,25 @@ TEST(TrainRun, SameSeedSameModelAndNothingWrittenOnFailure) {
   }
 }
 
+// An output that cannot be written (a report path below a regular file) fails the run before
+// any log is read or anything trained: no message at all, the error names the path, and the
+// model is not written.
+TEST(TrainRun, AnUnwritableOutputFailsBeforeTheWork) {
+  const fs::path dir = TempDir("unwritable");
+  TrainRequest req;
+  req.logs = {kLogs};
+  req.machine_path = kMachine;
+  req.model_out = (dir / "model.json").string();
+  req.report_out = std::string(kMachine) + "/report.json";
+  std::vector<std::string> messages;
+  req.callbacks.message = [&messages](const std::string& m) { messages.push_back(m); };
+  const Status st = RunTrain(req, nullptr);
+  EXPECT_EQ(st.code(), StatusCode::kIoError) << st.ToString();
+  EXPECT_NE(st.message().find(req.report_out), std::string::npos) << st.message();
+  EXPECT_TRUE(messages.empty()) << messages.front();
+  EXPECT_FALSE(fs::exists(req.model_out));
+}
+
 // Writes a copy of one shipped log with its cycles changed by `edit`.
 std::string EditedLog(const fs::path& dir, const std::string& name,
                       const std::function<void(LogCycle*)>& edit) {

@@ -11,6 +11,7 @@
 
 #include "xcv/json_io.h"
 #include "xcv/model_file.h"
+#include "xcv/offline/model_draft.h"
 #include "xcv/sim/evaluation.h"
 
 namespace {
@@ -160,6 +161,13 @@ int main(int argc, char** argv) {
     for (auto& c : suite) c.rounds = rounds;
   }
   options.traces = !traces_path.empty();
+  // The outputs are checked before the run: a bad path fails now, not after the suite.
+  for (const std::string* out : {&report_path, &traces_path}) {
+    if (out->empty()) continue;
+    if (xcv::Status st = xcv::offline::PrepareOutputFile(*out); !st.ok()) {
+      return Fail(st.ToString());
+    }
+  }
 
   xcv::Model model;
   if (xcv::Status st = xcv::ReadModel(model_path, &model); !st.ok()) return Fail(st.ToString());

@@ -2,7 +2,6 @@
 // angles and cylinder lengths through inverse kinematics, print it and write a CSV to plot.
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <memory>
 #include <string>
 #include <vector>
@@ -11,6 +10,7 @@
 
 #include "xcv/joint_plan.h"
 #include "xcv/model_file.h"
+#include "xcv/offline/model_draft.h"
 #include "xcv/offline/rollout_report.h"
 #include "xcv/types.h"
 
@@ -58,6 +58,9 @@ int main(int argc, char** argv) {
   app.add_flag("--allow-extrapolation", allow_extrapolation,
                "plan even if T lies outside the model's trained task range");
   CLI11_PARSE(app, argc, argv);
+  if (const xcv::Status out = xcv::offline::PrepareOutputFile(csv_path); !out.ok()) {
+    return Fail(out.ToString());
+  }
 
   xcv::Model model;
   const xcv::Status st = xcv::ReadModel(model_path, &model);
@@ -105,10 +108,6 @@ int main(int argc, char** argv) {
                 th.x() / kDeg, th.y() / kDeg, th.z() / kDeg, len.x(), len.y(), len.z(),
                 xcv::IkStatusName(joints->status[i]));
   }
-  const std::filesystem::path csv_dir = std::filesystem::path(csv_path).parent_path();
-  std::error_code ec;
-  if (!csv_dir.empty()) std::filesystem::create_directories(csv_dir, ec);
-  if (ec) return Fail(csv_dir.string() + ": cannot create directory: " + ec.message());
   const xcv::Status cs =
       xcv::offline::WriteRolloutCsv(csv_path, kin, *plan, *joints, model.trajectory.dmp.dt);
   if (!cs.ok()) return Fail(cs.ToString());

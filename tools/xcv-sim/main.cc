@@ -2,7 +2,6 @@
 // xcv-log v1 schema (docs/log_schema.md).
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <memory>
 #include <string>
 #include <vector>
@@ -10,6 +9,7 @@
 #include <CLI/CLI.hpp>
 
 #include "xcv/machine_config.h"
+#include "xcv/offline/model_draft.h"
 #include "xcv/sim/dataset.h"
 #include "xcv/types.h"
 
@@ -90,9 +90,8 @@ int main(int argc, char** argv) {
   if (*dataset) {
     st = xcv::sim::GenerateDataset(machine, spec, out_dir, Progress);
   } else if (*dig) {
-    std::filesystem::create_directories(std::filesystem::path(dig_out).parent_path().empty()
-                                            ? std::filesystem::path(".")
-                                            : std::filesystem::path(dig_out).parent_path());
+    st = xcv::offline::PrepareOutputFile(dig_out);
+    if (!st.ok()) return Fail(st);
     spec.terrains = {{"slope" + std::to_string(static_cast<int>(std::lround(slope_deg))),
                       slope_deg * kDeg, pit, 8.6 + 0.4 * std::sin(slope_deg * kDeg), {}}};
     for (const auto& [list, kind] : {std::pair{&rocks, xcv::sim::ObstacleKind::kRock},
@@ -115,9 +114,8 @@ int main(int argc, char** argv) {
     st = xcv::sim::GenerateDigSession(machine, spec, 0, session, dig_out, Progress);
     if (st.ok()) Progress("wrote " + dig_out);
   } else {
-    std::filesystem::create_directories(std::filesystem::path(exc_out).parent_path().empty()
-                                            ? std::filesystem::path(".")
-                                            : std::filesystem::path(exc_out).parent_path());
+    st = xcv::offline::PrepareOutputFile(exc_out);
+    if (!st.ok()) return Fail(st);
     st = xcv::sim::GenerateExcitation(machine, spec, exc_out, Progress);
     if (st.ok()) Progress("wrote " + exc_out);
   }

@@ -332,14 +332,6 @@ std::string HeaderText(const HeaderArrays& a, const Model& m, const std::string&
   return h;
 }
 
-Status CreateParent(const std::string& path) {
-  const fs::path parent = fs::path(path).parent_path();
-  std::error_code ec;
-  if (!parent.empty()) fs::create_directories(parent, ec);
-  if (ec) return Status::Error(StatusCode::kIoError, parent.string() + ": cannot create");
-  return Status::Ok();
-}
-
 bool SamePath(const std::string& a, const std::string& b) {
   std::error_code ec;
   if (fs::equivalent(a, b, ec)) return true;
@@ -489,12 +481,13 @@ Status ExportModel(const ExportOptions& o, Model* exported) {
     XCV_RETURN_IF_ERROR(ModelHeader(model, o.header_namespace, o.header_path, &header)
                             .WithContext(o.header_path + " (nothing written)"));
   }
-  XCV_RETURN_IF_ERROR(CreateParent(o.output_path));
-  XCV_RETURN_IF_ERROR(WriteFileAtomic(o.output_path, text));
+  // Both outputs writable before either is replaced: the model and its header stay a pair.
+  XCV_RETURN_IF_ERROR(PrepareOutputFile(o.output_path).WithContext("nothing written"));
   if (!o.header_path.empty()) {
-    XCV_RETURN_IF_ERROR(CreateParent(o.header_path));
-    XCV_RETURN_IF_ERROR(WriteFileAtomic(o.header_path, header));
+    XCV_RETURN_IF_ERROR(PrepareOutputFile(o.header_path).WithContext("nothing written"));
   }
+  XCV_RETURN_IF_ERROR(WriteFileAtomic(o.output_path, text));
+  if (!o.header_path.empty()) XCV_RETURN_IF_ERROR(WriteFileAtomic(o.header_path, header));
   if (exported != nullptr) *exported = std::move(model);
   return Status::Ok();
 }

@@ -582,6 +582,7 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
   };
   std::string why;
   if (!req.options.IsValid(&why)) return Invalid("replay options: " + why);
+  if (!req.output.empty()) XCV_RETURN_IF_ERROR(PrepareOutputFile(req.output));
   MachineConfig machine;
   XCV_RETURN_IF_ERROR(LoadMachineConfig(req.machine_path, &machine));
   DynamicsParams params;
@@ -657,10 +658,6 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
     prov.dynamics_sha256 = Sha256Hex(dyn_bytes);
     prov.dynamics_data_digest = params.provenance.data_digest;
     prov.options = req.options;
-    const fs::path parent = fs::path(req.output).parent_path();
-    std::error_code ec;
-    if (!parent.empty()) fs::create_directories(parent, ec);
-    if (ec) return Status::Error(StatusCode::kIoError, parent.string() + ": cannot create");
     XCV_RETURN_IF_ERROR(WriteForceTraces(req.output, res.traces, prov));
     say("wrote " + req.output + " (" + std::to_string(res.traces.size()) + " cycles)");
   }

@@ -1116,6 +1116,9 @@ Status RunIdentify(const IdentifyRequest& req, IdentifyResult* result) {
     if (req.progress) req.progress(s);
   };
   const double t0 = Seconds();
+  for (const std::string* out : {&req.params_out, &req.report_out}) {
+    if (!out->empty()) XCV_RETURN_IF_ERROR(PrepareOutputFile(*out));
+  }
   MachineConfig machine;
   XCV_RETURN_IF_ERROR(LoadMachineConfig(req.machine_path, &machine));
   IdentifyData data;
@@ -1162,7 +1165,6 @@ Status RunIdentify(const IdentifyRequest& req, IdentifyResult* result) {
   }
   auto write = [&](const std::string& path, const std::function<Status()>& fn) -> Status {
     if (path.empty()) return Status::Ok();
-    XCV_RETURN_IF_ERROR(MakeParentDirectories(path));
     XCV_RETURN_IF_ERROR(fn());
     say("wrote " + path);
     return Status::Ok();

@@ -934,6 +934,9 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
     if (req.callbacks.message) req.callbacks.message(m);
   };
   if (req.model_out.empty()) return Invalid("no model output path given");
+  for (const std::string* out : {&req.model_out, &req.report_out, &req.training_set_out}) {
+    if (!out->empty()) XCV_RETURN_IF_ERROR(PrepareOutputFile(*out));
+  }
   MachineConfig machine;
   XCV_RETURN_IF_ERROR(LoadMachineConfig(req.machine_path, &machine));
   TrainOutcome o;
@@ -998,17 +1001,14 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
   XCV_RETURN_IF_ERROR(
       ParseModel(SerializeModel(model), req.model_out, &check).WithContext("self-check"));
   if (!req.training_set_out.empty()) {
-    XCV_RETURN_IF_ERROR(MakeParentDirectories(req.training_set_out));
     XCV_RETURN_IF_ERROR(WriteTrainingSet(req.training_set_out, o));
     say("wrote " + req.training_set_out);
   }
   if (!req.report_out.empty()) {
-    XCV_RETURN_IF_ERROR(MakeParentDirectories(req.report_out));
     XCV_RETURN_IF_ERROR(
         WriteFileAtomic(req.report_out, DumpJson(TrainReportToJson(o, req.options), 2) + "\n"));
     say("wrote " + req.report_out);
   }
-  XCV_RETURN_IF_ERROR(MakeParentDirectories(req.model_out));
   XCV_RETURN_IF_ERROR(WriteModel(req.model_out, model));
   say("wrote " + req.model_out);
   say(Format("training took %.2f s (load %.2f, prepare %.2f, network %.2f, evaluate %.2f)",
