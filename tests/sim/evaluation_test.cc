@@ -201,6 +201,51 @@ void TracesWithARoundThatDidNotBegin([[maybe_unused]] const Model* model,
   EXPECT_TRUE(std::filesystem::exists(path));
 }
 
+// The run's aggregates over hand-made rounds: tracking is the mean over the rounds that began,
+// the payload error the mean |weighed - true| over those whose weigher filled its window (NaN,
+// JSON null and "-" in the table if none did); the table carries both tables' columns.
+TEST(EvaluationTest, AggregatesOverTheRoundsThatBeganAndWereWeighed) {
+  EvalRound weighed, unweighed, failed;
+  weighed.round = 1;
+  weighed.begun = true;
+  weighed.payload_ready = true;
+  weighed.payload_true = 1000.0;
+  weighed.payload_weighed = 1012.0;
+  weighed.tracking_rms = 0.1;
+  weighed.time_above_true = 0.25;
+  unweighed = weighed;
+  unweighed.round = 2;
+  unweighed.payload_ready = false;
+  unweighed.payload_weighed = 0.0;  // a weigher that never filled: not counted
+  unweighed.tracking_rms = 0.3;
+  unweighed.time_above_true = 0.5;
+  failed.round = 3;  // Begin failed: in no aggregate
+  failed.tracking_rms = 9.0;
+  failed.payload_ready = true;
+  failed.payload_weighed = 1e6;
+  EvalComparison c;
+  c.case_name = "made";
+  c.nominal.rounds = {weighed, unweighed, failed};
+  c.modulated.rounds = {unweighed};
+  c.modulated.modulation = true;
+  EXPECT_DOUBLE_EQ(c.nominal.mean_tracking_rms(), 0.2);
+  EXPECT_DOUBLE_EQ(c.nominal.mean_payload_error(), 12.0);
+  EXPECT_EQ(c.nominal.payload_weighed_rounds(), 1);
+  EXPECT_DOUBLE_EQ(c.nominal.time_above(), 0.75);
+  EXPECT_TRUE(std::isnan(c.modulated.mean_payload_error()));
+  EXPECT_EQ(c.modulated.payload_weighed_rounds(), 0);
+  const Json j = EvalReportToJson({c}, {});
+  EXPECT_DOUBLE_EQ(j["cases"][0]["nominal"]["mean_payload_error"].get<double>(), 12.0);
+  EXPECT_DOUBLE_EQ(j["cases"][0]["nominal"]["mean_tracking_rms"].get<double>(), 0.2);
+  EXPECT_TRUE(j["cases"][0]["modulated"]["mean_payload_error"].is_null());
+  const std::string table = EvalTable({c});
+  for (const char* want : {"above F_th [s]", "payload err [kg]", "tracking RMS [m]",
+                           "|     0.75     0.50 |", "|       12        - |",
+                           "|      0.200      0.300 |"}) {
+    EXPECT_NE(table.find(want), std::string::npos) << want << "\n" << table;
+  }
+}
+
 TEST(EvaluationTest, FlatTrainingTerrain) {
   const Fixture& f = Shared();
   ASSERT_EQ(f.result.nominal.rounds.size(), 1u);

@@ -136,6 +136,9 @@ Json RunToJson(const EvalRun& run) {
   j["time_above"] = Num(run.time_above());
   j["mean_fill"] = Num(run.mean_fill());
   j["mean_cycle_time"] = Num(run.mean_cycle_time());
+  j["mean_tracking_rms"] = Num(run.mean_tracking_rms());
+  j["mean_payload_error"] = Num(run.mean_payload_error());
+  j["payload_weighed_rounds"] = run.payload_weighed_rounds();
   j["faults"] = run.faults();
   j["retreats"] = run.retreats();
   Json rounds = Json::array();
@@ -244,6 +247,24 @@ double EvalRun::mean_fill() const noexcept {
 double EvalRun::mean_cycle_time() const noexcept {
   const int n = Begun(rounds);
   return n == 0 ? 0.0 : SumOver(rounds, [](const EvalRound& r) { return r.cycle_time; }) / n;
+}
+double EvalRun::mean_tracking_rms() const noexcept {
+  const int n = Begun(rounds);
+  return n == 0 ? 0.0 : SumOver(rounds, [](const EvalRound& r) { return r.tracking_rms; }) / n;
+}
+double EvalRun::mean_payload_error() const noexcept {
+  const int n = payload_weighed_rounds();
+  if (n == 0) return std::numeric_limits<double>::quiet_NaN();
+  return SumOver(rounds,
+                 [](const EvalRound& r) {
+                   return r.payload_ready ? std::abs(r.payload_weighed - r.payload_true) : 0.0;
+                 }) /
+         n;
+}
+int EvalRun::payload_weighed_rounds() const noexcept {
+  int n = 0;
+  for (const EvalRound& r : rounds) n += r.begun && r.payload_ready ? 1 : 0;
+  return n;
 }
 int EvalRun::faults() const noexcept {
   int n = 0;
@@ -582,31 +603,54 @@ Json EvalReportToJson(const std::vector<EvalComparison>& results,
 }
 
 std::string EvalTable(const std::vector<EvalComparison>& results) {
-  std::string s;
-  s += "case        F_th | peak/F_th  nom   mod  | excess [1e5 N s] nom mod | ratio  |"
-       " fill nom mod | cycle [s]   | flt/rtr\n";
-  s += "-------------------------------------------------------------------------------"
-       "-----------------------------------\n";
-  for (const EvalComparison& c : results) {
-    char line[320];
-    const double ratio = c.excess_ratio();
-    char ratio_s[32];
-    if (std::isfinite(ratio)) {
-      std::snprintf(ratio_s, sizeof(ratio_s), "%6.1f", ratio);
+  // Two tables of the same cases (nominal / modulated in every column): the force, then the
+  // dig. A value that does not exist (no excess either way, no round weighed) prints "-".
+  auto num = [](const char* format, double v) {
+    char b[32];
+    if (std::isfinite(v)) {
+      std::snprintf(b, sizeof(b), format, v);
     } else {
-      std::snprintf(ratio_s, sizeof(ratio_s), "%6s", "inf");
+      std::snprintf(b, sizeof(b), "%s", "-");
     }
+    return std::string(b);
+  };
+  auto row = [](std::string* s, const char* format, auto... args) {
+    char line[320];
+    std::snprintf(line, sizeof(line), format, args...);
+    *s += line;
+  };
+  const std::string rule(97, '-');
+  std::string s;
+  row(&s, "%-10s %6s | %-13s | %-17s | %-21s | %s\n", "case", "F_th", "peak / F_th",
+      "above F_th [s]", "excess [1e5 N s]", "excess ratio");
+  row(&s, "%-10s %6s | %6s %6s | %8s %8s | %10s %10s |\n", "", "[1e5N]", "nom", "mod", "nom", "mod",
+      "nom", "mod");
+  s += rule + "\n";
+  for (const EvalComparison& c : results) {
     const double th = c.modulated.rounds.empty() ? 0.0 : c.modulated.rounds.front().f_threshold;
-    std::snprintf(line, sizeof(line),
-                  "%-10s %5.2f |          %5.2f %5.2f  |         %7.3f %7.3f | %s |"
-                  "  %3.0f%% %3.0f%% | %5.1f %5.1f | %d/%d %d/%d\n",
-                  c.case_name.c_str(), th, c.nominal.peak_ratio(), c.modulated.peak_ratio(),
-                  c.nominal.excess(), c.modulated.excess(), ratio_s, 100.0 * c.nominal.mean_fill(),
-                  100.0 * c.modulated.mean_fill(), c.nominal.mean_cycle_time(),
-                  c.modulated.mean_cycle_time(), c.nominal.faults(), c.nominal.retreats(),
-                  c.modulated.faults(), c.modulated.retreats());
-    s += line;
+    const double ratio = c.excess_ratio();
+    row(&s, "%-10s %6.2f | %6.2f %6.2f | %8.2f %8.2f | %10.3f %10.3f | %s\n", c.case_name.c_str(),
+        th, c.nominal.peak_ratio(), c.modulated.peak_ratio(), c.nominal.time_above(),
+        c.modulated.time_above(), c.nominal.excess(), c.modulated.excess(),
+        (std::isinf(ratio) ? std::string("inf") : num("%.1f", ratio)).c_str());
   }
+  s += "\n";
+  row(&s, "%-10s | %-13s | %-17s | %-21s | %-13s | %s\n", "case", "fill [%]", "payload err [kg]",
+      "tracking RMS [m]", "cycle [s]", "faults/retreats");
+  row(&s, "%-10s | %6s %6s | %8s %8s | %10s %10s | %6s %6s | %s\n", "", "nom", "mod", "nom", "mod",
+      "nom", "mod", "nom", "mod", "nom mod");
+  s += rule + "\n";
+  for (const EvalComparison& c : results) {
+    row(&s, "%-10s | %6.0f %6.0f | %8s %8s | %10.3f %10.3f | %6.1f %6.1f | %d/%d %d/%d\n",
+        c.case_name.c_str(), 100.0 * c.nominal.mean_fill(), 100.0 * c.modulated.mean_fill(),
+        num("%.0f", c.nominal.mean_payload_error()).c_str(),
+        num("%.0f", c.modulated.mean_payload_error()).c_str(), c.nominal.mean_tracking_rms(),
+        c.modulated.mean_tracking_rms(), c.nominal.mean_cycle_time(),
+        c.modulated.mean_cycle_time(), c.nominal.faults(), c.nominal.retreats(),
+        c.modulated.faults(), c.modulated.retreats());
+  }
+  s += "(true force; above F_th and excess: sums over the rounds; fill, payload error (rounds "
+       "weighed), tracking and cycle: means)\n";
   return s;
 }
 

@@ -176,6 +176,11 @@ struct EvalRun {
   double time_above() const noexcept;           ///< sum of time_above_true [s]
   double mean_fill() const noexcept;            ///< mean fill [-]
   double mean_cycle_time() const noexcept;      ///< [s]
+  double mean_tracking_rms() const noexcept;    ///< mean of tracking_rms [m]
+  /// Mean |payload_weighed - payload_true| over the rounds whose weigher filled its window
+  /// (payload_ready) [kg]; NaN if none did.
+  double mean_payload_error() const noexcept;
+  int payload_weighed_rounds() const noexcept;  ///< rounds with payload_ready
   int faults() const noexcept;
   int retreats() const noexcept;
 };
