@@ -238,10 +238,17 @@ TEST(EvaluationTest, AggregatesOverTheRoundsThatBeganAndWereWeighed) {
   EXPECT_DOUBLE_EQ(j["cases"][0]["nominal"]["mean_payload_error"].get<double>(), 12.0);
   EXPECT_DOUBLE_EQ(j["cases"][0]["nominal"]["mean_tracking_rms"].get<double>(), 0.2);
   EXPECT_TRUE(j["cases"][0]["modulated"]["mean_payload_error"].is_null());
+  // The suite's summary over every round of every case (here one case, twice).
+  const Json twice = EvalReportToJson({c, c}, {});
+  EXPECT_DOUBLE_EQ(twice["summary"]["time_above_nominal"].get<double>(), 1.5);
+  EXPECT_DOUBLE_EQ(twice["summary"]["mean_payload_error_nominal"].get<double>(), 12.0);
+  EXPECT_DOUBLE_EQ(twice["summary"]["mean_tracking_rms_nominal"].get<double>(), 0.2);
+  EXPECT_TRUE(twice["summary"]["mean_payload_error_modulated"].is_null());
+  EXPECT_EQ(twice["summary"]["faults"].get<int>(), 2);  // the failed Begin, twice
   const std::string table = EvalTable({c});
   for (const char* want : {"above F_th [s]", "payload err [kg]", "tracking RMS [m]",
                            "|     0.75     0.50 |", "|       12        - |",
-                           "|      0.200      0.300 |"}) {
+                           "|      0.200      0.300 |", "\nall        |"}) {
     EXPECT_NE(table.find(want), std::string::npos) << want << "\n" << table;
   }
 }

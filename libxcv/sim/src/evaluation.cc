@@ -81,6 +81,25 @@ int Begun(const std::vector<EvalRound>& rounds) {
   return n;
 }
 
+// Every case's rounds in one comparison named "all" (without the traces): the suite's summary is
+// the runs' aggregates over it.
+EvalComparison AllRounds(const std::vector<EvalComparison>& results) {
+  EvalComparison all;
+  all.case_name = "all";
+  all.modulated.modulation = true;
+  for (const EvalComparison& c : results) {
+    for (const auto& [from, to] : {std::pair{&c.nominal, &all.nominal},
+                                   std::pair{&c.modulated, &all.modulated}}) {
+      for (const EvalRound& r : from->rounds) {
+        EvalRound copy = r;
+        copy.trace = EvalTrace{};
+        to->rounds.push_back(std::move(copy));
+      }
+    }
+  }
+  return all;
+}
+
 // JSON cannot hold inf / NaN: such values become null.
 Json Num(double v) { return std::isfinite(v) ? Json(v) : Json(nullptr); }
 
@@ -556,8 +575,6 @@ Json EvalReportToJson(const std::vector<EvalComparison>& results,
                 {"payload", "kg"},
                 {"tracking", "m"}};
   Json cases = Json::array();
-  double worst_peak_nom = 0.0, worst_peak_mod = 0.0, excess_nom = 0.0, excess_mod = 0.0;
-  int faults = 0, retreats = 0;
   for (const EvalComparison& c : results) {
     Json jc;
     jc["name"] = c.case_name;
@@ -569,12 +586,6 @@ Json EvalReportToJson(const std::vector<EvalComparison>& results,
     jc["peak_ratio_nominal_over_modulated"] = Num(mod_peak > 0.0 ? nom_peak / mod_peak : 0.0);
     jc["excess_ratio"] = Num(c.excess_ratio());
     cases.push_back(jc);
-    worst_peak_nom = std::max(worst_peak_nom, nom_peak);
-    worst_peak_mod = std::max(worst_peak_mod, mod_peak);
-    excess_nom += c.nominal.excess();
-    excess_mod += c.modulated.excess();
-    faults += c.nominal.faults() + c.modulated.faults();
-    retreats += c.nominal.retreats() + c.modulated.retreats();
   }
   j["cases"] = cases;
   Json jchecks = Json::array();
@@ -588,29 +599,38 @@ Json EvalReportToJson(const std::vector<EvalComparison>& results,
     failed += k.pass ? 0 : 1;
   }
   j["targets"] = jchecks;
+  const EvalComparison all = AllRounds(results);
+  const EvalRun &nom = all.nominal, &mod = all.modulated;
   j["summary"] = {{"cases", results.size()},
-                  {"worst_peak_ratio_nominal", worst_peak_nom},
-                  {"worst_peak_ratio_modulated", worst_peak_mod},
-                  {"excess_nominal", excess_nom},
-                  {"excess_modulated", excess_mod},
-                  {"excess_ratio", Num(excess_mod > 0.0 ? excess_nom / excess_mod
-                                                        : (excess_nom > 0.0 ? -1.0 : 1.0))},
-                  {"faults", faults},
-                  {"retreats", retreats},
+                  {"worst_peak_ratio_nominal", nom.peak_ratio()},
+                  {"worst_peak_ratio_modulated", mod.peak_ratio()},
+                  {"excess_nominal", nom.excess()},
+                  {"excess_modulated", mod.excess()},
+                  {"excess_ratio", Num(all.excess_ratio())},  // inf (none modulated): null
+                  {"time_above_nominal", nom.time_above()},
+                  {"time_above_modulated", mod.time_above()},
+                  {"mean_fill_nominal", nom.mean_fill()},
+                  {"mean_fill_modulated", mod.mean_fill()},
+                  {"mean_payload_error_nominal", Num(nom.mean_payload_error())},
+                  {"mean_payload_error_modulated", Num(mod.mean_payload_error())},
+                  {"mean_tracking_rms_nominal", nom.mean_tracking_rms()},
+                  {"mean_tracking_rms_modulated", mod.mean_tracking_rms()},
+                  {"faults", nom.faults() + mod.faults()},
+                  {"retreats", nom.retreats() + mod.retreats()},
                   {"targets_failed", failed}};
-  if (!(excess_mod > 0.0) && excess_nom > 0.0) j["summary"]["excess_ratio"] = nullptr;
   return j;
 }
 
 std::string EvalTable(const std::vector<EvalComparison>& results) {
   // Two tables of the same cases (nominal / modulated in every column): the force, then the
-  // dig. A value that does not exist (no excess either way, no round weighed) prints "-".
+  // dig; each ends with the suite over all rounds ("all"). A value that does not exist (no
+  // round weighed) prints "-".
   auto num = [](const char* format, double v) {
     char b[32];
     if (std::isfinite(v)) {
       std::snprintf(b, sizeof(b), format, v);
     } else {
-      std::snprintf(b, sizeof(b), "%s", "-");
+      std::snprintf(b, sizeof(b), "%s", std::isinf(v) ? "inf" : "-");
     }
     return std::string(b);
   };
@@ -619,7 +639,23 @@ std::string EvalTable(const std::vector<EvalComparison>& results) {
     std::snprintf(line, sizeof(line), format, args...);
     *s += line;
   };
+  auto force_row = [&](std::string* s, const EvalComparison& c, const char* f_th) {
+    row(s, "%-10s %6s | %6.2f %6.2f | %8.2f %8.2f | %10.3f %10.3f | %s\n", c.case_name.c_str(),
+        f_th, c.nominal.peak_ratio(), c.modulated.peak_ratio(), c.nominal.time_above(),
+        c.modulated.time_above(), c.nominal.excess(), c.modulated.excess(),
+        num("%.1f", c.excess_ratio()).c_str());
+  };
+  auto dig_row = [&](std::string* s, const EvalComparison& c) {
+    row(s, "%-10s | %6.0f %6.0f | %8s %8s | %10.3f %10.3f | %6.1f %6.1f | %d/%d %d/%d\n",
+        c.case_name.c_str(), 100.0 * c.nominal.mean_fill(), 100.0 * c.modulated.mean_fill(),
+        num("%.0f", c.nominal.mean_payload_error()).c_str(),
+        num("%.0f", c.modulated.mean_payload_error()).c_str(), c.nominal.mean_tracking_rms(),
+        c.modulated.mean_tracking_rms(), c.nominal.mean_cycle_time(),
+        c.modulated.mean_cycle_time(), c.nominal.faults(), c.nominal.retreats(),
+        c.modulated.faults(), c.modulated.retreats());
+  };
   const std::string rule(97, '-');
+  const EvalComparison all = AllRounds(results);
   std::string s;
   row(&s, "%-10s %6s | %-13s | %-17s | %-21s | %s\n", "case", "F_th", "peak / F_th",
       "above F_th [s]", "excess [1e5 N s]", "excess ratio");
@@ -628,29 +664,21 @@ std::string EvalTable(const std::vector<EvalComparison>& results) {
   s += rule + "\n";
   for (const EvalComparison& c : results) {
     const double th = c.modulated.rounds.empty() ? 0.0 : c.modulated.rounds.front().f_threshold;
-    const double ratio = c.excess_ratio();
-    row(&s, "%-10s %6.2f | %6.2f %6.2f | %8.2f %8.2f | %10.3f %10.3f | %s\n", c.case_name.c_str(),
-        th, c.nominal.peak_ratio(), c.modulated.peak_ratio(), c.nominal.time_above(),
-        c.modulated.time_above(), c.nominal.excess(), c.modulated.excess(),
-        (std::isinf(ratio) ? std::string("inf") : num("%.1f", ratio)).c_str());
+    force_row(&s, c, num("%.2f", th).c_str());
   }
+  s += rule + "\n";
+  force_row(&s, all, "");
   s += "\n";
   row(&s, "%-10s | %-13s | %-17s | %-21s | %-13s | %s\n", "case", "fill [%]", "payload err [kg]",
       "tracking RMS [m]", "cycle [s]", "faults/retreats");
   row(&s, "%-10s | %6s %6s | %8s %8s | %10s %10s | %6s %6s | %s\n", "", "nom", "mod", "nom", "mod",
       "nom", "mod", "nom", "mod", "nom mod");
   s += rule + "\n";
-  for (const EvalComparison& c : results) {
-    row(&s, "%-10s | %6.0f %6.0f | %8s %8s | %10.3f %10.3f | %6.1f %6.1f | %d/%d %d/%d\n",
-        c.case_name.c_str(), 100.0 * c.nominal.mean_fill(), 100.0 * c.modulated.mean_fill(),
-        num("%.0f", c.nominal.mean_payload_error()).c_str(),
-        num("%.0f", c.modulated.mean_payload_error()).c_str(), c.nominal.mean_tracking_rms(),
-        c.modulated.mean_tracking_rms(), c.nominal.mean_cycle_time(),
-        c.modulated.mean_cycle_time(), c.nominal.faults(), c.nominal.retreats(),
-        c.modulated.faults(), c.modulated.retreats());
-  }
+  for (const EvalComparison& c : results) dig_row(&s, c);
+  s += rule + "\n";
+  dig_row(&s, all);
   s += "(true force; above F_th and excess: sums over the rounds; fill, payload error (rounds "
-       "weighed), tracking and cycle: means)\n";
+       "weighed), tracking and cycle: means; all: every round of the suite)\n";
   return s;
 }
 
