@@ -287,7 +287,7 @@ TEST_F(ExportTest, PrepareOutputFileCreatesTheDirectoryAndRefusesWhatCannotBeWri
 TEST_F(ExportTest, AnUnwritableHeaderLeavesTheModelFileAsItWas) {
   ASSERT_TRUE(ExportModel(options_, nullptr).ok());
   const std::string json = Slurp(options_.output_path);
-  options_.observer_bandwidth = 2.0;  // a different model, were it written
+  options_.observer_bandwidth = 2.0;                   // a different model, were it written
   options_.header_path = dynamics_path_ + "/model.h";  // below a regular file
   const Status st = ExportModel(options_, nullptr);
   EXPECT_FALSE(st.ok());

@@ -246,9 +246,9 @@ TEST(EvaluationTest, AggregatesOverTheRoundsThatBeganAndWereWeighed) {
   EXPECT_TRUE(twice["summary"]["mean_payload_error_modulated"].is_null());
   EXPECT_EQ(twice["summary"]["faults"].get<int>(), 2);  // the failed Begin, twice
   const std::string table = EvalTable({c});
-  for (const char* want : {"above F_th [s]", "payload err [kg]", "tracking RMS [m]",
-                           "|     0.75     0.50 |", "|       12        - |",
-                           "|      0.200      0.300 |", "\nall        |"}) {
+  for (const char* want :
+       {"above F_th [s]", "payload err [kg]", "tracking RMS [m]", "|     0.75     0.50 |",
+        "|       12        - |", "|      0.200      0.300 |", "\nall        |"}) {
     EXPECT_NE(table.find(want), std::string::npos) << want << "\n" << table;
   }
 }

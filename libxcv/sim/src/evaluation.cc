@@ -88,8 +88,8 @@ EvalComparison AllRounds(const std::vector<EvalComparison>& results) {
   all.case_name = "all";
   all.modulated.modulation = true;
   for (const EvalComparison& c : results) {
-    for (const auto& [from, to] : {std::pair{&c.nominal, &all.nominal},
-                                   std::pair{&c.modulated, &all.modulated}}) {
+    for (const auto& [from, to] :
+         {std::pair{&c.nominal, &all.nominal}, std::pair{&c.modulated, &all.modulated}}) {
       for (const EvalRound& r : from->rounds) {
         EvalRound copy = r;
         copy.trace = EvalTrace{};
@@ -650,9 +650,8 @@ std::string EvalTable(const std::vector<EvalComparison>& results) {
         c.case_name.c_str(), 100.0 * c.nominal.mean_fill(), 100.0 * c.modulated.mean_fill(),
         num("%.0f", c.nominal.mean_payload_error()).c_str(),
         num("%.0f", c.modulated.mean_payload_error()).c_str(), c.nominal.mean_tracking_rms(),
-        c.modulated.mean_tracking_rms(), c.nominal.mean_cycle_time(),
-        c.modulated.mean_cycle_time(), c.nominal.faults(), c.nominal.retreats(),
-        c.modulated.faults(), c.modulated.retreats());
+        c.modulated.mean_tracking_rms(), c.nominal.mean_cycle_time(), c.modulated.mean_cycle_time(),
+        c.nominal.faults(), c.nominal.retreats(), c.modulated.faults(), c.modulated.retreats());
   };
   const std::string rule(97, '-');
   const EvalComparison all = AllRounds(results);

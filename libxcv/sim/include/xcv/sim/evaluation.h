@@ -151,12 +151,12 @@ struct EvalRound {
   /// truth/bucket_soil_mass / (soil density x rated capacity) [-]. NaN otherwise.
   double expert_peak = std::numeric_limits<double>::quiet_NaN();
   double expert_fill = std::numeric_limits<double>::quiet_NaN();
-  std::vector<double> profile_x;     ///< terrain profile before the round, x [m]
+  std::vector<double> profile_x;                      ///< terrain profile before the round, x [m]
   std::vector<double> profile_before, profile_after;  ///< heights [m]
   /// The planner's ground from this round's scan (Planner::profile) at profile_x [m]; NaN off
   /// the scanned extent. Empty if Begin failed.
   std::vector<double> profile_scanned;
-  std::vector<double> nominal_x, nominal_y;           ///< the nominal plan's tooth path [m]
+  std::vector<double> nominal_x, nominal_y;  ///< the nominal plan's tooth path [m]
   EvalTrace trace;
 };
 
@@ -235,8 +235,8 @@ std::string EvalTable(const std::vector<EvalComparison>& results);
 /// Writes the traces, terrain profiles and nominal paths of every round to an HDF5 file
 /// (offline::H5Tree, atomically): cases/<case>/<nominal|modulated>/round_<k>/{time, target,
 /// tooth, f_true, f_soil, f_observed, f_modulation, f_threshold, phi_target, phi, phase, fill,
-/// state, profile_x, profile_before, profile_after, profile_scanned, nominal} with the round's metrics as
-/// attributes.
+/// state, profile_x, profile_before, profile_after, profile_scanned, nominal} with the round's
+/// metrics as attributes.
 Status WriteEvalTraces(const std::string& path, const std::vector<EvalComparison>& results);
 
 }  // namespace xcv::sim
