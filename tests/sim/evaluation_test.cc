@@ -14,6 +14,7 @@
 
 #include <gtest/gtest.h>
 
+#include "xcv/offline/common_goal.h"
 #include "xcv/offline/log.h"
 
 #include "support/temp_dir.h"
@@ -336,8 +337,7 @@ TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
       ASSERT_GT(error.size(), 100u);
       const double above = *std::max_element(error.begin(), error.end());
       for (double& e : error) e = std::abs(e);
-      std::nth_element(error.begin(), error.begin() + error.size() / 2, error.end());
-      EXPECT_LT(error[error.size() / 2], 0.05) << "round " << r.round;
+      EXPECT_LT(offline::Median(&error), 0.05) << "round " << r.round;
       if (r.round == 1) {
         EXPECT_LT(*std::max_element(error.begin(), error.end()), 0.05);
       } else {
