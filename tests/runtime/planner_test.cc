@@ -9,10 +9,12 @@
 #include <cstdio>
 #include <memory>
 #include <utility>
+#include <vector>
 
 #include <Eigen/LU>
 #include <gtest/gtest.h>
 
+#include "xcv/dig_task.h"
 #include "xcv/dynamics.h"
 #include "xcv/sim/lidar.h"
 #include "xcv/sim/terrain.h"
@@ -123,10 +125,10 @@ TEST_F(PlannerTest, BeginPlansFromTheScan) {
   const TrajectoryModel& tm = ExampleModel().trajectory;
   EXPECT_NEAR(planner_.task().slope, 0.0, 2.0 * kPi / 180.0);
   EXPECT_GT(planner_.task().depth, 0.3);
-  // p0(T), lowered onto the scanned surface where it lies above it.
+  // p0(T), put on the scanned surface.
   const Vec2 p0 = tm.start_model.Predict(planner_.task());
   EXPECT_EQ(planner_.start().x(), p0.x());
-  EXPECT_EQ(planner_.start().y(), std::min(p0.y(), planner_.profile().Height(p0.x())));
+  EXPECT_EQ(planner_.start().y(), planner_.profile().Height(p0.x()));
   EXPECT_EQ(planner_.nominal().steps, tm.dmp.NominalSteps());
   // The start pose puts the tooth on the start point.
   const Vec3 q = planner_.kinematics().Forward(planner_.start_pose());
@@ -462,10 +464,10 @@ TEST(PlannerModel, UsesTheModelsObserverDiscretisationAndDigTask) {
   EXPECT_EQ(st.message().rfind("dig_task: ", 0), 0u) << st.message();
 }
 
-// A start model that predicts p0 above the ground starts on the scanned surface instead (the
-// simulated terrain's height there, to the scan's resolution); one that predicts it below keeps
-// it; PlannerOptions::start_on_surface = false keeps p0(T) as predicted.
-TEST(PlannerStart, NeverAboveTheScannedSurface) {
+// A start model that predicts p0 above or below the ground starts on the scanned surface
+// instead (the simulated terrain's height there, to the scan's resolution);
+// PlannerOptions::start_on_surface = false keeps p0(T) as predicted.
+TEST(PlannerStart, OnTheScannedSurface) {
   sim::TerrainSpec ts;
   ts.pit_depth = 0.5;
   sim::Terrain terrain;
@@ -483,17 +485,90 @@ TEST(PlannerStart, NeverAboveTheScannedSurface) {
       const Vec2 p0 = model.trajectory.start_model.Predict(planner.task());
       const double ground = terrain.Height(p0.x());
       EXPECT_EQ(planner.start().x(), p0.x());
-      if (on_surface && p0.y() > ground) {
+      if (on_surface) {
         EXPECT_NEAR(planner.start().y(), ground, 0.03) << lift;
         EXPECT_EQ(planner.start().y(), planner.profile().Height(p0.x()));
       } else {
-        EXPECT_EQ(planner.start().y(), p0.y()) << lift << " " << on_surface;
+        EXPECT_EQ(planner.start().y(), p0.y()) << lift;
       }
       // The case is the one it claims.
       EXPECT_TRUE(lift > 0.0 ? p0.y() > ground + 0.3 : p0.y() < ground - 0.05) << p0.y();
       // The plan starts where the planner starts.
       EXPECT_LT((planner.nominal().position[0] - planner.start()).norm(), 1e-12);
     }
+  }
+}
+
+// PlannerGroundProfile against hand-computed heights: linear between the samples; beyond them
+// the ground fit continued from the end sample's height up to the ROI bounds, held beyond; a
+// fit that is not finite where it is needed, or bad samples, leave the profile empty.
+TEST(PlannerGround, FollowsTheGroundFitBeyondTheScannedSamples) {
+  const double xs[] = {4.0, 6.0, 8.0};
+  const double ys[] = {0.0, 0.5, 1.5};
+  TerrainSurface fit;  // y = 0.7 clamp(x, 5, 12) - 3 (no pit): 0.7 per metre beyond x = 8
+  fit.a = 0.7;
+  fit.b = -3.0;
+  fit.x1 = 5.0;
+  fit.x2 = 12.0;
+  fit.d = 0.0;
+  TerrainProfile p;
+  ASSERT_TRUE(PlannerGroundProfile(xs, ys, 3, fit, 3.0, 11.0, &p));
+  EXPECT_NEAR(p.Height(5.0), 0.25, 1e-12);  // between samples
+  EXPECT_NEAR(p.Height(7.0), 1.0, 1e-12);
+  EXPECT_NEAR(p.Height(9.0), 1.5 + 0.7, 1e-12);   // beyond the last sample: the fit's slope
+  EXPECT_NEAR(p.Height(11.0), 1.5 + 2.1, 1e-12);  // to the ROI's end
+  EXPECT_NEAR(p.Height(13.0), 1.5 + 2.1, 1e-12);  // held beyond it
+  EXPECT_NEAR(p.Height(3.5), 0.0, 1e-12);         // before the first: the fit is flat there
+  fit.x1 = 2.0;  // a ramp down to the ROI's start: followed before the first sample too
+  ASSERT_TRUE(PlannerGroundProfile(xs, ys, 3, fit, 3.0, 11.0, &p));
+  EXPECT_NEAR(p.Height(3.5), -0.35, 1e-12);
+  EXPECT_NEAR(p.Height(2.0), -0.7, 1e-12);  // held below x_min = 3
+  fit.c = 0.0;                              // not finite (eq. 8 needs c > 0)
+  EXPECT_FALSE(PlannerGroundProfile(xs, ys, 3, fit, 3.0, 11.0, &p));
+  EXPECT_TRUE(p.empty());
+  fit.c = 1.0;
+  ASSERT_TRUE(PlannerGroundProfile(xs, ys, 3, fit, 3.0, 11.0, &p));
+  EXPECT_FALSE(PlannerGroundProfile(xs, ys, 1, fit, 3.0, 11.0, &p));
+  EXPECT_TRUE(p.empty());
+  EXPECT_FALSE(PlannerGroundProfile(xs, ys, 3, fit, 3.0, 11.0, nullptr));
+}
+
+// The scanner on the cab does not reach the far part of a 35 deg slope: the trench profile's
+// samples end metres short of the ROI's end. There the planner's ground follows the simulated
+// slope (within the fit's error) where holding the last sample's height would lie far below it
+// (0.7 m per metre).
+TEST(PlannerGround, ASteepSlopeBeyondTheScanFollowsTheTerrain) {
+  sim::TerrainSpec ts;
+  ts.slope = 35.0 * kPi / 180.0;
+  ts.pit_depth = 0.5;
+  sim::Terrain terrain;
+  ASSERT_TRUE(sim::Terrain::Make(ts, &terrain).ok());
+  sim::Lidar lidar;
+  ASSERT_TRUE(sim::Lidar::Make(sim::LidarSpec{}, &lidar).ok());
+  sim::LidarScan scan;
+  lidar.Scan(terrain, 0, &scan);
+  const Model& model = ExampleModel();
+  DigTaskExtractor extractor;
+  ASSERT_TRUE(extractor.Init(model.dig_task, 40000).ok());
+  DigTask task;
+  ASSERT_EQ(extractor.Extract(TerrainPoints(scan.points), &task), TerrainFeatureStatus::kOk);
+  const TerrainFeatureExtractor& trench = extractor.trench();
+  std::vector<double> xs, ys;
+  for (int i = 0; i < trench.profile_size(); ++i) {
+    xs.push_back(trench.profile_x(i));
+    ys.push_back(trench.profile_y(i));
+  }
+  const double x_last = xs.back(), x_max = model.dig_task.extractor.x_max;
+  ASSERT_LT(x_last, x_max - 1.5);  // the case it claims: 1.5 m and more unseen
+  TerrainProfile ground;
+  ASSERT_TRUE(PlannerGroundProfile(xs.data(), ys.data(), static_cast<int>(xs.size()),
+                                   task.ground.surface, model.dig_task.extractor.x_min, x_max,
+                                   &ground));
+  for (double x = x_last + 0.1; x <= x_max; x += 0.1) {
+    const double beyond = x - x_last;
+    // Within the fit's gradient error (0.12, about 4 deg at 35 deg; the fit reads 33 deg) + 3 cm
+    EXPECT_LT(std::abs(ground.Height(x) - terrain.Height(x)), 0.12 * beyond + 0.03) << x;
+    EXPECT_GT(terrain.Height(x) - ys.back(), 0.6 * beyond) << x;  // held flat: far below
   }
 }
 

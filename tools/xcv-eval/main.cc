@@ -98,10 +98,10 @@ int main(int argc, char** argv) {
   app.add_flag("--bucket-rule", options.planner.bucket_rule,
                "bucket angle by the Sec. III-C rule even when the model carries the experts' "
                "bucket schedule (default: the schedule if the model has one)");
-  bool start_above_surface = false;
-  app.add_flag("--start-above-surface", start_above_surface,
-               "start at p0(T) as the start model predicts it, even above the scanned surface "
-               "(default: lowered onto it)");
+  bool start_as_predicted = false;
+  app.add_flag("--start-as-predicted", start_as_predicted,
+               "start at p0(T) as the start model predicts it, above or below the scanned surface "
+               "(default: on the scanned surface)");
   app.add_flag("--feedforward", options.rate_feedforward,
                "pass the planner's joint-target rate to the machine's joint controller as a "
                "feed-forward (default: position targets only)");
@@ -124,7 +124,7 @@ int main(int argc, char** argv) {
   app.add_flag("--list", list, "list the suite's cases and exit");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
   CLI11_PARSE(app, argc, argv);
-  options.planner.start_on_surface = !start_above_surface;
+  options.planner.start_on_surface = !start_as_predicted;
 
   std::vector<xcv::sim::EvalCase> suite;
   if (suite_name == "default") {
@@ -235,7 +235,7 @@ int main(int argc, char** argv) {
   report["model"] = {{"path", model_path}, {"description", model.provenance.description}};
   report["suite"] = suite_name;
   report["rate_feedforward"] = options.rate_feedforward;
-  report["start_above_surface"] = !options.planner.start_on_surface;
+  report["start_as_predicted"] = !options.planner.start_on_surface;
   report["bucket_angle"] =
       options.planner.bucket_rule || model.trajectory.bucket_schedule.empty() ? "rule" : "schedule";
   report["expert_terrains"] = options.expert_terrains;  // empty: the planner's own rounds

@@ -616,8 +616,10 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   auto plan = std::make_unique<NominalPlan>();
   auto ground = std::make_unique<TerrainProfile>();  // each demo's scan, as the planner sees it
   for (Demo& d : out.demos) {
-    const bool scanned = PlannerGroundProfile(d.profile_x.data(), d.profile_y.data(),
-                                              static_cast<int>(d.profile_x.size()), ground.get());
+    const TerrainFeatureParams& roi = options.task.extractor;
+    const bool scanned = PlannerGroundProfile(
+        d.profile_x.data(), d.profile_y.data(), static_cast<int>(d.profile_x.size()),
+        d.scan.ground.surface, roi.x_min, roi.x_max, ground.get());
     const Eigen::Index rows = d.tip.rows();
     const DmpStatus st = tm.Rollout(d.task, d.tip.row(0).transpose(), plan.get());
     if (st != DmpStatus::kOk || plan->steps + 1 != rows) {

@@ -158,15 +158,17 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
     profile_x_[static_cast<std::size_t>(i)] = trench.profile_x(i);
     profile_y_[static_cast<std::size_t>(i)] = trench.profile_y(i);
   }
-  if (!PlannerGroundProfile(profile_x_.data(), profile_y_.data(), n, profile_.get())) {
+  const TerrainFeatureParams& roi = model_.dig_task.extractor;
+  if (!PlannerGroundProfile(profile_x_.data(), profile_y_.data(), n, task_.ground.surface,
+                            roi.x_min, roi.x_max, profile_.get())) {
     return Fail(PlannerState::kFault, PlannerReason::kScanUnusable);
   }
   *ground_ = *profile_;
-  // p0(T), lowered onto the scanned surface if it lies above it: a demo's dig starts where its
-  // tooth reaches the scanned surface (xcv-train's segmentation), never in the air.
+  // p0(T) on the scanned surface: a demo's dig starts where its tooth reaches the scanned
+  // surface (xcv-train's segmentation), neither in the air nor inside the ground.
   start_ = tm.start_model.Predict(task_.task);
   const double surface = profile_->Height(start_.x());  // NaN off the profile: kept
-  if (options_.start_on_surface && surface < start_.y()) start_.y() = surface;
+  if (options_.start_on_surface && std::isfinite(surface)) start_.y() = surface;
   if (tm.Rollout(task_.task, start_, plan_.get()) != DmpStatus::kOk) {
     return Fail(PlannerState::kFault, PlannerReason::kPlanFailed);
   }
@@ -274,9 +276,30 @@ BucketAngleResult Planner::WantedPhi(const Vec2& tip, const Vec2& velocity,
   return r;
 }
 
-bool PlannerGroundProfile(const double* xs, const double* ys, int n,
-                          TerrainProfile* out) noexcept {
-  return out != nullptr && out->SetFromSamples(xs, ys, n, kProfileX0, kProfileDx, kProfileNodes);
+bool PlannerGroundProfile(const double* xs, const double* ys, int n, const TerrainSurface& ground,
+                          double x_min, double x_max, TerrainProfile* out) noexcept {
+  if (out == nullptr || !out->SetFromSamples(xs, ys, n, kProfileX0, kProfileDx, kProfileNodes)) {
+    return false;
+  }
+  // Beyond an end sample (x_e, y_e): y_e + S(x) - S(x_e), x clamped to the ROI (held beyond).
+  const double x_first = xs[0], x_last = xs[n - 1];
+  const double s_first = ground.Height(x_first), s_last = ground.Height(x_last);
+  for (int i = 0; i < out->nodes(); ++i) {
+    const double x = out->node_x(i);
+    double y;
+    if (x > x_last) {
+      y = ys[n - 1] + ground.Height(std::min(x, std::max(x_max, x_last))) - s_last;
+    } else if (x < x_first) {
+      y = ys[0] + ground.Height(std::max(x, std::min(x_min, x_first))) - s_first;
+    } else {
+      continue;
+    }
+    if (!out->SetNodeHeight(i, y)) {  // the fit is not finite there
+      out->Clear();
+      return false;
+    }
+  }
+  return true;
 }
 
 Vec2 Planner::Deepened(const Vec2& p, int step) const noexcept {

@@ -61,6 +61,9 @@ class TerrainProfile {
   /// finite.
   bool SetNodeHeight(int i, double height) noexcept;
 
+  /// Empties the profile (every Height is NaN).
+  void Clear() noexcept { nodes_ = 0; }
+
   /// Removes the soil the tooth passed through moving from `from` to `to` (frame O, [m]):
   /// every node x_i within [min(from.x, to.x), max(from.x, to.x)] gets
   /// h_i = min(h_i, y of the segment at x_i). Nodes above the segment are untouched, so

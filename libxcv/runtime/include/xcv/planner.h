@@ -4,7 +4,7 @@
 //
 //   Init(model)                      set-up: allocates everything (observer, extractor, plan)
 //   Begin(scan, sensors)             T from the scan (xcv/dig_task.h), terrain profile, start
-//                                    p0(T) (not above the scanned surface), nominal plan
+//                                    p0(T) (on the scanned surface), nominal plan
 //                                    (preview; deepened below the scan if it cuts less than
 //                                    planner.min_cut_area); -> kDigging
 //   Step(sensors) every 10 ms        checks -> observer -> F_xcv -> lead (xcv/force_lead.h)
@@ -113,19 +113,26 @@ struct PlannerOptions {
   /// Use the Sec. III-C rule for the bucket angle even when the model carries a bucket schedule
   /// (TrajectoryModel::bucket_schedule; read at Begin).
   bool bucket_rule = false;
-  /// Lower the start point p0(T) onto the scanned surface where it lies above it (the demos'
-  /// digs start where the tooth reaches the scanned surface; docs/evaluation.md). false: p0(T)
-  /// as the start model predicts it.
+  /// Start on the scanned surface: p0(T) at the height of the planner's ground
+  /// (PlannerGroundProfile) at its x, whether the start model predicts it above or below (the
+  /// demos' digs start where the tooth reaches the scanned surface; docs/evaluation.md). false:
+  /// p0(T) as the start model predicts it.
   bool start_on_surface = true;
   BucketAngleOptions bucket;
 };
 
-/// The planner's terrain profile of a scan's binned trench profile (TerrainFeatureExtractor::
-/// profile_x / profile_y: n >= 2 samples, x ascending): 2 cm nodes over x = 1-15 m of frame O,
-/// the end samples' heights held beyond them. What the bucket angle and planner.min_cut_area
-/// see; xcv-train measures the experts' cuts on the same. False (profile empty) on bad input.
-bool PlannerGroundProfile(const double* xs, const double* ys, int n,
-                          TerrainProfile* out) noexcept;
+/// The planner's ground from a scan: 2 cm nodes over x = 1-15 m of frame O, linear between the
+/// samples of the scan's binned trench profile (TerrainFeatureExtractor::profile_x / profile_y:
+/// n >= 2 samples, x ascending). Beyond the end samples, up to x_min / x_max (the extraction's
+/// ROI, DigTaskParams::extractor), it follows the ground fit `ground` (eq. 8 of the ground band
+/// beside the trench, DigTask::ground.surface), continued from the end sample's height; beyond
+/// x_min / x_max it holds. The scanner on the cab does not reach a steep slope's far part (the
+/// samples of a 35 deg slope end at x = 8.75 m, docs/evaluation.md): held flat, the ground there
+/// lay up to 2 m below the slope. What the start point, the bucket angle and
+/// planner.min_cut_area see; xcv-train measures the experts' cuts on the same. False (profile
+/// empty) on bad samples or a fit that is not finite where it is needed.
+bool PlannerGroundProfile(const double* xs, const double* ys, int n, const TerrainSurface& ground,
+                          double x_min, double x_max, TerrainProfile* out) noexcept;
 
 class Planner {
  public:
@@ -141,7 +148,7 @@ class Planner {
   Status Init(const Model& model, std::size_t max_scan_points = 40000);
 
   /// Starts a dig. From the scan ([M, 3] frame O): T (xcv/dig_task.h), the terrain profile (the
-  /// trench's), p0 = start_model(T) (not above that profile, PlannerOptions::start_on_surface),
+  /// trench's), p0 = start_model(T) (on that profile, PlannerOptions::start_on_surface),
   /// the nominal plan (nominal()), the DMP at p0 at rest; the
   /// observer restarts at `now`. Returns kDigging, or kFault with the reason. noexcept, no
   /// allocation. `modulation` < 0 keeps PlannerOptions::modulation, 0 off, 1 on.
