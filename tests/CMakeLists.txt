@@ -84,8 +84,18 @@ xcv_add_lib_test(evaluation_test xcv::sim sim/evaluation_test.cc)
 
 # Export (issue 6): the library, and programs built against a header xcv-export generates.
 xcv_add_lib_test(export_test xcv::offline offline/export_test.cc)
+xcv_add_lib_test(tool_checks_test xcv::offline offline/tool_checks_test.cc)
 if(TARGET xcv-export)
   add_subdirectory(export_header)
+endif()
+
+# The command-line tools on bad input: refused by option, inputs kept, nothing written.
+if(TARGET xcv-eval AND TARGET xcv-sim)
+  foreach(group eval rollout model identify train export sim)
+    add_test(NAME tools_bad_input_${group}
+      COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tools/bad_input_test.sh
+              $<TARGET_FILE_DIR:xcv-eval> ${PROJECT_SOURCE_DIR} ${group})
+  endforeach()
 endif()
 
 add_subdirectory(consumer)

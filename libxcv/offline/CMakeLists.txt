@@ -11,6 +11,7 @@ add_library(xcv_offline
   src/common_goal.cc
   src/mlp_trainer.cc
   src/model_draft.cc
+  src/tool_checks.cc
   src/export.cc
   src/rollout_report.cc
   src/identify.cc

@@ -10,6 +10,7 @@
 
 #include "xcv/model_data.h"
 #include "xcv/offline/model_draft.h"
+#include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
 
 namespace xcv::offline {
@@ -321,24 +322,50 @@ TEST_F(ExportTest, OptionsAreChecked) {
   o = options_;
   o.header_path = o.output_path;
   EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_EQ(why, "--header: " + o.output_path + " is the same file as -o");
   o = options_;
   o.dynamics_path.clear();
   EXPECT_FALSE(o.IsValid(&why));
   EXPECT_EQ(why, "--dynamics: required");
-  for (const char* ns : {"a::b", "_x", "xcv_model2"}) {
+  for (const char* ns : {"a::b", "_x", "xcv_model2", "integer", "classes::newer"}) {
     o = options_;
     o.header_namespace = ns;
     EXPECT_TRUE(o.IsValid(&why)) << ns;
   }
-  for (const char* ns : {"", "a:b", "a::", "::a", "a-b", "a b"}) {
+  // Not identifiers, or C++ keywords (`namespace int {` does not compile).
+  for (const char* ns : {"", "a:b", "a::", "::a", "a-b", "a b", "int", "a::class", "and",
+                         "xcv::new", "co_await", "namespace"}) {
     o = options_;
     o.header_namespace = ns;
     EXPECT_FALSE(o.IsValid(&why)) << ns;
+    EXPECT_EQ(why.rfind("--namespace:", 0), 0u) << why;
   }
   // Without --header nothing but the model is written.
   options_.header_path.clear();
   ASSERT_TRUE(ExportModel(options_, nullptr).ok());
   EXPECT_EQ(CountFiles(dir_ / "out"), 1);
+}
+
+// An output that names an input under another spelling (or a link to it) is refused before
+// anything is read: the input is left as it was and nothing is written.
+TEST_F(ExportTest, AnOutputNamingAnInputIsRefusedAndTheInputKept) {
+  const std::string before = Slurp(dynamics_path_);
+  fs::create_symlink(dynamics_path_, dir_ / "out" / "link.json");
+  for (const std::string& alias : {(dir_ / "out" / ".." / "in" / "dynamics.json").string(),
+                                   (dir_ / "out" / "link.json").string()}) {
+    ExportOptions o = options_;
+    o.output_path = alias;
+    Status st = ExportModel(o, nullptr);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << alias;
+    EXPECT_EQ(st.message(), "-o: " + alias + " is an input (--dynamics)");
+    o = options_;
+    o.header_path = alias;
+    st = ExportModel(o, nullptr);
+    EXPECT_EQ(st.message(), "--header: " + alias + " is an input (--dynamics)");
+  }
+  EXPECT_EQ(Slurp(dynamics_path_), before);
+  EXPECT_FALSE(fs::exists(options_.output_path));
+  EXPECT_FALSE(fs::exists(options_.header_path));
 }
 
 TEST_F(ExportTest, MachineDifferenceNamesTheField) {

@@ -33,6 +33,7 @@
 #include "xcv/offline/log.h"
 #include "xcv/types.h"
 
+#include "support/h5_edit.h"
 #include "support/shipped_machine.h"
 #include "support/temp_dir.h"
 
@@ -890,6 +891,44 @@ TEST(ForceTraceRun, WritesWhatItReplayed) {
     EXPECT_LT(c.errors.magnitude_percent, 15.0) << c.name;
     EXPECT_EQ(c.rejected, 0);
   }
+}
+
+// Before any work: -o may name no input (a log, also one in a log directory; the dynamics;
+// the machine config); the inputs stay as they were. A cycle of unknown kind is an error naming
+// the file and the cycle, not a cycle to skip.
+TEST(ForceTraceRun, AnOutputNamingAnInputAndAnUnknownKindAreRefused) {
+  const std::string dir = TempDir() + "/refused";
+  fs::create_directories(dir + "/logs");
+  const std::string log = dir + "/logs/dig.h5", dynamics = dir + "/dynamics.json";
+  fs::copy_file(ShippedLog("dig_flat_s1.h5"), log);
+  ASSERT_TRUE(WriteDynamicsParams(dynamics, DynamicsParamsFromPriors(Machine())).ok());
+  const std::string log_bytes = ReadBytes(log), dynamics_bytes = ReadBytes(dynamics);
+  ReplayRequest req = Request({dir + "/logs"}, log);
+  req.dynamics_path = dynamics;
+  std::vector<std::string> lines;
+  req.progress = [&lines](const std::string& line) { lines.push_back(line); };
+  ReplayResult r;
+  Status s = RunReplay(req, &r);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument) << s.ToString();
+  EXPECT_EQ(s.message(), "-o: " + log + " is an input (logs)");
+  req.output = dir + "/logs/../dynamics.json";
+  s = RunReplay(req, &r);
+  EXPECT_EQ(s.message(), "-o: " + req.output + " is an input (--dynamics)");
+  req.output = req.machine_path;
+  s = RunReplay(req, &r);
+  EXPECT_EQ(s.message(), "-o: " + req.output + " is an input (--machine)");
+  EXPECT_TRUE(lines.empty()) << lines.front();
+  EXPECT_EQ(ReadBytes(log), log_bytes);
+  EXPECT_EQ(ReadBytes(dynamics), dynamics_bytes);
+
+  std::vector<LogCycleInfo> infos;
+  ASSERT_TRUE(ListLogCycles(log, &infos).ok());
+  testing::SetStringAttribute(log, "/cycles/" + infos[1].id, "kind", "foo");
+  req.output = dir + "/forces.h5";
+  s = RunReplay(req, &r);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument) << s.ToString();
+  ExpectContains(s, {log + ": cycle " + infos[1].id + ": kind: 'foo'"});
+  EXPECT_FALSE(fs::exists(req.output));
 }
 
 TEST(ForceTraceRun, BadInputWritesNothing) {

@@ -45,6 +45,7 @@
 #include "xcv/sim/terrain.h"
 #include "xcv/types.h"
 
+#include "support/h5_edit.h"
 #include "support/shipped_machine.h"
 #include "support/temp_dir.h"
 
@@ -473,6 +474,84 @@ TEST(IdentifyBadInput, OptionsHoldoutAndGaps) {
   s = IdentifyDynamics(Machine(), Named({gap}), o, {}, &r);
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("gap of 0.5"), std::string::npos) << s.message();
+}
+
+// Outputs are checked before any work: one must be given, none may name an input (a log, also
+// one in a log directory; the machine config) or the other output, and an out-of-range
+// resampling rate (1e9 Hz aborted with bad_alloc) is refused by name. No progress line, the
+// inputs as they were, nothing written.
+TEST(IdentifyBadInput, OutputsAndRateAreCheckedBeforeTheWork) {
+  const std::string dir = TempDir() + "/outputs";
+  fs::create_directories(dir + "/logs");
+  const std::string log = dir + "/logs/excitation.h5", machine = dir + "/machine.json";
+  fs::copy_file(WriteSyntheticLog("outputs.h5", {SyntheticCycle(SyntheticParams(), {20.0, 51})}),
+                log);
+  fs::copy_file(XCV_SOURCE_DIR "/data/machine_dx380lc.json", machine);
+  std::string log_bytes, machine_bytes;
+  ASSERT_TRUE(ReadTextFile(log, &log_bytes).ok());
+  ASSERT_TRUE(ReadTextFile(machine, &machine_bytes).ok());
+  IdentifyRequest base;
+  base.logs = {dir + "/logs"};
+  base.machine_path = machine;
+  base.params_out = dir + "/dynamics.json";
+  base.report_out = dir + "/report.json";
+  const auto refused = [&](const IdentifyRequest& req, const std::string& message) {
+    IdentifyRequest r = req;
+    std::vector<std::string> lines;
+    r.progress = [&lines](const std::string& line) { lines.push_back(line); };
+    const Status st = RunIdentify(r, nullptr);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << st.ToString();
+    EXPECT_EQ(st.message().substr(0, message.size()), message);
+    EXPECT_TRUE(lines.empty()) << lines.front();
+  };
+  IdentifyRequest req = base;
+  req.params_out = log;
+  refused(req, "-o: " + log + " is an input (--logs)");
+  req = base;
+  req.logs = {log};
+  req.report_out = dir + "/logs/../logs/excitation.h5";
+  refused(req, "--report: " + req.report_out + " is an input (--logs)");
+  req = base;
+  req.params_out = machine;
+  refused(req, "-o: " + machine + " is an input (--machine)");
+  req = base;
+  req.report_out = req.params_out;
+  refused(req, "--report: " + req.params_out + " is the same file as -o");
+  req = base;
+  req.params_out.clear();
+  req.report_out.clear();
+  refused(req, "no output path given");
+  req = base;
+  req.options.sample_rate = 1e9;
+  refused(req, "options: sample_rate: 1e+09 Hz must be in (0, 1000] Hz");
+  std::string after;
+  ASSERT_TRUE(ReadTextFile(log, &after).ok());
+  EXPECT_EQ(after, log_bytes);
+  ASSERT_TRUE(ReadTextFile(machine, &after).ok());
+  EXPECT_EQ(after, machine_bytes);
+  EXPECT_FALSE(fs::exists(base.params_out));
+  EXPECT_FALSE(fs::exists(base.report_out));
+  // A report alone is an output.
+  req = base;
+  req.params_out.clear();
+  req.options.holdout = 0;
+  ASSERT_TRUE(RunIdentify(req, nullptr).ok());
+  EXPECT_TRUE(fs::exists(base.report_out));
+}
+
+// A cycle of unknown kind is an error naming the file and the cycle, not a cycle to skip
+// (docs/log_schema.md: kInvalidArgument).
+TEST(IdentifyBadInput, AnUnknownCycleKindIsAnError) {
+  std::vector<LogCycle> cycles;
+  for (std::uint64_t s = 61; s <= 62; ++s) {
+    cycles.push_back(SyntheticCycle(SyntheticParams(), {20.0, s}));
+  }
+  const std::string path = WriteSyntheticLog("unknown_kind.h5", cycles);
+  testing::SetStringAttribute(path, "/cycles/" + cycles[1].id, "kind", "foo");
+  Status st;
+  ExpectFailsAndWritesNothing({path}, "unknown_kind", {},
+                              {path + ": cycle " + cycles[1].id + ": kind: 'foo'"}, &st);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
 }
 
 // --- the shipped excitation logs

@@ -18,6 +18,8 @@
 #include "xcv/kinematics.h"
 #include "xcv/machine_config.h"
 
+#include "support/h5_edit.h"
+
 namespace xcv::offline {
 namespace {
 
@@ -27,25 +29,12 @@ constexpr std::size_t kN = 1500;  // 15 s at 100 Hz: the [N,3] and [N,6] dataset
 constexpr std::size_t kM = 5000;  // scan points
 
 // ---------------------------------------------------------------------------------------------
-// Raw HDF5 access used to craft bad files, independent of the code under test.
-
-struct H5Id {
-  hid_t id;
-  herr_t (*close)(hid_t);
-  H5Id(hid_t i, herr_t (*c)(hid_t)) : id(i), close(c) {}
-  H5Id(const H5Id&) = delete;
-  H5Id& operator=(const H5Id&) = delete;
-  ~H5Id() {
-    if (id >= 0) close(id);
-  }
-};
-
-// Opens `file` read-write and runs `edit` on it.
-void EditFile(const std::string& file, const std::function<void(hid_t)>& edit) {
-  H5Id f(H5Fopen(file.c_str(), H5F_ACC_RDWR, H5P_DEFAULT), H5Fclose);
-  ASSERT_GE(f.id, 0) << file;
-  edit(f.id);
-}
+// Raw HDF5 access used to craft bad files, independent of the code under test
+// (support/h5_edit.h, and more here).
+using testing::EditFile;
+using testing::H5Id;
+using testing::SetAttribute;
+using testing::SetStringAttribute;
 
 void RemoveLink(const std::string& file, const std::string& link) {
   EditFile(file, [&](hid_t f) { ASSERT_GE(H5Ldelete(f, link.c_str(), H5P_DEFAULT), 0) << link; });
@@ -107,40 +96,9 @@ void RemoveAttribute(const std::string& file, const std::string& object, const c
   });
 }
 
-// Sets attribute `name` of `object` to a scalar of `file_type` written from `mem_type`/`value`.
-void SetAttribute(const std::string& file, const std::string& object, const char* name,
-                  hid_t file_type, hid_t mem_type, const void* value) {
-  EditFile(file, [&](hid_t f) {
-    H5Id obj(H5Oopen(f, object.c_str(), H5P_DEFAULT), H5Oclose);
-    ASSERT_GE(obj.id, 0) << object;
-    if (H5Aexists(obj.id, name) > 0) {
-      ASSERT_GE(H5Adelete(obj.id, name), 0);
-    }
-    H5Id space(H5Screate(H5S_SCALAR), H5Sclose);
-    H5Id a(H5Acreate2(obj.id, name, file_type, space.id, H5P_DEFAULT, H5P_DEFAULT), H5Aclose);
-    ASSERT_GE(a.id, 0) << name;
-    ASSERT_GE(H5Awrite(a.id, mem_type, value), 0);
-  });
-}
-
 void SetIntAttribute(const std::string& file, const std::string& object, const char* name,
                      long long value) {
   SetAttribute(file, object, name, H5T_STD_I64LE, H5T_NATIVE_LLONG, &value);
-}
-
-// Fixed-length (`vlen` false, as numpy bytes) or variable-length (as h5py str) string attribute.
-void SetStringAttribute(const std::string& file, const std::string& object, const char* name,
-                        const std::string& value, bool vlen = false) {
-  H5Id type(H5Tcopy(H5T_C_S1), H5Tclose);
-  if (vlen) {
-    H5Tset_size(type.id, H5T_VARIABLE);
-    H5Tset_cset(type.id, H5T_CSET_UTF8);
-    const char* p = value.c_str();
-    SetAttribute(file, object, name, type.id, type.id, &p);
-  } else {
-    H5Tset_size(type.id, value.size() + 1);
-    SetAttribute(file, object, name, type.id, type.id, value.c_str());
-  }
 }
 
 long long OpenHdf5Objects() {
@@ -729,6 +687,22 @@ TEST_F(LogTest, RejectsWrongKind) {
   WriteValid();
   SetStringAttribute(path_, "/cycles/000", "kind", "digging");
   ExpectRejected(Read(), StatusCode::kInvalidArgument, {"cycle 000", "kind", "digging"});
+}
+
+// Listing (what the tools that take one kind of cycle read first) rejects it too: an unknown
+// kind is an error, not a cycle of the other kind to skip.
+TEST_F(LogTest, ListingRejectsAnUnknownKind) {
+  LogFile log = MakeLog(false);
+  log.cycles.push_back(MakeCycle("001", 200, false));
+  ASSERT_TRUE(WriteLog(path_, log).ok());
+  SetStringAttribute(path_, "/cycles/001", "kind", "foo");
+  std::vector<LogCycleInfo> infos;
+  ExpectRejected(ListLogCycles(path_, &infos), StatusCode::kInvalidArgument,
+                 {"cycle 001: kind: 'foo' is not one of 'dig', 'excitation'"});
+  EXPECT_TRUE(infos.empty());
+  LogFileSummary summary;
+  ExpectRejected(InspectLogFile(path_, machine_, &summary), StatusCode::kInvalidArgument,
+                 {"cycle 001", "kind", "foo"});
 }
 
 TEST_F(LogTest, RejectsTerrainScanThatIsNotMx3) {

@@ -167,6 +167,20 @@ TEST(TrainOptions, ValidationNamesTheField) {
     o.min_cut_area = area;
     EXPECT_TRUE(o.IsValid(&why)) << why;
   }
+  // A negative coupling gain would turn the modulation around; the field is named once.
+  o = TrainOptions{};
+  o.dmp.c1 = -60.0;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_EQ(why, "dmp.c1: must be >= 0");
+  // A grid that does not fit the memory (xcv-identify --rate 1e9 aborted with bad_alloc).
+  for (const double rate : {1e9, kMaxResampleRate * 1.01, std::nan("")}) {
+    o = TrainOptions{};
+    o.sample_rate = rate;
+    EXPECT_FALSE(o.IsValid(&why)) << rate;
+    EXPECT_EQ(why.rfind("sample_rate:", 0), 0u) << why;
+  }
+  o.sample_rate = kMaxResampleRate;
+  EXPECT_TRUE(o.IsValid(&why)) << why;
 }
 
 // --- the whole pipeline on the shipped data set
@@ -407,6 +421,66 @@ TEST(TrainRun, AnUnwritableOutputFailsBeforeTheWork) {
   EXPECT_FALSE(fs::exists(req.model_out));
 }
 
+// An output that names an input (a log, also one found in a log directory; the machine config;
+// the force traces) or another output is refused before anything is read: no message, the
+// error names the option and the file, and the inputs are left as they were.
+TEST(TrainRun, AnOutputNamingAnInputIsRefusedBeforeTheWork) {
+  const fs::path dir = TempDir("overwrite");
+  fs::create_directories(dir / "logs");
+  const std::string log = (dir / "logs" / "dig_flat_s1.h5").string();
+  const std::string machine = (dir / "machine.json").string();
+  const std::string forces = (dir / "forces.h5").string();
+  fs::copy_file(std::string(kLogs) + "/dig_flat_s1.h5", log);
+  fs::copy_file(kMachine, machine);
+  std::ofstream(forces) << "not read";
+  const auto bytes = [](const std::string& path) {
+    std::string text;
+    EXPECT_TRUE(ReadTextFile(path, &text).ok()) << path;
+    return text;
+  };
+  const std::string log_bytes = bytes(log), machine_bytes = bytes(machine);
+  TrainRequest base;
+  base.logs = {(dir / "logs").string()};
+  base.machine_path = machine;
+  base.force_traces = forces;
+  base.model_out = (dir / "model.json").string();
+  base.report_out = (dir / "report.json").string();
+  base.training_set_out = (dir / "training_set.h5").string();
+  const std::string log_alias = (dir / "logs" / ".." / "logs" / "dig_flat_s1.h5").string();
+  struct Case {
+    std::string TrainRequest::*field;
+    std::string path, message;
+  };
+  const Case cases[] = {
+      {&TrainRequest::model_out, log_alias, "-o: " + log_alias + " is an input (logs)"},
+      {&TrainRequest::report_out, log, "--report: " + log + " is an input (logs)"},
+      {&TrainRequest::training_set_out, log, "--training-set: " + log + " is an input (logs)"},
+      {&TrainRequest::model_out, machine, "-o: " + machine + " is an input (--machine)"},
+      {&TrainRequest::training_set_out, forces,
+       "--training-set: " + forces + " is an input (--forces)"},
+      {&TrainRequest::report_out, base.model_out,
+       "--report: " + base.model_out + " is the same file as -o"},
+      {&TrainRequest::training_set_out, base.report_out,
+       "--training-set: " + base.report_out + " is the same file as --report"},
+  };
+  for (const Case& c : cases) {
+    TrainRequest req = base;
+    req.*c.field = c.path;
+    std::vector<std::string> messages;
+    req.callbacks.message = [&messages](const std::string& m) { messages.push_back(m); };
+    const Status st = RunTrain(req, nullptr);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << st.ToString();
+    EXPECT_EQ(st.message(), c.message);
+    EXPECT_TRUE(messages.empty()) << messages.front();
+  }
+  EXPECT_EQ(bytes(log), log_bytes);
+  EXPECT_EQ(bytes(machine), machine_bytes);
+  EXPECT_EQ(bytes(forces), "not read");
+  for (const std::string& out : {base.model_out, base.report_out, base.training_set_out}) {
+    EXPECT_FALSE(fs::exists(out)) << out;
+  }
+}
+
 // Writes a copy of one shipped log with its cycles changed by `edit`.
 std::string EditedLog(const fs::path& dir, const std::string& name,
                       const std::function<void(LogCycle*)>& edit) {
@@ -452,6 +526,54 @@ TEST(TrainBadInput, UnusableCyclesAreSkippedWithTheirReason) {
   EXPECT_NE(reason("high.h5:slope20_s1_r3").find("never reaches the scanned surface"),
             std::string::npos)
       << reason("high.h5:slope20_s1_r3");
+}
+
+// --holdout / --validation names that name no usable dig cycle, and a validation cycle that is
+// held out, are errors naming the option (xcv-train turned the holdout off, or validated on
+// nothing, and exited 0).
+TEST(TrainBadInput, HoldoutAndValidationMustNameUsableCycles) {
+  const std::vector<std::string> flat = {std::string(kLogs) + "/dig_flat_s1.h5"};
+  const auto fails = [](const std::vector<std::string>& logs, const TrainOptions& o,
+                        std::initializer_list<std::string> parts) {
+    TrainOutcome out;
+    const Status st = TrainTrajectoryModel(logs, Machine(), o, {}, &out);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << st.ToString();
+    for (const std::string& part : parts) {
+      EXPECT_NE(st.message().find(part), std::string::npos) << part << " in " << st.message();
+    }
+  };
+  TrainOptions o;
+  o.trainer.max_epochs = 5;
+  o.held_out = {"nosuch"};
+  fails(flat, o, {"--holdout: ", "\"nosuch\""});
+  o.held_out = {"flat_s1_r1"};
+  o.validation = {"dig_flat_s1.h5:nosuch"};
+  fails(flat, o, {"--validation: ", "\"dig_flat_s1.h5:nosuch\""});
+  o.validation = {"dig_flat_s1.h5:flat_s1_r1"};
+  fails(flat, o, {"--validation: ", "dig_flat_s1.h5:flat_s1_r1 is held out (--holdout)"});
+  // The default holdout holds one of the three out.
+  o.held_out.clear();
+  o.validation = {"flat_s1_r1", "flat_s1_r2", "flat_s1_r3"};
+  fails(flat, o, {"--validation: ", "is held out (by default"});
+  // A cycle that was read but skipped.
+  const fs::path dir = TempDir("names");
+  const std::string no_swing = EditedLog(dir, "no_swing.h5", [](LogCycle* c) {
+    if (c->id == "slope20_s1_r1") std::fill(c->swing_angle.begin(), c->swing_angle.end(), 0.0);
+  });
+  o = TrainOptions{};
+  o.trainer.max_epochs = 5;
+  o.held_out = {"no_swing.h5:slope20_s1_r1"};
+  fails({no_swing}, o, {"--holdout: ", "is a skipped cycle (no dig phase"});
+  // Names that do name cycles train, with the roles asked for.
+  o.held_out = {"flat_s1_r1"};
+  o.validation = {"dig_flat_s1.h5:flat_s1_r3"};
+  TrainOutcome out;
+  const Status st = TrainTrajectoryModel(flat, Machine(), o, {}, &out);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  ASSERT_EQ(out.demos.size(), 3u);
+  EXPECT_EQ(out.demos[0].role, DemoRole::kHeldOut);
+  EXPECT_EQ(out.demos[1].role, DemoRole::kTrain);
+  EXPECT_EQ(out.demos[2].role, DemoRole::kValidation);
 }
 
 TEST(TrainBadInput, WrongFilesAndMachinesAreNamed) {

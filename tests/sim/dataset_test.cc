@@ -6,12 +6,12 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iterator>
 #include <string>
 
-#include <unistd.h>
-
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include "support/shipped_machine.h"
 
@@ -61,6 +61,49 @@ TEST_F(DatasetTest, RegeneratedSessionMatchesTheCommittedFile) {
     EXPECT_LT((a.terrain_scan - b.terrain_scan).cwiseAbs().maxCoeff(), 1e-9) << a.id;
     EXPECT_LT((a.truth.soil_force - b.truth.soil_force).cwiseAbs().maxCoeff(), 1e-3) << a.id;
   }
+}
+
+// Every field is checked before anything is simulated or written (xcv-sim dataset --sessions 0
+// wrote only excitation.h5; --excitation-cycles 0 failed only after replacing every dig file).
+TEST_F(DatasetTest, ABadSpecIsRefusedBeforeAnythingIsWritten) {
+  EXPECT_TRUE(DatasetSpec::Default().IsValid(nullptr));
+  const std::string marker = (dir_ / DigFileName(DatasetSpec::Default().terrains[0], 1)).string();
+  std::ofstream(marker) << "an older log";
+  struct Bad {
+    std::function<void(DatasetSpec*)> edit;
+    std::string field;
+  };
+  const Bad bad[] = {
+      {[](DatasetSpec* s) { s->sessions = 0; }, "sessions: must be >= 1"},
+      {[](DatasetSpec* s) { s->sessions = -1; }, "sessions: must be >= 1"},
+      {[](DatasetSpec* s) { s->rounds = 0; }, "rounds: must be >= 1"},
+      {[](DatasetSpec* s) { s->soil = "peat"; }, "soil: unknown"},
+      {[](DatasetSpec* s) { s->excitation_cycles = 0; }, "excitation_cycles: must be >= 1"},
+      {[](DatasetSpec* s) { s->excitation_duration = std::nan(""); }, "excitation_duration: "},
+      {[](DatasetSpec* s) { s->excitation_duration = 5.0; }, "excitation_duration: "},
+      {[](DatasetSpec* s) { s->excitation_duration = 1e9; }, "excitation_duration: "},
+      {[](DatasetSpec* s) { s->terrains[1].slope = std::nan(""); },
+       "terrains[1] (slope20): terrain.slope: must be finite"},
+      {[](DatasetSpec* s) { s->terrains.clear(); }, "terrains: "},
+      {[](DatasetSpec* s) { s->imperfections.drop_probability = 1.0; },
+       "imperfections.drop_probability"},
+  };
+  for (const Bad& b : bad) {
+    DatasetSpec spec = DatasetSpec::Default();
+    b.edit(&spec);
+    std::string why;
+    EXPECT_FALSE(spec.IsValid(&why)) << b.field;
+    EXPECT_EQ(why.rfind(b.field, 0), 0u) << why;
+    const Status st = GenerateDataset(Machine(), spec, dir_.string());
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << st.ToString();
+    EXPECT_NE(st.message().find(b.field), std::string::npos) << st.message();
+    const std::string excitation = (dir_ / "excitation.h5").string();
+    EXPECT_EQ(GenerateExcitation(Machine(), spec, excitation).code(), StatusCode::kInvalidArgument);
+    EXPECT_FALSE(fs::exists(excitation));
+  }
+  // Only the older file: nothing replaced, nothing added.
+  EXPECT_EQ(Bytes(marker), "an older log");
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir_), fs::directory_iterator()), 1);
 }
 
 TEST_F(DatasetTest, SameSeedGivesTheIdenticalFile) {

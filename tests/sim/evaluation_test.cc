@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -83,6 +84,94 @@ TEST(EvaluationTest, SuitesHaveTheIssuesCases) {
   EXPECT_EQ(obstacles, 2);
   EXPECT_EQ(clay, 1);
   EXPECT_EQ(QuickSuite().size(), 3u);
+}
+
+// xcv-eval --cases: the named cases in the list's order; an empty list or name, an unknown
+// name and a name given twice are errors naming --cases (they ran 0 cases, or one twice).
+TEST(EvaluationTest, SelectCasesTakesEachNamedCaseOnce) {
+  const std::vector<EvalCase> suite = QuickSuite();
+  std::vector<EvalCase> picked;
+  ASSERT_TRUE(SelectCases(suite, "quick", "rock,flat", &picked).ok());
+  ASSERT_EQ(picked.size(), 2u);
+  EXPECT_EQ(picked[0].name, "rock");
+  EXPECT_EQ(picked[1].name, "flat");
+  for (const auto& [names, message] : std::vector<std::pair<std::string, std::string>>{
+           {",", "--cases: empty case name in \",\""},
+           {"", "--cases: empty case name in \"\""},
+           {"flat,", "--cases: empty case name in \"flat,\""},
+           {"slope20,slope20", "--cases: slope20 given twice"},
+           {"flat,slope24", "--cases: no case \"slope24\" in suite quick"}}) {
+    std::vector<EvalCase> out = picked;
+    const Status st = SelectCases(suite, "quick", names, &out);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << names;
+    EXPECT_EQ(st.message().rfind(message, 0), 0u) << st.message();
+    EXPECT_EQ(out.size(), 2u) << "unchanged on error";
+  }
+}
+
+// xcv-eval's overrides obey the model file's rules and name the option; a failed override
+// changes nothing (negative and NaN values were ignored, inf made every Begin fail).
+TEST(EvaluationTest, ModelOverridesFollowTheModelFilesRules) {
+  Model model;
+  ASSERT_TRUE(BuildModel(&model).ok());
+  const double inf = std::numeric_limits<double>::infinity(), nan = std::nan("");
+  struct Bad {
+    ModelOverride o;
+    std::string message;
+  };
+  const Bad bad[] = {
+      {{"--c1", "dmp.c1", -60.0}, "--c1: -60: dmp.c1: must be >= 0"},
+      {{"--c1", "dmp.c1", inf}, "--c1: inf is not a finite number"},
+      {{"--c2", "dmp.c2", -1.0}, "--c2: -1: dmp.c2: must be >= 0"},
+      {{"--c2", "dmp.c2", nan}, "--c2: nan is not a finite number"},
+      {{"--force-lead", "planner.force_lead", -1.0},
+       "--force-lead: -1: planner.force_lead: must be in [0, 1] s"},
+      {{"--force-lead", "planner.force_lead", 2.0},
+       "--force-lead: 2: planner.force_lead: must be in [0, 1] s"},
+      {{"--force-lead-filter", "planner.force_lead_filter", nan},
+       "--force-lead-filter: nan is not a finite number"},
+      {{"--force-blend", "planner.force_blend", nan}, "--force-blend: nan is not a finite number"},
+      {{"--modulation-onset", "planner.modulation_onset", nan},
+       "--modulation-onset: nan is not a finite number"},
+      {{"--recovery-time", "planner.recovery_time", -1.0},
+       "--recovery-time: -1: planner.recovery_time: must be 0 (off) or in [0.05, 10] s"},
+      {{"--recovery-band", "planner.recovery_band", nan},
+       "--recovery-band: nan is not a finite number"},
+      {{"--min-cut-area", "planner.min_cut_area", -1.0},
+       "--min-cut-area: -1: planner.min_cut_area: must be 0 (off) or in [0.1, 10] m^2"},
+      {{"--bucket-rate", "planner.max_bucket_rate", -1.0},
+       "--bucket-rate: -1: planner.max_bucket_rate: must be finite and >= 0"},
+      {{"--x", "planner.modulation", 1.0},
+       "--x: planner.modulation is not a model number that can be overridden"},
+      {{"--x", "dmp.tau", 1.0}, "--x: dmp.tau is not a model number that can be overridden"},
+  };
+  for (const Bad& b : bad) {
+    Model m = model;
+    const Status st = ApplyModelOverrides({b.o}, &m);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << b.o.option;
+    EXPECT_EQ(st.message(), b.message);
+    EXPECT_EQ(m.trajectory.dmp.c1, model.trajectory.dmp.c1);
+    EXPECT_EQ(m.planner.force_lead, model.planner.force_lead);
+  }
+  // A rule between two fields: the onset alone below the model's recovery band is refused;
+  // with a band below it, both apply.
+  ASSERT_GT(model.planner.recovery_band, 0.5);
+  Model m = model;
+  Status st = ApplyModelOverrides({{"--modulation-onset", "planner.modulation_onset", 0.5}}, &m);
+  EXPECT_EQ(st.message(),
+            "--modulation-onset 0.5: planner.recovery_band: must be in [0, modulation_onset]");
+  st = ApplyModelOverrides({{"--modulation-onset", "planner.modulation_onset", 0.5},
+                            {"--recovery-band", "planner.recovery_band", 0.4},
+                            {"--c1", "dmp.c1", 0.0},
+                            {"--bucket-rate", "planner.max_bucket_rate", 0.0}},
+                           &m);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EXPECT_EQ(m.planner.modulation_onset, 0.5);
+  EXPECT_EQ(m.planner.recovery_band, 0.4);
+  EXPECT_EQ(m.trajectory.dmp.c1, 0.0);
+  EXPECT_EQ(m.planner.max_bucket_rate, 0.0);
+  EXPECT_EQ(m.trajectory.dmp.c2, model.trajectory.dmp.c2);
+  EXPECT_EQ(m.planner.force_lead, model.planner.force_lead);
 }
 
 // Target: no fault on a clean terrain; the planner finishes its plan (tau = 8 s).

@@ -2,8 +2,7 @@
 // Sec. IV): every case of a terrain suite, nominal and modulated, a table on the terminal, a JSON
 // report and (optionally) the 100 Hz traces in HDF5 for scripts/plot_eval.py.
 #include <cstdio>
-#include <set>
-#include <sstream>
+#include <initializer_list>
 #include <string>
 #include <vector>
 
@@ -11,7 +10,8 @@
 
 #include "xcv/json_io.h"
 #include "xcv/model_file.h"
-#include "xcv/offline/model_draft.h"
+#include "xcv/offline/log.h"
+#include "xcv/offline/tool_checks.h"
 #include "xcv/sim/evaluation.h"
 
 namespace {
@@ -19,16 +19,6 @@ namespace {
 int Fail(const std::string& message) {
   std::fprintf(stderr, "xcv-eval: error: %s\n", message.c_str());
   return 1;
-}
-
-std::vector<std::string> Split(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    if (!item.empty()) out.push_back(item);
-  }
-  return out;
 }
 
 }  // namespace
@@ -46,55 +36,57 @@ int main(int argc, char** argv) {
               report_path = "out/eval_report.json", traces_path;
   int rounds = 0;
   bool quiet = false, list = false;
-  double c1 = -1.0, c2 = -1.0;
-  // Overrides of the model's planner constants (PlannerParams), for experiments; a negative
-  // value keeps the model's.
-  struct PlannerOverride {
+  // Overrides of the model's constants, for experiments on one model
+  // (xcv::sim::ApplyModelOverrides: the model file's ranges apply).
+  struct Override {
     const char* flag;
-    const char* field_name;
-    double xcv::PlannerParams::*field;
+    const char* field;
     const char* help;
-    double value = -1.0;
-    bool given() const { return value >= 0.0; }
+    double value = 0.0;
+    CLI::Option* option = nullptr;
+    bool given() const { return option->count() > 0; }
   };
-  using P = xcv::PlannerParams;
-  PlannerOverride planner_overrides[] = {
-      {"--force-lead", "force_lead", &P::force_lead,
+  Override overrides[] = {
+      {"--c1", "dmp.c1", "coupling gain c1 of eq. (11) [m per unit C]"},
+      {"--c2", "dmp.c2", "coupling gain c2 of eq. (10) [m s per unit C]"},
+      {"--bucket-rate", "planner.max_bucket_rate",
+       "largest commanded bucket-angle rate [rad/s] (0: unlimited)"},
+      {"--force-lead", "planner.force_lead",
        "the modulation acts on F_xcv + lead * its rising rate [s] (0: the paper's F_xcv; "
        "xcv/force_lead.h)"},
-      {"--force-lead-filter", "force_lead_filter", &P::force_lead_filter,
+      {"--force-lead-filter", "planner.force_lead_filter",
        "time constant of that rate's low-pass [s]"},
-      {"--force-blend", "force_blend", &P::force_blend,
+      {"--force-blend", "planner.force_blend",
        "the modulation's direction, 0 the slope normal of eq. (13), 1 the observed force's "
        "direction"},
-      {"--modulation-onset", "modulation_onset", &P::modulation_onset,
+      {"--modulation-onset", "planner.modulation_onset",
        "eq. (12) modulates above this fraction of F_th (1: the paper) [-]"},
-      {"--recovery-time", "recovery_time", &P::recovery_time,
+      {"--recovery-time", "planner.recovery_time",
        "time constant of the return to the nominal plan [s] (0: off, the paper)"},
-      {"--recovery-band", "recovery_band", &P::recovery_band,
+      {"--recovery-band", "planner.recovery_band",
        "the return acts below this fraction of F_th [-]"},
-      {"--min-cut-area", "min_cut_area", &P::min_cut_area,
+      {"--min-cut-area", "planner.min_cut_area",
        "deepen a plan that cuts less than this section of the scanned ground [m^2] (0: off, the "
        "paper)"},
   };
-  const auto overridden = [&planner_overrides](double P::*field) {
-    for (const PlannerOverride& o : planner_overrides) {
-      if (o.field == field && o.given()) return true;
+  const auto overridden = [&overrides](std::initializer_list<const char*> fields) {
+    for (const Override& o : overrides) {
+      for (const char* f : fields) {
+        if (o.given() && std::string(o.field) == f) return true;
+      }
     }
     return false;
   };
   xcv::sim::EvalOptions options;
   app.add_option("--model", model_path, "model file (xcv-model v2 or v3)")->capture_default_str();
   app.add_option("--suite", suite_name, "default or quick")->capture_default_str();
-  app.add_option("--cases", cases_arg, "only these cases of the suite (comma-separated)");
+  CLI::Option* cases_option =
+      app.add_option("--cases", cases_arg, "only these cases of the suite (comma-separated)");
   app.add_option("--rounds", rounds, "override the rounds per case (0: the suite's)");
   app.add_option("-o,--output", report_path, "JSON report to write")->capture_default_str();
   app.add_option("--traces", traces_path, "HDF5 file of traces to write (none if empty)");
   app.add_option("--hold", options.hold_time, "hold after the dig for weighing [s]")
       ->capture_default_str();
-  app.add_option("--bucket-rate", options.max_bucket_rate,
-                 "largest commanded bucket-angle rate [rad/s] (0: unlimited; default: the "
-                 "planner's)");
   app.add_flag("--bucket-rule", options.planner.bucket_rule,
                "bucket angle by the Sec. III-C rule even when the model carries the experts' "
                "bucket schedule (default: the schedule if the model has one)");
@@ -110,11 +102,9 @@ int main(int argc, char** argv) {
                  "training terrain starts from the terrain its expert had that round (session "
                  "1), so planner and expert dig the same ground")
       ->check(CLI::ExistingDirectory);
-  app.add_option("--c1", c1, "override the model's coupling gain c1 of eq. (11) [m per unit C]");
-  app.add_option("--c2", c2, "override the model's coupling gain c2 of eq. (10) [m s per unit C]");
-  for (PlannerOverride& o : planner_overrides) {
-    app.add_option(o.flag, o.value,
-                   std::string("override the model's planner.") + o.field_name + ": " + o.help);
+  for (Override& o : overrides) {
+    o.option = app.add_option(o.flag, o.value,
+                              std::string("override the model's ") + o.field + ": " + o.help);
   }
   app.add_option("--pressure-noise", options.machine.pressure_noise,
                  "sigma of the simulated cylinder-pressure sensors' noise [Pa] (robustness of "
@@ -141,20 +131,12 @@ int main(int argc, char** argv) {
     }
     return 0;
   }
-  if (!cases_arg.empty()) {
-    const std::vector<std::string> wanted = Split(cases_arg);
+  if (cases_option->count() > 0) {
     std::vector<xcv::sim::EvalCase> picked;
-    for (const std::string& w : wanted) {
-      bool found = false;
-      for (const auto& c : suite) {
-        if (c.name == w) {
-          picked.push_back(c);
-          found = true;
-        }
-      }
-      if (!found) return Fail("--cases: no case \"" + w + "\" in suite " + suite_name);
+    if (xcv::Status st = xcv::sim::SelectCases(suite, suite_name, cases_arg, &picked); !st.ok()) {
+      return Fail(st.message());
     }
-    suite = picked;
+    suite = std::move(picked);
   }
   if (rounds < 0) return Fail("--rounds: must be >= 0");
   if (rounds > 0) {
@@ -162,6 +144,20 @@ int main(int argc, char** argv) {
   }
   options.traces = !traces_path.empty();
   // The outputs are checked before the run: a bad path fails now, not after the suite.
+  std::vector<xcv::offline::ToolFile> inputs = {{"--model", model_path}};
+  std::vector<std::string> expert_logs;
+  if (!options.expert_terrains.empty()) {
+    if (xcv::Status st = xcv::offline::ExpandLogInputs({options.expert_terrains}, &expert_logs);
+        !st.ok()) {
+      return Fail("--expert-terrains: " + st.ToString());
+    }
+  }
+  for (const std::string& log : expert_logs) inputs.push_back({"--expert-terrains", log});
+  if (xcv::Status st =
+          xcv::offline::CheckOutputPaths(inputs, {{"-o", report_path}, {"--traces", traces_path}});
+      !st.ok()) {
+    return Fail(st.message());
+  }
   for (const std::string* out : {&report_path, &traces_path}) {
     if (out->empty()) continue;
     if (xcv::Status st = xcv::offline::PrepareOutputFile(*out); !st.ok()) {
@@ -171,20 +167,21 @@ int main(int argc, char** argv) {
 
   xcv::Model model;
   if (xcv::Status st = xcv::ReadModel(model_path, &model); !st.ok()) return Fail(st.ToString());
-  if (c1 >= 0.0) model.trajectory.dmp.c1 = c1;
-  if (c2 >= 0.0) model.trajectory.dmp.c2 = c2;
-  bool planner_overridden = false;
-  for (const PlannerOverride& o : planner_overrides) {
-    if (!o.given()) continue;
-    model.planner.*o.field = o.value;
-    planner_overridden = true;
+  std::vector<xcv::sim::ModelOverride> given;
+  for (const Override& o : overrides) {
+    if (o.given()) given.push_back({o.flag, o.field, o.value});
   }
-  if (std::string why; !model.planner.IsValid(&why)) {
-    return Fail("planner overrides: " + why);
+  if (xcv::Status st = xcv::sim::ApplyModelOverrides(given, &model); !st.ok()) {
+    return Fail(st.message());
   }
+  const bool coupling_overridden = overridden({"dmp.c1", "dmp.c2"});
+  const bool planner_overridden =
+      overridden({"planner.force_lead", "planner.force_lead_filter", "planner.force_blend",
+                  "planner.modulation_onset", "planner.recovery_time", "planner.recovery_band",
+                  "planner.min_cut_area"});
   if (!quiet) {
     std::printf("xcv-eval: coupling c1 = %g, c2 = %g%s\n", model.trajectory.dmp.c1,
-                model.trajectory.dmp.c2, c1 >= 0.0 || c2 >= 0.0 ? " (overridden)" : "");
+                model.trajectory.dmp.c2, coupling_overridden ? " (overridden)" : "");
     std::printf(
         "xcv-eval: force lead %g s, filter %g s, force blend %g, onset %g x F_th, recovery %g s "
         "below %g x F_th, min cut area %g m^2%s\n",
@@ -241,21 +238,21 @@ int main(int argc, char** argv) {
   report["expert_terrains"] = options.expert_terrains;  // empty: the planner's own rounds
   report["coupling"] = {{"c1", model.trajectory.dmp.c1},
                         {"c2", model.trajectory.dmp.c2},
-                        {"overridden", c1 >= 0.0 || c2 >= 0.0}};
-  report["force_lead"] = {{"lead", model.planner.force_lead},
-                          {"filter", model.planner.force_lead_filter},
-                          {"overridden",
-                           overridden(&P::force_lead) || overridden(&P::force_lead_filter)}};
+                        {"overridden", coupling_overridden}};
+  report["force_lead"] = {
+      {"lead", model.planner.force_lead},
+      {"filter", model.planner.force_lead_filter},
+      {"overridden", overridden({"planner.force_lead", "planner.force_lead_filter"})}};
   report["force_blend"] = {{"blend", model.planner.force_blend},
-                           {"overridden", overridden(&P::force_blend)}};
+                           {"overridden", overridden({"planner.force_blend"})}};
   report["modulation_onset"] = {{"onset", model.planner.modulation_onset},
-                                {"overridden", overridden(&P::modulation_onset)}};
-  report["recovery"] = {{"time", model.planner.recovery_time},
-                        {"band", model.planner.recovery_band},
-                        {"overridden",
-                         overridden(&P::recovery_time) || overridden(&P::recovery_band)}};
+                                {"overridden", overridden({"planner.modulation_onset"})}};
+  report["recovery"] = {
+      {"time", model.planner.recovery_time},
+      {"band", model.planner.recovery_band},
+      {"overridden", overridden({"planner.recovery_time", "planner.recovery_band"})}};
   report["min_cut_area"] = {{"area", model.planner.min_cut_area},
-                            {"overridden", overridden(&P::min_cut_area)}};
+                            {"overridden", overridden({"planner.min_cut_area"})}};
   report["pressure_noise"] = options.machine.pressure_noise;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
     return Fail(st.ToString());

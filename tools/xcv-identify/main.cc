@@ -109,7 +109,7 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   app.add_option("--rate", o.sample_rate, "resampling rate [Hz]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::PositiveNumber & CLI::Range(0.0, xcv::offline::kMaxResampleRate));
   app.add_option("--trim", o.trim, "seconds dropped at each end of a cycle")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);

@@ -7,6 +7,7 @@
 #include "xcv/machine_config.h"
 #include "xcv/model_file.h"
 #include "xcv/offline/model_draft.h"
+#include "xcv/offline/tool_checks.h"
 
 namespace {
 
@@ -108,8 +109,12 @@ int main(int argc, char** argv) {
     return 0;
   }
 
+  xcv::Status st = xcv::offline::CheckOutputPaths(
+      {{"--draft", draft_path}, {"--machine", machine_path}}, {{"-o", out_path}});
+  if (st.ok()) st = xcv::offline::PrepareOutputFile(out_path);
+  if (!st.ok()) return Fail(st);
   xcv::MachineConfig machine;
-  xcv::Status st = xcv::LoadMachineConfig(machine_path, &machine);
+  st = xcv::LoadMachineConfig(machine_path, &machine);
   if (!st.ok()) return Fail(st);
   std::string draft_text;
   st = xcv::ReadTextFile(draft_path, &draft_text);

@@ -4,14 +4,15 @@
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <CLI/CLI.hpp>
 
 #include "xcv/joint_plan.h"
 #include "xcv/model_file.h"
-#include "xcv/offline/model_draft.h"
 #include "xcv/offline/rollout_report.h"
+#include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
 
 namespace {
@@ -41,7 +42,10 @@ int main(int argc, char** argv) {
   std::vector<double> start;
   int every = 50;
   bool allow_extrapolation = false;
-  app.add_option("-m,--model", model_path, "model file (xcv-model v1)")->capture_default_str();
+  app.add_option(
+         "-m,--model", model_path,
+         "model file (xcv-model v" + std::to_string(xcv::kModelVersion) + "; v2 files are read)")
+      ->capture_default_str();
   app.add_option("--slope", slope_deg, "terrain slope angle [deg]")->capture_default_str();
   app.add_option("--depth", depth, "pit depth [m]")->capture_default_str();
   app.add_option("--start", start, "start point x,y in frame O [m] (default: the model's p0(T))")
@@ -58,6 +62,21 @@ int main(int argc, char** argv) {
   app.add_flag("--allow-extrapolation", allow_extrapolation,
                "plan even if T lies outside the model's trained task range");
   CLI11_PARSE(app, argc, argv);
+  std::vector<std::pair<const char*, double>> numbers = {{"--slope", slope_deg},
+                                                         {"--depth", depth},
+                                                         {"--phi-start", phi_start_deg},
+                                                         {"--phi-end", phi_end_deg}};
+  for (const double v : start) numbers.emplace_back("--start", v);
+  for (const auto& [option, value] : numbers) {
+    if (const xcv::Status st = xcv::offline::CheckFiniteOption(option, value); !st.ok()) {
+      return Fail(st.message());
+    }
+  }
+  if (const xcv::Status st =
+          xcv::offline::CheckOutputPaths({{"-m", model_path}}, {{"-o", csv_path}});
+      !st.ok()) {
+    return Fail(st.message());
+  }
   if (const xcv::Status out = xcv::offline::PrepareOutputFile(csv_path); !out.ok()) {
     return Fail(out.ToString());
   }

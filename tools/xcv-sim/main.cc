@@ -4,12 +4,13 @@
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <CLI/CLI.hpp>
 
 #include "xcv/machine_config.h"
-#include "xcv/offline/model_draft.h"
+#include "xcv/offline/tool_checks.h"
 #include "xcv/sim/dataset.h"
 #include "xcv/types.h"
 
@@ -20,6 +21,19 @@ constexpr double kDeg = xcv::kPi / 180.0;
 int Fail(const xcv::Status& st) {
   std::fprintf(stderr, "xcv-sim: error: %s\n", st.ToString().c_str());
   return 1;
+}
+
+// `why` of DatasetSpec::IsValid with the option of the subcommand that sets the field it names
+// (fields: e.g. "rounds", "terrain.slope"; options: "--rounds", "--slope") in front, in place
+// of the field if the message starts with it.
+std::string Blame(const std::string& why,
+                  const std::vector<std::pair<const char*, const char*>>& options) {
+  for (const auto& [field, option] : options) {
+    const std::string key = std::string(field) + ":";
+    if (why.rfind(key, 0) == 0) return option + why.substr(key.size() - 1);
+    if (why.find(key) != std::string::npos) return option + (": " + why);
+  }
+  return why;
 }
 
 void Progress(const std::string& line) {
@@ -87,11 +101,7 @@ int main(int argc, char** argv) {
   xcv::Status st = xcv::LoadMachineConfig(machine_path, &machine);
   if (!st.ok()) return Fail(st);
 
-  if (*dataset) {
-    st = xcv::sim::GenerateDataset(machine, spec, out_dir, Progress);
-  } else if (*dig) {
-    st = xcv::offline::PrepareOutputFile(dig_out);
-    if (!st.ok()) return Fail(st);
+  if (*dig) {
     spec.terrains = {{"slope" + std::to_string(static_cast<int>(std::lround(slope_deg))),
                       slope_deg * kDeg, pit, 8.6 + 0.4 * std::sin(slope_deg * kDeg), {}}};
     for (const auto& [list, kind] : {std::pair{&rocks, xcv::sim::ObstacleKind::kRock},
@@ -111,13 +121,38 @@ int main(int argc, char** argv) {
         spec.terrains[0].obstacles.push_back(o);
       }
     }
-    st = xcv::sim::GenerateDigSession(machine, spec, 0, session, dig_out, Progress);
-    if (st.ok()) Progress("wrote " + dig_out);
+  }
+  // Every option is checked before anything is simulated or written.
+  if (std::string why; !spec.IsValid(&why)) {
+    // The fields each subcommand sets, by its options.
+    std::vector<std::pair<const char*, const char*>> options;
+    if (*dataset) {
+      options = {{"sessions", "--sessions"},
+                 {"rounds", "--rounds"},
+                 {"soil", "--soil"},
+                 {"excitation_cycles", "--excitation-cycles"},
+                 {"excitation_duration", "--excitation-duration"}};
+    } else if (*dig) {
+      options = {{"rounds", "--rounds"},
+                 {"soil", "--soil"},
+                 {"terrain.slope", "--slope"},
+                 {"terrain.pit_depth", "--pit"}};
+    } else {
+      options = {{"excitation_cycles", "--cycles"}, {"excitation_duration", "--duration"}};
+    }
+    return Fail(xcv::Status::Error(xcv::StatusCode::kInvalidArgument, Blame(why, options)));
+  }
+
+  if (*dataset) {
+    st = xcv::sim::GenerateDataset(machine, spec, out_dir, Progress);
   } else {
-    st = xcv::offline::PrepareOutputFile(exc_out);
+    const std::string& out = *dig ? dig_out : exc_out;
+    st = xcv::offline::CheckOutputPaths({{"--machine", machine_path}}, {{"-o", out}});
+    if (st.ok()) st = xcv::offline::PrepareOutputFile(out);
     if (!st.ok()) return Fail(st);
-    st = xcv::sim::GenerateExcitation(machine, spec, exc_out, Progress);
-    if (st.ok()) Progress("wrote " + exc_out);
+    st = *dig ? xcv::sim::GenerateDigSession(machine, spec, 0, session, out, Progress)
+              : xcv::sim::GenerateExcitation(machine, spec, out, Progress);
+    if (st.ok()) Progress("wrote " + out);
   }
   return st.ok() ? 0 : Fail(st);
 }

@@ -129,7 +129,7 @@ int main(int argc, char** argv) {
     if (!o.goal_bounds.IsValid(&why)) return Fail("--goal-box: " + why);
   }
   if (no_holdout) {
-    o.held_out.clear();
+    if (!o.held_out.empty()) return Fail("--no-holdout: conflicts with --holdout");
     o.default_holdout = false;
   }
   const bool tty = isatty(fileno(stdout)) != 0;

@@ -3,18 +3,16 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <utility>
 #include <vector>
 
 #include "xcv/model_data.h"
 #include "xcv/offline/model_draft.h"
+#include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
 
 namespace xcv::offline {
 namespace {
-
-namespace fs = std::filesystem;
 
 std::string Num(double v) {
   char buf[40];
@@ -25,12 +23,27 @@ std::string Num(double v) {
   return s;
 }
 
+// The keywords and alternative tokens of C++20 (the header also compiles there): none can name
+// a namespace.
+bool IsKeyword(const std::string& s) {
+  static const std::string kKeywords =
+      " alignas alignof and and_eq asm auto bitand bitor bool break case catch char char8_t "
+      "char16_t char32_t class compl concept const consteval constexpr constinit const_cast "
+      "continue co_await co_return co_yield decltype default delete do double dynamic_cast else "
+      "enum explicit export extern false float for friend goto if inline int long mutable "
+      "namespace new noexcept not not_eq nullptr operator or or_eq private protected public "
+      "register reinterpret_cast requires return short signed sizeof static static_assert "
+      "static_cast struct switch template this thread_local throw true try typedef typeid "
+      "typename union unsigned using virtual void volatile wchar_t while xor xor_eq ";
+  return kKeywords.find(" " + s + " ") != std::string::npos;
+}
+
 bool IsIdentifier(const std::string& s) {
   if (s.empty() || !(std::isalpha(static_cast<unsigned char>(s[0])) || s[0] == '_')) return false;
   for (char c : s) {
     if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_')) return false;
   }
-  return true;
+  return !IsKeyword(s);
 }
 
 bool IsNamespace(const std::string& ns) {
@@ -332,12 +345,6 @@ std::string HeaderText(const HeaderArrays& a, const Model& m, const std::string&
   return h;
 }
 
-bool SamePath(const std::string& a, const std::string& b) {
-  std::error_code ec;
-  if (fs::equivalent(a, b, ec)) return true;
-  return fs::weakly_canonical(a, ec) == fs::weakly_canonical(b, ec) && !ec;
-}
-
 }  // namespace
 
 bool ExportOptions::IsValid(std::string* why) const {
@@ -348,19 +355,17 @@ bool ExportOptions::IsValid(std::string* why) const {
   if (trajectory_path.empty()) return fail("--trajectory: required");
   if (dynamics_path.empty()) return fail("--dynamics: required");
   if (output_path.empty()) return fail("-o: required");
-  for (const std::string* in : {&trajectory_path, &dynamics_path, &machine_path}) {
-    if (in->empty()) continue;
-    if (SamePath(output_path, *in)) return fail("-o: " + output_path + " is an input");
-    if (!header_path.empty() && SamePath(header_path, *in)) {
-      return fail("--header: " + header_path + " is an input");
-    }
-  }
-  if (!header_path.empty() && SamePath(header_path, output_path)) {
-    return fail("--header: the same file as -o");
+  if (const Status st = CheckOutputPaths({{"--trajectory", trajectory_path},
+                                          {"--dynamics", dynamics_path},
+                                          {"--machine", machine_path}},
+                                         {{"-o", output_path}, {"--header", header_path}});
+      !st.ok()) {
+    return fail(st.message());
   }
   if (!IsNamespace(header_namespace)) {
     return fail("--namespace: \"" + header_namespace +
-                "\" is not a C++ namespace (identifiers separated by ::)");
+                "\" is not a C++ namespace (identifiers separated by ::, none a C++ "
+                "keyword)");
   }
   return true;
 }

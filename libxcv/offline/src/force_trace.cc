@@ -19,6 +19,7 @@
 #include "xcv/json_io.h"
 #include "xcv/offline/h5_tree.h"
 #include "xcv/offline/model_draft.h"
+#include "xcv/offline/tool_checks.h"
 #include "xcv/sha256.h"
 #include "xcv/types.h"
 
@@ -582,6 +583,12 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
   };
   std::string why;
   if (!req.options.IsValid(&why)) return Invalid("replay options: " + why);
+  std::vector<std::string> files;
+  XCV_RETURN_IF_ERROR(ExpandLogInputs(req.logs, &files));
+  std::vector<ToolFile> inputs = {{"--machine", req.machine_path},
+                                  {"--dynamics", req.dynamics_path}};
+  for (const std::string& log : files) inputs.push_back({"logs", log});
+  XCV_RETURN_IF_ERROR(CheckOutputPaths(inputs, {{"-o", req.output}}));
   if (!req.output.empty()) XCV_RETURN_IF_ERROR(PrepareOutputFile(req.output));
   MachineConfig machine;
   XCV_RETURN_IF_ERROR(LoadMachineConfig(req.machine_path, &machine));
@@ -591,8 +598,6 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
   std::string dyn_bytes;
   XCV_RETURN_IF_ERROR(ReadTextFile(req.dynamics_path, &dyn_bytes));
 
-  std::vector<std::string> files;
-  XCV_RETURN_IF_ERROR(ExpandLogInputs(req.logs, &files));
   ReplayResult res;
   std::vector<std::string> summary;
   for (const std::string& path : files) {

@@ -20,6 +20,7 @@
 #include "xcv/kinematics.h"
 #include "xcv/momentum_observer.h"
 #include "xcv/offline/model_draft.h"
+#include "xcv/offline/tool_checks.h"
 #include "xcv/sha256.h"
 #include "xcv/types.h"
 
@@ -259,7 +260,9 @@ bool IdentifyOptions::IsValid(std::string* why) const {
     if (why != nullptr) *why = m;
     return false;
   };
-  if (!Finite(sample_rate) || sample_rate <= 0.0) return fail("sample_rate: must be > 0");
+  if (!Finite(sample_rate) || sample_rate <= 0.0 || sample_rate > kMaxResampleRate) {
+    return fail(Format("sample_rate: %g Hz must be in (0, %g] Hz", sample_rate, kMaxResampleRate));
+  }
   if (!Finite(cutoff) || cutoff <= 0.0 || cutoff >= 0.5 * sample_rate) {
     return fail(
         Format("cutoff: %g Hz must be in (0, sample_rate / 2 = %g Hz)", cutoff, 0.5 * sample_rate));
@@ -1116,6 +1119,16 @@ Status RunIdentify(const IdentifyRequest& req, IdentifyResult* result) {
     if (req.progress) req.progress(s);
   };
   const double t0 = Seconds();
+  if (req.params_out.empty() && req.report_out.empty()) {
+    return Invalid("no output path given (-o and --report are both empty)");
+  }
+  if (std::string why; !req.options.IsValid(&why)) return Invalid("options: " + why);
+  std::vector<std::string> logs;
+  XCV_RETURN_IF_ERROR(ExpandLogInputs(req.logs, &logs));
+  std::vector<ToolFile> inputs = {{"--machine", req.machine_path}};
+  for (const std::string& log : logs) inputs.push_back({"--logs", log});
+  XCV_RETURN_IF_ERROR(
+      CheckOutputPaths(inputs, {{"-o", req.params_out}, {"--report", req.report_out}}));
   for (const std::string* out : {&req.params_out, &req.report_out}) {
     if (!out->empty()) XCV_RETURN_IF_ERROR(PrepareOutputFile(*out));
   }

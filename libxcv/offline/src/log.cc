@@ -193,12 +193,20 @@ Status OpenCycle(hid_t cycles, const std::string& id, H5Handle* group) {
   return Status::Ok();
 }
 
+// A cycle's kind is "dig" or "excitation"; the tools that take one kind must not mistake an
+// unknown one for the other (docs/log_schema.md).
+Status CheckKind(const std::string& ctx, const std::string& kind) {
+  if (kind == "dig" || kind == "excitation") return Status::Ok();
+  return Invalid(ctx + "kind: '" + kind + "' is not one of 'dig', 'excitation'");
+}
+
 Status ReadCycleAttributes(hid_t group, const std::string& id, LogCycleInfo* info) {
   const std::string ctx = CycleContext(id);
   info->id = id;
   std::optional<std::string> s;
   XCV_RETURN_IF_ERROR(ReadStringAttribute(group, ctx + "kind", "kind", true, &s));
   info->kind = std::move(*s);
+  XCV_RETURN_IF_ERROR(CheckKind(ctx, info->kind));
   XCV_RETURN_IF_ERROR(ReadStringAttribute(group, ctx + "terrain", "terrain", true, &s));
   info->terrain = std::move(*s);
   XCV_RETURN_IF_ERROR(ReadStringAttribute(group, ctx + "operator", "operator", true, &s));
@@ -317,9 +325,7 @@ Status ValidateStructure(const LogCycle& c) {
       c.id.find('\0') != std::string::npos) {
     return Invalid(ctx + "id: must be non-empty, without '/', and not \".\"");
   }
-  if (c.kind != "dig" && c.kind != "excitation") {
-    return Invalid(ctx + "kind: '" + c.kind + "' is not one of 'dig', 'excitation'");
-  }
+  XCV_RETURN_IF_ERROR(CheckKind(ctx, c.kind));
   const std::size_t n = c.time.size();
   if (n < 2) return Invalid(ctx + "time: " + Str(n) + " sample(s), at least 2 required");
 

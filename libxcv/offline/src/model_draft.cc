@@ -1,14 +1,9 @@
 #include "xcv/offline/model_draft.h"
 
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <ctime>
-#include <filesystem>
 #include <string>
-
-#include <unistd.h>
 
 #include "xcv/sha256.h"
 
@@ -115,32 +110,6 @@ Status ModelFromDraft(const std::string& draft_text, const std::string& source,
     return Status::Ok();
   }();
   return st.WithContext(source);
-}
-
-Status PrepareOutputFile(const std::string& path) {
-  namespace fs = std::filesystem;
-  if (path.empty()) return Status::Error(StatusCode::kInvalidArgument, "empty output path");
-  const fs::path parent = fs::path(path).parent_path();
-  std::error_code ec;
-  if (!parent.empty()) fs::create_directories(parent, ec);
-  if (ec) {
-    return Status::Error(
-        StatusCode::kIoError,
-        path + ": " + parent.string() + ": cannot create directory (" + ec.message() + ")");
-  }
-  if (fs::is_directory(path, ec)) {
-    return Status::Error(StatusCode::kIoError, path + ": is a directory, not a file to write");
-  }
-  const std::string probe = path + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
-  std::FILE* f = std::fopen(probe.c_str(), "wb");
-  if (f == nullptr) {
-    const int err = errno;
-    return Status::Error(StatusCode::kIoError,
-                         path + ": cannot write there (" + std::strerror(err) + ")");
-  }
-  std::fclose(f);
-  std::remove(probe.c_str());
-  return Status::Ok();
 }
 
 }  // namespace xcv::offline

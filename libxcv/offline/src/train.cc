@@ -16,6 +16,7 @@
 #include "xcv/offline/h5_tree.h"
 #include "xcv/offline/identify.h"
 #include "xcv/offline/model_draft.h"
+#include "xcv/offline/tool_checks.h"
 #include "xcv/planner.h"
 #include "xcv/sha256.h"
 #include "xcv/types.h"
@@ -84,10 +85,14 @@ double RmsDistance(const PathMatrix& a, const PathMatrix& b, Eigen::Index rows, 
   return std::sqrt(sum / static_cast<double>(std::max<Eigen::Index>(rows, 1)));
 }
 
+// True if `name` ("<file>:<id>" or the bare id) names the cycle `cycle` ("<file>:<id>").
+bool NamesCycle(const std::string& name, const std::string& cycle) {
+  return name == cycle || name == cycle.substr(cycle.rfind(':') + 1);
+}
+
 bool Listed(const std::vector<std::string>& names, const Demo& d) {
-  const std::string id = d.name.substr(d.name.rfind(':') + 1);
-  return std::find(names.begin(), names.end(), d.name) != names.end() ||
-         std::find(names.begin(), names.end(), id) != names.end();
+  return std::any_of(names.begin(), names.end(),
+                     [&d](const std::string& name) { return NamesCycle(name, d.name); });
 }
 
 // Why a cycle cannot be a demo, or "" if it can; fills `demo` (name, task, segment, tip).
@@ -272,7 +277,35 @@ PathMatrix PlanPositions(const NominalPlan& plan) {
   return p;
 }
 
-void AssignRoles(const TrainOptions& o, std::vector<Demo>* demos) {
+// Every name of `names` (option `option`) must name a usable dig cycle: the demo's
+// "<file>:<id>" or its bare id.
+Status CheckCycleNames(const std::vector<std::string>& names, const char* option,
+                       const std::vector<Demo>& demos, const std::vector<SkippedCycle>& skipped) {
+  for (const std::string& name : names) {
+    if (std::any_of(demos.begin(), demos.end(),
+                    [&name](const Demo& d) { return NamesCycle(name, d.name); })) {
+      continue;
+    }
+    for (const SkippedCycle& c : skipped) {
+      if (NamesCycle(name, c.name)) {
+        return Invalid(
+            Format("%s: \"%s\" is a skipped cycle (%s)", option, name.c_str(), c.reason.c_str()));
+      }
+    }
+    return Invalid(
+        Format("%s: no dig cycle \"%s\" in the logs (a cycle is named \"<file>:<id>\" "
+               "or \"<id>\")",
+               option, name.c_str()));
+  }
+  return Status::Ok();
+}
+
+// Errors name the option: a name that matches no usable dig cycle, or a validation cycle that
+// is held out.
+Status AssignRoles(const TrainOptions& o, const std::vector<SkippedCycle>& skipped,
+                   std::vector<Demo>* demos) {
+  XCV_RETURN_IF_ERROR(CheckCycleNames(o.held_out, "--holdout", *demos, skipped));
+  XCV_RETURN_IF_ERROR(CheckCycleNames(o.validation, "--validation", *demos, skipped));
   std::map<std::string, std::vector<Demo*>> by_terrain;
   for (Demo& d : *demos) by_terrain[d.terrain].push_back(&d);
   for (Demo& d : *demos) d.role = DemoRole::kTrain;
@@ -293,9 +326,17 @@ void AssignRoles(const TrainOptions& o, std::vector<Demo>* demos) {
   }
   if (!o.validation.empty()) {
     for (Demo& d : *demos) {
-      if (d.role == DemoRole::kTrain && Listed(o.validation, d)) d.role = DemoRole::kValidation;
+      if (!Listed(o.validation, d)) continue;
+      if (d.role == DemoRole::kHeldOut) {
+        return Invalid("--validation: " + d.name + " is held out (" +
+                       (o.held_out.empty() ? std::string("by default: per terrain the cycle of "
+                                                         "median depth; see --no-holdout")
+                                           : std::string("--holdout")) +
+                       ")");
+      }
+      d.role = DemoRole::kValidation;
     }
-    return;
+    return Status::Ok();
   }
   for (auto& [terrain, list] : by_terrain) {
     std::vector<Demo*> train;
@@ -304,6 +345,7 @@ void AssignRoles(const TrainOptions& o, std::vector<Demo>* demos) {
     }
     if (train.size() >= 3) train.back()->role = DemoRole::kValidation;
   }
+  return Status::Ok();
 }
 
 }  // namespace
@@ -325,7 +367,9 @@ bool TrainOptions::IsValid(std::string* why) const {
     if (why != nullptr) *why = m;
     return false;
   };
-  if (!(sample_rate > 0.0 && std::isfinite(sample_rate))) return fail("sample_rate: must be > 0");
+  if (!(sample_rate > 0.0 && sample_rate <= kMaxResampleRate)) {
+    return fail(Format("sample_rate: must be in (0, %g] Hz", kMaxResampleRate));
+  }
   if (!(cutoff > 0.0 && cutoff < 0.5 * sample_rate)) {
     return fail("cutoff: must be in (0, sample_rate / 2)");
   }
@@ -340,7 +384,7 @@ bool TrainOptions::IsValid(std::string* why) const {
   }
   std::string sub;
   if (!task.IsValid(&sub)) return fail("task: " + sub);
-  if (!dmp.IsValid(&sub)) return fail("dmp." + sub);
+  if (!dmp.IsValid(&sub)) return fail(sub);  // "dmp.tau: ..."
   if (dmp.NominalSteps() < 10 || dmp.NominalSteps() > kMaxPlanSteps) {
     return fail("dmp: tau / dt must give 10 to " + std::to_string(kMaxPlanSteps) + " steps");
   }
@@ -516,7 +560,7 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   out.load_seconds = Seconds() - t_start;
   const double t_prepare = Seconds();
 
-  AssignRoles(options, &out.demos);
+  XCV_RETURN_IF_ERROR(AssignRoles(options, out.skipped, &out.demos));
   std::vector<const Demo*> fit;  // train + validation
   for (const Demo& d : out.demos) {
     if (d.role != DemoRole::kHeldOut) fit.push_back(&d);
@@ -936,6 +980,14 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
     if (req.callbacks.message) req.callbacks.message(m);
   };
   if (req.model_out.empty()) return Invalid("no model output path given");
+  if (std::string why; !req.options.IsValid(&why)) return Invalid("options: " + why);
+  std::vector<std::string> logs;
+  XCV_RETURN_IF_ERROR(ExpandLogInputs(req.logs, &logs));
+  std::vector<ToolFile> inputs = {{"--machine", req.machine_path}, {"--forces", req.force_traces}};
+  for (const std::string& log : logs) inputs.push_back({"logs", log});
+  XCV_RETURN_IF_ERROR(CheckOutputPaths(inputs, {{"-o", req.model_out},
+                                                {"--report", req.report_out},
+                                                {"--training-set", req.training_set_out}}));
   for (const std::string* out : {&req.model_out, &req.report_out, &req.training_set_out}) {
     if (!out->empty()) XCV_RETURN_IF_ERROR(PrepareOutputFile(*out));
   }

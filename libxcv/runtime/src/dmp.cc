@@ -29,6 +29,9 @@ bool DmpParams::IsValid(std::string* why) const {
   if (!(alpha_y > 0.0)) return fail("dmp.alpha_y: must be > 0");
   if (!(beta_y > 0.0)) return fail("dmp.beta_y: must be > 0");
   if (!(alpha_s > 0.0)) return fail("dmp.alpha_s: must be > 0");
+  // Negative gains would turn the modulation around: deeper into the force that exceeds F_th.
+  if (!(c1 >= 0.0)) return fail("dmp.c1: must be >= 0");
+  if (!(c2 >= 0.0)) return fail("dmp.c2: must be >= 0");
   if (!(coupling_rate_filter >= 0.0)) return fail("dmp.coupling_rate_filter: must be >= 0");
   return true;
 }

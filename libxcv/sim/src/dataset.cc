@@ -4,7 +4,9 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <string>
 
+#include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
 
 namespace xcv::sim {
@@ -18,7 +20,59 @@ std::string Format(const char* fmt, double a, double b, double c) {
   return buf;
 }
 
+TerrainSpec TerrainSpecOf(const TerrainCase& tc, double cut_width, std::uint64_t seed) {
+  TerrainSpec ts;
+  ts.slope = tc.slope;
+  ts.pit_depth = tc.pit_depth;
+  ts.pit_center = tc.pit_center;
+  ts.cut_width = cut_width;
+  ts.seed = seed;
+  return ts;
+}
+
+Status CheckSpec(const DatasetSpec& spec) {
+  std::string why;
+  if (!spec.IsValid(&why)) {
+    return Status::Error(StatusCode::kInvalidArgument, "dataset: " + why + " (nothing written)");
+  }
+  return Status::Ok();
+}
+
 }  // namespace
+
+bool DatasetSpec::IsValid(std::string* why) const {
+  auto fail = [why](const std::string& m) {
+    if (why != nullptr) *why = m;
+    return false;
+  };
+  if (terrains.empty()) return fail("terrains: none given");
+  for (std::size_t i = 0; i < terrains.size(); ++i) {
+    std::string sub;
+    if (!TerrainSpecOf(terrains[i], TerrainSpec{}.cut_width, 0).IsValid(&sub)) {
+      return fail("terrains[" + std::to_string(i) + "] (" + terrains[i].label + "): " + sub);
+    }
+  }
+  if (sessions < 1) return fail("sessions: must be >= 1");
+  if (rounds < 1) return fail("rounds: must be >= 1");
+  SoilParams soil_params;
+  if (const Status st = SoilByName(soil, &soil_params); !st.ok()) return fail(st.message());
+  if (excitation_cycles < 1) return fail("excitation_cycles: must be >= 1");
+  ExcitationSpec excitation;
+  excitation.duration = excitation_duration;
+  if (!(excitation_duration <= kMaxExcitationDuration) || !excitation.IsValid(nullptr)) {
+    char msg[96];
+    std::snprintf(msg, sizeof(msg), "excitation_duration: must be in (%g, %g] s",
+                  2.0 * excitation.fade, kMaxExcitationDuration);
+    return fail(msg);
+  }
+  if (!(imperfections.timestamp_jitter >= 0.0 && std::isfinite(imperfections.timestamp_jitter))) {
+    return fail("imperfections.timestamp_jitter: must be finite and >= 0");
+  }
+  if (!(imperfections.drop_probability >= 0.0 && imperfections.drop_probability < 1.0)) {
+    return fail("imperfections.drop_probability: must be in [0, 1)");
+  }
+  return true;
+}
 
 DatasetSpec DatasetSpec::Default() {
   DatasetSpec s;
@@ -56,18 +110,13 @@ Status GenerateDigSession(const MachineConfig& machine, const DatasetSpec& spec,
     return Status::Error(StatusCode::kInvalidArgument,
                          "dataset: no terrain " + std::to_string(terrain_index));
   }
+  XCV_RETURN_IF_ERROR(CheckSpec(spec));
   const TerrainCase& tc = spec.terrains[terrain_index];
   const std::uint64_t base =
       spec.seed * 1000u + terrain_index * 100u + static_cast<std::uint64_t>(session);
 
-  TerrainSpec ts;
-  ts.slope = tc.slope;
-  ts.pit_depth = tc.pit_depth;
-  ts.pit_center = tc.pit_center;
-  ts.cut_width = machine.bucket.width;
-  ts.seed = base;
   Terrain terrain;
-  XCV_RETURN_IF_ERROR(Terrain::Make(ts, &terrain));
+  XCV_RETURN_IF_ERROR(Terrain::Make(TerrainSpecOf(tc, machine.bucket.width, base), &terrain));
   SoilParams soil_params;
   XCV_RETURN_IF_ERROR(SoilByName(spec.soil, &soil_params));
   if (hooks.soil) hooks.soil(&soil_params);
@@ -118,6 +167,7 @@ Status GenerateDigSession(const MachineConfig& machine, const DatasetSpec& spec,
 
 Status GenerateExcitation(const MachineConfig& machine, const DatasetSpec& spec,
                           const std::string& path, const ProgressFn& progress) {
+  XCV_RETURN_IF_ERROR(CheckSpec(spec));
   const Kinematics kin(machine);
   MachineSimOptions mo;
   mo.seed = spec.seed;
@@ -145,19 +195,29 @@ Status GenerateExcitation(const MachineConfig& machine, const DatasetSpec& spec,
 
 Status GenerateDataset(const MachineConfig& machine, const DatasetSpec& spec,
                        const std::string& dir, const ProgressFn& progress) {
+  XCV_RETURN_IF_ERROR(CheckSpec(spec));
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) return Status::Error(StatusCode::kIoError, dir + ": " + ec.message());
+  const auto dig_path = [&](std::size_t t, int s) {
+    return dir + "/" + DigFileName(spec.terrains[t], s);
+  };
+  const std::string excitation = dir + "/excitation.h5";
+  // Every file writable before the first is replaced.
   for (std::size_t t = 0; t < spec.terrains.size(); ++t) {
     for (int s = 1; s <= spec.sessions; ++s) {
-      const std::string path = dir + "/" + DigFileName(spec.terrains[t], s);
-      XCV_RETURN_IF_ERROR(GenerateDigSession(machine, spec, t, s, path, progress));
-      if (progress) progress("wrote " + path);
+      XCV_RETURN_IF_ERROR(offline::PrepareOutputFile(dig_path(t, s)));
     }
   }
-  const std::string path = dir + "/excitation.h5";
-  XCV_RETURN_IF_ERROR(GenerateExcitation(machine, spec, path, progress));
-  if (progress) progress("wrote " + path);
+  XCV_RETURN_IF_ERROR(offline::PrepareOutputFile(excitation));
+  for (std::size_t t = 0; t < spec.terrains.size(); ++t) {
+    for (int s = 1; s <= spec.sessions; ++s) {
+      XCV_RETURN_IF_ERROR(GenerateDigSession(machine, spec, t, s, dig_path(t, s), progress));
+      if (progress) progress("wrote " + dig_path(t, s));
+    }
+  }
+  XCV_RETURN_IF_ERROR(GenerateExcitation(machine, spec, excitation, progress));
+  if (progress) progress("wrote " + excitation);
   return Status::Ok();
 }
 

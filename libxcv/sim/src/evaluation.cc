@@ -8,6 +8,7 @@
 
 #include "xcv/momentum_observer.h"
 #include "xcv/offline/h5_tree.h"
+#include "xcv/offline/tool_checks.h"
 #include "xcv/sim/dataset.h"
 #include "xcv/sim/lidar.h"
 #include "xcv/types.h"
@@ -222,6 +223,77 @@ std::vector<EvalCase> QuickSuite() {
   return quick;
 }
 
+Status SelectCases(const std::vector<EvalCase>& suite, const std::string& suite_name,
+                   const std::string& names, std::vector<EvalCase>* out) {
+  const auto invalid = [](const std::string& m) {
+    return Status::Error(StatusCode::kInvalidArgument, "--cases: " + m);
+  };
+  std::string known;
+  for (const EvalCase& c : suite) known += (known.empty() ? "" : ", ") + c.name;
+  std::vector<EvalCase> picked;
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t end = names.find(',', start);
+    const std::string name =
+        names.substr(start, end == std::string::npos ? std::string::npos : end - start);
+    if (name.empty()) {
+      return invalid("empty case name in \"" + names + "\" (comma-separated names: " + known + ")");
+    }
+    const auto is = [&name](const EvalCase& c) { return c.name == name; };
+    if (std::any_of(picked.begin(), picked.end(), is)) return invalid(name + " given twice");
+    const auto it = std::find_if(suite.begin(), suite.end(), is);
+    if (it == suite.end()) {
+      return invalid("no case \"" + name + "\" in suite " + suite_name + " (" + known + ")");
+    }
+    picked.push_back(*it);
+    if (end == std::string::npos) break;
+    start = end + 1;
+  }
+  *out = std::move(picked);
+  return Status::Ok();
+}
+
+Status ApplyModelOverrides(const std::vector<ModelOverride>& overrides, Model* model) {
+  const auto invalid = [](const std::string& m) {
+    return Status::Error(StatusCode::kInvalidArgument, m);
+  };
+  DmpParams dmp = model->trajectory.dmp;
+  // The planner's numbers by their model-file names, checked as the loader checks the file.
+  Json planner = PlannerParamsToJson(model->planner);
+  const std::string kPlanner = "planner.";
+  std::string given;  // "--c1 60 --force-lead 0.2"
+  for (const ModelOverride& o : overrides) {
+    XCV_RETURN_IF_ERROR(offline::CheckFiniteOption(o.option, o.value));
+    given += (given.empty() ? "" : " ") + o.option + Fmt(" %g", o.value);
+    const std::string key = o.field.substr(o.field.rfind('.') + 1);
+    if (o.field == "dmp.c1") {
+      dmp.c1 = o.value;
+    } else if (o.field == "dmp.c2") {
+      dmp.c2 = o.value;
+    } else if (o.field == kPlanner + key && planner.contains(key) && planner[key].is_number()) {
+      planner[key] = o.value;
+    } else {
+      return invalid(o.option + ": " + o.field + " is not a model number that can be overridden");
+    }
+  }
+  // A broken rule is the override's of its field, else the overrides' together.
+  const auto blame = [&](const std::string& why) {
+    for (const ModelOverride& o : overrides) {
+      if (why.rfind(o.field + ":", 0) == 0) return invalid(o.option + Fmt(": %g: ", o.value) + why);
+    }
+    return invalid(given + ": " + why);
+  };
+  std::string why;
+  if (!dmp.IsValid(&why)) return blame(why);
+  PlannerParams params;
+  if (const Status st = ParsePlannerParams(planner, "planner", &params); !st.ok()) {
+    return blame(st.message());
+  }
+  model->trajectory.dmp = dmp;
+  model->planner = params;
+  return Status::Ok();
+}
+
 bool EvalOptions::IsValid(std::string* why) const {
   auto fail = [&](const char* m) {
     if (why != nullptr) *why = m;
@@ -237,6 +309,9 @@ bool EvalOptions::IsValid(std::string* why) const {
   }
   if (!(weigher_max_rate > 0.0)) return fail("weigher_max_rate: must be > 0");
   if (!(profile_dx > 0.0)) return fail("profile_dx: must be > 0");
+  if (!std::isfinite(max_bucket_rate)) {
+    return fail("max_bucket_rate: must be finite (< 0: the model's)");
+  }
   return machine.IsValid(why);
 }
 

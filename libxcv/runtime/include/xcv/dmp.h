@@ -33,8 +33,8 @@ struct DmpParams {
   double alpha_y = 25.0;  ///< damping gain [-]
   double beta_y = 6.25;   ///< stiffness gain [-]; alpha_y / 4 is critically damped
   double alpha_s = 4.0;   ///< phase decay [-]; s(tau) = exp(-alpha_s)
-  double c1 = 0.03;       ///< coupling gain at the velocity level, eq. (11) [m per unit C]
-  double c2 = 0.008;      ///< coupling gain at the acceleration level, eq. (10) [m s per unit C]
+  double c1 = 0.03;       ///< coupling gain of eq. (11), velocity level [m per unit C], >= 0
+  double c2 = 0.008;      ///< coupling gain of eq. (10), acceleration level [m s per unit C], >= 0
   double coupling_rate_filter = 0.05;  ///< time constant of the dC/dt low-pass [s]
 
   /// Number of dt steps in the nominal duration tau (rounded).

@@ -19,7 +19,8 @@ struct ExportOptions {
   std::string machine_path;     ///< machine config that must equal the model's; "" = no check
   std::string output_path;      ///< model file (JSON) to write, required
   std::string header_path;      ///< C++ header to write; "" = none
-  /// C++ namespace of the header's data ("a::b" allowed); each part an identifier.
+  /// C++ namespace of the header's data ("a::b" allowed); each part an identifier and no C++
+  /// keyword.
   std::string header_namespace = "xcv_model";
   /// Observer of the exported model (OverrideObserver): discretisation "tustin" or "period_mean",
   /// "" keeps the trajectory model's (xcv-train / xcv-model build: MomentumObserverOptions'
@@ -28,9 +29,10 @@ struct ExportOptions {
   std::string observer_discretisation;
   double observer_bandwidth = 0.0;
 
-  /// True if the required paths are set, the output differs from every input, and the namespace
-  /// is valid; otherwise `why` (optional) names the option. (The observer options are checked
-  /// by OverrideObserver, against the trajectory model's observer.)
+  /// True if the required paths are set, the outputs name no input and not each other
+  /// (CheckOutputPaths), and the namespace is valid; otherwise `why` (optional) names the
+  /// option. (The observer options are checked by OverrideObserver, against the trajectory
+  /// model's observer.)
   bool IsValid(std::string* why) const;
 };
 

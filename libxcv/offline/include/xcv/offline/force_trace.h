@@ -194,8 +194,10 @@ struct ReplayResult {
 /// Loads the machine, the dynamics and every dig cycle of the logs (excitation cycles are
 /// skipped and listed), replays, compares with truth where the log has it, and writes the
 /// force-trace file (parent directories created). Errors (nothing written): invalid options,
-/// a machine, dynamics or log error (the log reader's message: file, cycle, field, e.g. a
-/// missing pressure channel), logs of another machine, or no dig cycle at all (kNotFound).
+/// an output that names an input (a log, also one in a log directory; the dynamics; the
+/// machine config; CheckOutputPaths, before any work), a machine, dynamics or log error (the log
+/// reader's message: file, cycle, field, e.g. a missing pressure channel), logs of another machine,
+/// or no dig cycle at all (kNotFound).
 Status RunReplay(const ReplayRequest& request, ReplayResult* result);
 
 }  // namespace xcv::offline

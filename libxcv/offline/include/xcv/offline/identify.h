@@ -57,7 +57,7 @@ const char* RobustLossName(RobustLoss loss) noexcept;
 bool ParseRobustLoss(const std::string& name, RobustLoss* out) noexcept;
 
 struct IdentifyOptions {
-  double sample_rate = 100.0;  ///< uniform resampling grid [Hz]
+  double sample_rate = 100.0;  ///< uniform resampling grid [Hz], <= kMaxResampleRate
   double cutoff = 2.0;         ///< low-pass cut-off [Hz], < sample_rate / 2
   double trim = 1.0;           ///< dropped at each end of a cycle after filtering [s]
   double max_gap = 0.1;        ///< longest accepted gap between time stamps [s]
@@ -256,7 +256,10 @@ struct IdentifyRequest {
 };
 
 /// Loads the machine and the logs, identifies, and writes the parameter file and the report
-/// (atomically; parent directories are created). On any failure nothing is written.
+/// (atomically; parent directories are created). Before any work it checks the options and the
+/// outputs: at least one output path, none naming an input (a log, also one in a log
+/// directory; the machine config) or the other output (CheckOutputPaths), both writable
+/// (PrepareOutputFile). On any failure nothing is written.
 Status RunIdentify(const IdentifyRequest& request, IdentifyResult* result);
 
 // --- signal processing building blocks (exposed for tests) --------------------------------------

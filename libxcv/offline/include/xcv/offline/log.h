@@ -43,6 +43,10 @@ inline constexpr std::array<const char*, 6> kLogPressureChannels = {
     "boom_head", "boom_rod", "arm_head", "arm_rod", "bucket_head", "bucket_rod"};
 /// Largest value of terrain_scan_ring (a 16-ring LiDAR).
 inline constexpr int kLogMaxScanRing = 15;
+/// Highest rate of the uniform grids that identification and training resample logs onto
+/// (IdentifyOptions, TrainOptions::sample_rate) [Hz]: ten times the logs' 100 Hz. A finer grid
+/// adds nothing but memory (a grid of 1e9 Hz does not fit it).
+inline constexpr double kMaxResampleRate = 1000.0;
 
 /// Simulator ground truth of one cycle (group `truth/`); real machine logs have none. Every
 /// member is optional on its own: an empty member (0 rows / 0 elements) is absent from the file.
@@ -143,7 +147,8 @@ Status ReadLogCycle(const std::string& path, const std::string& id, const Machin
 
 /// Lists the cycles of the log at `path` in file order with their attributes and sizes, without
 /// reading the datasets (so without validating their values). `machine` may be null; it
-/// receives the root attribute `machine`. Checks schema and version.
+/// receives the root attribute `machine`. Checks schema and version, and each cycle's `kind`
+/// ("dig" or "excitation": a tool that takes one kind does not skip an unknown one silently).
 Status ListLogCycles(const std::string& path, std::vector<LogCycleInfo>* cycles,
                      std::string* machine = nullptr);
 

@@ -45,11 +45,4 @@ void SetPriorDynamics(const MachineConfig& machine, Model* model);
 /// "YYYY-MM-DDTHH:MM:SSZ" for now.
 std::string UtcNow();
 
-/// Makes sure the file `path` can be written where it is asked for, before the work that
-/// produces it: creates the directories above it, and creates and removes the temporary file
-/// the atomic writers use ("<path>.tmp.<pid>"). An existing `path` is not touched. kIoError
-/// naming `path` if it is a directory or cannot be written there. The tools call it on every
-/// output before they start, so a bad path fails in a second, not after the run.
-Status PrepareOutputFile(const std::string& path);
-
 }  // namespace xcv::offline

@@ -68,7 +68,7 @@ const char* DemoRoleName(DemoRole role) noexcept;
 
 struct TrainOptions {
   // --- preprocessing
-  double sample_rate = 100.0;      ///< uniform grid [Hz]
+  double sample_rate = 100.0;      ///< uniform grid [Hz], <= kMaxResampleRate
   double cutoff = 3.0;             ///< zero-phase low pass on the angles [Hz], < sample_rate / 2
   double max_gap = 0.1;            ///< a longer gap between time stamps skips the cycle [s]
   double entry_height = 0.0;       ///< the tooth has entered when tip_y <= surface + this [m]
@@ -213,8 +213,10 @@ struct TrainCallbacks {
 /// Runs the whole pipeline on the log files / directories `inputs` (ExpandLogInputs). Excitation
 /// cycles are ignored; a dig cycle that cannot be used (no scan, scan unusable, no dig phase,
 /// gaps) is skipped and listed with its reason. Errors: unreadable or invalid logs (the message
-/// names file, cycle and field), a log of another machine, invalid options, fewer than two
-/// usable training demos, or a failed fit.
+/// names file, cycle and field), a log of another machine, invalid options, a held_out or
+/// validation name that names no usable dig cycle or a validation cycle that is held out (the
+/// message names --holdout / --validation), fewer than two usable training demos, or a failed
+/// fit.
 Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const MachineConfig& machine,
                             const TrainOptions& options, const TrainCallbacks& callbacks,
                             TrainOutcome* out);
@@ -261,8 +263,11 @@ struct TrainRequest {
 };
 
 /// Runs TrainTrajectoryModel and writes the training set, the report and finally the model,
-/// each atomically (parent directories are created). Nothing is written unless training and
-/// the model's self-check succeed, so a failed run leaves an existing model in place.
+/// each atomically (parent directories are created). Before any work it checks the options and
+/// the outputs: a model path is required, and no output may name an input (a log, also one in
+/// a log directory; the machine config; the force traces) or another output
+/// (CheckOutputPaths), or be unwritable (PrepareOutputFile). Nothing is written unless training
+/// and the model's self-check succeed, so a failed run leaves an existing model in place.
 Status RunTrain(const TrainRequest& request, TrainOutcome* outcome);
 
 /// Preprocessing step 2 on its own (for tests): angles of `cycle` on a uniform grid from its

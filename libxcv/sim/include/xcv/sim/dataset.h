@@ -35,7 +35,16 @@ struct DatasetSpec {
 
   /// The default set described above.
   static DatasetSpec Default();
+
+  /// True if every terrain is a valid TerrainSpec, sessions, rounds and excitation_cycles are
+  /// >= 1, the soil is known (SoilByName), excitation_duration is finite, longer than the
+  /// excitation's fades and at most kMaxExcitationDuration, and the imperfections are in range;
+  /// otherwise `why` (optional) names the field ("rounds: must be >= 1").
+  bool IsValid(std::string* why) const;
 };
+
+/// Longest excitation cycle the generators accept [s] (an hour: 360 000 samples).
+inline constexpr double kMaxExcitationDuration = 3600.0;
 
 /// Progress of a long run: (what was done, e.g. "slope20 session 1 round 2: ...").
 using ProgressFn = std::function<void(const std::string&)>;
@@ -54,7 +63,8 @@ struct DigSessionHooks {
       contact;
 };
 
-/// Generates the dig logs of terrain `terrain_index` and `session` (1-based) into `path`.
+/// Generates the dig logs of terrain `terrain_index` and `session` (1-based) into `path`. Like
+/// the other generators, checks `spec` (DatasetSpec::IsValid) before it simulates or writes.
 Status GenerateDigSession(const MachineConfig& machine, const DatasetSpec& spec,
                           std::size_t terrain_index, int session, const std::string& path,
                           const ProgressFn& progress = nullptr,
@@ -64,7 +74,8 @@ Status GenerateDigSession(const MachineConfig& machine, const DatasetSpec& spec,
 Status GenerateExcitation(const MachineConfig& machine, const DatasetSpec& spec,
                           const std::string& path, const ProgressFn& progress = nullptr);
 
-/// Everything into directory `dir` (created if missing): the dig files and "excitation.h5".
+/// Everything into directory `dir` (created if missing): the dig files and "excitation.h5". Every
+/// output path is checked (offline::PrepareOutputFile) before the first is written.
 Status GenerateDataset(const MachineConfig& machine, const DatasetSpec& spec,
                        const std::string& dir, const ProgressFn& progress = nullptr);
 

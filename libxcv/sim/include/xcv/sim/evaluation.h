@@ -64,6 +64,29 @@ std::vector<EvalCase> DefaultSuite();
 /// A short suite for smoke runs: flat and slope20 training terrains and the rock, one round.
 std::vector<EvalCase> QuickSuite();
 
+/// The cases of `suite` (named `suite_name` in messages) that the comma-separated `names` list,
+/// in the list's order (xcv-eval --cases). kInvalidArgument naming --cases for an empty list or
+/// name (",", "a,,b"), a name not in the suite, and a name given twice.
+Status SelectCases(const std::vector<EvalCase>& suite, const std::string& suite_name,
+                   const std::string& names, std::vector<EvalCase>* out);
+
+/// One change of a model constant for an experiment on the same model (xcv-eval's --c1,
+/// --force-lead, ...): `field` is "dmp.c1" or "dmp.c2" (payload.trajectory.dmp) or
+/// "planner.<number>" (a number of PlannerParams, e.g. "planner.force_lead").
+struct ModelOverride {
+  std::string option;  ///< names the override in messages, e.g. "--force-lead"
+  std::string field;
+  double value = 0.0;
+};
+
+/// Applies `overrides` to `model` under the model file's own rules (DmpParams::IsValid,
+/// ParsePlannerParams / PlannerParams::IsValid), so an override can give the model nothing its
+/// file could not hold. kInvalidArgument (`*model` unchanged) naming the option for a value that
+/// is not finite or out of range ("--force-lead: -1: planner.force_lead: must be in [0, 1] s"),
+/// an unknown field, or overrides that together break a rule between fields
+/// (planner.recovery_band <= planner.modulation_onset).
+Status ApplyModelOverrides(const std::vector<ModelOverride>& overrides, Model* model);
+
 struct EvalOptions {
   /// Hold after the dig for the payload weighing [s]. 1.5 s was too short: the machine still
   /// settles (PI lag) and the weigher read about +50 %; after 4 s it reads within 1-2 %.
@@ -83,7 +106,7 @@ struct EvalOptions {
   /// Spacing of the recorded terrain profiles [m].
   double profile_dx = 0.05;
   /// Largest commanded bucket-angle rate of the planner [rad/s] (PlannerParams); < 0 keeps
-  /// the model's, 0 is unlimited.
+  /// the model's, 0 is unlimited; finite.
   double max_bucket_rate = -1.0;
   /// Pass the planner's joint-target rate (PlannerOutput::theta_d_target) to the machine's
   /// joint controller as a rate feed-forward (MachineSim::Step); false: position targets only.

@@ -1,0 +1,43 @@
+// The checks every offline tool makes on its arguments before the work, so that bad input
+// fails at once, names the option, and loses nothing: output paths that can be written
+// (PrepareOutputFile) and that name no input and no other output (CheckOutputPaths), and numbers
+// that are finite (CheckFiniteOption).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "xcv/status.h"
+
+namespace xcv::offline {
+
+/// Makes sure the file `path` can be written where it is asked for, before the work that
+/// produces it: creates the directories above it, and creates and removes the temporary file
+/// the atomic writers use ("<path>.tmp.<pid>"). An existing `path` is not touched. kIoError
+/// naming `path` if it is a directory or cannot be written there. The tools call it on every
+/// output before they start, so a bad path fails in a second, not after the run.
+Status PrepareOutputFile(const std::string& path);
+
+/// True if `a` and `b` name the same file: std::filesystem::equivalent when both exist (hard
+/// and symbolic links included), otherwise equal std::filesystem::weakly_canonical forms
+/// ("out/../m.json" and "m.json" before m.json exists). An empty path names no file.
+bool SamePath(const std::string& a, const std::string& b);
+
+/// A file a tool reads or writes and the option that names it ("-o", "--model"; "logs" for a
+/// positional list of logs).
+struct ToolFile {
+  std::string option;
+  std::string path;  ///< "" = not given (skipped)
+};
+
+/// Refuses outputs that would destroy an input or another output of the same run, before any
+/// work: kInvalidArgument "-o: m.json is an input (--model)" or "--traces: x.h5 is the same file
+/// as -o". Pass the files the tool actually reads (a log directory expanded with
+/// ExpandLogInputs, so that an output naming a log inside it is refused). Entries with an empty
+/// path are skipped.
+Status CheckOutputPaths(const std::vector<ToolFile>& inputs, const std::vector<ToolFile>& outputs);
+
+/// kInvalidArgument "<option>: <value> is not a finite number" unless `value` is finite.
+Status CheckFiniteOption(const std::string& option, double value);
+
+}  // namespace xcv::offline

@@ -1,0 +1,74 @@
+#include "xcv/offline/tool_checks.h"
+
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <system_error>
+
+#include <unistd.h>
+
+#include "text_util.h"
+
+namespace xcv::offline {
+
+namespace fs = std::filesystem;
+
+Status PrepareOutputFile(const std::string& path) {
+  if (path.empty()) return Status::Error(StatusCode::kInvalidArgument, "empty output path");
+  const fs::path parent = fs::path(path).parent_path();
+  std::error_code ec;
+  if (!parent.empty()) fs::create_directories(parent, ec);
+  if (ec) {
+    return Status::Error(
+        StatusCode::kIoError,
+        path + ": " + parent.string() + ": cannot create directory (" + ec.message() + ")");
+  }
+  if (fs::is_directory(path, ec)) {
+    return Status::Error(StatusCode::kIoError, path + ": is a directory, not a file to write");
+  }
+  const std::string probe = path + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
+  std::FILE* f = std::fopen(probe.c_str(), "wb");
+  if (f == nullptr) {
+    const int err = errno;
+    return Status::Error(StatusCode::kIoError,
+                         path + ": cannot write there (" + std::strerror(err) + ")");
+  }
+  std::fclose(f);
+  std::remove(probe.c_str());
+  return Status::Ok();
+}
+
+bool SamePath(const std::string& a, const std::string& b) {
+  if (a.empty() || b.empty()) return false;
+  std::error_code ea, eb;
+  if (fs::exists(a, ea) && fs::exists(b, eb)) return fs::equivalent(a, b, ea) && !ea;
+  const fs::path ca = fs::weakly_canonical(a, ea), cb = fs::weakly_canonical(b, eb);
+  return !ea && !eb && ca == cb;
+}
+
+Status CheckOutputPaths(const std::vector<ToolFile>& inputs, const std::vector<ToolFile>& outputs) {
+  for (std::size_t i = 0; i < outputs.size(); ++i) {
+    const ToolFile& out = outputs[i];
+    if (out.path.empty()) continue;
+    for (const ToolFile& in : inputs) {
+      if (SamePath(out.path, in.path)) {
+        return Invalid(out.option + ": " + out.path + " is an input (" + in.option + ")");
+      }
+    }
+    for (std::size_t j = 0; j < i; ++j) {
+      if (SamePath(out.path, outputs[j].path)) {
+        return Invalid(out.option + ": " + out.path + " is the same file as " + outputs[j].option);
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+Status CheckFiniteOption(const std::string& option, double value) {
+  if (std::isfinite(value)) return Status::Ok();
+  return Invalid(Format("%s: %g is not a finite number", option.c_str(), value));
+}
+
+}  // namespace xcv::offline

@@ -1,0 +1,159 @@
+#!/usr/bin/env bash
+# bad_input_test.sh <tools dir> <xcv source dir> <group>: the command-line tools on bad input.
+# Every case must exit with the expected code (1 for the tools' own checks, 105 for CLI11's),
+# print the expected message, which names the option, and leave every input as it was and no
+# file written. The library functions behind the checks are tested in tests/offline and
+# tests/sim; this is the tools' wiring. Groups: eval rollout model identify train export sim.
+set -u
+tools=$1 src=$2 group=$3
+work=$(mktemp -d "${TMPDIR:-/tmp}/xcv_bad_input_${group}.XXXXXX")
+sums=$(mktemp)
+trap 'rm -rf "$work" "$sums"' EXIT
+cd "$work" || exit 1
+failures=0
+
+# expect CODE MESSAGE TOOL ARGS...: runs tools/TOOL ARGS in the work directory (at most 60 s:
+# a check that did not stop the run fails by the time-out).
+expect() {
+  local code=$1 message=$2 tool=$3
+  shift 3
+  local out rc
+  out=$(timeout 60 "$tools/$tool" "$@" 2>&1)
+  rc=$?
+  if [[ $rc -ne $code || $out != *"$message"* ]]; then
+    printf 'FAIL: %s %s\n  exit %d (expected %d), wanted "%s" in:\n%s\n' "$tool" "$*" "$rc" \
+      "$code" "$message" "$(head -5 <<< "$out")"
+    failures=$((failures + 1))
+  else
+    printf 'ok: %s %s\n' "$tool" "$*"
+  fi
+}
+
+mkdir logs
+cp "$src/models/dx380lc.json" model.json
+cp "$src/models/example_draft.json" draft.json
+cp "$src/data/machine_dx380lc.json" machine.json
+cp "$src/tests/export_header/dynamics.json" dynamics.json
+cp "$src/data/logs/dig_flat_s1.h5" logs/
+[[ $group == identify ]] && cp "$src/data/logs/excitation.h5" logs/
+if [[ $group == sim ]]; then
+  mkdir ds
+  cp "$src/data/logs/dig_flat_s1.h5" ds/  # an older data set in the output directory
+fi
+find . -type f | sort | xargs md5sum > "$sums"
+
+case $group in
+  eval)
+    run=(--suite quick --cases flat --rounds 1 -q)
+    expect 1 "-o: model.json is an input (--model)" xcv-eval --model model.json -o model.json "${run[@]}"
+    expect 1 "--traces: ./model.json is an input (--model)" xcv-eval --model model.json \
+      -o new/r.json --traces ./model.json "${run[@]}"
+    expect 1 "--traces: new/../new/x is the same file as -o" xcv-eval --model model.json -o new/x \
+      --traces new/../new/x "${run[@]}"
+    expect 1 "--traces: logs/dig_flat_s1.h5 is an input (--expert-terrains)" xcv-eval \
+      --model model.json --expert-terrains logs -o new/r.json --traces logs/dig_flat_s1.h5 "${run[@]}"
+    # Each message starts with the option and the value: "--c1: -60: dmp.c1: must be >= 0",
+    # "--c1: nan is not a finite number".
+    for bad in "--c1 -60" "--c1 nan" "--c1 inf" "--c2 nan" "--c2 -1" "--force-lead nan" \
+      "--force-lead -1" "--force-lead-filter nan" "--force-lead-filter -1" "--force-blend nan" \
+      "--modulation-onset nan" "--recovery-time -1" "--recovery-time nan" "--recovery-band nan" \
+      "--min-cut-area nan" "--min-cut-area -1" "--bucket-rate -1" "--bucket-rate nan"; do
+      read -r option value <<< "$bad"
+      expect 1 "xcv-eval: error: $option: $value" xcv-eval --model model.json -o new/r.json \
+        "$option" "$value" "${run[@]}"
+    done
+    expect 1 "--cases: empty case name" xcv-eval --model model.json -o new/r.json --cases , -q
+    expect 1 "--cases: slope20 given twice" xcv-eval --model model.json -o new/r.json \
+      --cases slope20,slope20 -q
+    ;;
+  rollout)
+    expect 1 "-o: model.json is an input (-m)" xcv-rollout -m model.json -o model.json
+    expect 1 "--phi-start: nan is not a finite number" xcv-rollout -m model.json -o new/r.csv \
+      --phi-start nan
+    expect 1 "--phi-end: inf is not a finite number" xcv-rollout -m model.json -o new/r.csv \
+      --phi-end inf
+    expect 0 "model file (xcv-model v3; v2 files are read)" xcv-rollout --help
+    ;;
+  model)
+    expect 1 "-o: draft.json is an input (--draft)" xcv-model build --draft draft.json \
+      --machine machine.json -o draft.json
+    expect 1 "-o: machine.json is an input (--machine)" xcv-model build --draft draft.json \
+      --machine machine.json -o machine.json
+    ;;
+  identify)
+    id=(--logs logs/excitation.h5 --machine machine.json -q)
+    expect 1 "-o: logs/excitation.h5 is an input (--logs)" xcv-identify "${id[@]}" \
+      -o logs/excitation.h5 --report ''
+    expect 1 "--report: logs/excitation.h5 is an input (--logs)" xcv-identify "${id[@]}" \
+      -o new/d.json --report logs/excitation.h5
+    expect 1 "-o: machine.json is an input (--machine)" xcv-identify "${id[@]}" -o machine.json \
+      --report ''
+    expect 1 "--report: new/x is the same file as -o" xcv-identify "${id[@]}" -o new/x \
+      --report new/x
+    expect 1 "no output path given" xcv-identify "${id[@]}" -o '' --report ''
+    expect 105 "--rate: Value 1e9 not in range" xcv-identify "${id[@]}" -o new/d.json \
+      --report '' --rate 1e9
+    expect 1 "-o: logs/dig_flat_s1.h5 is an input (logs)" xcv-identify replay \
+      --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o logs/dig_flat_s1.h5 -q
+    expect 1 "-o: dynamics.json is an input (--dynamics)" xcv-identify replay \
+      --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o dynamics.json -q
+    ;;
+  train)
+    tr=(logs --machine machine.json -q)
+    expect 1 "-o: logs/dig_flat_s1.h5 is an input (logs)" xcv-train "${tr[@]}" \
+      -o logs/dig_flat_s1.h5
+    expect 1 "--training-set: logs/dig_flat_s1.h5 is an input (logs)" xcv-train "${tr[@]}" \
+      -o new/t.json --report '' --training-set logs/dig_flat_s1.h5
+    expect 1 "--report: logs/dig_flat_s1.h5 is an input (logs)" xcv-train "${tr[@]}" \
+      -o new/t.json --training-set '' --report logs/dig_flat_s1.h5
+    expect 1 "-o: machine.json is an input (--machine)" xcv-train "${tr[@]}" -o machine.json
+    expect 1 "--report: new/x is the same file as -o" xcv-train "${tr[@]}" -o new/x \
+      --report new/x
+    expect 1 "--no-holdout: conflicts with --holdout" xcv-train "${tr[@]}" -o new/t.json \
+      --holdout flat_s1_r1 --no-holdout
+    out=(-o new/t.json --report '' --training-set '')
+    expect 1 '--holdout: no dig cycle "nosuch"' xcv-train "${tr[@]}" "${out[@]}" --holdout nosuch
+    expect 1 '--validation: no dig cycle "nosuch"' xcv-train "${tr[@]}" "${out[@]}" \
+      --validation nosuch
+    expect 1 "--validation: dig_flat_s1.h5:flat_s1_r1 is held out (--holdout)" xcv-train \
+      "${tr[@]}" "${out[@]}" --validation flat_s1_r1 --holdout flat_s1_r1
+    ;;
+  export)
+    ex=(--trajectory model.json --dynamics dynamics.json)
+    expect 1 "-o: model.json is an input (--trajectory)" xcv-export "${ex[@]}" -o model.json
+    expect 1 "--header: dynamics.json is an input (--dynamics)" xcv-export "${ex[@]}" \
+      -o new/m.json --header dynamics.json
+    expect 1 "--header: new/m.json is the same file as -o" xcv-export "${ex[@]}" -o new/m.json \
+      --header new/m.json
+    expect 1 '--namespace: "int" is not a C++ namespace' xcv-export "${ex[@]}" -o new/m.json \
+      --header new/m.h --namespace int
+    ;;
+  sim)
+    sim=(xcv-sim --machine machine.json)
+    expect 1 "--sessions: must be >= 1" "${sim[@]}" dataset -o ds --sessions 0
+    expect 1 "--sessions: must be >= 1" "${sim[@]}" dataset -o ds --sessions -1
+    expect 1 "--excitation-duration: must be in" "${sim[@]}" dataset -o ds \
+      --excitation-duration nan
+    expect 1 "--excitation-cycles: must be >= 1" "${sim[@]}" dataset -o ds --excitation-cycles 0
+    expect 1 "--rounds: must be >= 1" "${sim[@]}" dig --rounds 0 -o new/d.h5
+    expect 1 "--cycles: must be >= 1" "${sim[@]}" excitation --cycles 0 -o new/e.h5
+    expect 1 "-o: machine.json is an input (--machine)" "${sim[@]}" dig -o machine.json
+    ;;
+  *)
+    echo "unknown group $group"
+    exit 2
+    ;;
+esac
+
+# The inputs as they were, and no file written.
+if ! md5sum --quiet -c "$sums"; then
+  echo "FAIL: an input was changed"
+  failures=$((failures + 1))
+fi
+if [[ $(find . -type f | sort | xargs md5sum) != "$(cat "$sums")" ]]; then
+  echo "FAIL: files were written:"
+  find . -type f | sort
+  failures=$((failures + 1))
+fi
+echo "$failures failure(s)"
+[[ $failures -eq 0 ]]
