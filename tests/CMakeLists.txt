@@ -85,6 +85,7 @@ xcv_add_lib_test(evaluation_test xcv::sim sim/evaluation_test.cc)
 # Export (issue 6): the library, and programs built against a header xcv-export generates.
 xcv_add_lib_test(export_test xcv::offline offline/export_test.cc)
 xcv_add_lib_test(tool_checks_test xcv::offline offline/tool_checks_test.cc)
+xcv_add_lib_test(model_draft_test xcv::offline offline/model_draft_test.cc)
 if(TARGET xcv-export)
   add_subdirectory(export_header)
 endif()

@@ -1,12 +1,17 @@
 // Typed JSON access with field-path messages, Status, and atomic file output.
 #include "xcv/json_io.h"
 
+#include <atomic>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <limits>
 #include <string>
+#include <thread>
 
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 namespace xcv {
@@ -127,6 +132,105 @@ TEST(JsonIo, MissingFileIsNamed) {
   const Status st = ReadTextFile("/nonexistent/machine.json", &text);
   EXPECT_EQ(st.code(), StatusCode::kNotFound);
   EXPECT_NE(st.message().find("/nonexistent/machine.json"), std::string::npos);
+}
+
+// A fresh directory for one test, removed at the end.
+class TempDir {
+ public:
+  explicit TempDir(const std::string& name)
+      : path_(fs::temp_directory_path() / (name + "_" + std::to_string(::getpid()))) {
+    fs::remove_all(path_);
+    fs::create_directories(path_);
+  }
+  ~TempDir() { fs::remove_all(path_); }
+  std::string operator/(const std::string& file) const { return (path_ / file).string(); }
+  std::string str() const { return path_.string(); }
+
+ private:
+  fs::path path_;
+};
+
+TEST(JsonIo, ReadTextFileRefusesDirectoriesAndDevices) {
+  const TempDir dir("xcv_json_io_dir");
+  std::string text = "unchanged";
+  Status st = ReadTextFile(dir.str(), &text);
+  EXPECT_EQ(st.code(), StatusCode::kIoError);
+  EXPECT_EQ(st.message(), dir.str() + ": is a directory");
+  // /dev/null reads as empty and /dev/zero without end: neither is a file of JSON.
+  st = ReadTextFile("/dev/null", &text);
+  EXPECT_EQ(st.code(), StatusCode::kIoError);
+  EXPECT_EQ(st.message(), "/dev/null: not a regular file");
+  EXPECT_EQ(text, "unchanged");
+}
+
+TEST(JsonIo, ReadTextFileRefusesAFifoWithoutWaitingForAWriter) {
+  const TempDir dir("xcv_json_io_fifo");
+  const std::string fifo = dir / "model.json";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  std::atomic<bool> done{false};
+  Status st;
+  std::thread reader([&] {
+    std::string text;
+    st = ReadTextFile(fifo, &text);
+    done = true;
+  });
+  for (int i = 0; i < 500 && !done; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  const bool returned = done;
+  if (!returned) {  // blocked in open(): a writer releases it, so that the test can end
+    const int w = ::open(fifo.c_str(), O_WRONLY | O_NONBLOCK);
+    if (w >= 0) ::close(w);
+  }
+  reader.join();
+  EXPECT_TRUE(returned) << "ReadTextFile blocked on a FIFO";
+  EXPECT_EQ(st.code(), StatusCode::kIoError);
+  EXPECT_EQ(st.message(), fifo + ": not a regular file");
+}
+
+TEST(JsonIo, ReadTextFileRefusesFilesAboveTheCap) {
+  // Well above the largest shipped model.
+  const auto shipped = fs::file_size(std::string(XCV_SOURCE_DIR) + "/models/dx380lc.json");
+  EXPECT_GT(kMaxTextFileBytes, 100 * shipped);
+  EXPECT_EQ(kMaxTextFileBytes, std::size_t{64} << 20);
+  const TempDir dir("xcv_json_io_cap");
+  const std::string big = dir / "big.json";
+  std::FILE* f = std::fopen(big.c_str(), "wb");
+  ASSERT_NE(f, nullptr);
+  std::fclose(f);
+  fs::resize_file(big, kMaxTextFileBytes + 1);  // sparse: costs no disk
+  std::string text;
+  Status st = ReadTextFile(big, &text);
+  EXPECT_EQ(st.code(), StatusCode::kIoError);
+  EXPECT_EQ(st.message(), big + ": 67108865 bytes, larger than the limit of 64 MiB");
+  EXPECT_TRUE(text.empty());
+  // The limit is inclusive, and a caller may set another one.
+  const std::string small = dir / "small.json";
+  ASSERT_TRUE(WriteFileAtomic(small, "0123456789a").ok());
+  st = ReadTextFile(small, &text, 10);
+  EXPECT_EQ(st.message(), small + ": 11 bytes, larger than the limit of 10 bytes");
+  ASSERT_TRUE(ReadTextFile(small, &text, 11).ok());
+  EXPECT_EQ(text, "0123456789a");
+}
+
+TEST(JsonIo, DuplicateKeysAreRefusedByPath) {
+  const struct {
+    const char* text;
+    const char* message;
+  } cases[] = {
+      {R"({"x": 1, "x": 2})", "m.json: x: duplicate key"},
+      {R"({"a": {"b": 1, "c": 2, "b": 1}})", "m.json: a.b: duplicate key"},
+      {R"({"v": [{"x": 1}, {"y": 1, "y": 2}]})", "m.json: v[1].y: duplicate key"},
+      {R"({"w": [1, [2, {"k": 1}], [{"k": 1, "k": 1}]]})", "m.json: w[2][0].k: duplicate key"},
+      {R"([{"x": 1}, {"p": {"q": [0, {"r": 1, "r": 1}]}}])", "m.json: [1].p.q[1].r: duplicate key"},
+  };
+  for (const auto& c : cases) {
+    Json j;
+    const Status st = ParseJson(c.text, "m.json", &j);
+    EXPECT_EQ(st.code(), StatusCode::kParseError) << c.text;
+    EXPECT_EQ(st.message(), c.message) << c.text;
+  }
+  // The same key in different objects is no duplicate.
+  const Json j = Parse(R"({"a": {"x": 1}, "b": {"x": 2, "a": [{"x": 3}, {"x": 4}]}, "x": 5})");
+  EXPECT_EQ(j["b"]["a"][1]["x"], 4);
 }
 
 }  // namespace

@@ -2,6 +2,7 @@
 // value, and that each kind of bad input is rejected with a message naming the field.
 #include "xcv/machine_config.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <functional>
@@ -265,6 +266,67 @@ TEST(MachineConfig, RejectsBadInputNamingTheField) {
        [](Json* j) { (*j)["mass_priors"]["bucket"]["inertia"] = 0.0; },
        StatusCode::kInvalidArgument,
        {"mass_priors.bucket.inertia: must be > 0"}},
+      // Plausibility bounds (finite but absurd magnitudes).
+      {"huge mass",
+       [](Json* j) { (*j)["mass_priors"]["boom"]["mass"] = 1e300; },
+       StatusCode::kInvalidArgument,
+       {"mass_priors.boom.mass: must be < 1e+06 kg (plausibility bound), got 1e+300"}},
+      {"huge inertia",
+       [](Json* j) { (*j)["mass_priors"]["arm"]["inertia"] = 1e8; },
+       StatusCode::kInvalidArgument,
+       {"mass_priors.arm.inertia: must be < 1e+08 kg m^2"}},
+      {"huge centre of mass",
+       [](Json* j) {
+         (*j)["mass_priors"]["arm"]["com"] = {1e300, 0.0};
+       },
+       StatusCode::kInvalidArgument,
+       {"mass_priors.arm.com[0]: must be within +-100 m (plausibility bound), got 1e+300"}},
+      {"centre of mass far below",
+       [](Json* j) {
+         (*j)["mass_priors"]["bucket"]["com"] = {0.8, -100.0};
+       },
+       StatusCode::kInvalidArgument,
+       {"mass_priors.bucket.com[1]: must be within +-100 m"}},
+      {"huge relief pressure",
+       [](Json* j) { (*j)["hydraulics"]["main_relief_pressure"] = 3.43e15; },
+       StatusCode::kInvalidArgument,
+       {"hydraulics.main_relief_pressure: must be < 1e+08 Pa"}},
+      {"huge boom",
+       [](Json* j) { (*j)["boom"]["length"] = 645.0; },
+       StatusCode::kInvalidArgument,
+       {"boom.length: must be < 100 m"}},
+      {"huge bore",
+       [](Json* j) { (*j)["arm_cylinder"]["bore"] = 1e200; },
+       StatusCode::kInvalidArgument,
+       {"arm_cylinder.bore: must be < 100 m"}},
+      {"far cylinder base",
+       [](Json* j) {
+         (*j)["boom_cylinder"]["base"] = {0.85, 1e9};
+       },
+       StatusCode::kInvalidArgument,
+       {"boom_cylinder.base[1]: must be within +-100 m"}},
+      {"far linkage pin",
+       [](Json* j) {
+         (*j)["bucket_linkage"]["push_pin"] = {-1e3, 0.39};
+       },
+       StatusCode::kInvalidArgument,
+       {"bucket_linkage.push_pin[0]: must be within +-100 m"}},
+      {"priors that fold beyond the dynamics' bounds",
+       [](Json* j) {
+         (*j)["mass_priors"]["boom"]["mass"] = 9.9e5;
+         (*j)["mass_priors"]["boom"]["com"] = {99.0, 0.0};
+       },
+       StatusCode::kInvalidArgument,
+       {"mass_priors: the base parameters of the priors are not valid dynamics: "
+        "parameters.boom.j: "}},
+      {"huge payload",
+       [](Json* j) { (*j)["bucket"]["rated_payload"] = 3.4e6; },
+       StatusCode::kInvalidArgument,
+       {"bucket.rated_payload: must be < 1e+06 kg"}},
+      {"huge capacity",
+       [](Json* j) { (*j)["bucket"]["rated_capacity"] = 190.0; },
+       StatusCode::kInvalidArgument,
+       {"bucket.rated_capacity: must be < 100 m^3"}},
       {"empty name",
        [](Json* j) { (*j)["name"] = ""; },
        StatusCode::kInvalidArgument,
@@ -337,6 +399,34 @@ TEST(MachineConfig, RejectsBadInputNamingTheField) {
           << bc.what << ": expected \"" << part << "\" in \"" << s.message() << "\"";
     }
   }
+}
+
+// The plausibility bounds are far from the shipped machine: a real front never meets them.
+TEST(MachineConfig, ShippedValuesAreWellInsideThePlausibilityBounds) {
+  MachineConfig c;
+  ASSERT_TRUE(LoadMachineConfig(kShipped, &c).ok());
+  double longest = 0.0;  // every length and coordinate of the geometry
+  const Json j = MachineConfigToJson(c);
+  for (const char* section : {"boom", "arm", "bucket", "boom_cylinder", "arm_cylinder",
+                              "bucket_cylinder", "bucket_linkage"}) {
+    for (auto it = j[section].begin(); it != j[section].end(); ++it) {
+      if (it.key() == "count" || it.key() == "branch" || it.key().rfind("rated_", 0) == 0) continue;
+      if (it->is_number()) longest = std::max(longest, std::abs(it->get<double>()));
+      if (it->is_array()) {
+        for (const Json& v : *it) longest = std::max(longest, std::abs(v.get<double>()));
+      }
+    }
+  }
+  EXPECT_EQ(longest, 6.45);  // the boom
+  EXPECT_LT(longest, kMachineMaxLength / 10.0);
+  for (const LinkMass* m : {&c.mass_priors.boom, &c.mass_priors.arm, &c.mass_priors.bucket}) {
+    EXPECT_LT(m->mass, kMachineMaxMass / 100.0);
+    EXPECT_LT(m->inertia, kMachineMaxInertia / 1000.0);
+    EXPECT_LT(m->com.cwiseAbs().maxCoeff(), kMachineMaxLength / 10.0);
+  }
+  EXPECT_LT(c.bucket.rated_payload, kMachineMaxMass / 100.0);
+  EXPECT_LT(c.bucket.rated_capacity, kMachineMaxVolume / 10.0);
+  EXPECT_LT(c.hydraulics.main_relief_pressure, kMachineMaxPressure / 2.0);
 }
 
 TEST(MachineConfig, SourcesAreOptional) {

@@ -566,6 +566,85 @@ TEST_F(ModelFileTest, UnknownFieldsAreRejected) {
   j["payload"]["trajectory"]["dmp"]["alpha_z"] = 1.0;
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
                  "payload.trajectory.dmp.alpha_z: unknown field");
+  // Outside the payload too (the digest does not cover it).
+  j = AsJson(text_);
+  j["digest"]["foo"] = "bar";
+  ExpectRejected(DumpJson(j), StatusCode::kInvalidArgument, "digest.foo: unknown field");
+}
+
+// A repeated key would hide one of its values (JSON parsers keep the last one), inside the
+// payload even from the digest, which is computed over what was parsed.
+TEST_F(ModelFileTest, DuplicateKeysAreRejected) {
+  const auto with = [this](const std::string& from, const std::string& to) {
+    std::string text = text_;
+    const std::size_t at = text.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    return at == std::string::npos ? text : text.replace(at, from.size(), to);
+  };
+  ExpectRejected(with("\"format\": \"xcv-model\"", "\"format\": 1, \"format\": \"xcv-model\""),
+                 StatusCode::kParseError, "model.json: format: duplicate key");
+  ExpectRejected(
+      with("\"algorithm\": \"sha256\"", "\"algorithm\": \"x\", \"algorithm\": \"sha256\""),
+      StatusCode::kParseError, "model.json: digest.algorithm: duplicate key");
+  ExpectRejected(with("\"length\": 6.45", "\"length\": 60.0, \"length\": 6.45"),
+                 StatusCode::kParseError, "model.json: payload.machine.boom.length: duplicate key");
+}
+
+// The descriptions are required strings (docs/model_format.md: every field but
+// trajectory.bucket_schedule is required), in every section that has one.
+TEST_F(ModelFileTest, DescriptionsAreRequiredStrings) {
+  Model with = model_;
+  with.trajectory.bucket_schedule.knots = 2;
+  with.trajectory.bucket_schedule.coefficients.topRows(2) << -0.6, 0.1, 0.0, -2.4, 0.0, 0.05;
+  const std::string text = SerializeModel(with);
+  for (const char* section : {"start_model", "force_threshold", "bucket_schedule"}) {
+    const std::string field = std::string("payload.trajectory.") + section + ".description";
+    Json j = AsJson(text);
+    j["payload"]["trajectory"][section]["description"] = 3;
+    ExpectRejected(Resign(j), StatusCode::kInvalidArgument, field + ": expected a string");
+    j["payload"]["trajectory"][section]["description"] = Json::array({"p0", "C"});
+    ExpectRejected(Resign(j), StatusCode::kInvalidArgument, field + ": expected a string");
+    j["payload"]["trajectory"][section].erase("description");
+    ExpectRejected(Resign(j), StatusCode::kNotFound, field + ": missing");
+    // Any text is fine: it is for the reader.
+    j["payload"]["trajectory"][section]["description"] = "";
+    Model m;
+    const Status st = ParseModel(Resign(j), "model.json", &m);
+    EXPECT_TRUE(st.ok()) << st.ToString();
+  }
+}
+
+// The observer test vectors' pressures come from the machine's hydraulics: a rejection says so.
+TEST_F(ModelFileTest, ObserverVectorOutsideThePressureRangeNamesTheMachine) {
+  Model m = model_;
+  m.observer.max_pressure = 1e7;  // below the shipped machine's pressures (relief 34.3 MPa)
+  const Status st = ComputeTestVectors(&m, 3);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(st.message(),
+            "test vectors: observer sample 0: rejected (pressure_out_of_range): the sample's "
+            "pressures, from machine.hydraulics (main_relief_pressure 34300000 Pa, tank_pressure "
+            "500000 Pa), are outside observer [min_pressure, max_pressure] = [-100000, 10000000] "
+            "Pa");
+}
+
+// Finite but absurd dynamics and machine values are refused where they are read, naming the
+// field, instead of giving payload estimates of 1e300 kg later.
+TEST_F(ModelFileTest, AbsurdMagnitudesAreRejected) {
+  Json j = AsJson(text_);
+  j["payload"]["dynamics"]["parameters"]["boom.j"] = 1e300;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.dynamics: parameters.boom.j: 1e+300 is not within +-1e+09");
+  j = AsJson(text_);
+  j["payload"]["machine"]["mass_priors"]["boom"]["mass"] = 1e300;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.machine: mass_priors.boom.mass: must be < 1e+06 kg");
+  // The shipped models are far inside the dynamics' bound.
+  for (const char* name : {"dx380lc.json", "example.json"}) {
+    Model m;
+    const Status st = ReadModel(std::string(XCV_SOURCE_DIR) + "/models/" + name, &m);
+    ASSERT_TRUE(st.ok()) << st.ToString();
+    for (double p : m.dynamics.p) EXPECT_LT(std::abs(p), 1e-3 * kMaxDynamicsParam) << name;
+  }
 }
 
 // v3: the observer's discretisation and the dig-task settings survive the round trip.
@@ -684,6 +763,15 @@ TEST(ModelFile, MissingFileIsNamed) {
   const Status st = ReadModel("/nonexistent/model.json", &m);
   EXPECT_EQ(st.code(), StatusCode::kNotFound);
   EXPECT_NE(st.message().find("/nonexistent/model.json"), std::string::npos);
+}
+
+// ReadModel reads through ReadTextFile (json_io_test tests it in full): no device, no directory.
+TEST(ModelFile, NonRegularFilesAreNamed) {
+  Model m;
+  Status st = ReadModel("/dev/null", &m);
+  EXPECT_EQ(st.message(), "/dev/null: not a regular file");
+  st = ReadModel(std::string(XCV_SOURCE_DIR) + "/models", &m);
+  EXPECT_EQ(st.message(), std::string(XCV_SOURCE_DIR) + "/models: is a directory");
 }
 
 TEST(ModelFile, ShippedExampleModelLoads) {

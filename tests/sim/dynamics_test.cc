@@ -466,6 +466,19 @@ TEST(DynamicsParams, JsonRoundTripAndErrorsNameTheField) {
   bad = j;
   bad["extra"] = 1;
   expect_error(bad, "extra: unknown field");
+  // Plausibility bounds: finite is not enough.
+  bad = j;
+  bad["parameters"]["boom.j"] = 1e300;
+  expect_error(bad, "parameters.boom.j: 1e+300 is not within +-1e+09 (plausibility bound");
+  bad = j;
+  bad["parameters"]["arm.mx"] = -1e9;
+  expect_error(bad, "parameters.arm.mx: -1e+09 is not within +-1e+09");
+  bad = j;
+  bad["parameters"]["bucket.fv"] = 2e9;
+  expect_error(bad, "parameters.bucket.fv: 2e+09 is not within");
+  bad = j;
+  bad["arm_length"] = 320.0;
+  expect_error(bad, "arm_length: must be in (0, 100) m");
 
   DynamicsParams other = p;
   other.boom_length = 6.0;

@@ -36,6 +36,13 @@ cp "$src/data/machine_dx380lc.json" machine.json
 cp "$src/tests/export_header/dynamics.json" dynamics.json
 cp "$src/data/logs/dig_flat_s1.h5" logs/
 [[ $group == identify ]] && cp "$src/data/logs/excitation.h5" logs/
+# Finite but absurd inputs (plausibility bounds), and a FIFO that must not block a reader.
+sed 's/"com": \[1.05, 0.12\]/"com": [1e300, 0.12]/' machine.json > bad_com.json
+sed 's/"main_relief_pressure": 34300000.0/"main_relief_pressure": 3.43e15/' machine.json \
+  > bad_relief.json
+sed 's/"boom": {"mass": 3750.0/"boom": {"mass": 1e300/' machine.json > bad_mass.json
+sed 's/"boom.j": 201260.1975/"boom.j": 1e300/' dynamics.json > bad_dynamics.json
+[[ $group == model ]] && mkfifo fifo.json
 if [[ $group == sim ]]; then
   mkdir ds
   cp "$src/data/logs/dig_flat_s1.h5" ds/  # an older data set in the output directory
@@ -79,6 +86,18 @@ case $group in
       --machine machine.json -o draft.json
     expect 1 "-o: machine.json is an input (--machine)" xcv-model build --draft draft.json \
       --machine machine.json -o machine.json
+    # Not a regular file: refused at once (a FIFO used to block, /dev/zero to fill the memory).
+    expect 1 "/dev/null: not a regular file" xcv-model check /dev/null
+    expect 1 "fifo.json: not a regular file" xcv-model check fifo.json
+    expect 1 "logs: is a directory" xcv-model check logs
+    expect 1 "/dev/null: not a regular file" xcv-model build --draft /dev/null \
+      --machine machine.json -o new/m.json
+    expect 1 "logs: is a directory" xcv-model build --draft draft.json --machine logs -o new/m.json
+    # The machine's errors name the machine file, not the draft.
+    expect 1 "bad_com.json: mass_priors.arm.com[0]: must be within +-100 m" xcv-model build \
+      --draft draft.json --machine bad_com.json -o new/m.json
+    expect 1 "bad_relief.json: hydraulics.main_relief_pressure: must be < 1e+08 Pa" xcv-model \
+      build --draft draft.json --machine bad_relief.json -o new/m.json
     ;;
   identify)
     id=(--logs logs/excitation.h5 --machine machine.json -q)
@@ -97,6 +116,9 @@ case $group in
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o logs/dig_flat_s1.h5 -q
     expect 1 "-o: dynamics.json is an input (--dynamics)" xcv-identify replay \
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o dynamics.json -q
+    expect 1 "bad_dynamics.json: parameters.boom.j: 1e+300 is not within +-1e+09" xcv-identify \
+      replay --dynamics bad_dynamics.json --machine machine.json logs/dig_flat_s1.h5 \
+      -o new/f.h5 -q
     ;;
   train)
     tr=(logs --machine machine.json -q)
@@ -127,6 +149,10 @@ case $group in
       --header new/m.json
     expect 1 '--namespace: "int" is not a C++ namespace' xcv-export "${ex[@]}" -o new/m.json \
       --header new/m.h --namespace int
+    expect 1 "bad_dynamics.json: parameters.boom.j: 1e+300 is not within +-1e+09" xcv-export \
+      --trajectory model.json --dynamics bad_dynamics.json -o new/m.json
+    expect 1 "/dev/null: not a regular file" xcv-export --trajectory model.json \
+      --dynamics /dev/null -o new/m.json
     ;;
   sim)
     sim=(xcv-sim --machine machine.json)
@@ -138,6 +164,8 @@ case $group in
     expect 1 "--rounds: must be >= 1" "${sim[@]}" dig --rounds 0 -o new/d.h5
     expect 1 "--cycles: must be >= 1" "${sim[@]}" excitation --cycles 0 -o new/e.h5
     expect 1 "-o: machine.json is an input (--machine)" "${sim[@]}" dig -o machine.json
+    expect 1 "bad_mass.json: mass_priors.boom.mass: must be < 1e+06 kg" xcv-sim \
+      --machine bad_mass.json dig -o new/d.h5
     ;;
   *)
     echo "unknown group $group"

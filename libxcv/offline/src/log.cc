@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <limits>
 #include <set>
 #include <utility>
 
@@ -535,7 +536,8 @@ Status InspectLogFile(const std::string& path, const MachineConfig& machine, Log
   LogFileSummary s;
   s.path = path;
   std::string bytes;
-  XCV_RETURN_IF_ERROR(ReadTextFile(path, &bytes));
+  // Logs are hashed whole, whatever their size (kMaxTextFileBytes is for JSON inputs).
+  XCV_RETURN_IF_ERROR(ReadTextFile(path, &bytes, std::numeric_limits<std::size_t>::max()));
   s.sha256 = Sha256Hex(bytes);
   std::string machine_name;
   XCV_RETURN_IF_ERROR(ListLogCycles(path, &s.cycles, &machine_name));

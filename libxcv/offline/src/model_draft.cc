@@ -55,8 +55,9 @@ Status ModelFromDraft(const std::string& draft_text, const std::string& source,
     if (!dmp.contains("coupling_rate_filter")) {
       dmp["coupling_rate_filter"] = defaults.coupling_rate_filter;
     }
-    long long steps = -1;
-    if (dmp.contains("steps")) {
+    const bool has_steps = dmp.contains("steps");
+    long long steps = 0;
+    if (has_steps) {
       XCV_RETURN_IF_ERROR(GetInt(dmp, "dmp", "steps", &steps));
       dmp.erase("steps");
     }
@@ -67,8 +68,18 @@ Status ModelFromDraft(const std::string& draft_text, const std::string& source,
       XCV_RETURN_IF_ERROR(GetObject(draft, "", key, &v));
       traj[key] = *v;
     }
-    // Fit statistics of the start model are for the draft's reader, not part of the model.
-    traj["start_model"].erase("rms_residual_m");
+    // Fit statistics of the start model are for the draft's reader, not part of the model;
+    // optional, a finite RMS >= 0 [m].
+    if (traj["start_model"].contains("rms_residual_m")) {
+      double rms = 0.0;
+      XCV_RETURN_IF_ERROR(GetNumber(traj["start_model"], "start_model", "rms_residual_m", &rms));
+      if (!(rms >= 0.0)) {
+        return Status::Error(StatusCode::kInvalidArgument,
+                             "start_model.rms_residual_m: must be >= 0 [m], got " +
+                                 DumpJson(traj["start_model"]["rms_residual_m"]));
+      }
+      traj["start_model"].erase("rms_residual_m");
+    }
     const bool has_force = draft.contains("force_threshold");
     if (has_force) {
       const Json* v = nullptr;
@@ -89,7 +100,7 @@ Status ModelFromDraft(const std::string& draft_text, const std::string& source,
       XCV_RETURN_IF_ERROR(ParseDigTaskParams(*v, "dig_task", &m.dig_task));
     }
     XCV_RETURN_IF_ERROR(ParseTrajectoryModel(traj, "", &m.trajectory));
-    if (steps >= 0 && steps != m.trajectory.dmp.NominalSteps()) {
+    if (has_steps && steps != m.trajectory.dmp.NominalSteps()) {
       return Status::Error(StatusCode::kInvalidArgument,
                            "dmp.steps: " + std::to_string(steps) + " does not equal tau / dt = " +
                                std::to_string(m.trajectory.dmp.NominalSteps()));

@@ -12,9 +12,9 @@ namespace xcv {
 namespace {
 
 
-std::string Num(double v) {
+std::string Num(double v, const char* format = "%.17g") {
   char buf[32];
-  std::snprintf(buf, sizeof(buf), "%.17g", v);
+  std::snprintf(buf, sizeof(buf), format, v);
   return buf;
 }
 
@@ -48,13 +48,20 @@ bool DynamicsParams::IsValid(std::string* why) const {
     return false;
   };
   for (int k = 0; k < kNumDynamicsParams; ++k) {
-    if (!std::isfinite(p[static_cast<std::size_t>(k)])) {
-      return fail(std::string("parameters.") + kDynamicsParamNames[static_cast<std::size_t>(k)] +
-                  ": not a finite number");
+    const double v = p[static_cast<std::size_t>(k)];
+    const std::string name =
+        std::string("parameters.") + kDynamicsParamNames[static_cast<std::size_t>(k)];
+    if (!std::isfinite(v)) return fail(name + ": not a finite number");
+    if (!(std::abs(v) < kMaxDynamicsParam)) {
+      return fail(name + ": " + Num(v, "%g") + " is not within +-" + Num(kMaxDynamicsParam, "%g") +
+                  " (plausibility bound, SI units)");
     }
   }
-  if (!std::isfinite(boom_length) || !(boom_length > 0.0)) return fail("boom_length: must be > 0");
-  if (!std::isfinite(arm_length) || !(arm_length > 0.0)) return fail("arm_length: must be > 0");
+  // The link lengths within the machine config's plausibility bound.
+  const auto length_ok = [](double l) { return l > 0.0 && l < kMachineMaxLength; };
+  const std::string range = ": must be in (0, " + Num(kMachineMaxLength, "%g") + ") m";
+  if (!length_ok(boom_length)) return fail("boom_length" + range);
+  if (!length_ok(arm_length)) return fail("arm_length" + range);
   if (!std::isfinite(coulomb_velocity) || coulomb_velocity < 0.0) {
     return fail("coulomb_velocity: must be >= 0");
   }

@@ -1,21 +1,56 @@
 #include "xcv/json_io.h"
 
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
-#include <sstream>
+#include <functional>
+#include <set>
+#include <utility>
+#include <vector>
 
+#include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 namespace xcv {
 
-Status ReadTextFile(const std::string& path, std::string* out) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return Status::Error(StatusCode::kNotFound, path + ": cannot open file for reading");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad()) return Status::Error(StatusCode::kIoError, path + ": read failed");
-  *out = ss.str();
+Status ReadTextFile(const std::string& path, std::string* out, std::size_t max_bytes) {
+  // O_NONBLOCK: opening a FIFO without a writer must not wait for one (it is refused below).
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) return Status::Error(StatusCode::kNotFound, path + ": cannot open file for reading");
+  const auto fail = [fd, &path](const std::string& what) {
+    ::close(fd);
+    return Status::Error(StatusCode::kIoError, path + ": " + what);
+  };
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) return fail("cannot stat");
+  if (S_ISDIR(st.st_mode)) return fail("is a directory");
+  if (!S_ISREG(st.st_mode)) return fail("not a regular file");
+  const std::string limit = max_bytes % (std::size_t{1} << 20) == 0
+                                ? std::to_string(max_bytes >> 20) + " MiB"
+                                : std::to_string(max_bytes) + " bytes";
+  const auto too_large = [&](unsigned long long size) {
+    return fail(std::to_string(size) + " bytes, larger than the limit of " + limit);
+  };
+  if (st.st_size < 0 || static_cast<unsigned long long>(st.st_size) > max_bytes) {
+    return too_large(static_cast<unsigned long long>(st.st_size));
+  }
+  std::string text;
+  text.reserve(static_cast<std::size_t>(st.st_size));
+  std::string buf(std::size_t{1} << 16, '\0');  // on the heap: firmware stacks are small
+  for (;;) {
+    const ssize_t n = ::read(fd, &buf[0], buf.size());
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) return fail("read failed");
+    if (n == 0) break;
+    // The file may have grown since fstat.
+    if (static_cast<std::size_t>(n) > max_bytes - text.size()) {
+      return too_large(text.size() + static_cast<std::size_t>(n));
+    }
+    text.append(buf, 0, static_cast<std::size_t>(n));
+  }
+  ::close(fd);
+  *out = std::move(text);
   return Status::Ok();
 }
 
@@ -37,11 +72,78 @@ Status WriteFileAtomic(const std::string& path, const std::string& content) {
   return Status::Ok();
 }
 
+namespace {
+
+// Follows the parser's events to name the first key that an object repeats (the parser itself
+// keeps the last value silently): one frame per open object or array.
+class DuplicateKeyFinder {
+ public:
+  bool operator()(int /*depth*/, Json::parse_event_t event, Json& parsed) {
+    switch (event) {
+      case Json::parse_event_t::object_start:
+      case Json::parse_event_t::array_start: {
+        Frame f;
+        f.object = event == Json::parse_event_t::object_start;
+        f.path = ElementPath();
+        frames_.push_back(std::move(f));
+        break;
+      }
+      case Json::parse_event_t::key: {
+        Frame& f = frames_.back();
+        f.key = *parsed.get_ptr<const std::string*>();
+        if (!f.keys.insert(f.key).second && !found_) {
+          found_ = true;
+          duplicate_ = FieldPath(f.path, f.key);
+        }
+        break;
+      }
+      case Json::parse_event_t::value:
+        if (!frames_.empty() && !frames_.back().object) ++frames_.back().next;
+        break;
+      case Json::parse_event_t::object_end:
+      case Json::parse_event_t::array_end:
+        frames_.pop_back();
+        break;
+    }
+    return true;
+  }
+  bool found() const { return found_; }
+  /// Path of the first repeated key.
+  const std::string& duplicate() const { return duplicate_; }
+
+ private:
+  struct Frame {
+    bool object = false;
+    std::string path;
+    std::set<std::string> keys;  // objects: the keys so far
+    std::string key;             // objects: the last key
+    std::size_t next = 0;        // arrays: index of the next element
+  };
+  // Path of the object or array that starts now, inside the innermost open one.
+  std::string ElementPath() {
+    if (frames_.empty()) return "";
+    Frame& f = frames_.back();
+    if (f.object) return FieldPath(f.path, f.key);
+    return f.path + "[" + std::to_string(f.next++) + "]";
+  }
+  std::vector<Frame> frames_;
+  bool found_ = false;
+  std::string duplicate_;
+};
+
+}  // namespace
+
 Status ParseJson(const std::string& text, const std::string& source, Json* out) {
-  *out = Json::parse(text, nullptr, /*allow_exceptions=*/false);
+  DuplicateKeyFinder finder;
+  *out = Json::parse(text, std::ref(finder), /*allow_exceptions=*/false);
   if (out->is_discarded()) {
     return Status::Error(StatusCode::kParseError,
                          source + ": not valid JSON (truncated or malformed)");
+  }
+  if (finder.found()) {
+    *out = Json();
+    return Status::Error(StatusCode::kParseError,
+                         source + ": " + finder.duplicate() + ": duplicate key");
   }
   return Status::Ok();
 }

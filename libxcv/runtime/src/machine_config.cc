@@ -6,6 +6,7 @@
 #include <set>
 #include <utility>
 
+#include "xcv/dynamics.h"
 #include "xcv/kinematics.h"
 #include "xcv/types.h"
 
@@ -37,8 +38,40 @@ std::string Fmt(const char* format, double v) {
 
 std::string Deg(double rad) { return Fmt("%.2f", rad * 180.0 / kPi) + " deg"; }
 
-Status Positive(double v, const std::string& path) {
-  return v > 0.0 ? Status::Ok() : Invalid(path, "must be > 0");
+// v in (0, max) [unit]: > 0, and below the plausibility bound `max`.
+Status Bounded(double v, double max, const char* unit, const std::string& path) {
+  if (!(v > 0.0)) return Invalid(path, "must be > 0");
+  if (v < max) return Status::Ok();
+  return Invalid(path, "must be < " + Fmt("%g", max) + " " + unit + " (plausibility bound), got " +
+                           Fmt("%g", v));
+}
+
+// Both coordinates of a point within +-kMachineMaxLength [m].
+Status Point(const Vec2& p, const std::string& path) {
+  for (int i = 0; i < 2; ++i) {
+    if (!(std::abs(p[i]) < kMachineMaxLength)) {
+      return Invalid(path + "[" + std::to_string(i) + "]",
+                     "must be within +-" + Fmt("%g", kMachineMaxLength) +
+                         " m (plausibility bound), got " + Fmt("%g", p[i]));
+    }
+  }
+  return Status::Ok();
+}
+
+// Member `key`: a number in (0, max) [unit].
+Status GetBounded(const Json& j, const std::string& path, const char* key, double max,
+                  const char* unit, double* out) {
+  XCV_RETURN_IF_ERROR(GetNumber(j, path, key, out));
+  return Bounded(*out, max, unit, FieldPath(path, key));
+}
+
+Status GetLength(const Json& j, const std::string& path, const char* key, double* out) {
+  return GetBounded(j, path, key, kMachineMaxLength, "m", out);
+}
+
+Status GetPoint(const Json& j, const std::string& path, const char* key, Vec2* out) {
+  XCV_RETURN_IF_ERROR(GetVec2(j, path, key, out));
+  return Point(*out, FieldPath(path, key));
 }
 
 Json Vec2Json(const Vec2& v) { return Json::array({v.x(), v.y()}); }
@@ -68,62 +101,53 @@ Status ParseCylinder(const Json& j, const std::string& path, bool has_rod_end, C
   XCV_RETURN_IF_ERROR(GetInt(j, path, "count", &count));
   if (count < 1 || count > 8) return Invalid(FieldPath(path, "count"), "must be in [1, 8]");
   c->count = static_cast<int>(count);
-  XCV_RETURN_IF_ERROR(GetNumber(j, path, "bore", &c->bore));
-  XCV_RETURN_IF_ERROR(Positive(c->bore, FieldPath(path, "bore")));
-  XCV_RETURN_IF_ERROR(GetNumber(j, path, "rod", &c->rod));
-  XCV_RETURN_IF_ERROR(Positive(c->rod, FieldPath(path, "rod")));
+  XCV_RETURN_IF_ERROR(GetLength(j, path, "bore", &c->bore));
+  XCV_RETURN_IF_ERROR(GetLength(j, path, "rod", &c->rod));
   if (!(c->rod < c->bore)) return Invalid(FieldPath(path, "rod"), "must be < bore");
-  XCV_RETURN_IF_ERROR(GetNumber(j, path, "min_length", &c->min_length));
-  XCV_RETURN_IF_ERROR(Positive(c->min_length, FieldPath(path, "min_length")));
-  XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_length", &c->max_length));
-  XCV_RETURN_IF_ERROR(Positive(c->max_length, FieldPath(path, "max_length")));
+  XCV_RETURN_IF_ERROR(GetLength(j, path, "min_length", &c->min_length));
+  XCV_RETURN_IF_ERROR(GetLength(j, path, "max_length", &c->max_length));
   if (!(c->min_length < c->max_length)) {
     return Invalid(FieldPath(path, "min_length"), "must be < max_length");
   }
-  XCV_RETURN_IF_ERROR(GetVec2(j, path, "base", &c->base));
+  XCV_RETURN_IF_ERROR(GetPoint(j, path, "base", &c->base));
   c->rod_end = Vec2::Zero();
-  if (has_rod_end) XCV_RETURN_IF_ERROR(GetVec2(j, path, "rod_end", &c->rod_end));
+  if (has_rod_end) XCV_RETURN_IF_ERROR(GetPoint(j, path, "rod_end", &c->rod_end));
   return Status::Ok();
 }
 
 Status ParseBucket(const Json& j, const std::string& path, BucketSpec* b) {
   XCV_RETURN_IF_ERROR(CheckKnownKeys(
       j, path, {"length", "tooth", "heel", "back", "width", "rated_capacity", "rated_payload"}));
-  XCV_RETURN_IF_ERROR(GetNumber(j, path, "length", &b->length));
-  XCV_RETURN_IF_ERROR(Positive(b->length, FieldPath(path, "length")));
+  XCV_RETURN_IF_ERROR(GetLength(j, path, "length", &b->length));
   XCV_RETURN_IF_ERROR(GetVec2(j, path, "tooth", &b->tooth));
   if ((b->tooth - Vec2(b->length, 0.0)).norm() > kToothTolerance) {
     return Invalid(FieldPath(path, "tooth"),
                    "must be the tooth tip (bucket.length, 0) in the bucket frame");
   }
-  XCV_RETURN_IF_ERROR(GetVec2(j, path, "heel", &b->heel));
-  XCV_RETURN_IF_ERROR(GetVec2(j, path, "back", &b->back));
+  XCV_RETURN_IF_ERROR(GetPoint(j, path, "heel", &b->heel));
+  XCV_RETURN_IF_ERROR(GetPoint(j, path, "back", &b->back));
   const Vec2 e1 = b->heel - b->tooth, e2 = b->back - b->tooth;
   const double area = 0.5 * std::abs(e1.x() * e2.y() - e1.y() * e2.x());
   if (!(area > 1e-3)) {
     return Invalid(path, "collision triangle (tooth, heel, back) is degenerate (area " +
                              Fmt("%.5f", area) + " m^2)");
   }
-  XCV_RETURN_IF_ERROR(GetNumber(j, path, "width", &b->width));
-  XCV_RETURN_IF_ERROR(Positive(b->width, FieldPath(path, "width")));
-  XCV_RETURN_IF_ERROR(GetNumber(j, path, "rated_capacity", &b->rated_capacity));
-  XCV_RETURN_IF_ERROR(Positive(b->rated_capacity, FieldPath(path, "rated_capacity")));
-  XCV_RETURN_IF_ERROR(GetNumber(j, path, "rated_payload", &b->rated_payload));
-  return Positive(b->rated_payload, FieldPath(path, "rated_payload"));
+  XCV_RETURN_IF_ERROR(GetLength(j, path, "width", &b->width));
+  XCV_RETURN_IF_ERROR(
+      GetBounded(j, path, "rated_capacity", kMachineMaxVolume, "m^3", &b->rated_capacity));
+  return GetBounded(j, path, "rated_payload", kMachineMaxMass, "kg", &b->rated_payload);
 }
 
 Status ParseLinkage(const Json& j, const std::string& path, BucketLinkage* l) {
   XCV_RETURN_IF_ERROR(CheckKnownKeys(
       j, path, {"guide_pivot", "guide_length", "push_pin", "push_length", "branch"}));
-  XCV_RETURN_IF_ERROR(GetVec2(j, path, "guide_pivot", &l->guide_pivot));
-  XCV_RETURN_IF_ERROR(GetNumber(j, path, "guide_length", &l->guide_length));
-  XCV_RETURN_IF_ERROR(Positive(l->guide_length, FieldPath(path, "guide_length")));
-  XCV_RETURN_IF_ERROR(GetVec2(j, path, "push_pin", &l->push_pin));
+  XCV_RETURN_IF_ERROR(GetPoint(j, path, "guide_pivot", &l->guide_pivot));
+  XCV_RETURN_IF_ERROR(GetLength(j, path, "guide_length", &l->guide_length));
+  XCV_RETURN_IF_ERROR(GetPoint(j, path, "push_pin", &l->push_pin));
   if (!(l->push_pin.norm() > 0.0)) {
     return Invalid(FieldPath(path, "push_pin"), "must not coincide with the bucket pivot");
   }
-  XCV_RETURN_IF_ERROR(GetNumber(j, path, "push_length", &l->push_length));
-  XCV_RETURN_IF_ERROR(Positive(l->push_length, FieldPath(path, "push_length")));
+  XCV_RETURN_IF_ERROR(GetLength(j, path, "push_length", &l->push_length));
   long long branch = 0;
   XCV_RETURN_IF_ERROR(GetInt(j, path, "branch", &branch));
   if (branch != 1 && branch != -1) return Invalid(FieldPath(path, "branch"), "must be 1 or -1");
@@ -133,11 +157,9 @@ Status ParseLinkage(const Json& j, const std::string& path, BucketLinkage* l) {
 
 Status ParseLinkMass(const Json& j, const std::string& path, LinkMass* m) {
   XCV_RETURN_IF_ERROR(CheckKnownKeys(j, path, {"mass", "com", "inertia"}));
-  XCV_RETURN_IF_ERROR(GetNumber(j, path, "mass", &m->mass));
-  XCV_RETURN_IF_ERROR(Positive(m->mass, FieldPath(path, "mass")));
-  XCV_RETURN_IF_ERROR(GetVec2(j, path, "com", &m->com));
-  XCV_RETURN_IF_ERROR(GetNumber(j, path, "inertia", &m->inertia));
-  return Positive(m->inertia, FieldPath(path, "inertia"));
+  XCV_RETURN_IF_ERROR(GetBounded(j, path, "mass", kMachineMaxMass, "kg", &m->mass));
+  XCV_RETURN_IF_ERROR(GetPoint(j, path, "com", &m->com));
+  return GetBounded(j, path, "inertia", kMachineMaxInertia, "kg m^2", &m->inertia);
 }
 
 // Numeric leaves of `j`: numbers and arrays of numbers, by dotted path.
@@ -259,14 +281,12 @@ Status ParseImpl(const Json& j, MachineConfig* c) {
   const Json* o = nullptr;
   XCV_RETURN_IF_ERROR(GetObject(j, "", "boom", &o));
   XCV_RETURN_IF_ERROR(CheckKnownKeys(*o, "boom", {"foot_pivot", "length"}));
-  XCV_RETURN_IF_ERROR(GetVec2(*o, "boom", "foot_pivot", &c->boom_foot));
-  XCV_RETURN_IF_ERROR(GetNumber(*o, "boom", "length", &c->boom_length));
-  XCV_RETURN_IF_ERROR(Positive(c->boom_length, "boom.length"));
+  XCV_RETURN_IF_ERROR(GetPoint(*o, "boom", "foot_pivot", &c->boom_foot));
+  XCV_RETURN_IF_ERROR(GetLength(*o, "boom", "length", &c->boom_length));
 
   XCV_RETURN_IF_ERROR(GetObject(j, "", "arm", &o));
   XCV_RETURN_IF_ERROR(CheckKnownKeys(*o, "arm", {"length"}));
-  XCV_RETURN_IF_ERROR(GetNumber(*o, "arm", "length", &c->arm_length));
-  XCV_RETURN_IF_ERROR(Positive(c->arm_length, "arm.length"));
+  XCV_RETURN_IF_ERROR(GetLength(*o, "arm", "length", &c->arm_length));
 
   XCV_RETURN_IF_ERROR(GetObject(j, "", "bucket", &o));
   XCV_RETURN_IF_ERROR(ParseBucket(*o, "bucket", &c->bucket));
@@ -294,8 +314,8 @@ Status ParseImpl(const Json& j, MachineConfig* c) {
   XCV_RETURN_IF_ERROR(GetObject(j, "", "hydraulics", &o));
   XCV_RETURN_IF_ERROR(CheckKnownKeys(*o, "hydraulics", {"main_relief_pressure", "tank_pressure"}));
   Hydraulics& h = c->hydraulics;
-  XCV_RETURN_IF_ERROR(GetNumber(*o, "hydraulics", "main_relief_pressure", &h.main_relief_pressure));
-  XCV_RETURN_IF_ERROR(Positive(h.main_relief_pressure, "hydraulics.main_relief_pressure"));
+  XCV_RETURN_IF_ERROR(GetBounded(*o, "hydraulics", "main_relief_pressure", kMachineMaxPressure,
+                                 "Pa", &h.main_relief_pressure));
   XCV_RETURN_IF_ERROR(GetNumber(*o, "hydraulics", "tank_pressure", &h.tank_pressure));
   if (!(h.tank_pressure >= 0.0)) return Invalid("hydraulics.tank_pressure", "must be >= 0");
   if (!(h.tank_pressure < h.main_relief_pressure)) {
@@ -310,6 +330,13 @@ Status ParseImpl(const Json& j, MachineConfig* c) {
   XCV_RETURN_IF_ERROR(ParseLinkMass(*r, "mass_priors.arm", &c->mass_priors.arm));
   XCV_RETURN_IF_ERROR(GetObject(*o, "mass_priors", "bucket", &r));
   XCV_RETURN_IF_ERROR(ParseLinkMass(*r, "mass_priors.bucket", &c->mass_priors.bucket));
+  // Each prior within its bounds can still fold into base parameters beyond the dynamics'
+  // (1e6 kg at 90 m): identification and xcv-model build start from them.
+  std::string why;
+  if (!DynamicsParamsFromPriors(*c).IsValid(&why)) {
+    return Invalid("mass_priors",
+                   "the base parameters of the priors are not valid dynamics: " + why);
+  }
 
   XCV_RETURN_IF_ERROR(CheckConsistency(*c));
   return ParseSources(j, *c, &c->sources);

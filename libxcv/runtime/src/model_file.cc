@@ -317,8 +317,17 @@ Status ComputeObserverVector(Model* model) {
     }
     const ObserverStatus st = obs->Update(v.time, v.theta, v.theta_d, v.pressure);
     if (st != ObserverStatus::kOk && st != ObserverStatus::kStarted) {
+      // The pressures come from the machine's hydraulics: say so, with the observer's range.
+      const std::string why =
+          st != ObserverStatus::kPressureOutOfRange
+              ? ""
+              : ": the sample's pressures, from machine.hydraulics (main_relief_pressure " +
+                    Num(relief) + " Pa, tank_pressure " + Num(tank) +
+                    " Pa), are outside observer [min_pressure, max_pressure] = [" +
+                    Num(model->observer.min_pressure) + ", " + Num(model->observer.max_pressure) +
+                    "] Pa";
       return Invalid("test vectors: observer sample " + std::to_string(k),
-                     std::string("rejected (") + ObserverStatusName(st) + ")");
+                     std::string("rejected (") + ObserverStatusName(st) + ")" + why);
     }
     v.f_ext = obs->output().f_ext;
     model->observer_vector.push_back(v);
@@ -447,6 +456,7 @@ Status ParseModel(const std::string& text, const std::string& source, Model* out
     XCV_RETURN_IF_ERROR(GetObject(file, "", "payload", &payload));
     const Json* digest = nullptr;
     XCV_RETURN_IF_ERROR(GetObject(file, "", "digest", &digest));
+    XCV_RETURN_IF_ERROR(CheckKnownKeys(*digest, "digest", {"algorithm", "value"}));
     std::string algorithm, value;
     XCV_RETURN_IF_ERROR(GetString(*digest, "digest", "algorithm", &algorithm));
     XCV_RETURN_IF_ERROR(GetString(*digest, "digest", "value", &value));

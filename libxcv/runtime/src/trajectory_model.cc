@@ -50,6 +50,17 @@ double BucketSchedule::Predict(double u, const TaskParams& t) const noexcept {
   return (1.0 - w) * coefficients.row(i).dot(a) + w * coefficients.row(i + 1).dot(a);
 }
 
+namespace {
+
+// Member "description" of a section: required, a string (text for the reader; not kept, the
+// writer writes its own).
+Status CheckDescription(const Json& section, const std::string& path) {
+  std::string text;
+  return GetString(section, path, "description", &text);
+}
+
+}  // namespace
+
 Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryModel* out) {
   XCV_RETURN_IF_ERROR(CheckKnownKeys(
       j, path,
@@ -89,6 +100,7 @@ Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryMo
   const std::string sp = FieldPath(path, "start_model");
   XCV_RETURN_IF_ERROR(GetObject(j, path, "start_model", &start));
   XCV_RETURN_IF_ERROR(CheckKnownKeys(*start, sp, {"description", "coefficients"}));
+  XCV_RETURN_IF_ERROR(CheckDescription(*start, sp));
   const Json* coeff = nullptr;
   XCV_RETURN_IF_ERROR(GetArray(*start, sp, "coefficients", &coeff));
   if (coeff->size() != 2) {
@@ -106,6 +118,7 @@ Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryMo
   const std::string fp = FieldPath(path, "force_threshold");
   XCV_RETURN_IF_ERROR(GetObject(j, path, "force_threshold", &force));
   XCV_RETURN_IF_ERROR(CheckKnownKeys(*force, fp, {"description", "coefficients", "min"}));
+  XCV_RETURN_IF_ERROR(CheckDescription(*force, fp));
   double fc[3];
   XCV_RETURN_IF_ERROR(GetNumbers(*force, fp, "coefficients", 3, fc));
   m.force_threshold.coefficients = Eigen::Matrix<double, 1, 3>(fc[0], fc[1], fc[2]);
@@ -120,6 +133,7 @@ Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryMo
     const std::string bp = FieldPath(path, "bucket_schedule");
     XCV_RETURN_IF_ERROR(GetObject(j, path, "bucket_schedule", &bucket));
     XCV_RETURN_IF_ERROR(CheckKnownKeys(*bucket, bp, {"description", "coefficients"}));
+    XCV_RETURN_IF_ERROR(CheckDescription(*bucket, bp));
     const Json* rows = nullptr;
     XCV_RETURN_IF_ERROR(GetArray(*bucket, bp, "coefficients", &rows));
     if (rows->size() < 2 || rows->size() > static_cast<std::size_t>(kMaxBucketKnots)) {

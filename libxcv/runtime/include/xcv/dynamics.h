@@ -70,6 +70,11 @@ inline constexpr const char* kDynamicsFormat = "xcv-dynamics";
 inline constexpr int kDynamicsVersion = 1;
 /// Gravitational acceleration of the model [m/s^2], along -y of frame O (as in the simulator).
 inline constexpr double kGravity = 9.81;
+/// Plausibility bound on every base parameter: |p| < 1e9 in SI units (kg m, kg m^2, N m,
+/// N m s/rad). Finite is not enough: boom.j = 1e300 passes the other checks and then makes the
+/// observer's payload estimates 1e300 kg. The shipped 38 t front has |p| <= 2e5 (boom.j, about
+/// I + m l^2 of the whole front about the boom foot); even 1e6 kg at 30 m gives 9e8 kg m^2.
+inline constexpr double kMaxDynamicsParam = 1e9;
 
 /// Index of each base parameter in DynamicsParams::p.
 enum DynamicsParamIndex : int {
@@ -123,7 +128,8 @@ struct DynamicsParams {
   DynamicsVector vector() const noexcept { return Eigen::Map<const DynamicsVector>(p.data()); }
   void set_vector(const DynamicsVector& v) noexcept { Eigen::Map<DynamicsVector>(p.data()) = v; }
 
-  /// True if the values are finite, the lengths and pivot inertias positive, the friction
+  /// True if the values are finite, |p| < kMaxDynamicsParam, the lengths in
+  /// (0, kMachineMaxLength), the pivot inertias positive, the friction
   /// coefficients and coulomb_velocity >= 0, and M(theta) is positive definite for every
   /// configuration (checked exactly on the 2x2 minors and on a 72 x 72 grid of the relative
   /// angles for the determinant). Otherwise `why` (optional) names the field.

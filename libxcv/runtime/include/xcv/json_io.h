@@ -16,14 +16,25 @@ namespace xcv {
 
 using Json = nlohmann::json;
 
-/// Reads a whole file into `out`. Errors name the file.
-Status ReadTextFile(const std::string& path, std::string* out);
+/// Largest file ReadTextFile reads by default [bytes], 64 MiB: every model, draft, machine
+/// config and dynamics file goes through it (the shipped models/dx380lc.json is 86 kB), so a
+/// wrong path (a device, a huge file) fails at once instead of exhausting memory.
+inline constexpr std::size_t kMaxTextFileBytes = std::size_t{64} << 20;
+
+/// Reads a whole regular file into `out`; larger than `max_bytes` is refused before it is
+/// read. Never blocks on a FIFO or reads a device: kIoError "path: is a directory", "path: not
+/// a regular file", "path: 70000000 bytes, larger than the limit of 64 MiB"; kNotFound "path:
+/// cannot open file for reading". Errors name the file.
+Status ReadTextFile(const std::string& path, std::string* out,
+                    std::size_t max_bytes = kMaxTextFileBytes);
 
 /// Writes `content` to `path` through a temporary file in the same directory and a rename, so a
 /// reader sees either the old file or the complete new one, never a half-written file.
 Status WriteFileAtomic(const std::string& path, const std::string& content);
 
-/// Parses JSON text; `source` (a file name) is used in the error message.
+/// Parses JSON text; `source` (a file name) is used in the error message. An object with the
+/// same key twice is refused (kParseError naming the key's path, e.g. "m.json:
+/// payload.machine.boom.length: duplicate key"): JSON parsers would keep only one of them.
 Status ParseJson(const std::string& text, const std::string& source, Json* out);
 
 /// Serialises `value` as JSON text (non-throwing: invalid UTF-8 is replaced).

@@ -22,6 +22,22 @@
 
 namespace xcv {
 
+// Plausibility bounds of ParseMachineConfig. Finite is not enough: a mass of 1e300 kg passes
+// every other check and then overflows the dynamics (base parameters of 1e300, inertias of inf)
+// or makes the simulator unstable, far from the file that caused it. These bounds refuse such
+// magnitudes where they are read ("mass_priors.boom.mass: must be < 1e+06 kg (plausibility
+// bound), got 1e+300"). They are generous for the front of any excavator: the shipped 38 t
+// DX380LC has lengths and coordinates up to 6.45 m, link masses of 1.75-3.75 t, inertias of
+// 600-13500 kg m^2, a 3.4 t / 1.9 m^3 bucket and 34.3 MPa relief (docs/machine_config.md).
+inline constexpr double kMachineMaxLength = 100.0;  ///< [m] every length; |x|, |y| of every point
+inline constexpr double kMachineMaxMass = 1e6;      ///< [kg] link masses, rated payload
+inline constexpr double kMachineMaxInertia = 1e8;   ///< [kg m^2] link inertias about the COM
+inline constexpr double kMachineMaxVolume = 100.0;  ///< [m^3] rated bucket capacity
+/// [Pa] main relief pressure (excavators: 30-40 MPa). Also keeps the head-side pressures of the
+/// model file's observer test vectors (up to 0.54 x the relief) inside the default observer's
+/// 6e7 Pa.
+inline constexpr double kMachineMaxPressure = 1e8;
+
 /// Range of one relative joint angle [rad].
 struct JointRange {
   double min = 0.0;  ///< [rad]
@@ -126,9 +142,13 @@ inline bool operator!=(const MachineConfig& a, const MachineConfig& b) noexcept 
 
 /// Reads and validates a machine config from `j`. `source` (a file name or "<memory>") prefixes
 /// every error message, which names the offending field, e.g.
-/// "machine.json: boom_cylinder.bore: must be > 0". Besides per-field checks it verifies that
-/// each cylinder stays inside its stroke over its joint's limit range, that the cylinder length
-/// is strictly monotonic there, and that the bucket four-bar closes over the whole bucket range.
+/// "machine.json: boom_cylinder.bore: must be > 0". Every number is finite and within the
+/// plausibility bounds above (lengths, masses, inertias, capacity, relief pressure in (0, max);
+/// points within +-kMachineMaxLength), and the mass priors fold into valid dynamics
+/// (DynamicsParams::IsValid of DynamicsParamsFromPriors, xcv/dynamics.h). Besides per-field
+/// checks it verifies that each cylinder stays inside its stroke over its joint's limit range,
+/// that the cylinder length is strictly monotonic there, and that the bucket four-bar closes
+/// over the whole bucket range.
 /// On error `*out` is unspecified.
 Status ParseMachineConfig(const Json& j, const std::string& source, MachineConfig* out);
 

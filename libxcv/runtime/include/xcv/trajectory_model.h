@@ -114,8 +114,10 @@ struct TrajectoryModel {
 
 /// Reads the "trajectory" object of a model file (fields "dmp", "goal", "task_range",
 /// "start_model", "force_threshold", "mlp", all required; "bucket_schedule" optional: {
-/// "description", "coefficients": [[c0, c_slope, c_depth] x knots]}) and validates it with
-/// ValidateTrajectoryModel. `path` names the object in messages ("payload.trajectory").
+/// "description", "coefficients": [[c0, c_slope, c_depth] x knots]}; the "description" of
+/// start_model, force_threshold and bucket_schedule is a required string, read and not kept)
+/// and validates it with ValidateTrajectoryModel. `path` names the object in messages
+/// ("payload.trajectory").
 Status ParseTrajectoryModel(const Json& j, const std::string& path, TrajectoryModel* out);
 Json TrajectoryModelToJson(const TrajectoryModel& m);
 

@@ -14,10 +14,12 @@ namespace xcv::offline {
 ///   "dmp": {"tau", "dt", "alpha_y", "beta_y", "alpha_s", optional "steps", "c1", "c2",
 ///           "coupling_rate_filter"},
 ///   "goal": {"position": [x, y], "radius": r}, "task_range": {"slope": [lo, hi], "depth": [..]},
-///   "start_model": {"coefficients": [[3], [3]]}, "mlp": {...}, optional "fit_report" and
-///   "generator" (ignored)}.
-///   optional "force_threshold": {"coefficients": [3], "min"}, "planner": {...} and
-///   "dig_task": {...} (the model file's forms).
+///   "start_model": {"description", "coefficients": [[3], [3]], optional "rms_residual_m"
+///   (>= 0 [m], checked and dropped)}, "mlp": {...}, optional "fit_report" and "generator"
+///   (ignored)}.
+///   optional "force_threshold": {"description", "coefficients": [3], "min"}, "planner": {...}
+///   and "dig_task": {...} (the model file's forms).
+/// "dmp.steps", when present, must equal tau / dt (DmpParams::NominalSteps).
 /// Missing coupling constants take DmpParams' defaults (the paper's c1 = 0.03, c2 = 0.008), a
 /// missing force threshold the paper's flat-ground constant (ForceThresholdModel's default), a
 /// missing planner section PlannerParams' defaults, a missing dig_task DigTaskParams' defaults

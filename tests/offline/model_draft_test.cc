@@ -1,0 +1,90 @@
+// Building a model from a trajectory-model draft (xcv-model build): the shipped draft builds,
+// and the draft's own fields (dmp.steps, start_model.rms_residual_m) are checked.
+#include "xcv/offline/model_draft.h"
+
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "xcv/json_io.h"
+#include "xcv/machine_config.h"
+
+namespace xcv::offline {
+namespace {
+
+const std::string kDraft = std::string(XCV_SOURCE_DIR) + "/models/example_draft.json";
+
+class ModelDraftTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_TRUE(
+        LoadMachineConfig(std::string(XCV_SOURCE_DIR) + "/data/machine_dx380lc.json", &machine_)
+            .ok());
+    std::string text;
+    ASSERT_TRUE(ReadTextFile(kDraft, &text).ok());
+    ASSERT_TRUE(ParseJson(text, kDraft, &draft_).ok());
+  }
+  Status Build(const Json& draft) {
+    Model m;
+    return ModelFromDraft(DumpJson(draft), "draft.json", machine_, &m);
+  }
+  void ExpectRejected(const Json& draft, const std::string& message) {
+    const Status st = Build(draft);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << st.ToString();
+    EXPECT_EQ(st.message(), message);
+  }
+  MachineConfig machine_;
+  Json draft_;
+};
+
+TEST_F(ModelDraftTest, ShippedDraftBuilds) {
+  const Status st = Build(draft_);
+  EXPECT_TRUE(st.ok()) << st.ToString();
+}
+
+// dmp.steps is optional; present, it must be tau / dt whatever its sign.
+TEST_F(ModelDraftTest, StepsMustEqualTheNominalSteps) {
+  ASSERT_EQ(draft_["dmp"]["steps"], 800);
+  for (const int steps : {-1, -800, 0, 123, 801}) {
+    Json d = draft_;
+    d["dmp"]["steps"] = steps;
+    ExpectRejected(
+        d, "draft.json: dmp.steps: " + std::to_string(steps) + " does not equal tau / dt = 800");
+  }
+  Json d = draft_;
+  d["dmp"].erase("steps");
+  EXPECT_TRUE(Build(d).ok());
+  d["dmp"]["steps"] = 800.0;
+  const Status st = Build(d);
+  EXPECT_EQ(st.message(), "draft.json: dmp.steps: expected an integer");
+}
+
+// The start model's fit residual is for the draft's reader; optional, a finite RMS >= 0.
+TEST_F(ModelDraftTest, RmsResidualMustBeANonNegativeNumber) {
+  ASSERT_TRUE(draft_["start_model"].contains("rms_residual_m"));
+  Json d = draft_;
+  d["start_model"]["rms_residual_m"] = -1.0;
+  ExpectRejected(d, "draft.json: start_model.rms_residual_m: must be >= 0 [m], got -1.0");
+  d["start_model"]["rms_residual_m"] = "small";
+  ExpectRejected(d, "draft.json: start_model.rms_residual_m: expected a number");
+  d["start_model"]["rms_residual_m"] = 0.0;
+  EXPECT_TRUE(Build(d).ok());
+  d["start_model"].erase("rms_residual_m");
+  EXPECT_TRUE(Build(d).ok());
+}
+
+// The draft's sections are the model file's forms: their descriptions are required strings.
+TEST_F(ModelDraftTest, DescriptionsAreRequiredStrings) {
+  Json d = draft_;
+  d["start_model"]["description"] = 1;
+  ExpectRejected(d, "draft.json: start_model.description: expected a string");
+  d = draft_;
+  d["force_threshold"] = {{"coefficients", {1.5e5, 0.0, 0.0}}, {"min", 5e4}};
+  const Status st = Build(d);
+  EXPECT_EQ(st.message(), "draft.json: force_threshold.description: missing");
+  d["force_threshold"]["description"] = "F_th";
+  EXPECT_TRUE(Build(d).ok());
+}
+
+}  // namespace
+}  // namespace xcv::offline
