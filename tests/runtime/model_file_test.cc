@@ -627,6 +627,21 @@ TEST_F(ModelFileTest, ObserverVectorOutsideThePressureRangeNamesTheMachine) {
             "Pa");
 }
 
+// The observer's pressure range must cover what the hydraulics reach (relief, tank): values
+// between the test vectors' pressures (up to 0.54 x relief) and relief passed before.
+TEST_F(ModelFileTest, ObserverPressureRangeCoversTheHydraulics) {
+  Json j = AsJson(text_);
+  j["payload"]["observer"]["max_pressure"] = 3.0e7;  // relief 34.3 MPa
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.observer.max_pressure: 30000000 Pa is below "
+                 "payload.machine.hydraulics.main_relief_pressure = 34300000 Pa");
+  j = AsJson(text_);
+  j["payload"]["observer"]["min_pressure"] = 6.0e5;  // tank 0.5 MPa
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.observer.min_pressure: 600000 Pa is above "
+                 "payload.machine.hydraulics.tank_pressure = 500000 Pa");
+}
+
 // Finite but absurd dynamics and machine values are refused where they are read, naming the
 // field, instead of giving payload estimates of 1e300 kg later.
 TEST_F(ModelFileTest, AbsurdMagnitudesAreRejected) {

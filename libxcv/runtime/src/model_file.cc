@@ -270,6 +270,22 @@ Status CheckContents(const Model& m) {
                                                          "payload.trajectory.dmp.dt = " +
                                                          Num(dt) + " s");
   }
+  // The observer must accept every pressure the machine's hydraulics reach: a cylinder stalled
+  // at relief, or a chamber at tank pressure, would otherwise fault the planner
+  // (kPressureOutOfRange) in a normal dig.
+  const Hydraulics& h = m.machine.hydraulics;
+  if (m.observer.max_pressure < h.main_relief_pressure) {
+    return Invalid("payload.observer.max_pressure",
+                   Num(m.observer.max_pressure) +
+                       " Pa is below payload.machine.hydraulics.main_relief_pressure = " +
+                       Num(h.main_relief_pressure) + " Pa (a cylinder at relief would fault)");
+  }
+  if (m.observer.min_pressure > h.tank_pressure) {
+    return Invalid("payload.observer.min_pressure",
+                   Num(m.observer.min_pressure) +
+                       " Pa is above payload.machine.hydraulics.tank_pressure = " +
+                       Num(h.tank_pressure) + " Pa (a chamber at tank pressure would fault)");
+  }
   return CheckTestVectors(m);
 }
 
