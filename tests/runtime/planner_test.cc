@@ -41,17 +41,22 @@ const Model& ExampleModel() {
   return m;
 }
 
+// One revolution of the default LiDAR over `terrain`.
+TerrainPoints ScanOf(const sim::Terrain& terrain) {
+  sim::Lidar lidar;
+  EXPECT_TRUE(sim::Lidar::Make(sim::LidarSpec{}, &lidar).ok());
+  sim::LidarScan scan;
+  lidar.Scan(terrain, 0, &scan);
+  return TerrainPoints(scan.points);
+}
+
 const TerrainPoints& FlatScan() {
   static const TerrainPoints points = [] {
     sim::TerrainSpec ts;
     ts.pit_depth = 0.5;
     sim::Terrain terrain;
     EXPECT_TRUE(sim::Terrain::Make(ts, &terrain).ok());
-    sim::Lidar lidar;
-    EXPECT_TRUE(sim::Lidar::Make(sim::LidarSpec{}, &lidar).ok());
-    sim::LidarScan scan;
-    lidar.Scan(terrain, 0, &scan);
-    return TerrainPoints(scan.points);
+    return ScanOf(terrain);
   }();
   return points;
 }
@@ -543,15 +548,11 @@ TEST(PlannerGround, ASteepSlopeBeyondTheScanFollowsTheTerrain) {
   ts.pit_depth = 0.5;
   sim::Terrain terrain;
   ASSERT_TRUE(sim::Terrain::Make(ts, &terrain).ok());
-  sim::Lidar lidar;
-  ASSERT_TRUE(sim::Lidar::Make(sim::LidarSpec{}, &lidar).ok());
-  sim::LidarScan scan;
-  lidar.Scan(terrain, 0, &scan);
   const Model& model = ExampleModel();
   DigTaskExtractor extractor;
   ASSERT_TRUE(extractor.Init(model.dig_task, 40000).ok());
   DigTask task;
-  ASSERT_EQ(extractor.Extract(TerrainPoints(scan.points), &task), TerrainFeatureStatus::kOk);
+  ASSERT_EQ(extractor.Extract(ScanOf(terrain), &task), TerrainFeatureStatus::kOk);
   const TerrainFeatureExtractor& trench = extractor.trench();
   std::vector<double> xs, ys;
   for (int i = 0; i < trench.profile_size(); ++i) {

@@ -659,8 +659,8 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   // Evaluation.
   auto plan = std::make_unique<NominalPlan>();
   auto ground = std::make_unique<TerrainProfile>();  // each demo's scan, as the planner sees it
+  const TerrainFeatureParams& roi = options.task.extractor;  // the ground's ROI bounds
   for (Demo& d : out.demos) {
-    const TerrainFeatureParams& roi = options.task.extractor;
     const bool scanned = PlannerGroundProfile(
         d.profile_x.data(), d.profile_y.data(), static_cast<int>(d.profile_x.size()),
         d.scan.ground.surface, roi.x_min, roi.x_max, ground.get());
