@@ -779,5 +779,43 @@ TEST(PayloadWeigher, WeighsTheSoilFromTheSteadyStateForce) {
   EXPECT_NEAR(small.spread(), 100.0, 1e-9);
 }
 
+// A weight is vertical: a window whose mean horizontal force exceeds the bound is in contact
+// (not ready however full); per-sample noise of the size the simulator's pressure noise gives
+// (about 1 kN) averages out. Means computed by hand.
+TEST(PayloadWeigher, AWindowWithASideForceIsNotWeighed) {
+  const double mass = 3000.0;
+  const auto sample = [&](double fx) {
+    ObserverOutput o;
+    o.f_ext = Vec3(fx, -mass * kGravity, 0.0);
+    return o;
+  };
+  PayloadWeigher weigher(4, 0.02, 2000.0);
+  for (double fx : {1500.0, -1500.0, 1000.0, -1000.0}) weigher.Add(sample(fx), Vec3::Zero());
+  EXPECT_TRUE(weigher.ready());
+  EXPECT_FALSE(weigher.contact());
+  EXPECT_NEAR(weigher.side_force(), 0.0, 1e-9);
+  EXPECT_NEAR(weigher.mass(), mass, 1e-9);
+  // The bucket comes to rest against something: 2.5 kN mean over the window.
+  for (double fx : {3500.0, 1500.0, 3000.0, 2000.0}) weigher.Add(sample(fx), Vec3::Zero());
+  EXPECT_NEAR(weigher.side_force(), 2500.0, 1e-9);
+  EXPECT_TRUE(weigher.contact());
+  EXPECT_FALSE(weigher.ready());
+  EXPECT_EQ(weigher.count(), 4);
+  // Pulled the other way, just inside the bound: weighed again.
+  for (double fx : {-1900.0, -1900.0, -2100.0, -1900.0}) weigher.Add(sample(fx), Vec3::Zero());
+  EXPECT_NEAR(weigher.side_force(), -1950.0, 1e-9);
+  EXPECT_TRUE(weigher.ready());
+  EXPECT_EQ(weigher.Add(sample(std::nan("")), Vec3::Zero()), PayloadStatus::kNotFinite);
+  EXPECT_TRUE(weigher.ready());
+  // An empty window is neither in contact nor ready; a NaN bound never weighs.
+  weigher.Clear();
+  EXPECT_FALSE(weigher.contact());
+  EXPECT_FALSE(weigher.ready());
+  PayloadWeigher no_bound(1, 0.02, std::nan(""));
+  no_bound.Add(sample(0.0), Vec3::Zero());
+  EXPECT_TRUE(no_bound.contact());
+  EXPECT_FALSE(no_bound.ready());
+}
+
 }  // namespace
 }  // namespace xcv

@@ -524,15 +524,17 @@ class ConstantToothForce : public sim::BucketContactModel {
 // A weight acting at a point fixed in the bucket (the soil's centre of mass).
 class BucketWeight : public sim::BucketContactModel {
  public:
-  BucketWeight(double mass, const Vec2& point_bucket) : mass_(mass), point_(point_bucket) {}
+  BucketWeight(double mass, const Vec2& point_bucket, const Vec2& push = Vec2::Zero())
+      : mass_(mass), point_(point_bucket), push_(push) {}
   sim::BucketWrench Update(const sim::BucketState& s, double) override {
     sim::BucketWrench w;
-    w.force = Vec2(0.0, -mass_ * kGravity);
+    w.force = Vec2(0.0, -mass_ * kGravity) + push_;
     w.point = s.pivot + Rot2(s.phi) * point_;
     return w;
   }
   double mass_;
   Vec2 point_;
+  Vec2 push_;  // a contact's force on top of the weight [N]
 };
 
 MachineSimOptions Quiet() {
@@ -628,31 +630,43 @@ TEST(ObserverInSim, ToothForceWhileMovingSlowly) {
 
 // Payload weighing in the sim: 3030 kg of soil (its weight acting at the shell's centroid, not at
 // the tooth) in a curled bucket at a held pose; the weigher averages 0.5 s after 2 s of settling.
-TEST(ObserverInSim, WeighsThePayloadAtAHeldPose) {
-  std::unique_ptr<MachineSim> s;
-  ASSERT_TRUE(MachineSim::Create(Config(), Quiet(), &s).ok());
-  const DynamicsParams truth = TrueParams(MakeFront(s->options().front));
-  std::unique_ptr<MomentumObserver> obs;
-  ASSERT_TRUE(MomentumObserver::Create(Config(), truth, MomentumObserverOptions(), &obs).ok());
+// Then the same load with the bucket also pushed sideways by a contact (4 kN toward the machine,
+// the order of a bucket resting against the rock after a retreat): the window is in contact and
+// not ready, and its side force is MuJoCo's push.
+TEST(ObserverInSim, WeighsThePayloadAtAHeldPoseUnlessPushedSideways) {
   const MachineConfig& c = Config();
   const Vec2 centroid = (c.bucket.tooth + c.bucket.heel + c.bucket.back) / 3.0;
   const double mass = 3030.0;
-  BucketWeight soil(mass, centroid);
-  s->SetContactModel(&soil);
-  const Vec3 th0 = ThetaAt(0.7, 0.35, 0.1);
-  ASSERT_TRUE(s->Reset(th0));
-  const sim::SensorReadings& r0 = s->readings();
-  obs->Update(r0.time, r0.theta, r0.theta_dot, r0.pressure);
-  PayloadWeigher weigher(50, 0.02);
-  for (int k = 1; k <= 250; ++k) {
-    const sim::SensorReadings& r = s->Step(th0);
-    ASSERT_EQ(obs->Update(r.time, r.theta, r.theta_dot, r.pressure), ObserverStatus::kOk);
-    if (r.time > 2.0 - 1e-9) weigher.Add(obs->output(), r.theta_dot);
+  for (const double push : {0.0, -4000.0}) {
+    SCOPED_TRACE(push);
+    std::unique_ptr<MachineSim> s;
+    ASSERT_TRUE(MachineSim::Create(c, Quiet(), &s).ok());
+    const DynamicsParams truth = TrueParams(MakeFront(s->options().front));
+    std::unique_ptr<MomentumObserver> obs;
+    ASSERT_TRUE(MomentumObserver::Create(c, truth, MomentumObserverOptions(), &obs).ok());
+    BucketWeight soil(mass, centroid, Vec2(push, 0.0));
+    s->SetContactModel(&soil);
+    const Vec3 th0 = ThetaAt(0.7, 0.35, 0.1);
+    ASSERT_TRUE(s->Reset(th0));
+    const sim::SensorReadings& r0 = s->readings();
+    obs->Update(r0.time, r0.theta, r0.theta_dot, r0.pressure);
+    PayloadWeigher weigher(50, 0.02);
+    for (int k = 1; k <= 250; ++k) {
+      const sim::SensorReadings& r = s->Step(th0);
+      ASSERT_EQ(obs->Update(r.time, r.theta, r.theta_dot, r.pressure), ObserverStatus::kOk);
+      if (r.time > 2.0 - 1e-9) weigher.Add(obs->output(), r.theta_dot);
+    }
+    ASSERT_EQ(weigher.count(), 50);
+    std::printf(
+        "sim payload, push %.0f N: %.1f kg weighed for %.0f kg (%.3f %%), spread %.2g kg, "
+        "side force %.0f N\n",
+        push, weigher.mass(), mass, 100 * (weigher.mass() - mass) / mass, weigher.spread(),
+        weigher.side_force());
+    EXPECT_NEAR(weigher.mass(), mass, 0.01 * mass);
+    EXPECT_NEAR(weigher.side_force(), push, 0.01 * mass * kGravity);
+    EXPECT_EQ(weigher.contact(), push != 0.0);
+    EXPECT_EQ(weigher.ready(), push == 0.0);
   }
-  ASSERT_TRUE(weigher.ready());
-  std::printf("sim payload: %.1f kg weighed for %.0f kg (%.3f %%), spread %.2g kg\n",
-              weigher.mass(), mass, 100 * (weigher.mass() - mass) / mass, weigher.spread());
-  EXPECT_NEAR(weigher.mass(), mass, 0.01 * mass);
 }
 
 }  // namespace

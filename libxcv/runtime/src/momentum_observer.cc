@@ -254,8 +254,10 @@ ObserverStatus MomentumObserver::Step(double time, const Vec3& theta, const Vec3
 
 // --- PayloadWeigher ---------------------------------------------------------------------------
 
-PayloadWeigher::PayloadWeigher(int window, double max_rate) noexcept
-    : window_(window < 1 ? 1 : (window > kMaxWindow ? kMaxWindow : window)), max_rate_(max_rate) {}
+PayloadWeigher::PayloadWeigher(int window, double max_rate, double max_side_force) noexcept
+    : window_(window < 1 ? 1 : (window > kMaxWindow ? kMaxWindow : window)),
+      max_rate_(max_rate),
+      max_side_force_(max_side_force) {}
 
 void PayloadWeigher::Clear() noexcept {
   count_ = 0;
@@ -264,23 +266,35 @@ void PayloadWeigher::Clear() noexcept {
 
 PayloadStatus PayloadWeigher::Add(const ObserverOutput& out, const Vec3& theta_d) noexcept {
   const double m = PayloadMass(out);
-  if (!std::isfinite(m) || !Finite(theta_d)) return PayloadStatus::kNotFinite;
+  if (!std::isfinite(m) || !std::isfinite(out.f_ext.x()) || !Finite(theta_d)) {
+    return PayloadStatus::kNotFinite;
+  }
   if (theta_d.cwiseAbs().maxCoeff() > max_rate_) {
     Clear();
     return PayloadStatus::kMoving;
   }
   samples_[static_cast<std::size_t>(next_)] = m;
+  side_[static_cast<std::size_t>(next_)] = out.f_ext.x();
   next_ = (next_ + 1) % window_;
   if (count_ < window_) ++count_;
   return PayloadStatus::kOk;
 }
 
-double PayloadWeigher::mass() const noexcept {
+double PayloadWeigher::Mean(const std::array<double, kMaxWindow>& v) const noexcept {
   const int n = count();
   if (n == 0) return 0.0;
   double s = 0.0;
-  for (int i = 0; i < n; ++i) s += samples_[static_cast<std::size_t>(i)];
+  for (int i = 0; i < n; ++i) s += v[static_cast<std::size_t>(i)];
   return s / n;
+}
+
+double PayloadWeigher::mass() const noexcept { return Mean(samples_); }
+
+double PayloadWeigher::side_force() const noexcept { return Mean(side_); }
+
+// Written so that a NaN bound counts as contact (never ready).
+bool PayloadWeigher::contact() const noexcept {
+  return count() > 0 && !(std::abs(side_force()) <= max_side_force_);
 }
 
 double PayloadWeigher::spread() const noexcept {

@@ -134,6 +134,8 @@ Json RoundToJson(const EvalRound& r) {
   j["payload_weighed"] = Num(r.payload_weighed);
   j["payload_spread"] = Num(r.payload_spread);
   j["payload_ready"] = r.payload_ready;
+  j["payload_contact"] = r.payload_contact;
+  j["payload_side_force"] = Num(r.payload_side_force);
   j["cycle_time"] = Num(r.cycle_time);
   j["tracking_rms"] = Num(r.tracking_rms);
   j["tracking_max"] = Num(r.tracking_max);
@@ -594,6 +596,8 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     r.payload_ready = weigher.ready();
     r.payload_weighed = weigher.mass();
     r.payload_spread = weigher.spread();
+    r.payload_contact = weigher.contact();
+    r.payload_side_force = weigher.side_force();
     soil.Dump();
     for (double x : r.profile_x) r.profile_after.push_back(terrain.Height(x));
     if (progress) {

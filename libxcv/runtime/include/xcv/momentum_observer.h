@@ -215,28 +215,51 @@ inline double PayloadMass(const ObserverOutput& out) noexcept { return -out.f_ex
 /// Averages PayloadMass over a sliding window of held-pose samples (fixed capacity, no
 /// allocation). Typical use: after the dig, hold the pose, wait about 5 / K0, then Add every
 /// sample until ready().
+///
+/// A weight is vertical: the window's mean horizontal force |mean f_ext.x| above
+/// `max_side_force` means something else pushes on the bucket (it rests against the ground
+/// or an obstacle), and the window is not ready however full it is (contact()). A contact
+/// whose force is vertical (the bucket set straight down on flat ground) is not seen.
 class PayloadWeigher {
  public:
   static constexpr int kMaxWindow = 512;
 
   /// `window` samples (clamped to [1, kMaxWindow]); samples with any |theta_d| above
-  /// `max_rate` [rad/s] empty the window.
-  explicit PayloadWeigher(int window = 50, double max_rate = 0.02) noexcept;
+  /// `max_rate` [rad/s] empty the window; a window whose mean |f_ext.x| exceeds
+  /// `max_side_force` [N] is in contact.
+  explicit PayloadWeigher(int window = 50, double max_rate = 0.02,
+                          double max_side_force = kDefaultMaxSideForce) noexcept;
+
+  /// 1 kN, 100 kg of weight: in the closed-loop suite over five network seeds (1e5 Pa of
+  /// pressure noise, about 1 kN per sample) the 270 held windows on clean terrain read at most
+  /// 0.35 kN (the identified model's bias), and the windows of a bucket left against the rock or
+  /// the pipe after a retreat that still weighed 180-690 kg wrong read 1.25-1.7 kN
+  /// (docs/evaluation.md, "Payload").
+  static constexpr double kDefaultMaxSideForce = 1000.0;
 
   PayloadStatus Add(const ObserverOutput& out, const Vec3& theta_d) noexcept;
   void Clear() noexcept;
 
-  bool ready() const noexcept { return count_ >= window_; }
+  /// The window is full and not in contact.
+  bool ready() const noexcept { return count_ >= window_ && !contact(); }
   int count() const noexcept { return count_ < window_ ? count_ : window_; }
   /// Mean payload mass over the samples in the window [kg] (0 if empty).
   double mass() const noexcept;
   /// Standard deviation of the samples in the window [kg] (0 if fewer than 2).
   double spread() const noexcept;
+  /// Mean f_ext.x over the samples in the window [N] (0 if empty).
+  double side_force() const noexcept;
+  /// |side_force()| > max_side_force: the bucket is pushed by something other than a weight.
+  bool contact() const noexcept;
 
  private:
+  double Mean(const std::array<double, kMaxWindow>& v) const noexcept;
+
   std::array<double, kMaxWindow> samples_{};
+  std::array<double, kMaxWindow> side_{};  // f_ext.x of the same samples [N]
   int window_ = 50;
   double max_rate_ = 0.02;
+  double max_side_force_ = kDefaultMaxSideForce;
   int count_ = 0;  // samples added since the last Clear (saturates at window_)
   int next_ = 0;   // ring-buffer write index
 };

@@ -164,7 +164,9 @@ struct EvalRound {
   double payload_true = 0.0;         ///< true soil mass in the bucket [kg]
   double payload_weighed = 0.0;      ///< PayloadWeigher mean at the end of the hold [kg]
   double payload_spread = 0.0;       ///< its standard deviation [kg]
-  bool payload_ready = false;        ///< the weigher's window was full
+  bool payload_ready = false;        ///< the weigher's window was full and not in contact
+  bool payload_contact = false;      ///< the weigher saw a side force (PayloadWeigher::contact)
+  double payload_side_force = 0.0;   ///< the window's mean observed f_ext.x [N]
   double cycle_time = 0.0;           ///< Begin to the end of the dig [s]
   double tracking_rms = 0.0;         ///< RMS |commanded - true tooth| during the dig [m]
   double tracking_max = 0.0;         ///< its maximum [m]
