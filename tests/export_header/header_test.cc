@@ -148,6 +148,7 @@ TEST(ExportHeader, EveryNumberMatches) {
   EXPECT_TRUE(Near(h.planner.recovery_time, j.planner.recovery_time));
   EXPECT_TRUE(Near(h.planner.recovery_band, j.planner.recovery_band));
   EXPECT_TRUE(Near(h.planner.min_cut_area, j.planner.min_cut_area));
+  EXPECT_TRUE(Near(h.planner.tracking_relief, j.planner.tracking_relief));
   EXPECT_EQ(h.provenance.description, j.provenance.description);
   EXPECT_EQ(h.provenance.created, j.provenance.created);
   // Embedded test vectors.

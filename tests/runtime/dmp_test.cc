@@ -383,6 +383,31 @@ TEST(Dmp, RecoveryPullsADisplacedDmpBackLikeTheLinearOde) {
   EXPECT_LT((b.position() - a.position()).norm(), 0.1 * e0);
 }
 
+TEST(Dmp, TrackingReliefTermTakesOutTheLeadAlongThePushOnly) {
+  Dmp2 d;
+  DmpParams p;
+  p.c1 = 3.0;
+  ASSERT_EQ(d.Reset(p, Vec2(8.0, 0.0), Vec2(5.0, 2.0)), DmpStatus::kOk);
+  // The ground pushes the bucket back and up; the tooth pushes the other way, push = (3, -1) /
+  // sqrt(10). The target is 0.2 m ahead and 0.13 m below the tooth: lead = (0.6 + 0.13) /
+  // sqrt(10) along the push.
+  const Vec2 f_ext(-3.0e5, 1.0e5), tooth(6.0, 1.0), target(6.2, 0.87);
+  const Vec2 push = Vec2(3.0, -1.0) / std::sqrt(10.0);
+  const double lead = 0.73 / std::sqrt(10.0);
+  const Vec2 c = TrackingReliefTerm(target, tooth, f_ext, d.frame(), p, 0.05);
+  // Eq. (11): the coupling's share of dy/dt is c1 C / tau (DMP frame); in frame O it must be
+  // -lead push / 0.05 s, nothing across the push.
+  const Vec2 rate = d.frame() * (p.c1 * c / p.tau);
+  EXPECT_LT((rate + lead * push / 0.05).norm(), 1e-13);
+  EXPECT_NEAR(rate.dot(Vec2(push.y(), -push.x())), 0.0, 1e-13);
+  // A target behind the tooth (no lead), no force, a NaN force or no time constant: zero.
+  EXPECT_EQ(TrackingReliefTerm(tooth - 0.1 * push, tooth, f_ext, d.frame(), p, 0.05), Vec2::Zero());
+  EXPECT_EQ(TrackingReliefTerm(target, tooth, Vec2::Zero(), d.frame(), p, 0.05), Vec2::Zero());
+  EXPECT_EQ(TrackingReliefTerm(target, tooth, Vec2(std::nan(""), 1.0), d.frame(), p, 0.05),
+            Vec2::Zero());
+  EXPECT_EQ(TrackingReliefTerm(target, tooth, f_ext, d.frame(), p, 0.0), Vec2::Zero());
+}
+
 TEST(Dmp, Expm2MatchesSeries) {
   for (const Mat2& m : {Mat2((Mat2() << 0.1, 0.3, -0.7, -0.2).finished()),
                         Mat2((Mat2() << 0.0, 0.01, -0.0625, -0.05).finished()),

@@ -161,6 +161,7 @@ TEST(PlannerParams, DefaultsAndChecks) {
   p.recovery_time = 1.5;
   p.recovery_band = 0.4;
   p.min_cut_area = 1.25;
+  p.tracking_relief = 0.2;
   ASSERT_TRUE(ParsePlannerParams(PlannerParamsToJson(p), "planner", &back).ok());
   EXPECT_FALSE(back.modulation);
   EXPECT_EQ(back.retreat_factor, p.retreat_factor);
@@ -171,6 +172,7 @@ TEST(PlannerParams, DefaultsAndChecks) {
   EXPECT_EQ(back.recovery_time, 1.5);
   EXPECT_EQ(back.recovery_band, 0.4);
   EXPECT_EQ(back.min_cut_area, 1.25);
+  EXPECT_EQ(back.tracking_relief, 0.2);
   // A file written before the lead: the paper's modulation (no lead), the default filter.
   Json old = PlannerParamsToJson(p);
   old.erase("force_lead");
@@ -180,8 +182,10 @@ TEST(PlannerParams, DefaultsAndChecks) {
   old.erase("recovery_time");
   old.erase("recovery_band");
   old.erase("min_cut_area");
+  old.erase("tracking_relief");
   ASSERT_TRUE(ParsePlannerParams(old, "planner", &back).ok());
   EXPECT_EQ(back.min_cut_area, 0.0);
+  EXPECT_EQ(back.tracking_relief, 0.0);
   EXPECT_EQ(back.force_lead, 0.0);
   EXPECT_EQ(back.force_blend, 0.0);
   EXPECT_EQ(back.modulation_onset, 1.0);
@@ -217,6 +221,12 @@ TEST(PlannerParams, DefaultsAndChecks) {
   EXPECT_EQ(why.rfind("min_cut_area:", 0), 0u) << why;
   p.min_cut_area = -1.0;
   EXPECT_FALSE(p.IsValid(&why));
+  p.min_cut_area = 1.25;
+  for (double bad : {0.01, -0.05, 1.5, std::nan("")}) {  // 0.01: one control period
+    p.tracking_relief = bad;
+    EXPECT_FALSE(p.IsValid(&why)) << bad;
+    EXPECT_EQ(why.rfind("tracking_relief:", 0), 0u) << why;
+  }
   Json wrong = PlannerParamsToJson(PlannerParams{});
   wrong["min_cut_area"] = 20.0;
   const Status st = ParsePlannerParams(wrong, "payload.planner", &back);

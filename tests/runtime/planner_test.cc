@@ -287,6 +287,47 @@ TEST_F(PlannerTest, RecoveryReturnsTheDigToItsPlanAfterTheForceFalls) {
   EXPECT_EQ(lift_after[2], lift_after[0]);
 }
 
+TEST_F(PlannerTest, TrackingReliefKeepsTheTargetAtAStalledTooth) {
+  // The tooth stays at the start pose (stalled) while the soil pushes it back (+x) at 1.3 x the
+  // threshold; the plan drags toward the machine (-x) and runs away from it. With
+  // planner.tracking_relief T the target's lead on the tooth along the push (-x) is taken out
+  // at lead / T: it stays near the plan's speed x T where without the relief it grows with the
+  // plan. Both DMP axes have the same linear dynamics, so the relief moves the target along the
+  // push only: the height is the same as without it. Below the onset nothing acts.
+  Model model = ExampleModel();
+  model.trajectory.dmp.c1 = 3.0;
+  model.trajectory.dmp.c2 = 0.0;
+  model.planner.modulation_onset = 1.0;
+  double lead[2] = {0.0, 0.0}, height[2] = {0.0, 0.0};
+  for (int relief = 0; relief < 2; ++relief) {
+    model.planner.tracking_relief = relief == 1 ? 0.05 : 0.0;
+    ASSERT_TRUE(planner_.Init(model).ok());
+    ASSERT_EQ(Begin(1), PlannerState::kDigging);
+    const Vec2 tooth = Kinematics(model.machine).Forward(pose_).head<2>();
+    const double fth = planner_.output().f_threshold * kForceScale;
+    for (int k = 1; k <= 300; ++k) {
+      const PlannerOutput& out = StepWith(k, Vec3(1.3 * fth, 0.0, 0.0));
+      ASSERT_EQ(out.state, PlannerState::kDigging) << PlannerReasonName(out.reason);
+      lead[relief] = tooth.x() - out.tip_target.x();
+      height[relief] = out.tip_target.y();
+    }
+    // Below the onset (0.8 x threshold): the nominal plan, relief or not.
+    ASSERT_EQ(Begin(1), PlannerState::kDigging);
+    const NominalPlan& plan = planner_.nominal();
+    for (int k = 1; k <= 300; ++k) {
+      const PlannerOutput& out = StepWith(k, Vec3(0.8 * fth, 0.0, 0.0));
+      ASSERT_LT((out.tip_target - plan.position[static_cast<std::size_t>(k)]).norm(), 1e-9) << k;
+    }
+  }
+  std::printf(
+      "planner: lead on a stalled tooth after 3 s %.3f m without the relief, %.3f m "
+      "with it\n",
+      lead[0], lead[1]);
+  EXPECT_GT(lead[0], 0.3);
+  EXPECT_LT(std::abs(lead[1]), 0.1 * lead[0]);
+  EXPECT_NEAR(height[1], height[0], 1e-9);
+}
+
 TEST_F(PlannerTest, ForceLeadBringsTheModulationForward) {
   // A force ramp. Without the lead the modulation starts when the observed force passes the
   // threshold (eq. 12); with planner.force_lead it acts on f + lead * rate (xcv/force_lead.h)
@@ -696,10 +737,13 @@ TEST(PlannerSchedule, CommandsTheModelsBucketScheduleUnlessTheRuleIsAsked) {
 
 TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
   // The Sec. III-C rule (the example model has no bucket schedule), the schedule, and the
-  // schedule with a deepened plan (planner.min_cut_area far above the plan's cut).
-  Model deepened = ScheduledModel();
+  // schedule with a deepened plan (planner.min_cut_area far above the plan's cut); all with
+  // the tracking relief (the force below is 1.4 x the threshold: modulating).
+  Model rule = ExampleModel(), scheduled = ScheduledModel();
+  rule.planner.tracking_relief = scheduled.planner.tracking_relief = 0.05;
+  Model deepened = scheduled;
   deepened.planner.min_cut_area = 10.0;
-  const Model* models[] = {&ExampleModel(), &ScheduledModel(), &deepened};
+  const Model* models[] = {&rule, &scheduled, &deepened};
   for (const Model* model : models) {
     Planner planner;
     ASSERT_TRUE(planner.Init(*model).ok());
@@ -718,7 +762,7 @@ TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
     for (const PlannerInput& in : inputs) planner.Step(in);
     EXPECT_EQ(guard.allocations(), 0u);
     EXPECT_EQ(planner.state(), PlannerState::kDone) << PlannerReasonName(planner.output().reason);
-    EXPECT_EQ(planner.bucket_scheduled(), model != &ExampleModel());
+    EXPECT_EQ(planner.bucket_scheduled(), model != &rule);
     EXPECT_EQ(planner.plan_deepening() > 0.0, model == &deepened);
   }
 }

@@ -448,7 +448,17 @@ TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
   std::printf("evaluation: flat x3 modulated without the force lead: peak %.3f F_th, excess %.3f\n",
               paper.peak_ratio(), paper.excess());
   EXPECT_LT(modulated.peak_ratio(), paper.peak_ratio());
-  EXPECT_LT(modulated.excess(), paper.excess());
+  EXPECT_LE(modulated.excess(), paper.excess());  // both 0 with the tracking relief
+  ASSERT_GT(model.planner.tracking_relief, 0.0);
+  Model no_relief = model;
+  no_relief.planner.tracking_relief = 0.0;
+  EvalRun held;
+  ASSERT_TRUE(RunEvalCase(no_relief, c, true, options, &held).ok());
+  std::printf(
+      "evaluation: flat x3 modulated without the tracking relief: peak %.3f F_th, excess %.3f, "
+      "fill %.2f\n",
+      held.peak_ratio(), held.excess(), held.mean_fill());
+  EXPECT_LT(modulated.peak_ratio(), held.peak_ratio());
   ASSERT_GE(model.trajectory.bucket_schedule.knots, 2);
   options.planner.bucket_rule = true;
   EvalRun rule;

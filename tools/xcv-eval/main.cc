@@ -68,6 +68,9 @@ int main(int argc, char** argv) {
       {"--min-cut-area", "planner.min_cut_area",
        "deepen a plan that cuts less than this section of the scanned ground [m^2] (0: off, the "
        "paper)"},
+      {"--tracking-relief", "planner.tracking_relief",
+       "time constant that takes out the target's lead on the measured tooth while modulating "
+       "[s] (0: off, the paper)"},
   };
   const auto overridden = [&overrides](std::initializer_list<const char*> fields) {
     for (const Override& o : overrides) {
@@ -178,16 +181,17 @@ int main(int argc, char** argv) {
   const bool planner_overridden =
       overridden({"planner.force_lead", "planner.force_lead_filter", "planner.force_blend",
                   "planner.modulation_onset", "planner.recovery_time", "planner.recovery_band",
-                  "planner.min_cut_area"});
+                  "planner.min_cut_area", "planner.tracking_relief"});
   if (!quiet) {
     std::printf("xcv-eval: coupling c1 = %g, c2 = %g%s\n", model.trajectory.dmp.c1,
                 model.trajectory.dmp.c2, coupling_overridden ? " (overridden)" : "");
     std::printf(
         "xcv-eval: force lead %g s, filter %g s, force blend %g, onset %g x F_th, recovery %g s "
-        "below %g x F_th, min cut area %g m^2%s\n",
+        "below %g x F_th, min cut area %g m^2, tracking relief %g s%s\n",
         model.planner.force_lead, model.planner.force_lead_filter, model.planner.force_blend,
         model.planner.modulation_onset, model.planner.recovery_time, model.planner.recovery_band,
-        model.planner.min_cut_area, planner_overridden ? " (overridden)" : "");
+        model.planner.min_cut_area, model.planner.tracking_relief,
+        planner_overridden ? " (overridden)" : "");
     std::printf("xcv-eval: %s (%s), %zu cases, nominal and modulated\n", model_path.c_str(),
                 model.provenance.description.c_str(), suite.size());
     std::fflush(stdout);
@@ -253,6 +257,8 @@ int main(int argc, char** argv) {
       {"overridden", overridden({"planner.recovery_time", "planner.recovery_band"})}};
   report["min_cut_area"] = {{"area", model.planner.min_cut_area},
                             {"overridden", overridden({"planner.min_cut_area"})}};
+  report["tracking_relief"] = {{"time", model.planner.tracking_relief},
+                               {"overridden", overridden({"planner.tracking_relief"})}};
   report["pressure_noise"] = options.machine.pressure_noise;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
     return Fail(st.ToString());

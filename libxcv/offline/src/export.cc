@@ -188,10 +188,10 @@ HeaderArrays ArraysOf(const Model& m) {
                      m.observer.max_pressure, static_cast<double>(m.observer.discretisation)});
   a.dig_task = DigTaskNumbers(m.dig_task);
   a.modulation = m.planner.modulation;
-  a.planner = {m.planner.retreat_factor, m.planner.max_sensor_age, m.planner.max_bucket_rate,
-               m.planner.force_lead, m.planner.force_lead_filter, m.planner.force_blend,
-               m.planner.modulation_onset, m.planner.recovery_time, m.planner.recovery_band,
-               m.planner.min_cut_area};
+  a.planner = {m.planner.retreat_factor,   m.planner.max_sensor_age,    m.planner.max_bucket_rate,
+               m.planner.force_lead,       m.planner.force_lead_filter, m.planner.force_blend,
+               m.planner.modulation_onset, m.planner.recovery_time,     m.planner.recovery_band,
+               m.planner.min_cut_area,     m.planner.tracking_relief};
   const Provenance& p = m.provenance;
   a.provenance = {p.tool, p.tool_version, p.created, p.description, p.training_data_digest};
   for (const MlpTestVector& v : m.mlp_vectors) {
@@ -299,8 +299,8 @@ std::string HeaderText(const HeaderArrays& a, const Model& m, const std::string&
   PrintDoubles("kPlanner",
                "planner: retreat_factor, max_sensor_age, max_bucket_rate, force_lead, "
                "force_lead_filter, force_blend, modulation_onset, recovery_time, recovery_band, "
-               "min_cut_area",
-               a.planner, 10, nullptr, &h);
+               "min_cut_area, tracking_relief",
+               a.planner, 11, nullptr, &h);
   PrintStrings("kProvenance",
                "provenance: tool, tool_version, created, description, training_data_digest",
                a.provenance, &h);

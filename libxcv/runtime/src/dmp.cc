@@ -56,6 +56,16 @@ Vec2 RecoveryTerm(const Vec2& offset, const Mat2& frame, const DmpParams& params
   return (-params.tau / (params.c1 * time_constant)) * (frame.transpose() * offset);
 }
 
+Vec2 TrackingReliefTerm(const Vec2& target, const Vec2& tooth, const Vec2& f_ext, const Mat2& frame,
+                        const DmpParams& params, double time_constant) noexcept {
+  const double f_norm = f_ext.norm();
+  if (!(f_norm > 0.0) || !std::isfinite(f_norm)) return Vec2::Zero();
+  const Vec2 push = -f_ext / f_norm;
+  const double lead = (target - tooth).dot(push);
+  if (!(lead > 0.0)) return Vec2::Zero();
+  return RecoveryTerm(lead * push, frame, params, time_constant);
+}
+
 Mat2 Expm2(const Mat2& m) noexcept {
   // exp(M) = e^mu [c I + s (M - mu I)], mu = tr/2, delta^2 = mu^2 - det.
   const double mu = 0.5 * m.trace();

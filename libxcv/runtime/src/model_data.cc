@@ -284,6 +284,7 @@ Status Build(const ModelData& d, Model* out) {
   m.planner.recovery_time = d.planner.data[7];
   m.planner.recovery_band = d.planner.data[8];
   m.planner.min_cut_area = d.planner.data[9];
+  m.planner.tracking_relief = d.planner.data[10];
 
   XCV_RETURN_IF_ERROR(GetStrings(d.provenance, "provenance", 5, &strings));
   m.provenance = Provenance{strings[0], strings[1], strings[2], strings[3], strings[4]};

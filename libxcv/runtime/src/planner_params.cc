@@ -42,6 +42,10 @@ bool PlannerParams::IsValid(std::string* why) const {
       (min_cut_area > 0.0 && min_cut_area < 0.1)) {
     return fail("min_cut_area: must be 0 (off) or in [0.1, 10] m^2");
   }
+  if (!std::isfinite(tracking_relief) || tracking_relief < 0.0 || tracking_relief > 1.0 ||
+      (tracking_relief > 0.0 && tracking_relief < 0.02)) {
+    return fail("tracking_relief: must be 0 (off) or in [0.02, 1] s");
+  }
   return true;
 }
 
@@ -49,19 +53,20 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
   if (!j.is_object()) {
     return Status::Error(StatusCode::kInvalidArgument, path + ": expected an object");
   }
-  XCV_RETURN_IF_ERROR(CheckKnownKeys(
-      j, path,
-      {"modulation", "retreat_factor", "max_sensor_age", "max_bucket_rate", "force_lead",
-       "force_lead_filter", "force_blend", "modulation_onset", "recovery_time", "recovery_band",
-       "min_cut_area"}));
+  XCV_RETURN_IF_ERROR(
+      CheckKnownKeys(j, path,
+                     {"modulation", "retreat_factor", "max_sensor_age", "max_bucket_rate",
+                      "force_lead", "force_lead_filter", "force_blend", "modulation_onset",
+                      "recovery_time", "recovery_band", "min_cut_area", "tracking_relief"}));
   PlannerParams p;
-  // Files written before the lead, the blend, the onset, the recovery and the cut area: the
-  // paper's planner (the lead's filter and the recovery band keep their defaults;
-  // min_cut_area's default is already 0).
+  // Files written before the lead, the blend, the onset, the recovery, the cut area and the
+  // tracking relief: the paper's planner (the lead's filter and the recovery band keep their
+  // defaults; min_cut_area's default is already 0).
   p.force_lead = 0.0;
   p.force_blend = 0.0;
   p.modulation_onset = 1.0;
   p.recovery_time = 0.0;
+  p.tracking_relief = 0.0;
   XCV_RETURN_IF_ERROR(GetBool(j, path, "modulation", &p.modulation));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "retreat_factor", &p.retreat_factor));
   XCV_RETURN_IF_ERROR(GetNumber(j, path, "max_sensor_age", &p.max_sensor_age));
@@ -73,6 +78,7 @@ Status ParsePlannerParams(const Json& j, const std::string& path, PlannerParams*
   XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "recovery_time", &p.recovery_time));
   XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "recovery_band", &p.recovery_band));
   XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "min_cut_area", &p.min_cut_area));
+  XCV_RETURN_IF_ERROR(GetOptionalNumber(j, path, "tracking_relief", &p.tracking_relief));
   std::string why;
   if (!p.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, FieldPath(path, why));
   *out = p;
@@ -90,7 +96,8 @@ Json PlannerParamsToJson(const PlannerParams& p) {
               {"modulation_onset", p.modulation_onset},
               {"recovery_time", p.recovery_time},
               {"recovery_band", p.recovery_band},
-              {"min_cut_area", p.min_cut_area}};
+              {"min_cut_area", p.min_cut_area},
+              {"tracking_relief", p.tracking_relief}};
 }
 
 }  // namespace xcv

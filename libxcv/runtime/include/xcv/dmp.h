@@ -145,6 +145,15 @@ Vec2 ModulationTerm(double f_xcv, double f_threshold, const Mat2& frame,
 Vec2 RecoveryTerm(const Vec2& offset, const Mat2& frame, const DmpParams& params,
                   double time_constant) noexcept;
 
+/// The coupling term that takes out the target's lead on the measured tooth into the soil
+/// (planner.tracking_relief, an addition to the paper). With p = -f_ext / |f_ext| the way the
+/// tooth pushes the soil, lead = (target - tooth) . p; if lead > 0 the term is RecoveryTerm of
+/// lead p: the position moves back toward the tooth along p at lead / time_constant per second,
+/// and nothing changes across p (the plan's drag along the cut goes on). Zero if lead <= 0,
+/// f_ext is zero or not finite, or RecoveryTerm is zero.
+Vec2 TrackingReliefTerm(const Vec2& target, const Vec2& tooth, const Vec2& f_ext, const Mat2& frame,
+                        const DmpParams& params, double time_constant) noexcept;
+
 /// exp(m) of a real 2x2 matrix in closed form (Cayley-Hamilton).
 Mat2 Expm2(const Mat2& m) noexcept;
 

@@ -34,9 +34,9 @@
 //                    (the ObserverDiscretisation value: 0 tustin, 1 period_mean)
 //   dig_task         the numbers of DigTaskParams in DigTaskNumberNames() order (xcv/dig_task.h;
 //                    integers and bools 0 / 1 as exact doubles)
-//   planner (10)     retreat_factor, max_sensor_age, max_bucket_rate, force_lead,
+//   planner (11)     retreat_factor, max_sensor_age, max_bucket_rate, force_lead,
 //                    force_lead_filter, force_blend, modulation_onset, recovery_time,
-//                    recovery_band, min_cut_area (modulation is a bool)
+//                    recovery_band, min_cut_area, tracking_relief (modulation is a bool)
 //   mlp_vectors      n x 5: s, slope, depth, h1, h2
 //   rollout          slope, depth, start x, start y, then positions n x 2 (every rollout_every)
 //   force_threshold_vectors   n x 3: slope, depth, F_th
@@ -76,7 +76,7 @@ inline constexpr std::size_t kModelDataTrajectorySize = 25;
 inline constexpr std::size_t kModelDataMlpSize = 1340;
 inline constexpr std::size_t kModelDataDynamicsSize = 18;
 inline constexpr std::size_t kModelDataObserverSize = 8;
-inline constexpr std::size_t kModelDataPlannerSize = 10;
+inline constexpr std::size_t kModelDataPlannerSize = 11;
 inline constexpr std::size_t kModelDataMlpVectorStride = 5;
 inline constexpr std::size_t kModelDataForceVectorStride = 3;
 inline constexpr std::size_t kModelDataObserverVectorStride = 16;

@@ -10,8 +10,10 @@
 //   Step(sensors) every 10 ms        checks -> observer -> F_xcv -> lead (xcv/force_lead.h)
 //                                    -> C (eq. 12-13; from planner.modulation_onset x F_th,
 //                                    turned toward the observed force by
-//                                    planner.force_blend; below planner.recovery_band x
-//                                    F_th back toward the nominal plan) -> DMP step
+//                                    planner.force_blend, plus the target's lead on the
+//                                    measured tooth taken out by planner.tracking_relief;
+//                                    below planner.recovery_band x F_th back toward the
+//                                    nominal plan) -> DMP step
 //                                    (eq. 10-11; + the plan's deepening) -> carve + bucket
 //                                    angle (Sec. III-C, or
 //                                    the model's bucket schedule) -> IK -> joint targets

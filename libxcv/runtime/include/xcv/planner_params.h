@@ -14,10 +14,11 @@
 //    "modulation_onset": 0.9,   // eq. (12) modulates above modulation_onset x F_th
 //    "recovery_time": 0.5,      // [s] back to the nominal plan below recovery_band x F_th
 //    "recovery_band": 0.6,
-//    "min_cut_area": 1.45}      // [m^2] deepen a plan that cuts less; xcv-train: the experts'
-// The last seven are optional (files written before them: force_lead 0, force_blend 0,
-// modulation_onset 1, recovery_time 0 and min_cut_area 0, the paper's planner;
-// force_lead_filter 0.05 and recovery_band 0.6).
+//    "min_cut_area": 1.45,      // [m^2] deepen a plan that cuts less; xcv-train: the experts'
+//    "tracking_relief": 0.05}   // [s] while modulating, take out the target's lead on the tooth
+// The last eight are optional (files written before them: force_lead 0, force_blend 0,
+// modulation_onset 1, recovery_time 0, min_cut_area 0 and tracking_relief 0, the paper's
+// planner; force_lead_filter 0.05 and recovery_band 0.6).
 #pragma once
 
 #include <string>
@@ -79,6 +80,15 @@ struct PlannerParams {
   /// the experts' cuts (their tooth paths on their scans); 0: off (the paper). 0 or in
   /// [0.1, 10].
   double min_cut_area = 0.0;
+  /// Time constant [s] with which, while eq. (12) modulates (F above modulation_onset x F_th),
+  /// the DMP's lead on the measured tooth into the soil is taken out through eq. 11's coupling
+  /// (xcv/dmp.h TrackingReliefTerm): the target's component beyond the tooth along the way the
+  /// tooth pushes (against the observed force). A tooth held back by the soil lags its target
+  /// by up to 0.2 m, its joint controllers keep building force toward it, and the modulation's
+  /// lift first has to cancel that lead before the force falls (slope35: 0.96 -> 1.16 F_th
+  /// while the target was still below the stalled tooth). The default is the calibration of
+  /// docs/evaluation.md; 0: off (the paper). 0 or in [0.02, 1].
+  double tracking_relief = 0.05;
 
   /// True if every value is finite and in range; otherwise `why` (optional) names the field
   /// ("retreat_factor: must be > 1").
