@@ -440,24 +440,25 @@ TEST(EvaluationTest, ThreeRoundsOnFlatGround) {
   EXPECT_LT(modulated.excess(), nominal.excess() / 4.0);
   EXPECT_LE(modulated.peak_ratio(), 1.15);
   EXPECT_GE(modulated.mean_fill(), 0.9);
+  // The same three rounds, modulated, without one of the planner's additions.
+  const auto without = [&](const char* what, auto change) {
+    Model m = model;
+    change(&m.planner);
+    EvalRun run;
+    EXPECT_TRUE(RunEvalCase(m, c, true, options, &run).ok());
+    std::printf(
+        "evaluation: flat x3 modulated without the %s: peak %.3f F_th, excess %.3f, "
+        "fill %.2f\n",
+        what, run.peak_ratio(), run.excess(), run.mean_fill());
+    return run;
+  };
   ASSERT_GT(model.planner.force_lead, 0.0);
-  Model no_lead = model;
-  no_lead.planner.force_lead = 0.0;
-  EvalRun paper;
-  ASSERT_TRUE(RunEvalCase(no_lead, c, true, options, &paper).ok());
-  std::printf("evaluation: flat x3 modulated without the force lead: peak %.3f F_th, excess %.3f\n",
-              paper.peak_ratio(), paper.excess());
+  const EvalRun paper = without("force lead", [](PlannerParams* p) { p->force_lead = 0.0; });
   EXPECT_LT(modulated.peak_ratio(), paper.peak_ratio());
   EXPECT_LE(modulated.excess(), paper.excess());  // both 0 with the tracking relief
   ASSERT_GT(model.planner.tracking_relief, 0.0);
-  Model no_relief = model;
-  no_relief.planner.tracking_relief = 0.0;
-  EvalRun held;
-  ASSERT_TRUE(RunEvalCase(no_relief, c, true, options, &held).ok());
-  std::printf(
-      "evaluation: flat x3 modulated without the tracking relief: peak %.3f F_th, excess %.3f, "
-      "fill %.2f\n",
-      held.peak_ratio(), held.excess(), held.mean_fill());
+  const EvalRun held =
+      without("tracking relief", [](PlannerParams* p) { p->tracking_relief = 0.0; });
   EXPECT_LT(modulated.peak_ratio(), held.peak_ratio());
   ASSERT_GE(model.trajectory.bucket_schedule.knots, 2);
   options.planner.bucket_rule = true;
