@@ -1,11 +1,14 @@
 // Speed of the planner's 100 Hz step and of the bucket angle, on the shipped model
 // (models/dx380lc.json). The inputs are recorded once from the simulated machine following the
-// planner over a whole dig of the flat training terrain (no soil), then replayed: every step of
+// planner over a whole dig of the flat training terrain, then replayed: every step of
 // every dig is timed on its own, and the median, 99th percentile and worst step are reported as
 // counters (the targets: median <= 5 us, worst <= 50 us), with the slowest step of the
 // dig as the median over the digs (what the algorithm costs without preemption). The step runs
 // with the model's bucket schedule (/0), with the Sec. III-C rule on the same inputs (/1) and
-// with the schedule and a deepened plan (/2, planner.min_cut_area);
+// with the schedule and a deepened plan (/2, planner.min_cut_area), all on a dig recorded
+// without soil (no force: the modulation never acts); and with the schedule on a dig recorded
+// in loam (/3: the soil's force modulates the dig, the tracking relief included; the
+// counter modulated is the fraction of steps with a non-zero coupling term);
 // BM_FixedKernel times a fixed arithmetic kernel the same way, in the same run: the machine's
 // own worst case for a step of that length.
 // Run: build/release/bench/xcv_planner_bench [--benchmark_repetitions=5]
@@ -20,8 +23,10 @@
 #include <benchmark/benchmark.h>
 
 #include "xcv/planner.h"
+#include "xcv/sim/dataset.h"
 #include "xcv/sim/lidar.h"
 #include "xcv/sim/machine_sim.h"
+#include "xcv/sim/soil.h"
 #include "xcv/sim/terrain.h"
 
 namespace {
@@ -48,14 +53,19 @@ void Check(const xcv::Status& st) {
   }
 }
 
-const Recording& Recorded() {
-  static const std::unique_ptr<Recording> rec = [] {
-    auto r = std::make_unique<Recording>();
+std::unique_ptr<Recording> Record(bool with_soil) {
+  auto r = std::make_unique<Recording>();
+  {
     Check(xcv::ReadModel(XCV_SOURCE_DIR "/models/dx380lc.json", &r->model));
     xcv::sim::TerrainSpec ts;
     ts.pit_depth = 0.5;
+    ts.cut_width = r->model.machine.bucket.width;
     xcv::sim::Terrain terrain;
     Check(xcv::sim::Terrain::Make(ts, &terrain));
+    xcv::sim::SoilParams loam;
+    Check(xcv::sim::SoilByName("loam", &loam));
+    xcv::sim::SoilModel soil;
+    Check(xcv::sim::SoilModel::Make(&terrain, r->model.machine.bucket, loam, {}, &soil));
     xcv::sim::Lidar lidar;
     Check(xcv::sim::Lidar::Make(xcv::sim::LidarSpec{}, &lidar));
     xcv::sim::LidarScan scan;
@@ -70,6 +80,7 @@ const Recording& Recorded() {
     planner.Reset();
     r->inputs.push_back(InputFrom(sim->readings()));
     if (planner.Begin(r->scan, r->inputs[0], 1) != xcv::PlannerState::kDigging) std::abort();
+    if (with_soil) sim->SetContactModel(&soil);
     for (int k = 0; k < 900 && planner.state() == xcv::PlannerState::kDigging; ++k) {
       r->inputs.push_back(InputFrom(sim->Step(planner.output().theta_target)));
       planner.Step(r->inputs.back());
@@ -79,9 +90,14 @@ const Recording& Recorded() {
                    xcv::PlannerReasonName(planner.output().reason));
       std::abort();
     }
-    return r;
-  }();
-  return *rec;
+    sim->SetContactModel(nullptr);
+  }
+  return r;
+}
+
+const Recording& Recorded(bool with_soil) {
+  static const std::unique_ptr<Recording> dry = Record(false), loam = Record(true);
+  return with_soil ? *loam : *dry;
 }
 
 // Times every step of every replayed dig on its own and reports the median, 99th and 99.99th
@@ -122,7 +138,7 @@ void TimeDigs(benchmark::State& state, std::size_t steps, Begin begin, StepFn st
 }
 
 void BM_PlannerStep(benchmark::State& state) {
-  const Recording& rec = Recorded();
+  const Recording& rec = Recorded(state.range(0) == 3);
   xcv::Planner planner;
   // /2: the schedule with the plan deepened (planner.min_cut_area far above the recorded
   // dig's cut, 1.58 m^2, which the shipped minimum leaves as it is).
@@ -140,12 +156,22 @@ void BM_PlannerStep(benchmark::State& state) {
         const xcv::PlannerOutput& out = planner.Step(rec.inputs[k]);
         benchmark::DoNotOptimize(&out);
       });
+  // One more replay, untimed: how much of the dig modulates.
+  planner.Reset();
+  planner.Begin(rec.scan, rec.inputs[0], 1);
+  std::size_t modulated = 0;
+  for (std::size_t k = 1; k < rec.inputs.size(); ++k) {
+    modulated += planner.Step(rec.inputs[k]).coupling.norm() > 0.0 ? 1 : 0;
+  }
+  state.counters["modulated"] =
+      static_cast<double>(modulated) / static_cast<double>(rec.inputs.size() - 1);
 }
 BENCHMARK(BM_PlannerStep)
     ->ArgName("rule")
     ->Arg(0)
     ->Arg(1)
     ->Arg(2)
+    ->Arg(3)
     ->Unit(benchmark::kMillisecond)
     ->MinTime(2.0);
 
@@ -154,7 +180,7 @@ BENCHMARK(BM_PlannerStep)
 // timed step by step exactly like the planner, as many steps per dig. Whatever its worst step
 // exceeds its median by is the machine (preemption, hypervisor pauses), not the code.
 void BM_FixedKernel(benchmark::State& state) {
-  const Recording& rec = Recorded();
+  const Recording& rec = Recorded(false);
   double x = 0.5;
   TimeDigs(
       state, rec.inputs.size() - 1, [] {},
@@ -167,7 +193,7 @@ BENCHMARK(BM_FixedKernel)->Unit(benchmark::kMillisecond)->MinTime(2.0);
 
 // /1: with the minimum cut's bisection (planner.min_cut_area far above the recorded dig's cut).
 void BM_PlannerBegin(benchmark::State& state) {
-  const Recording& rec = Recorded();
+  const Recording& rec = Recorded(false);
   xcv::Planner planner;
   xcv::Model model = rec.model;
   if (state.range(0) == 1) model.planner.min_cut_area = 10.0;
