@@ -12,6 +12,7 @@ add_library(xcv_offline
   src/mlp_trainer.cc
   src/model_draft.cc
   src/tool_checks.cc
+  src/temporary_file.cc
   src/export.cc
   src/rollout_report.cc
   src/identify.cc

@@ -1,17 +1,26 @@
 // The offline tools' up-front checks (xcv/offline/tool_checks.h): which paths name the same
 // file (spellings, links, files that do not exist yet), the refusal of an output that names an
-// input or another output, and non-finite numbers. Each tool's use of them is tested with the
-// tool's library function (export_test, train_test, identify_test, force_trace_test) and on the
-// command line (tests/tools).
+// input or another output, non-finite numbers, and the temporary file of an interrupted HDF5
+// write (in a child process that is sent SIGINT while it writes). Each tool's use of them is tested
+// with the tool's library function (export_test, train_test, identify_test, force_trace_test) and
+// on the command line (tests/tools).
 #include "xcv/offline/tool_checks.h"
 
+#include <atomic>
+#include <chrono>
 #include <cmath>
+#include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <limits>
 #include <string>
+#include <thread>
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "xcv/offline/h5_tree.h"
 
 #include "support/temp_dir.h"
 
@@ -81,6 +90,51 @@ TEST(ToolChecks, NonFiniteNumbersNameTheOption) {
     EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << bad;
     EXPECT_EQ(st.message().rfind("--phi-start: ", 0), 0u) << st.message();
     EXPECT_NE(st.message().find("not a finite number"), std::string::npos) << st.message();
+  }
+}
+
+// A child process writes a large HDF5 tree (tens of MB: the temporary file exists for tens of
+// milliseconds) while a thread of it waits for "<out>.tmp.<pid>" to appear and then sends the
+// process SIGINT. With RemoveTemporaryFilesOnSignal the child dies of SIGINT and leaves neither
+// the output nor the temporary file; without it (the control) the temporary file stays. An
+// earlier output at the same path is untouched either way.
+TEST_F(ToolChecksTest, AnInterruptedHdf5WriteLeavesNoTemporaryFile) {
+  const std::string out = Path("big.h5");
+  for (const bool cleanup : {true, false}) {
+    SCOPED_TRACE(cleanup);
+    std::ofstream(out) << "previous";
+    const pid_t child = ::fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      if (cleanup) RemoveTemporaryFilesOnSignal();
+      H5Tree tree;
+      for (int i = 0; i < 8; ++i) {
+        tree.AddVector("d" + std::to_string(i), std::vector<double>(1 << 20, 1.0 + i));
+      }
+      const std::string tmp = out + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
+      std::thread interrupt([&tmp] {
+        const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+        while (!fs::exists(tmp) && std::chrono::steady_clock::now() < give_up) {
+          std::this_thread::yield();
+        }
+        ::kill(::getpid(), SIGINT);
+      });
+      interrupt.detach();
+      (void)tree.Write(out);
+      std::this_thread::sleep_for(std::chrono::seconds(5));  // the signal comes before this ends
+      ::_exit(3);  // the write finished before the signal: the test cannot tell
+    }
+    int status = 0;
+    ASSERT_EQ(::waitpid(child, &status, 0), child);
+    ASSERT_TRUE(WIFSIGNALED(status)) << "child exited with " << WEXITSTATUS(status);
+    EXPECT_EQ(WTERMSIG(status), SIGINT);
+    const std::string tmp = out + ".tmp." + std::to_string(static_cast<long long>(child));
+    EXPECT_EQ(fs::exists(tmp), !cleanup);
+    std::ifstream in(out);
+    std::string text;
+    in >> text;
+    EXPECT_EQ(text, "previous");
+    fs::remove(tmp);
   }
 }
 

@@ -24,6 +24,7 @@ int Fail(const std::string& message) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  xcv::offline::RemoveTemporaryFilesOnSignal();
   CLI::App app{
       "xcv-eval: runs the planner of a model file in the simulator over a terrain suite (the\n"
       "training terrains, unseen slopes and pits, clay, a buried rock and a pipe), every case\n"

@@ -6,9 +6,11 @@
 #include <CLI/CLI.hpp>
 
 #include "xcv/offline/export.h"
+#include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
 
 int main(int argc, char** argv) {
+  xcv::offline::RemoveTemporaryFilesOnSignal();
   CLI::App app{
       "xcv-export: combine a trajectory model (xcv-model file from xcv-train or xcv-model build)\n"
       "and identified dynamics (xcv-dynamics file from xcv-identify) into one model file\n"

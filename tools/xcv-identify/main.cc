@@ -13,6 +13,7 @@
 
 #include "xcv/offline/force_trace.h"
 #include "xcv/offline/identify.h"
+#include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
 
 namespace {
@@ -68,6 +69,7 @@ void PrintReplaySummary(const xcv::offline::ReplayResult& r) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  xcv::offline::RemoveTemporaryFilesOnSignal();
   CLI::App app{
       "xcv-identify: identify the rigid-body and friction base parameters of the excavator\n"
       "front (boom, arm, bucket; 15 parameters of eq. 6, see xcv/dynamics.h) from free-motion\n"

@@ -71,6 +71,7 @@ void PrintSummary(const std::string& path, const xcv::Model& m) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  xcv::offline::RemoveTemporaryFilesOnSignal();
   CLI::App app{
       "xcv-model: inspect and build xcv model files (JSON, format xcv-model v3; v2 files are read).\n"
       "A model file holds the machine config, DMP constants, common goal, shaping network,\n"

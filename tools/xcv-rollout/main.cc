@@ -27,6 +27,7 @@ int Fail(const std::string& msg) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  xcv::offline::RemoveTemporaryFilesOnSignal();
   CLI::App app{
       "xcv-rollout: plan a nominal dig with a trajectory model (DMP + shaping MLP) for terrain\n"
       "task parameters T = (slope, depth), from the model's start point p0(T) (or --start) to\n"

@@ -44,6 +44,7 @@ void Progress(const std::string& line) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  xcv::offline::RemoveTemporaryFilesOnSignal();
   CLI::App app{
       "xcv-sim: MuJoCo excavator front with hydraulics, a soil model (fundamental earthmoving\n"
       "equation) on a terrain that keeps its cuts, a VLP-16-like LiDAR and a scripted expert\n"

@@ -8,6 +8,7 @@
 #include <CLI/CLI.hpp>
 #include <unistd.h>
 
+#include "xcv/offline/tool_checks.h"
 #include "xcv/offline/train.h"
 
 namespace {
@@ -36,6 +37,7 @@ void PrintEpoch(const xcv::offline::EpochStats& e, bool tty) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  xcv::offline::RemoveTemporaryFilesOnSignal();
   CLI::App app{
       "xcv-train: learn the expert-emulating nominal trajectory (Sec. III) from dig cycles of\n"
       "xcv-log files (excitation cycles are ignored). Per cycle: task parameters T = (slope,\n"

@@ -10,6 +10,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "temporary_file.h"
 #include "text_util.h"
 
 namespace xcv::offline::h5 {
@@ -167,6 +168,7 @@ Status WriteTemporary(const std::string& tmp, const std::function<Status(hid_t)>
 Status WriteFileAtomically(const std::string& path, const std::function<Status(hid_t)>& fill,
                            bool track_root_order) {
   const std::string tmp = path + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
+  const ScopedTemporaryFile interruptible(tmp);  // removed on SIGINT / SIGTERM / SIGHUP
   Status status;
   {
     SilenceHdf5Errors silence;

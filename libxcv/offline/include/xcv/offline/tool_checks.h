@@ -1,7 +1,8 @@
 // The checks every offline tool makes on its arguments before the work, so that bad input
 // fails at once, names the option, and loses nothing: output paths that can be written
 // (PrepareOutputFile) and that name no input and no other output (CheckOutputPaths), and numbers
-// that are finite (CheckFiniteOption).
+// that are finite (CheckFiniteOption); and no temporary file left behind by an interrupted
+// run (RemoveTemporaryFilesOnSignal).
 #pragma once
 
 #include <string>
@@ -39,5 +40,12 @@ Status CheckOutputPaths(const std::vector<ToolFile>& inputs, const std::vector<T
 
 /// kInvalidArgument "<option>: <value> is not a finite number" unless `value` is finite.
 Status CheckFiniteOption(const std::string& option, double value);
+
+/// Call once at the start of a tool's main: on SIGINT, SIGTERM or SIGHUP the temporary file
+/// an atomic HDF5 writer is filling ("<output>.tmp.<pid>": logs, data sets, force traces,
+/// training sets, evaluation traces) is removed before the tool dies of the signal. The output
+/// it would have replaced is untouched either way (the rename had not happened). The JSON
+/// writers' temporary files (WriteFileAtomic) are not covered: they exist for milliseconds.
+void RemoveTemporaryFilesOnSignal();
 
 }  // namespace xcv::offline
