@@ -4,6 +4,7 @@ find_package(CLI11 REQUIRED)
 function(xcv_add_tool name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE xcv::offline CLI11::CLI11 xcv_warnings)
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})  # command_line.h
   target_compile_definitions(${name} PRIVATE XCV_VERSION="${PROJECT_VERSION}")
   install(TARGETS ${name} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 endfunction()

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # bad_input_test.sh <tools dir> <xcv source dir> <group>: the command-line tools on bad input.
-# Every case must exit with the expected code (1 for the tools' own checks, 105 for CLI11's),
-# print the expected message, which names the option, and leave every input as it was and no
+# Every case must exit with the expected code (1 for the tools' own checks, 2 for a bad command
+# line that CLI11 refuses, 0 for --help), print the expected message, which names the option, and leave every input as it was and no
 # file written. The library functions behind the checks are tested in tests/offline and
 # tests/sim; this is the tools' wiring. Groups: eval rollout model identify train export sim.
 set -u
@@ -110,7 +110,7 @@ case $group in
     expect 1 "--report: new/x is the same file as -o" xcv-identify "${id[@]}" -o new/x \
       --report new/x
     expect 1 "no output path given" xcv-identify "${id[@]}" -o '' --report ''
-    expect 105 "--rate: Value 1e9 not in range" xcv-identify "${id[@]}" -o new/d.json \
+    expect 2 "--rate: Value 1e9 not in range" xcv-identify "${id[@]}" -o new/d.json \
       --report '' --rate 1e9
     expect 1 "-o: logs/dig_flat_s1.h5 is an input (logs)" xcv-identify replay \
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o logs/dig_flat_s1.h5 -q
@@ -172,6 +172,22 @@ case $group in
     exit 2
     ;;
 esac
+
+# Every tool of the group: an unknown option is a bad command line (2, whatever CLI11's own
+# code), --help exits 0.
+case $group in
+  eval) group_tools=(xcv-eval) ;;
+  rollout) group_tools=(xcv-rollout) ;;
+  model) group_tools=(xcv-model) ;;
+  identify) group_tools=(xcv-identify) ;;
+  train) group_tools=(xcv-train) ;;
+  export) group_tools=(xcv-export) ;;
+  sim) group_tools=(xcv-sim) ;;
+esac
+for tool in "${group_tools[@]}"; do
+  expect 2 "Run with --help for more information" "$tool" --no-such-option
+  expect 0 "Usage:" "$tool" --help
+done
 
 # The inputs as they were, and no file written.
 if ! md5sum --quiet -c "$sums"; then

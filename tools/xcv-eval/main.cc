@@ -14,6 +14,8 @@
 #include "xcv/offline/tool_checks.h"
 #include "xcv/sim/evaluation.h"
 
+#include "command_line.h"
+
 namespace {
 
 int Fail(const std::string& message) {
@@ -31,7 +33,7 @@ int main(int argc, char** argv) {
       "nominal (modulation off) and modulated, several consecutive rounds, and reports peak\n"
       "force against the expert threshold, force above it, bucket fill, weighed payload, cycle\n"
       "time, tracking and faults (docs/evaluation.md). Exit 0 if every case ran (targets missed\n"
-      "are reported, not errors), 1 on errors."};
+      "are reported, not errors), 1 on errors, 2 on a bad command line."};
   app.set_version_flag("--version", std::string("xcv-eval ") + XCV_VERSION);
   std::string model_path = "out/model.json", suite_name = "default", cases_arg,
               report_path = "out/eval_report.json", traces_path;
@@ -117,7 +119,7 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   app.add_flag("--list", list, "list the suite's cases and exit");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
-  CLI11_PARSE(app, argc, argv);
+  if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
   options.planner.start_on_surface = !start_as_predicted;
 
   std::vector<xcv::sim::EvalCase> suite;

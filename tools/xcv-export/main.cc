@@ -9,6 +9,8 @@
 #include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
 
+#include "command_line.h"
+
 int main(int argc, char** argv) {
   xcv::offline::RemoveTemporaryFilesOnSignal();
   CLI::App app{
@@ -40,7 +42,7 @@ int main(int argc, char** argv) {
                  "observer bandwidth K0 / 2 pi [Hz] for every joint (default 0: the trajectory "
                  "model's gains, 3 Hz from xcv-train and xcv-model build); tustin allows at most "
                  "1 / (2 pi max_dt)");
-  CLI11_PARSE(app, argc, argv);
+  if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 
   xcv::Model model;
   const xcv::Status st = xcv::offline::ExportModel(o, &model);

@@ -16,6 +16,8 @@
 #include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
 
+#include "command_line.h"
+
 namespace {
 
 int Fail(const std::string& msg) {
@@ -200,7 +202,7 @@ int main(int argc, char** argv) {
                      "provenance time stamp (ISO 8601 UTC; default: now)");
   replay->add_flag("-q,--quiet", quiet, "no progress lines");
   app.require_subcommand(0, 1);
-  CLI11_PARSE(app, argc, argv);
+  if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 
   if (*replay) {
     ro.observer.gain.setConstant(2.0 * xcv::kPi * bandwidth);

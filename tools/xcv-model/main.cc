@@ -9,6 +9,8 @@
 #include "xcv/offline/model_draft.h"
 #include "xcv/offline/tool_checks.h"
 
+#include "command_line.h"
+
 namespace {
 
 int Fail(const xcv::Status& st) {
@@ -100,7 +102,7 @@ int main(int argc, char** argv) {
   build->add_option("--machine", machine_path, "machine config JSON")->capture_default_str();
   build->add_option("-o,--out", out_path, "model file to write")->required();
 
-  CLI11_PARSE(app, argc, argv);
+  if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 
   if (*check) {
     xcv::Model model;

@@ -15,6 +15,8 @@
 #include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
 
+#include "command_line.h"
+
 namespace {
 
 constexpr double kDeg = xcv::kPi / 180.0;
@@ -62,7 +64,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_flag("--allow-extrapolation", allow_extrapolation,
                "plan even if T lies outside the model's trained task range");
-  CLI11_PARSE(app, argc, argv);
+  if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
   std::vector<std::pair<const char*, double>> numbers = {{"--slope", slope_deg},
                                                          {"--depth", depth},
                                                          {"--phi-start", phi_start_deg},

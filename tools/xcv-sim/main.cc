@@ -14,6 +14,8 @@
 #include "xcv/sim/dataset.h"
 #include "xcv/types.h"
 
+#include "command_line.h"
+
 namespace {
 
 constexpr double kDeg = xcv::kPi / 180.0;
@@ -96,7 +98,7 @@ int main(int argc, char** argv) {
   exc->add_option("--seed", spec.seed, "master seed")->capture_default_str();
   exc->add_option("-o,--out", exc_out, "log file")->capture_default_str();
 
-  CLI11_PARSE(app, argc, argv);
+  if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 
   xcv::MachineConfig machine;
   xcv::Status st = xcv::LoadMachineConfig(machine_path, &machine);

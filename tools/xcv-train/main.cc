@@ -11,6 +11,8 @@
 #include "xcv/offline/tool_checks.h"
 #include "xcv/offline/train.h"
 
+#include "command_line.h"
+
 namespace {
 
 int Fail(const std::string& msg) {
@@ -123,7 +125,7 @@ int main(int argc, char** argv) {
   app.add_option("--seed", o.trainer.seed, "seed of the initial weights and shuffles")
       ->capture_default_str();
   app.add_flag("-q,--quiet", quiet, "no progress output");
-  CLI11_PARSE(app, argc, argv);
+  if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 
   if (goal_box.size() == 4) {
     o.goal_bounds = {goal_box[0], goal_box[1], goal_box[2], goal_box[3]};
