@@ -55,43 +55,41 @@ void Check(const xcv::Status& st) {
 
 std::unique_ptr<Recording> Record(bool with_soil) {
   auto r = std::make_unique<Recording>();
-  {
-    Check(xcv::ReadModel(XCV_SOURCE_DIR "/models/dx380lc.json", &r->model));
-    xcv::sim::TerrainSpec ts;
-    ts.pit_depth = 0.5;
-    ts.cut_width = r->model.machine.bucket.width;
-    xcv::sim::Terrain terrain;
-    Check(xcv::sim::Terrain::Make(ts, &terrain));
-    xcv::sim::SoilParams loam;
-    Check(xcv::sim::SoilByName("loam", &loam));
-    xcv::sim::SoilModel soil;
-    Check(xcv::sim::SoilModel::Make(&terrain, r->model.machine.bucket, loam, {}, &soil));
-    xcv::sim::Lidar lidar;
-    Check(xcv::sim::Lidar::Make(xcv::sim::LidarSpec{}, &lidar));
-    xcv::sim::LidarScan scan;
-    lidar.Scan(terrain, 0, &scan);
-    r->scan = scan.points;
-    std::unique_ptr<xcv::sim::MachineSim> sim;
-    Check(xcv::sim::MachineSim::Create(r->model.machine, xcv::sim::MachineSimOptions{}, &sim));
-    xcv::Planner planner;
-    Check(planner.Init(r->model));
-    planner.Begin(r->scan, InputFrom(sim->readings()), 1);  // for the start pose
-    sim->Reset(planner.start_pose());
-    planner.Reset();
-    r->inputs.push_back(InputFrom(sim->readings()));
-    if (planner.Begin(r->scan, r->inputs[0], 1) != xcv::PlannerState::kDigging) std::abort();
-    if (with_soil) sim->SetContactModel(&soil);
-    for (int k = 0; k < 900 && planner.state() == xcv::PlannerState::kDigging; ++k) {
-      r->inputs.push_back(InputFrom(sim->Step(planner.output().theta_target)));
-      planner.Step(r->inputs.back());
-    }
-    if (r->inputs.size() < 800) {
-      std::fprintf(stderr, "the recorded dig stopped after %zu steps: %s\n", r->inputs.size(),
-                   xcv::PlannerReasonName(planner.output().reason));
-      std::abort();
-    }
-    sim->SetContactModel(nullptr);
+  Check(xcv::ReadModel(XCV_SOURCE_DIR "/models/dx380lc.json", &r->model));
+  xcv::sim::TerrainSpec ts;
+  ts.pit_depth = 0.5;
+  ts.cut_width = r->model.machine.bucket.width;
+  xcv::sim::Terrain terrain;
+  Check(xcv::sim::Terrain::Make(ts, &terrain));
+  xcv::sim::SoilParams loam;
+  Check(xcv::sim::SoilByName("loam", &loam));
+  xcv::sim::SoilModel soil;
+  Check(xcv::sim::SoilModel::Make(&terrain, r->model.machine.bucket, loam, {}, &soil));
+  xcv::sim::Lidar lidar;
+  Check(xcv::sim::Lidar::Make(xcv::sim::LidarSpec{}, &lidar));
+  xcv::sim::LidarScan scan;
+  lidar.Scan(terrain, 0, &scan);
+  r->scan = scan.points;
+  std::unique_ptr<xcv::sim::MachineSim> sim;
+  Check(xcv::sim::MachineSim::Create(r->model.machine, xcv::sim::MachineSimOptions{}, &sim));
+  xcv::Planner planner;
+  Check(planner.Init(r->model));
+  planner.Begin(r->scan, InputFrom(sim->readings()), 1);  // for the start pose
+  sim->Reset(planner.start_pose());
+  planner.Reset();
+  r->inputs.push_back(InputFrom(sim->readings()));
+  if (planner.Begin(r->scan, r->inputs[0], 1) != xcv::PlannerState::kDigging) std::abort();
+  if (with_soil) sim->SetContactModel(&soil);
+  for (int k = 0; k < 900 && planner.state() == xcv::PlannerState::kDigging; ++k) {
+    r->inputs.push_back(InputFrom(sim->Step(planner.output().theta_target)));
+    planner.Step(r->inputs.back());
   }
+  if (r->inputs.size() < 800) {
+    std::fprintf(stderr, "the recorded dig stopped after %zu steps: %s\n", r->inputs.size(),
+                 xcv::PlannerReasonName(planner.output().reason));
+    std::abort();
+  }
+  sim->SetContactModel(nullptr);
   return r;
 }
 

@@ -371,13 +371,14 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
   // the bucket) set the directions of the retreat and the modulation.
   const Vec2 normal = TerrainNormal(t.slope);
   const Vec2 f_ext = observer_->output().f_ext.head<2>();
-  const Vec2 tooth = kin_->Forward(in.theta).head<2>();  // measured
+  // The measured tooth, for the retreat and the tracking relief only (forward kinematics).
+  const auto tooth = [this, &in] { return Vec2(kin_->Forward(in.theta).head<2>()); };
   if (out_.f_xcv > params_.retreat_factor * out_.f_threshold) {
     Fail(PlannerState::kRetreat, PlannerReason::kForceLimit);
     // Back off from where the tooth is (the target may be far from a stalled tooth) along the
     // observed force (blend 1; the normal without a force): away from a buried obstacle above
     // or in front of the bucket, where a lift along the normal would pull the bucket against it.
-    Target(tooth + options_.retreat_lift * ModulationDirection(normal, f_ext, 1.0), Vec2::Zero(),
+    Target(tooth() + options_.retreat_lift * ModulationDirection(normal, f_ext, 1.0), Vec2::Zero(),
            false);
     return out_;
   }
@@ -398,9 +399,9 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
                                    ModulationDirection(normal, f_ext, params_.force_blend));
     // planner.tracking_relief: while eq. (12) acts, no lead of the target on the tooth into
     // the soil either.
-    if (out_.f_modulation >= onset) {
+    if (params_.tracking_relief > 0.0 && out_.f_modulation >= onset) {
       out_.coupling +=
-          TrackingReliefTerm(Deepened(dmp_.position(), steps_), tooth, f_ext, dmp_.frame(),
+          TrackingReliefTerm(Deepened(dmp_.position(), steps_), tooth(), f_ext, dmp_.frame(),
                              model_.trajectory.dmp, params_.tracking_relief);
     }
   }
