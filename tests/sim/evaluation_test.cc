@@ -534,5 +534,60 @@ TEST(EvaluationTest, ExpertTerrainsStartEachRoundFromTheExpertsGround) {
   EXPECT_NE(bad.ToString().find("dig_flat_s1.h5"), std::string::npos) << bad.ToString();
 }
 
+// EvalOptions::command_delay: the machine drives toward each target `command_delay` periods
+// after the planner gave it. Nominal (the planner's targets are then a function of time alone:
+// no coupling), the first 0.6 s of the flat round with and without a 50 ms delay: the planner
+// gives the same targets, and the true tooth leaves its start 5 periods later.
+TEST(EvaluationTest, CommandDelayHoldsTheTargetsBackByWholePeriods) {
+  Model model;
+  ASSERT_TRUE(BuildModel(&model).ok());
+  EvalOptions options;
+  options.hold_time = 0.0;
+  options.max_dig_time = 0.6;
+  const auto departure = [](const EvalTrace& t, double distance) {
+    for (std::size_t k = 0; k < t.time.size(); ++k) {
+      if (std::hypot(t.tooth_x[k] - t.tooth_x[0], t.tooth_y[k] - t.tooth_y[0]) > distance) {
+        return static_cast<int>(k);
+      }
+    }
+    return -1;
+  };
+  EvalRun prompt, late;
+  ASSERT_TRUE(RunEvalCase(model, FlatCase(), false, options, &prompt).ok());
+  options.command_delay = 5;
+  ASSERT_TRUE(RunEvalCase(model, FlatCase(), false, options, &late).ok());
+  const EvalTrace& a = prompt.rounds.at(0).trace;
+  const EvalTrace& b = late.rounds.at(0).trace;
+  ASSERT_EQ(a.time.size(), b.time.size());
+  ASSERT_GE(a.time.size(), 60u);
+  for (std::size_t k = 0; k < a.time.size(); ++k) {
+    ASSERT_NEAR(a.target_x[k], b.target_x[k], 1e-9) << k;
+    ASSERT_NEAR(a.target_y[k], b.target_y[k], 1e-9) << k;
+  }
+  // The machine sat 5 periods longer with its noise, so a single crossing may come a period
+  // off (measured: 5 to 6): the median over the crossings is the delay.
+  std::vector<double> lag;
+  for (const double distance : {0.005, 0.01, 0.02, 0.03, 0.04, 0.05}) {
+    const int k0 = departure(a, distance);
+    const int k5 = departure(b, distance);
+    ASSERT_GT(k0, 0) << distance;
+    ASSERT_GT(k5, 0) << distance;
+    std::printf("evaluation: the tooth %.3f m from its start after %d / %d periods\n", distance, k0,
+                k5);
+    lag.push_back(k5 - k0);
+  }
+  EXPECT_EQ(offline::Median(&lag), 5.0);
+  // The delay line has room for kMaxCommandDelay periods and no more.
+  std::string why;
+  options.command_delay = EvalOptions::kMaxCommandDelay;
+  EXPECT_TRUE(options.IsValid(&why)) << why;
+  for (const int bad : {-1, EvalOptions::kMaxCommandDelay + 1}) {
+    options.command_delay = bad;
+    EXPECT_FALSE(options.IsValid(&why));
+    EXPECT_NE(why.find("command_delay"), std::string::npos) << why;
+    EXPECT_FALSE(RunEvalCase(model, FlatCase(), false, options, &late).ok());
+  }
+}
+
 }  // namespace
 }  // namespace xcv::sim

@@ -69,6 +69,10 @@ case $group in
       expect 1 "xcv-eval: error: $option: $value" xcv-eval --model model.json -o new/r.json \
         "$option" "$value" "${run[@]}"
     done
+    for bad in 0.015 -0.01 0.21 nan x; do
+      expect 2 "--command-delay: " xcv-eval --model model.json -o new/r.json \
+        --command-delay "$bad" "${run[@]}"
+    done
     expect 1 "--cases: empty case name" xcv-eval --model model.json -o new/r.json --cases , -q
     expect 1 "--cases: slope20 given twice" xcv-eval --model model.json -o new/r.json \
       --cases slope20,slope20 -q

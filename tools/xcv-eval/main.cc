@@ -1,7 +1,9 @@
 // xcv-eval: closed-loop evaluation of the on-board planner in the simulator (issue 6, paper
 // Sec. IV): every case of a terrain suite, nominal and modulated, a table on the terminal, a JSON
 // report and (optionally) the 100 Hz traces in HDF5 for scripts/plot_eval.py.
+#include <cmath>
 #include <cstdio>
+#include <exception>
 #include <initializer_list>
 #include <string>
 #include <vector>
@@ -117,10 +119,36 @@ int main(int argc, char** argv) {
                  "the observer and the force lead)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  double command_delay = 0.0;
+  app.add_option("--command-delay", command_delay,
+                 "the joint targets reach the simulated machine's controller this much later "
+                 "than the loop's own period [s], a multiple of the 0.01 s period up to 0.2 s "
+                 "(robustness to the bus and valve delays of a real machine)")
+      ->capture_default_str()
+      ->check(CLI::Validator(
+          [&options](std::string& text) -> std::string {
+            const double period = options.machine.control_period;
+            const double max = xcv::sim::EvalOptions::kMaxCommandDelay * period;
+            double v = 0.0;
+            try {
+              v = std::stod(text);
+            } catch (const std::exception&) {
+              return "not a number: " + text;
+            }
+            const double n = std::round(v / period);
+            if (v >= 0.0 && v <= max + 1e-12 && std::abs(v - n * period) <= 1e-9) return "";
+            char why[96];
+            std::snprintf(why, sizeof why, "must be a multiple of %g s in [0, %g] s: ", period,
+                          max);
+            return why + text;
+          },
+          "SECONDS"));
   app.add_flag("--list", list, "list the suite's cases and exit");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
   options.planner.start_on_surface = !start_as_predicted;
+  options.command_delay =
+      static_cast<int>(std::lround(command_delay / options.machine.control_period));
 
   std::vector<xcv::sim::EvalCase> suite;
   if (suite_name == "default") {
@@ -263,6 +291,7 @@ int main(int argc, char** argv) {
   report["tracking_relief"] = {{"time", model.planner.tracking_relief},
                                {"overridden", overridden({"planner.tracking_relief"})}};
   report["pressure_noise"] = options.machine.pressure_noise;
+  report["command_delay"] = options.command_delay * options.machine.control_period;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
     return Fail(st.ToString());
   }

@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <deque>
 #include <limits>
 #include <memory>
+#include <utility>
 
 #include "xcv/momentum_observer.h"
 #include "xcv/offline/h5_tree.h"
@@ -311,6 +313,9 @@ bool EvalOptions::IsValid(std::string* why) const {
   }
   if (!(weigher_max_rate > 0.0)) return fail("weigher_max_rate: must be > 0");
   if (!(profile_dx > 0.0)) return fail("profile_dx: must be > 0");
+  if (command_delay < 0 || command_delay > kMaxCommandDelay) {
+    return fail("command_delay: must be in [0, 20] control periods");
+  }
   if (!std::isfinite(max_bucket_rate)) {
     return fail("max_bucket_rate: must be finite (< 0: the model's)");
   }
@@ -509,13 +514,15 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     double tracking_sq = 0.0;
     int tracking_n = 0;
     const double t0 = sim->readings().time;
-    Vec3 target = o0.theta_target;
-    Vec3 target_rate = Vec3::Zero();
+    // Joint targets (and feed-forward rates) on their way to the machine, oldest first: the
+    // front drives the next period; command_delay + 1 entries.
+    std::deque<std::pair<Vec3, Vec3>> commands(static_cast<std::size_t>(options.command_delay) + 1,
+                                               {o0.theta_target, Vec3::Zero()});
     Vec2 tip_target = o0.tip_target;
     bool digging = true;
     double hold_left = options.hold_time;
     while (true) {
-      sim->Step(target, target_rate);
+      sim->Step(commands.front().first, commands.front().second);
       if (!sim->healthy()) {
         sim->SetContactModel(nullptr);
         return Status::Error(StatusCode::kInvalidArgument, eval_case.name + " " + mode + " round " +
@@ -541,8 +548,9 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
       if (o.bucket != BucketAngleStatus::kOk && o.state == PlannerState::kDigging) {
         ++r.bucket_angle_issues;
       }
-      target = o.theta_target;
-      target_rate = options.rate_feedforward ? o.theta_d_target : Vec3::Zero();
+      commands.pop_front();
+      commands.emplace_back(o.theta_target,
+                            options.rate_feedforward ? o.theta_d_target : Vec3::Zero());
       tip_target = o.tip_target;
       if (options.traces) {
         EvalTrace& tr = r.trace;

@@ -111,6 +111,14 @@ struct EvalOptions {
   /// Pass the planner's joint-target rate (PlannerOutput::theta_d_target) to the machine's
   /// joint controller as a rate feed-forward (MachineSim::Step); false: position targets only.
   bool rate_feedforward = false;
+  /// Control periods by which the joint targets (and their feed-forward) reach the machine's
+  /// joint controller late, in [0, kMaxCommandDelay]. 0: the planner's target of period k
+  /// drives period k + 1 (the loop's own one-period delay: readings at the end of a period,
+  /// targets for the next). A stand-in for what a real machine adds between the on-board
+  /// computer and the cylinders (bus, valve electronics, spool travel): a robustness check,
+  /// not a model of any valve.
+  int command_delay = 0;
+  static constexpr int kMaxCommandDelay = 20;
   /// The planner's run-time options (bucket rule or schedule, start on the surface, ...), set
   /// before its Init; `modulation` is each run's.
   PlannerOptions planner;
