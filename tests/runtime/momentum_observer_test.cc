@@ -588,6 +588,9 @@ TEST(MomentumObserver, BadInputIsReportedAndLeavesTheStateUnchanged) {
       const double t_next = t + kDt;
       EXPECT_EQ(obs->Update(t_next, bad_th, plant.theta_d, p), ObserverStatus::kNotFinite);
       EXPECT_EQ(obs->Update(t_next, plant.theta, bad_w, p), ObserverStatus::kNotFinite);
+      // Finite but absurd: the momentum is finite, the force's norm overflows.
+      EXPECT_EQ(obs->Update(t_next, plant.theta, Vec3(0.0, 0.0, 1e300), p),
+                ObserverStatus::kNotFinite);
       EXPECT_EQ(obs->Update(t_next, plant.theta, plant.theta_d, bad_p), ObserverStatus::kNotFinite);
       EXPECT_EQ(obs->Update(nan, plant.theta, plant.theta_d, p), ObserverStatus::kNotFinite);
       EXPECT_EQ(obs->Update(t_next, plant.theta, plant.theta_d, neg_p),
@@ -604,12 +607,12 @@ TEST(MomentumObserver, BadInputIsReportedAndLeavesTheStateUnchanged) {
       // Straight arm: the Jacobian is singular.
       const Vec3 straight(0.3, 0.3, -1.0);
       EXPECT_EQ(obs->Update(t_next, straight, plant.theta_d, p), ObserverStatus::kSingularJacobian);
-      rejected += 12;
+      rejected += 13;
       EXPECT_TRUE(SameOutput(obs->output(), before));
     }
     plant.Advance();
   }
-  EXPECT_EQ(rejected, 120);
+  EXPECT_EQ(rejected, 130);
   // The rejected samples left no trace: bit-identical to the observer that never saw them.
   EXPECT_TRUE(SameOutput(obs->output(), ref->output()));
   EXPECT_GT(obs->output().tau_ext.norm(), 0.5 * plant.ext.norm());

@@ -5,9 +5,11 @@
 #include "xcv/planner.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <memory>
+#include <random>
 #include <utility>
 #include <vector>
 
@@ -429,6 +431,9 @@ TEST_F(PlannerTest, BadSensorInputFaultsWithItsReasonAndHolds) {
       {"angle", PlannerReason::kAngleOutOfRange, [](PlannerInput* in) { in->theta(0) += 3.0; }},
       {"pressure", PlannerReason::kPressureOutOfRange,
        [](PlannerInput* in) { in->pressure[3] = 1e9; }},
+      {"absurd rate", PlannerReason::kRateOutOfRange,
+       [](PlannerInput* in) { in->theta_d(2) = 1e300; }},
+      {"rate", PlannerReason::kRateOutOfRange, [](PlannerInput* in) { in->theta_d(0) = -5.01; }},
   };
   for (const Bad& b : cases) {
     ASSERT_EQ(Begin(1), PlannerState::kDigging) << b.what;
@@ -735,16 +740,22 @@ TEST(PlannerSchedule, CommandsTheModelsBucketScheduleUnlessTheRuleIsAsked) {
   }
 }
 
+// The Sec. III-C rule (the example model has no bucket schedule), the schedule, and the
+// schedule with a deepened plan (planner.min_cut_area far above the plan's cut); all with the
+// tracking relief.
+enum Variant { kRule = 0, kScheduled, kDeepened };
+std::array<Model, 3> PlannerVariants() {
+  std::array<Model, 3> m = {ExampleModel(), ScheduledModel(), ScheduledModel()};
+  for (Model& model : m) model.planner.tracking_relief = 0.05;
+  m[kDeepened].planner.min_cut_area = 10.0;
+  return m;
+}
+
 TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
-  // The Sec. III-C rule (the example model has no bucket schedule), the schedule, and the
-  // schedule with a deepened plan (planner.min_cut_area far above the plan's cut); all with
-  // the tracking relief (the force below is 1.4 x the threshold: modulating).
-  Model rule = ExampleModel(), scheduled = ScheduledModel();
-  rule.planner.tracking_relief = scheduled.planner.tracking_relief = 0.05;
-  Model deepened = scheduled;
-  deepened.planner.min_cut_area = 10.0;
-  const Model* models[] = {&rule, &scheduled, &deepened};
-  for (const Model* model : models) {
+  // Every variant, modulating (the force below is 1.4 x the threshold).
+  const std::array<Model, 3> variants = PlannerVariants();
+  for (int v = kRule; v <= kDeepened; ++v) {
+    const Model* model = &variants[static_cast<std::size_t>(v)];
     Planner planner;
     ASSERT_TRUE(planner.Init(*model).ok());
     const PlannerInput now = Sensors(*model, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
@@ -762,9 +773,181 @@ TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
     for (const PlannerInput& in : inputs) planner.Step(in);
     EXPECT_EQ(guard.allocations(), 0u);
     EXPECT_EQ(planner.state(), PlannerState::kDone) << PlannerReasonName(planner.output().reason);
-    EXPECT_EQ(planner.bucket_scheduled(), model != &rule);
-    EXPECT_EQ(planner.plan_deepening() > 0.0, model == &deepened);
+    EXPECT_EQ(planner.bucket_scheduled(), v != kRule);
+    EXPECT_EQ(planner.plan_deepening() > 0.0, v == kDeepened);
   }
+}
+
+// Randomised sensor streams and scans (firmware contract: defined behaviour on any input). Over
+// seeded random digs of every PlannerVariants(): soil wrenches up to 3 x the threshold (1.5 x in the clean digs), joint motion around the
+// start pose, and on a few percent of the steps a corrupted sample (NaN / Inf / 1e300 in a random
+// angle, rate or pressure, an angle far outside its limit, a negative or huge pressure, time
+// repeated, going back, jumping or advancing by 1e-9 s), a second Begin or a Reset mid-dig; one dig
+// in four runs clean to its end, one in eight starts from a corrupted scan. After every call: the
+// state is one of the five and its reason has a name; every output is finite; the rate feed-forward
+// is zero outside kDigging; once a Begin has succeeded the joint targets are inside the joint
+// limits and the target's tooth is the forward kinematics of the joint targets; kDone, kRetreat and
+// kFault hold their target and state until Begin or Reset; nothing allocates.
+TEST(PlannerRobustness, RandomisedInputsKeepEveryOutputDefined) {
+  const std::array<Model, 3> variants = PlannerVariants();
+  std::mt19937_64 rng(20261222);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const auto pick = [&](int n) { return static_cast<int>(unit(rng) * n) % n; };
+  const double odd[] = {std::nan(""), HUGE_VAL, -HUGE_VAL, 1e300, -1e300};
+  int steps = 0, faults = 0, retreats = 0, done = 0, begun = 0;
+  for (const Model& variant : variants) {
+    const Model* model = &variant;
+    Planner planner;
+    ASSERT_TRUE(planner.Init(*model).ok());
+    const Kinematics& kin = planner.kinematics();
+    const JointLimits& lim = model->machine.joint_limits;
+    const JointRange ranges[3] = {lim.boom, lim.arm, lim.bucket};
+    bool targets_set = false;
+    for (int dig = 0; dig < 40; ++dig) {
+      // The scan: the flat one, or one corrupted copy of it (made before the guard).
+      TerrainPoints scan = FlatScan();
+      if (dig % 8 == 7) {
+        switch (pick(4)) {
+          case 0:
+            scan(pick(static_cast<int>(scan.rows())), pick(3)) = odd[pick(5)];
+            break;
+          case 1:
+            scan *= 1e6;
+            break;
+          case 2:
+            scan = scan.topRows(3).eval();
+            break;
+          default:
+            scan.rowwise() = scan.row(0);
+            break;
+        }
+      }
+      double t = 0.0;
+      PlannerInput in = Sensors(*model, t, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+      planner.Reset();
+      PlannerState st;
+      {
+        testing::AllocationGuard guard;
+        st = planner.Begin(scan, in, pick(2));
+        ASSERT_EQ(guard.allocations(), 0u);
+      }
+      if (st == PlannerState::kDigging) ++begun;
+      targets_set = targets_set || st == PlannerState::kDigging;
+      const Vec3 pose = st == PlannerState::kDigging ? planner.start_pose() : in.theta;
+      const double fth = planner.output().f_threshold * kForceScale;
+      Vec3 wobble = Vec3::Zero();
+      PlannerOutput held = planner.output();
+      // One dig in four runs clean to its end (kDone), the others corrupt 4 % of their steps.
+      const bool clean = dig % 4 == 0;
+      for (int k = 0; k < (clean ? 820 : 300); ++k) {
+        t += 0.01;
+        for (int j = 0; j < 3; ++j) wobble(j) = 0.98 * wobble(j) + 0.004 * (unit(rng) - 0.5);
+        const double angle = 2.0 * kPi * unit(rng);
+        const double scale = (clean ? 1.5 : 3.0) * fth * unit(rng);  // retreat above 2 F_th
+        const Vec3 f(scale * std::cos(angle), scale * std::sin(angle), 0.0);
+        in = Sensors(*model, t, pose + wobble, f);
+        for (int j = 0; j < 3; ++j) in.theta_d(j) = 0.2 * (unit(rng) - 0.5);
+        if (!clean && unit(rng) < 0.04) {
+          switch (pick(9)) {
+            case 0:
+              in.theta(pick(3)) = odd[pick(5)];
+              break;
+            case 1:
+              in.theta_d(pick(3)) = odd[pick(5)];
+              break;
+            case 2:
+              in.pressure[static_cast<std::size_t>(pick(6))] = odd[pick(5)];
+              break;
+            case 3:
+              in.theta(pick(3)) += unit(rng) < 0.5 ? -4.0 : 4.0;
+              break;
+            case 4:
+              in.pressure[static_cast<std::size_t>(pick(6))] = unit(rng) < 0.5 ? -1e7 : 1e12;
+              break;
+            case 5:
+              in.time = t - 0.01;
+              break;
+            case 6:
+              in.time = t - 0.5;
+              break;
+            case 7:
+              in.time = t + 1.0;
+              break;
+            default:
+              in.time = t - 0.01 + 1e-9;
+              break;
+          }
+        }
+        const PlannerState before = planner.state();
+        const double u = clean ? 1.0 : unit(rng);
+        {
+          testing::AllocationGuard guard;
+          if (u < 0.005) {
+            planner.Reset();
+          } else if (u < 0.01) {
+            planner.Begin(scan, in, 1);
+          } else {
+            planner.Step(in);
+          }
+          ASSERT_EQ(guard.allocations(), 0u);
+        }
+        ++steps;
+        const PlannerOutput& out = planner.output();
+        const PlannerState s = out.state;
+        ASSERT_TRUE(s == PlannerState::kIdle || s == PlannerState::kDigging ||
+                    s == PlannerState::kDone || s == PlannerState::kRetreat ||
+                    s == PlannerState::kFault);
+        ASSERT_STRNE(PlannerReasonName(out.reason), "unknown");
+        ASSERT_TRUE(out.theta_target.allFinite() && out.theta_d_target.allFinite() &&
+                    out.tip_target.allFinite() && out.coupling.allFinite())
+            << "dig " << dig << " step " << k;
+        ASSERT_TRUE(std::isfinite(out.phi) && std::isfinite(out.f_xcv) &&
+                    std::isfinite(out.f_modulation) && std::isfinite(out.f_threshold) &&
+                    std::isfinite(out.phase))
+            << "dig " << dig << " step " << k << ": f_xcv " << out.f_xcv << " state "
+            << PlannerStateName(s) << " " << PlannerReasonName(out.reason) << " before "
+            << PlannerStateName(before) << " u " << u << " theta " << in.theta.transpose()
+            << " rate " << in.theta_d.transpose() << " p " << in.pressure[0] << " "
+            << in.pressure[1] << " " << in.pressure[2] << " " << in.pressure[3] << " "
+            << in.pressure[4] << " " << in.pressure[5] << " t " << in.time;
+        if (s != PlannerState::kDigging) {
+          ASSERT_EQ(out.theta_d_target, Vec3::Zero());
+        }
+        if (targets_set) {
+          const Vec3 rel = kin.Relative(out.theta_target);
+          for (int j = 0; j < 3; ++j) {
+            ASSERT_GE(rel(j), ranges[j].min - 1e-9) << j;
+            ASSERT_LE(rel(j), ranges[j].max + 1e-9) << j;
+          }
+          ASSERT_LT((kin.Forward(out.theta_target).head<2>() - out.tip_target).norm(), 1e-9);
+        }
+        const bool latched = before == PlannerState::kDone || before == PlannerState::kRetreat ||
+                             before == PlannerState::kFault;
+        if (latched && u >= 0.01 && s != PlannerState::kFault) {
+          ASSERT_EQ(s, before);  // kDone and kRetreat stay, or turn into a fault on bad input
+        }
+        if (latched && u >= 0.01) {
+          ASSERT_EQ(out.theta_target, held.theta_target) << "dig " << dig << " step " << k;
+          if (before == PlannerState::kFault) {
+            ASSERT_EQ(out.reason, held.reason);
+          }
+        }
+        if (s != before) {
+          faults += s == PlannerState::kFault;
+          retreats += s == PlannerState::kRetreat;
+          done += s == PlannerState::kDone;
+        }
+        held = out;
+      }
+    }
+  }
+  std::printf("planner robustness: %d calls, %d digs begun, %d faults, %d retreats, %d done\n",
+              steps, begun, faults, retreats, done);
+  // The streams reach every end: a test that never faulted or retreated would prove little.
+  EXPECT_GT(faults, 20);
+  EXPECT_GT(retreats, 5);
+  EXPECT_GT(begun, 80);
+  EXPECT_GT(done, 10);
 }
 
 }  // namespace

@@ -239,14 +239,16 @@ ObserverStatus MomentumObserver::Step(double time, const Vec3& theta, const Vec3
     }
   }
   const Vec3 f = j.transpose().partialPivLu().solve(r);
-  if (!Finite(r) || !Finite(f)) return ObserverStatus::kNotFinite;
+  // Finite but absurd inputs (a rate of 1e300 rad/s) can give a finite f whose norm overflows.
+  const double f_xcv = ForceXcv(f);
+  if (!Finite(r) || !Finite(f) || !std::isfinite(f_xcv)) return ObserverStatus::kNotFinite;
   started_ = true;
   u_prev_ = u;
   fb_prev_ = fb;
   out_.time = time;
   out_.tau_ext = r;
   out_.f_ext = f;
-  out_.f_xcv = ForceXcv(f);
+  out_.f_xcv = f_xcv;
   out_.tau_u = tau_u;
   out_.momentum = p;
   return start && !restart ? ObserverStatus::kStarted : ObserverStatus::kOk;

@@ -83,6 +83,8 @@ const char* PlannerReasonName(PlannerReason reason) noexcept {
       return "force_limit";
     case PlannerReason::kTargetUnreachable:
       return "target_unreachable";
+    case PlannerReason::kRateOutOfRange:
+      return "rate_out_of_range";
   }
   return "unknown";
 }
@@ -143,6 +145,9 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   modulation_ = modulation < 0 ? options_.modulation : modulation > 0;
   if (!std::isfinite(now.time) || !Finite(now.theta) || !Finite(now.theta_d)) {
     return Fail(PlannerState::kFault, PlannerReason::kNotFinite);
+  }
+  if (now.theta_d.cwiseAbs().maxCoeff() > options_.max_joint_rate) {
+    return Fail(PlannerState::kFault, PlannerReason::kRateOutOfRange);
   }
   if (extractor_->Extract(scan, &task_) != TerrainFeatureStatus::kOk) {
     return Fail(PlannerState::kFault, PlannerReason::kScanUnusable);
@@ -257,6 +262,9 @@ PlannerReason Planner::CheckInput(const PlannerInput& in) const noexcept {
         rel(j) > ranges[j].max + options_.angle_margin) {
       return PlannerReason::kAngleOutOfRange;
     }
+  }
+  if (in.theta_d.cwiseAbs().maxCoeff() > options_.max_joint_rate) {
+    return PlannerReason::kRateOutOfRange;
   }
   return PlannerReason::kNone;
 }

@@ -69,6 +69,9 @@ enum class PlannerReason {
   kObserverFault,       ///< the observer rejected the sample otherwise (singular Jacobian)
   kForceLimit,          ///< F_xcv above retreat_factor * F_th: retreat
   kTargetUnreachable,   ///< the DMP target has no inverse kinematics within the limits
+  /// an absolute joint rate above PlannerOptions::max_joint_rate (appended after the others:
+  /// their codes keep their values)
+  kRateOutOfRange,
 };
 const char* PlannerReasonName(PlannerReason reason) noexcept;
 
@@ -108,6 +111,11 @@ struct PlannerOptions {
   bool modulation = true;
   /// Relative joint angles may exceed the limits by this before a fault [rad].
   double angle_margin = 0.05;
+  /// A measured absolute joint rate above this is a sensor fault [rad/s]. The cylinders' flow
+  /// limits keep the front slow: every shipped log (digs and excitation) stays below 1.1 rad/s.
+  /// Without the check a finite but absurd gyro reading (1e300 rad/s) reached the observer,
+  /// whose momentum then read as an infinite force and retreated for force_limit.
+  double max_joint_rate = 5.0;
   /// Retreat: the tooth target is the measured tooth moved this far along the observed force on
   /// it, the way the ground pushes the bucket (along the terrain's upward normal if that force
   /// is zero) [m].
