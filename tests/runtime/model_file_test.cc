@@ -3,13 +3,19 @@
 #include "xcv/model_file.h"
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
+#include <functional>
+#include <iterator>
 #include <memory>
+#include <random>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include "xcv/planner.h"
 #include "xcv/sha256.h"
 #include "xcv/types.h"
 
@@ -421,12 +427,16 @@ TEST_F(ModelFileTest, BucketScheduleRoundTripsAndBadOnesAreNamed) {
   j["payload"]["trajectory"]["bucket_schedule"]["knots"] = 3;
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
                  "payload.trajectory.bucket_schedule.knots: unknown field");
-  Model nan_model = with;
-  nan_model.trajectory.bucket_schedule.coefficients(1, 2) = std::nan("");
-  const Status bad = VerifyModel(nan_model);
-  EXPECT_FALSE(bad.ok());
-  EXPECT_NE(bad.message().find("bucket_schedule.coefficients: must be finite"), std::string::npos)
-      << bad.ToString();
+  // A NaN, and an attitude of more than two turns, are named.
+  for (const double odd : {std::nan(""), 4.0 * kPi + 0.01}) {
+    Model bad_model = with;
+    bad_model.trajectory.bucket_schedule.coefficients(1, 2) = odd;
+    const Status bad = VerifyModel(bad_model);
+    EXPECT_FALSE(bad.ok());
+    EXPECT_NE(bad.message().find("bucket_schedule.coefficients: must be within +-4 pi rad"),
+              std::string::npos)
+        << bad.ToString();
+  }
 }
 
 TEST_F(ModelFileTest, BadDynamics) {
@@ -807,6 +817,127 @@ TEST(ModelFile, ShippedExampleModelLoads) {
   std::string text;
   ASSERT_TRUE(ReadTextFile(std::string(XCV_SOURCE_DIR) + "/models/example.json", &text).ok());
   EXPECT_EQ(AsJson(text)["version"], kModelVersion);  // regenerated with the v3 writer
+}
+
+// A model that loads gives a planner whose outputs stay finite: Init, Begin on a synthetic scan
+// of flat ground with a 0.5 m pit (x = 3-11 m, z = +-1.5 m), 30 steps at the start pose.
+// Returns whether the dig began.
+bool ExpectDefinedPlanner(const Model& model, const std::string& what) {
+  std::vector<Vec3> points;
+  for (double x = 3.0; x <= 11.0; x += 0.05) {
+    for (double z = -1.5; z <= 1.5; z += 0.1) {
+      points.emplace_back(x, x > 5.0 && x < 8.0 && std::abs(z) < 0.8 ? -0.5 : 0.0, z);
+    }
+  }
+  TerrainPoints scan(static_cast<Eigen::Index>(points.size()), 3);
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    scan.row(static_cast<Eigen::Index>(i)) = points[i].transpose();
+  }
+  Planner planner;
+  if (!planner.Init(model).ok()) return false;  // refused at set-up: defined
+  PlannerInput in;
+  in.theta = Vec3(0.3, -1.5, -3.0);
+  if (planner.Begin(scan, in) != PlannerState::kDigging) return false;
+  in.theta = planner.start_pose();
+  for (int k = 1; k <= 30; ++k) {
+    in.time = 0.01 * k;
+    const PlannerOutput& out = planner.Step(in);
+    EXPECT_TRUE(out.theta_target.allFinite() && std::isfinite(out.f_xcv) &&
+                std::isfinite(out.f_modulation) && std::isfinite(out.phi))
+        << what << " step " << k;
+  }
+  return true;
+}
+
+// Randomised structural damage behind a valid digest (a hand edit re-signed, a buggy writer):
+// seeded mutations of the shipped model's payload, each re-signed so that it reaches the checks
+// behind the digest. At a random node: a number becomes 0, -1, +-1e308, 1e-308, 2^63, 2.5, a
+// string, null, true, [] or {}; an array loses, gains or has its element wrapped; an object
+// loses a key, gains an unknown one, or becomes an array. Every mutation must come back as a
+// status (never an abort or, under the sanitizers, a bad access), an error must name the file
+// and a field of the payload, and a file that still loads must pass VerifyModel.
+TEST(ModelFileRobustness, RandomisedDamageIsRejectedWithAFieldNamed) {
+  std::string text;
+  ASSERT_TRUE(ReadTextFile(std::string(XCV_SOURCE_DIR) + "/models/dx380lc.json", &text).ok());
+  const Json original = AsJson(text);
+  {
+    Model m;
+    ASSERT_TRUE(ParseModel(text, "model.json", &m).ok());
+    ASSERT_TRUE(ExpectDefinedPlanner(m, "the shipped model"));  // the scan is a usable one
+  }
+  // Every node of the payload, as a JSON pointer.
+  std::vector<Json::json_pointer> nodes;
+  const std::function<void(const Json&, const Json::json_pointer&)> collect =
+      [&](const Json& j, const Json::json_pointer& at) {
+        nodes.push_back(at);
+        if (j.is_object()) {
+          for (auto it = j.begin(); it != j.end(); ++it) collect(it.value(), at / it.key());
+        } else if (j.is_array()) {
+          // Long arrays (weights, test vectors): a few elements stand for the rest.
+          const std::size_t n = j.size();
+          for (std::size_t i = 0; i<n; i += n> 8 ? n / 4 : 1) collect(j[i], at / i);
+        }
+      };
+  collect(original["payload"], Json::json_pointer("/payload"));
+  ASSERT_GT(nodes.size(), 300u);
+  std::mt19937_64 rng(20261222);
+  const auto pick = [&](std::size_t n) {
+    return static_cast<std::size_t>(std::uniform_int_distribution<std::size_t>(0, n - 1)(rng));
+  };
+  const Json leaves[] = {0,   -1,  1e308,   -1e308, 1e-308,        9223372036854775807.0 + 1.0,
+                         2.5, "x", nullptr, true,   Json::array(), Json::object()};
+  int rejected = 0, loaded = 0, began = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    Json file = original;
+    const Json::json_pointer at = nodes[pick(nodes.size())];
+    Json& node = file[at];
+    if (node.is_array() && !node.empty() && pick(2) == 0) {
+      switch (pick(3)) {
+        case 0:
+          node.erase(pick(node.size()));
+          break;
+        case 1:
+          node.push_back(node[0]);
+          break;
+        default:
+          node[0] = Json::array({node[0]});
+          break;
+      }
+    } else if (node.is_object() && !node.empty() && pick(2) == 0) {
+      switch (pick(3)) {
+        case 0:
+          node.erase(std::next(node.begin(), static_cast<long>(pick(node.size()))));
+          break;
+        case 1:
+          node["no_such_field"] = 1;
+          break;
+        default:
+          node = Json::array({node});
+          break;
+      }
+    } else {
+      node = leaves[pick(std::size(leaves))];
+    }
+    Model m;
+    const Status st = ParseModel(Resign(file), "model.json", &m);
+    if (st.ok()) {
+      ++loaded;
+      EXPECT_TRUE(VerifyModel(m).ok()) << at.to_string();
+      std::printf("model file robustness: loaded with %s = %s\n", at.to_string().c_str(),
+                  DumpJson(file[at]).substr(0, 60).c_str());
+      began += ExpectDefinedPlanner(m, at.to_string());
+      continue;
+    }
+    ++rejected;
+    EXPECT_EQ(st.message().rfind("model.json: ", 0), 0u) << at.to_string() << ": " << st.message();
+    EXPECT_NE(st.message().find("payload"), std::string::npos)
+        << at.to_string() << ": " << st.message();
+  }
+  std::printf(
+      "model file robustness: %d damaged payloads rejected, %d still loaded (%d of them "
+      "began a dig)\n",
+      rejected, loaded, began);
+  EXPECT_GT(rejected, 250);
 }
 
 }  // namespace

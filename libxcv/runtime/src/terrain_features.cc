@@ -7,6 +7,7 @@
 
 #include <Eigen/Cholesky>
 
+#include "xcv/machine_config.h"
 #include "xcv/types.h"
 
 namespace xcv {
@@ -66,35 +67,51 @@ bool TerrainFeatureParams::IsValid(std::string* why) const {
     if (why != nullptr) *why = m;
     return false;
   };
-  const std::pair<const char*, double> fields[] = {
-      {"terrain_features.x_min", x_min},
-      {"terrain_features.x_max", x_max},
-      {"terrain_features.z_min", z_min},
-      {"terrain_features.z_max", z_max},
-      {"terrain_features.y_min", y_min},
-      {"terrain_features.y_max", y_max},
-      {"terrain_features.sensor_x", sensor_x},
-      {"terrain_features.sensor_y", sensor_y},
-      {"terrain_features.bin_angle", bin_angle},
-      {"terrain_features.bin_width", bin_width},
-      {"terrain_features.min_bin_fraction", min_bin_fraction},
-      {"terrain_features.min_profile_extent", min_profile_extent},
-      {"terrain_features.max_non_finite_fraction", max_non_finite_fraction},
-      {"terrain_features.min_ramp_length", min_ramp_length},
-      {"terrain_features.min_plateau_length", min_plateau_length},
-      {"terrain_features.pit_sigma_min", pit_sigma_min},
-      {"terrain_features.pit_sigma_max", pit_sigma_max},
-      {"terrain_features.depth_prior", depth_prior},
-      {"terrain_features.breakpoint_penalty", breakpoint_penalty},
-      {"terrain_features.pit_margin", pit_margin},
-      {"terrain_features.ramp_grid_step", ramp_grid_step},
-      {"terrain_features.pit_center_grid_step", pit_center_grid_step},
-      {"terrain_features.tukey_c", tukey_c},
-      {"terrain_features.min_residual_scale", min_residual_scale},
-      {"terrain_features.comparison_scale_min", comparison_scale_min}};
-  for (const auto& [name, v] : fields) {
-    if (!std::isfinite(v)) {
-      if (why != nullptr) *why = std::string(name) + ": must be finite";
+  // Every number finite; every length and coordinate (L) within the machine config's
+  // plausibility bound as well: finite values such as a sensor 9e18 m up or a ramp grid step of
+  // 1e308 m passed the checks below.
+  struct Field {
+    const char* name;
+    double value;
+    bool length;
+  };
+  constexpr bool L = true;
+  const Field fields[] = {
+      {"terrain_features.x_min", x_min, L},
+      {"terrain_features.x_max", x_max, L},
+      {"terrain_features.z_min", z_min, L},
+      {"terrain_features.z_max", z_max, L},
+      {"terrain_features.y_min", y_min, L},
+      {"terrain_features.y_max", y_max, L},
+      {"terrain_features.sensor_x", sensor_x, L},
+      {"terrain_features.sensor_y", sensor_y, L},
+      {"terrain_features.bin_angle", bin_angle, false},
+      {"terrain_features.bin_width", bin_width, L},
+      {"terrain_features.min_bin_fraction", min_bin_fraction, false},
+      {"terrain_features.min_profile_extent", min_profile_extent, L},
+      {"terrain_features.max_non_finite_fraction", max_non_finite_fraction, false},
+      {"terrain_features.min_ramp_length", min_ramp_length, L},
+      {"terrain_features.min_plateau_length", min_plateau_length, L},
+      {"terrain_features.pit_sigma_min", pit_sigma_min, L},
+      {"terrain_features.pit_sigma_max", pit_sigma_max, L},
+      {"terrain_features.depth_prior", depth_prior, false},
+      {"terrain_features.breakpoint_penalty", breakpoint_penalty, false},
+      {"terrain_features.pit_margin", pit_margin, L},
+      {"terrain_features.ramp_grid_step", ramp_grid_step, L},
+      {"terrain_features.pit_center_grid_step", pit_center_grid_step, L},
+      {"terrain_features.tukey_c", tukey_c, false},
+      {"terrain_features.min_residual_scale", min_residual_scale, false},
+      {"terrain_features.comparison_scale_min", comparison_scale_min, false}};
+  for (const Field& f : fields) {
+    if (!std::isfinite(f.value)) {
+      if (why != nullptr) *why = std::string(f.name) + ": must be finite";
+      return false;
+    }
+    if (f.length && std::abs(f.value) > kMachineMaxLength) {
+      if (why != nullptr) {
+        *why = std::string(f.name) + ": must be within +-" +
+               std::to_string(static_cast<int>(kMachineMaxLength)) + " m (plausibility bound)";
+      }
       return false;
     }
   }

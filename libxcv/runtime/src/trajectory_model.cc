@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
+
+#include "xcv/machine_config.h"
 
 namespace xcv {
 
@@ -164,20 +167,31 @@ Status ValidateTrajectoryModel(const TrajectoryModel& m, const std::string& path
     return invalid("dmp",
                    ": tau / dt exceeds kMaxPlanSteps (" + std::to_string(kMaxPlanSteps) + ")");
   }
-  if (!m.goal.allFinite()) return invalid("goal.position", ": must be finite");
-  if (!std::isfinite(m.goal_radius) || !(m.goal_radius > 0.0)) {
-    return invalid("goal.radius", ": must be > 0");
+  // Finite is not enough: a start model with a coefficient of 1e19 passed every check and only
+  // showed as start_unreachable at the machine. Lengths within the machine config's plausibility
+  // bound (kMachineMaxLength), attitudes within two turns.
+  const auto within = [](const auto& v, double bound) {
+    return v.allFinite() && v.cwiseAbs().maxCoeff() <= bound;
+  };
+  const std::string metres = ": must be within +-" +
+                             std::to_string(static_cast<int>(kMachineMaxLength)) +
+                             " m (plausibility bound)";
+  if (!within(m.goal, kMachineMaxLength)) return invalid("goal.position", metres);
+  if (!std::isfinite(m.goal_radius) || !(m.goal_radius > 0.0) ||
+      m.goal_radius > kMachineMaxLength) {
+    return invalid("goal.radius", ": must be > 0 and at most " +
+                                      std::to_string(static_cast<int>(kMachineMaxLength)) + " m");
   }
   const TaskRange& r = m.task_range;
-  if (!std::isfinite(r.slope_min) || !std::isfinite(r.slope_max) || !std::isfinite(r.depth_min) ||
-      !std::isfinite(r.depth_max)) {
-    return invalid("task_range", ": must be finite");
+  if (!within(Vec2(r.slope_min, r.slope_max), 0.5 * kPi) ||
+      !within(Vec2(r.depth_min, r.depth_max), kMachineMaxLength)) {
+    return invalid("task_range", ": slopes must be within +-pi/2 rad, depths" + metres);
   }
   if (r.slope_min > r.slope_max || r.depth_min > r.depth_max) {
     return invalid("task_range", ": min must be <= max");
   }
-  if (!m.start_model.coefficients.allFinite()) {
-    return invalid("start_model.coefficients", ": must be finite");
+  if (!within(m.start_model.coefficients, kMachineMaxLength)) {
+    return invalid("start_model.coefficients", metres + " per unit of (1, slope, depth)");
   }
   if (!m.force_threshold.IsValid(&why)) return invalid("force_threshold." + why, "");
   if (!m.mlp.IsValid(&why)) return invalid(why, "");
@@ -186,8 +200,10 @@ Status ValidateTrajectoryModel(const TrajectoryModel& m, const std::string& path
     return invalid("bucket_schedule.coefficients",
                    ": expected 0 or 2 to " + std::to_string(kMaxBucketKnots) + " knots");
   }
-  if (!b.coefficients.topRows(b.knots).allFinite()) {
-    return invalid("bucket_schedule.coefficients", ": must be finite");
+  if (!within(b.coefficients.topRows(b.knots), 4.0 * kPi)) {
+    return invalid(
+        "bucket_schedule.coefficients",
+        ": must be within +-4 pi rad per unit of (1, slope, depth) (plausibility bound)");
   }
   return Status::Ok();
 }

@@ -29,7 +29,10 @@ namespace xcv {
 // bound), got 1e+300"). They are generous for the front of any excavator: the shipped 38 t
 // DX380LC has lengths and coordinates up to 6.45 m, link masses of 1.75-3.75 t, inertias of
 // 600-13500 kg m^2, a 3.4 t / 1.9 m^3 bucket and 34.3 MPa relief (docs/machine_config.md).
-inline constexpr double kMachineMaxLength = 100.0;  ///< [m] every length; |x|, |y| of every point
+/// [m] every length; |x|, |y| of every point. The model file's other lengths are held to it too:
+/// the trajectory's goal, radius, task depths and start-model coefficients, and the task
+/// extraction's ROI, sensor position, bin and grid sizes.
+inline constexpr double kMachineMaxLength = 100.0;
 inline constexpr double kMachineMaxMass = 1e6;      ///< [kg] link masses, rated payload
 inline constexpr double kMachineMaxInertia = 1e8;   ///< [kg m^2] link inertias about the COM
 inline constexpr double kMachineMaxVolume = 100.0;  ///< [m^3] rated bucket capacity
