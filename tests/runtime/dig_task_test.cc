@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <random>
 
 #include <gtest/gtest.h>
 
@@ -149,6 +151,91 @@ TEST(DigTask, DefinedStatusesOnBadInput) {
   DigTaskExtractor big;
   ASSERT_TRUE(big.Init(DigTaskParams{}, 40000).ok());
   EXPECT_EQ(big.Extract(trench.topRows(n), &t), TerrainFeatureStatus::kTooFewPoints);
+}
+
+// Randomised scans (the extraction runs on the machine on every scan it is given): seeded
+// simulated terrains (slope 0-40 deg, pit 0-1.2 m, roughness 0-0.1 m, trench cuts 0-1.5 m),
+// each scanned and then damaged in one of eight ways (as scanned; 1-30 % of the points NaN or
+// infinite; 5 % gross outliers up to 50 m away; every point moved by 1e6 m; a vertical wall of
+// points; all points on one spot; a random cloud in the ROI; only the first 0-80 points). Every
+// call returns a status without allocating; kOk comes with finite task parameters (slope within
+// +-pi/2, depth >= 0), anything else with NaN ones; the trench's x lies in the ROI when kOk.
+TEST(DigTask, RandomisedScansGiveAStatusAndFiniteTasks) {
+  DigTaskExtractor ex;
+  ASSERT_TRUE(ex.Init(DigTaskParams{}, 40000).ok());
+  std::mt19937_64 rng(20261222);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const auto pick = [&](int n) { return static_cast<int>(unit(rng) * n) % n; };
+  int ok = 0, failed = 0;
+  for (int trial = 0; trial < 48; ++trial) {
+    const Case c{40.0 * unit(rng), 1.2 * unit(rng), unit(rng) < 0.5 ? 1.5 * unit(rng) : 0.0,
+                 static_cast<std::uint64_t>(trial + 100)};
+    Scanned s = Make(c);
+    TerrainPoints& p = s.points;
+    const int kind = trial % 8;
+    switch (kind) {
+      case 1: {
+        const double fraction = 0.01 + 0.29 * unit(rng);
+        const double odd[] = {std::nan(""), HUGE_VAL, -HUGE_VAL};
+        for (Eigen::Index i = 0; i < p.rows(); ++i) {
+          if (unit(rng) < fraction) p(i, pick(3)) = odd[pick(3)];
+        }
+        break;
+      }
+      case 2:
+        for (Eigen::Index i = 0; i < p.rows(); ++i) {
+          if (unit(rng) < 0.05) p(i, pick(3)) += 100.0 * (unit(rng) - 0.5);
+        }
+        break;
+      case 3:
+        p.array() += 1e6;
+        break;
+      case 4:
+        for (Eigen::Index i = 0; i < p.rows(); ++i) {
+          p.row(i) << 7.0, 4.0 * unit(rng) - 2.0, 3.0 * unit(rng) - 1.5;
+        }
+        break;
+      case 5:
+        p.rowwise() = p.row(p.rows() / 2);
+        break;
+      case 6:
+        for (Eigen::Index i = 0; i < p.rows(); ++i) {
+          p.row(i) << 3.0 + 8.0 * unit(rng), 4.0 * unit(rng) - 2.0, 3.0 * unit(rng) - 1.5;
+        }
+        break;
+      case 7:
+        p = p.topRows(std::min<Eigen::Index>(p.rows(), pick(81))).eval();
+        break;
+      default:
+        break;
+    }
+    DigTask t;
+    TerrainFeatureStatus st;
+    {
+      testing::AllocationGuard guard;
+      st = ex.Extract(p, &t);
+      ASSERT_EQ(guard.allocations(), 0u) << trial;
+    }
+    ASSERT_EQ(st, t.status) << trial;
+    if (st == TerrainFeatureStatus::kOk) {
+      ++ok;
+      ASSERT_TRUE(std::isfinite(t.task.slope) && std::isfinite(t.task.depth)) << trial;
+      EXPECT_LT(std::abs(t.task.slope), 0.5 * kPi) << trial;
+      EXPECT_GE(t.task.depth, 0.0) << trial;
+      EXPECT_GE(t.trench_x, ex.params().extractor.x_min) << trial;
+      EXPECT_LE(t.trench_x, ex.params().extractor.x_max) << trial;
+    } else {
+      ++failed;
+      EXPECT_TRUE(std::isnan(t.task.slope) && std::isnan(t.task.depth)) << trial;
+    }
+    // Undamaged scans of these terrains are all usable.
+    if (kind == 0) {
+      EXPECT_EQ(st, TerrainFeatureStatus::kOk) << trial << ": " << c.slope_deg;
+    }
+  }
+  std::printf("dig task robustness: %d scans gave T, %d a failure status\n", ok, failed);
+  EXPECT_GT(ok, 8);
+  EXPECT_GT(failed, 8);
 }
 
 TEST(DigTaskParams, ValidationNamesTheField) {
