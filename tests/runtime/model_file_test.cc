@@ -673,6 +673,25 @@ TEST_F(ModelFileTest, AbsurdMagnitudesAreRejected) {
   j["payload"]["machine"]["mass_priors"]["boom"]["mass"] = 1e300;
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
                  "payload.machine: mass_priors.boom.mass: must be < 1e+06 kg");
+  // The trajectory's and the task extraction's lengths (session 13: these loaded).
+  j = AsJson(text_);
+  j["payload"]["trajectory"]["start_model"]["coefficients"][0][2] = 9.2e18;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.trajectory.start_model.coefficients: must be within +-100 m per unit of "
+                 "(1, slope, depth) (plausibility bound)");
+  j = AsJson(text_);
+  j["payload"]["trajectory"]["goal"]["position"][1] = -100.5;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.trajectory.goal.position: must be within +-100 m");
+  j = AsJson(text_);
+  j["payload"]["trajectory"]["task_range"]["slope"][1] = 1.6;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.trajectory.task_range: slopes must be within +-pi/2 rad");
+  j = AsJson(text_);
+  j["payload"]["dig_task"]["extractor"]["sensor_y"] = 9.2e18;
+  ExpectRejected(
+      Resign(j), StatusCode::kInvalidArgument,
+      "payload.dig_task.extractor.sensor_y: must be within +-100 m (plausibility bound)");
   // The shipped models are far inside the dynamics' bound.
   for (const char* name : {"dx380lc.json", "example.json"}) {
     Model m;

@@ -173,25 +173,27 @@ Status ValidateTrajectoryModel(const TrajectoryModel& m, const std::string& path
   const auto within = [](const auto& v, double bound) {
     return v.allFinite() && v.cwiseAbs().maxCoeff() <= bound;
   };
-  const std::string metres = ": must be within +-" +
-                             std::to_string(static_cast<int>(kMachineMaxLength)) +
-                             " m (plausibility bound)";
-  if (!within(m.goal, kMachineMaxLength)) return invalid("goal.position", metres);
+  const std::string metres = std::to_string(static_cast<int>(kMachineMaxLength)) + " m";
+  const std::string bound = " (plausibility bound)";
+  if (!within(m.goal, kMachineMaxLength)) {
+    return invalid("goal.position", ": must be within +-" + metres + bound);
+  }
   if (!std::isfinite(m.goal_radius) || !(m.goal_radius > 0.0) ||
       m.goal_radius > kMachineMaxLength) {
-    return invalid("goal.radius", ": must be > 0 and at most " +
-                                      std::to_string(static_cast<int>(kMachineMaxLength)) + " m");
+    return invalid("goal.radius", ": must be in (0, " + metres + "]" + bound);
   }
   const TaskRange& r = m.task_range;
   if (!within(Vec2(r.slope_min, r.slope_max), 0.5 * kPi) ||
       !within(Vec2(r.depth_min, r.depth_max), kMachineMaxLength)) {
-    return invalid("task_range", ": slopes must be within +-pi/2 rad, depths" + metres);
+    return invalid("task_range",
+                   ": slopes must be within +-pi/2 rad and depths within +-" + metres + bound);
   }
   if (r.slope_min > r.slope_max || r.depth_min > r.depth_max) {
     return invalid("task_range", ": min must be <= max");
   }
   if (!within(m.start_model.coefficients, kMachineMaxLength)) {
-    return invalid("start_model.coefficients", metres + " per unit of (1, slope, depth)");
+    return invalid("start_model.coefficients",
+                   ": must be within +-" + metres + " per unit of (1, slope, depth)" + bound);
   }
   if (!m.force_threshold.IsValid(&why)) return invalid("force_threshold." + why, "");
   if (!m.mlp.IsValid(&why)) return invalid(why, "");
@@ -201,9 +203,8 @@ Status ValidateTrajectoryModel(const TrajectoryModel& m, const std::string& path
                    ": expected 0 or 2 to " + std::to_string(kMaxBucketKnots) + " knots");
   }
   if (!within(b.coefficients.topRows(b.knots), 4.0 * kPi)) {
-    return invalid(
-        "bucket_schedule.coefficients",
-        ": must be within +-4 pi rad per unit of (1, slope, depth) (plausibility bound)");
+    return invalid("bucket_schedule.coefficients",
+                   ": must be within +-4 pi rad per unit of (1, slope, depth)" + bound);
   }
   return Status::Ok();
 }
