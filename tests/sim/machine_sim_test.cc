@@ -653,6 +653,46 @@ TEST(MachineSim, RateFeedForwardRemovesMostOfTheRampLag) {
   EXPECT_EQ(a, b);
 }
 
+// MachineSimOptions::valve_time_constant: the spools follow the demand as a first-order lag.
+// With the PI off (kp = ki = 0; the preloaded integrator holds the pose) a joint-rate step of
+// 0.2 rad/s through the feed-forward, the joint's rate from MuJoCo over 1 s. A first-order lag in
+// series with the front's own response adds its time constant to the step response's mean delay
+// (the integral of 1 - rate / demand; mean delays of systems in series add): with T = 0.1 s
+// the mean delay grows by 0.1 s on every joint, and the response is monotonic (no overshoot
+// beyond 2 %).
+TEST(MachineSim, ValveLagAddsItsTimeConstantToTheMeanDelay) {
+  MachineSimOptions o = Quiet();
+  o.kp = o.ki = Vec3::Zero();
+  const Vec3 th0 = ThetaAt(0.5, 0.5, 0.5);
+  const char* names[3] = {"boom", "arm", "bucket"};
+  for (int j = 0; j < 3; ++j) {
+    double delay[2] = {0.0, 0.0};
+    for (int k = 0; k < 2; ++k) {
+      o.valve_time_constant = k == 0 ? 0.0 : 0.1;
+      auto sim = MakeSim(o);
+      ASSERT_TRUE(sim->Reset(th0));
+      Vec3 rate = Vec3::Zero();
+      rate(j) = 0.2;
+      double peak = 0.0;
+      for (int s = 1; s <= 100; ++s) {
+        sim->Step(th0, rate);
+        const double y = sim->theta_dot()(j) / rate(j);
+        delay[k] += (1.0 - y) * o.control_period;
+        peak = std::max(peak, y);
+      }
+      ASSERT_TRUE(sim->healthy());
+      EXPECT_LT(peak, 1.02) << names[j];
+    }
+    std::printf("valve lag 0.1 s, %-6s: mean delay of the rate step %.4f s without, %.4f s with\n",
+                names[j], delay[0], delay[1]);
+    EXPECT_NEAR(delay[1] - delay[0], 0.1, 0.01) << names[j];
+  }
+  o.valve_time_constant = 1.5;
+  std::string why;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("valve_time_constant"), std::string::npos) << why;
+}
+
 TEST(MachineSim, DeterministicForTheSameSeedAndInputs) {
   MachineSimOptions o;
   o.seed = 42;

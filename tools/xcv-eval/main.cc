@@ -143,6 +143,11 @@ int main(int argc, char** argv) {
             return why + text;
           },
           "SECONDS"));
+  app.add_option("--valve-lag", options.machine.valve_time_constant,
+                 "time constant of the simulated valve spools behind the machine's joint "
+                 "controller [s] (0: none; robustness to a slower hydraulic response)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   app.add_flag("--list", list, "list the suite's cases and exit");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
@@ -292,6 +297,7 @@ int main(int argc, char** argv) {
                                {"overridden", overridden({"planner.tracking_relief"})}};
   report["pressure_noise"] = options.machine.pressure_noise;
   report["command_delay"] = options.command_delay * options.machine.control_period;
+  report["valve_lag"] = options.machine.valve_time_constant;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
     return Fail(st.ToString());
   }

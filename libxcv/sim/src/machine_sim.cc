@@ -55,6 +55,9 @@ bool MachineSimOptions::IsValid(std::string* why) const {
   if (!Finite(pressure_noise) || pressure_noise < 0.0) {
     return fail("pressure_noise: must be >= 0");
   }
+  if (!(valve_time_constant >= 0.0 && valve_time_constant <= 1.0)) {
+    return fail("valve_time_constant: must be in [0, 1] s");
+  }
   return true;
 }
 
@@ -209,6 +212,7 @@ bool MachineSim::Reset(const Vec3& theta0, std::uint64_t seed) noexcept {
     }
     integrator_ = kin_.Absolute(w_rel);
   }
+  spool_ = opening_ = integrator_;  // at rest: the opening that holds the pose
   for (int i = 0; i < 3; ++i) {
     const std::size_t k = static_cast<std::size_t>(i);
     const double f = ValveForce(cylinders_[k], demand_(i), 0.0, &saturated_[k]);
@@ -236,7 +240,19 @@ const SensorReadings& MachineSim::Step(const Vec3& theta_target,
   for (int i = 0; i < 3; ++i) e(i) = std::remainder(target_(i) - th(i), 2.0 * kPi);
   // PI (+ feed-forward): absolute joint-rate demand (the valve openings, in joint terms).
   const Vec3 w_ff = Finite(rate_feedforward) ? rate_feedforward : Vec3::Zero();
-  const Vec3 w_cmd = w_ff + options_.kp.cwiseProduct(e) + integrator_;
+  const Vec3 w_pi = w_ff + options_.kp.cwiseProduct(e) + integrator_;
+  // The spools: a first-order lag of the demand held over the period. The forces are set once
+  // per period, from the lag's mean over it; the state moves on to its value at the end.
+  Vec3 w_cmd = w_pi;
+  if (options_.valve_time_constant > 0.0) {
+    const double tc = options_.valve_time_constant;
+    const double a = std::exp(-dt / tc);
+    w_cmd = w_pi + (tc / dt) * (1.0 - a) * (spool_ - w_pi);
+    spool_ = a * spool_ + (1.0 - a) * w_pi;
+  } else {
+    spool_ = w_pi;
+  }
+  opening_ = w_cmd;
   // Relative rates -> cylinder speed demands (flow-limited) -> valve stall forces b v_cmd.
   const Vec3 w_rel(w_cmd.x(), w_cmd.y() - w_cmd.x(), w_cmd.z() - w_cmd.y());
   arm_ = kin_.MomentArms(th);

@@ -7,12 +7,14 @@
 // Per control period:
 //  1. The machine's PI on the ABSOLUTE angles as the IMUs report them (the readings of the
 //     previous Step): e = theta_target - theta_meas (wrapped into [-pi, pi]), w = w_ff + Kp e + z,
-//     z += Ki e dt unless that would drive a cylinder that hit relief or its flow limit in the period
-//     further into it (conditional-integration anti-windup). Like the manufacturer's loop, which
-//     moves the valve spools, the PI output w is a joint-rate demand [rad/s] (valve openings in
-//     joint terms). w_ff is an optional joint-rate feed-forward [rad/s] (the rate of the target,
+//     z += Ki e dt unless that would drive a cylinder that hit relief or its flow limit in the
+//     period further into it (conditional-integration anti-windup). Like the manufacturer's loop,
+//     which moves the valve spools, the PI output w is a joint-rate demand [rad/s] (valve openings
+//     in joint terms). w_ff is an optional joint-rate feed-forward [rad/s] (the rate of the target,
 //     as an automation interface that takes position and velocity references would accept; zero
 //     by default, as the expert's lever commands have none).
+//     With valve_time_constant > 0 the spools follow w as a first-order lag, and the lagged
+//     opening takes w's place below.
 //  2. w -> relative rates T w -> cylinder speed demands v_i = m_i(theta_meas) (T w)_i, capped
 //     by the flow limit -> valve stall forces F_i = b_i v_i (b = valve damping, hydraulics.h).
 //     As torques conjugate to the absolute angles this is tau = D(theta) w with
@@ -66,6 +68,13 @@ struct MachineSimOptions {
   Vec3 valve_damping = Vec3(1.0e7, 6.0e6, 3.0e6);
   /// Flow limit per cylinder group: largest cylinder speed demand [m/s], > 0.
   Vec3 max_cylinder_speed = Vec3(0.4, 0.5, 0.5);
+  /// Time constant T of the valve spools [s], in [0, 1]: the opening that sets the stall forces
+  /// follows the PI's rate demand w as a first-order lag, exact for w held over each control
+  /// period: the state s_k = a s_(k-1) + (1 - a) w_k (a = exp(-period / T)), and the forces of
+  /// period k from the lag's mean over it, w_k + (T / period)(1 - a)(s_(k-1) - w_k). 0: the
+  /// spools follow at once (the shipped data set's machine). A robustness knob for closed-loop
+  /// runs (xcv-eval --valve-lag), not identified from any valve.
+  double valve_time_constant = 0.0;
   /// Add the static gravity torque of the mass priors at the measured angles to the valve
   /// stall forces (as cylinder forces through the moment arms).
   bool gravity_compensation = false;
@@ -166,6 +175,9 @@ class MachineSim {
   const Vec3& mean_external_torque() const noexcept { return mean_external_torque_; }
   /// PI integrator state (joint-rate demand) [rad/s].
   const Vec3& integrator() const noexcept { return integrator_; }
+  /// The valves' mean opening over the last period as a joint-rate demand [rad/s]: the PI's
+  /// demand, or its lag with valve_time_constant > 0.
+  const Vec3& valve_opening() const noexcept { return opening_; }
   /// False once MuJoCo has reported bad qpos / qvel / qacc (the run is invalid).
   bool healthy() const noexcept;
 
@@ -199,6 +211,8 @@ class MachineSim {
 
   Vec3 target_ = Vec3::Zero();
   Vec3 integrator_ = Vec3::Zero();
+  Vec3 spool_ = Vec3::Zero();      // the spools' lag state at the end of the period [rad/s]
+  Vec3 opening_ = Vec3::Zero();    // their mean opening over the last period [rad/s]
   Vec3 demand_ = Vec3::Zero();     // valve stall forces of this period [N]
   Vec3 arm_ = Vec3::Zero();        // moment arms at the measured angles [m/rad]
   Vec3 bias_ = Vec3::Zero();       // gravity-compensation forces [N]
