@@ -6,6 +6,7 @@
 #include "xcv/sim/machine_sim.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <vector>
@@ -13,14 +14,13 @@
 #include <Eigen/LU>
 #include <gtest/gtest.h>
 
-#include "support/shipped_machine.h"
-
 #include "xcv/machine_config.h"
 #include "xcv/sim/front_model.h"
 #include "xcv/sim/hydraulics.h"
 #include "xcv/types.h"
 
 #include "support/alloc_guard.h"
+#include "support/shipped_machine.h"
 
 namespace xcv::sim {
 namespace {
@@ -765,6 +765,51 @@ TEST(MachineSim, NoiseHasTheConfiguredSigma) {
   EXPECT_NEAR(sdp, o.pressure_noise, 0.1 * o.pressure_noise);
   // The held pose stays put despite the noise fed back through the PI.
   EXPECT_LT((sim->theta() - th0).cwiseAbs().maxCoeff(), 0.2 * kDeg);
+}
+
+// MachineSimOptions::pressure_offset: six constant sensor offsets per machine, the same after
+// every Reset (a calibration error, not noise), drawn with the configured sigma over machines.
+TEST(MachineSim, PressureOffsetsAreConstantPerMachineWithTheConfiguredSigma) {
+  MachineSimOptions o = Quiet();
+  o.pressure_offset = 3e5;
+  const Vec3 th0 = ThetaAt(0.4, 0.6, 0.5);
+  double sum = 0.0, sum2 = 0.0;
+  int n = 0;
+  std::array<double, 6> first{};
+  for (std::uint64_t seed = 1; seed <= 60; ++seed) {
+    o.seed = seed;
+    auto sim = MakeSim(o);
+    ASSERT_TRUE(sim->Reset(th0, 7));
+    const std::array<double, 6> offsets = sim->pressure_offsets();
+    for (int s = 0; s < 3; ++s) {
+      const SensorReadings& r = sim->Step(th0);
+      // Boom head side: far above zero, so the clamp at 0 never acts; no noise.
+      EXPECT_NEAR(r.pressure[0] - sim->mean_pressures()[0], offsets[0], 1e-6);
+    }
+    ASSERT_TRUE(sim->Reset(th0, 8));  // another round: the same sensors
+    EXPECT_EQ(sim->pressure_offsets(), offsets);
+    if (seed == 1) first = offsets;
+    if (seed == 2) {
+      EXPECT_NE(offsets, first);
+    }
+    for (double v : offsets) {
+      sum += v;
+      sum2 += v * v;
+      ++n;
+    }
+  }
+  const double mean = sum / n, sd = std::sqrt(sum2 / n - mean * mean);
+  EXPECT_NEAR(sd, o.pressure_offset, 0.12 * o.pressure_offset);
+  EXPECT_NEAR(mean, 0.0, 4.0 * o.pressure_offset / std::sqrt(n));
+  // 0 (the default) leaves the sensors without an offset.
+  o.pressure_offset = 0.0;
+  auto clean = MakeSim(o);
+  ASSERT_TRUE(clean->Reset(th0));
+  for (double v : clean->pressure_offsets()) EXPECT_EQ(v, 0.0);
+  o.pressure_offset = -1.0;
+  std::string why;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("pressure_offset"), std::string::npos) << why;
 }
 
 TEST(MachineSim, StepDoesNotAllocate) {

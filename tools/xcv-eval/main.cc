@@ -119,6 +119,11 @@ int main(int argc, char** argv) {
                  "the observer and the force lead)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  app.add_option("--pressure-offset", options.machine.pressure_offset,
+                 "sigma of a constant offset on each simulated pressure sensor [Pa], the same "
+                 "six offsets for every round of a case (robustness to sensor calibration)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   double command_delay = 0.0;
   app.add_option("--command-delay", command_delay,
                  "the joint targets reach the simulated machine's controller this much later "
@@ -296,6 +301,7 @@ int main(int argc, char** argv) {
   report["tracking_relief"] = {{"time", model.planner.tracking_relief},
                                {"overridden", overridden({"planner.tracking_relief"})}};
   report["pressure_noise"] = options.machine.pressure_noise;
+  report["pressure_offset"] = options.machine.pressure_offset;
   report["command_delay"] = options.command_delay * options.machine.control_period;
   report["valve_lag"] = options.machine.valve_time_constant;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {

@@ -84,6 +84,10 @@ struct MachineSimOptions {
   double angle_noise = 1.0e-3;    ///< IMU angle noise sigma [rad]
   double rate_noise = 5.0e-3;     ///< IMU rate noise sigma [rad/s]
   double pressure_noise = 1.0e5;  ///< pressure sensor noise sigma [Pa]
+  /// Sigma of a constant offset on each of the six pressure sensors [Pa] (a calibration error):
+  /// drawn from `seed` alone, so every Reset of this machine gives the same six offsets. 0: none
+  /// (the shipped data set's sensors).
+  double pressure_offset = 0.0;
   std::uint64_t seed = 1;         ///< noise seed
 
   /// True if every value is finite and in range; otherwise `why` names the field.
@@ -173,6 +177,8 @@ class MachineSim {
   const Vec2& mean_external_force() const noexcept { return mean_external_force_; }
   /// Mean torques of the external wrench conjugate to the absolute angles [N m].
   const Vec3& mean_external_torque() const noexcept { return mean_external_torque_; }
+  /// The pressure sensors' constant offsets (MachineSimOptions::pressure_offset) [Pa].
+  const std::array<double, 6>& pressure_offsets() const noexcept { return offset_; }
   /// PI integrator state (joint-rate demand) [rad/s].
   const Vec3& integrator() const noexcept { return integrator_; }
   /// The valves' mean opening over the last period as a joint-rate demand [rad/s]: the PI's
@@ -211,6 +217,7 @@ class MachineSim {
 
   Vec3 target_ = Vec3::Zero();
   Vec3 integrator_ = Vec3::Zero();
+  std::array<double, 6> offset_{};  // pressure sensor offsets [Pa] (pressure_offset)
   Vec3 spool_ = Vec3::Zero();      // the spools' lag state at the end of the period [rad/s]
   Vec3 opening_ = Vec3::Zero();    // their mean opening over the last period [rad/s]
   Vec3 demand_ = Vec3::Zero();     // valve stall forces of this period [N]
