@@ -7,14 +7,14 @@
 
 Each --sweep OPTION=V1,V2,... runs the default suite (xcv-eval) once per value with
 `--OPTION V` (any xcv-eval option that takes a number: command-delay, valve-lag,
-pressure-offset, pressure-noise, ...). Without --sweep: command-delay 0-0.05 s, valve-lag
-0.02-0.1 s, pressure-offset 0.1-1 MPa, each beside the baseline. Prints per run the checks
-missed, the modulated peak / F_th of every clean case above 1.15 (and the highest clean one),
-the training terrains' fill and the payload weighing of the clean cases (windows weighed, refused
-for a side force, median / worst error of the weighed); <out>/summary.json holds the same for a
+pressure-offset, angle-offset, pressure-noise, ...). Without --sweep: command-delay 0-0.05 s,
+valve-lag 0.02-0.1 s, pressure-offset 0.1-1 MPa, angle-offset 0.002-0.02 rad, each beside the
+baseline. Prints per run the checks missed, the modulated peak / F_th of every clean case above
+1.15 (and the highest clean one), the training terrains' fill and the payload weighing of the
+clean cases (windows weighed, refused for a side force, median / worst error of the weighed); <out>/summary.json holds the same for a
 plot script, <out>/<option>_<value>/eval_report.json the reports. Needs the tools built
-(`bash scripts/run.sh` builds them). docs/evaluation.md, "Command delay", "Valve lag" and
-"Pressure sensor offsets", quote these figures.
+(`bash scripts/run.sh` builds them). docs/evaluation.md, "Command delay", "Valve lag",
+"Pressure sensor offsets" and "IMU angle offsets", quote these figures.
 """
 
 import argparse
@@ -29,7 +29,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _xcv_py import atomic_write_text, repo_root  # noqa: E402
 
 DEFAULT_SWEEPS = ["command-delay=0.01,0.02,0.05", "valve-lag=0.02,0.05,0.1",
-                  "pressure-offset=1e5,3e5,1e6"]
+                  "pressure-offset=1e5,3e5,1e6", "angle-offset=0.002,0.005,0.01,0.02"]
 
 
 def parse_sweep(text):

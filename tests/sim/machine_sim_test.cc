@@ -767,49 +767,72 @@ TEST(MachineSim, NoiseHasTheConfiguredSigma) {
   EXPECT_LT((sim->theta() - th0).cwiseAbs().maxCoeff(), 0.2 * kDeg);
 }
 
-// MachineSimOptions::pressure_offset: six constant sensor offsets per machine, the same after
-// every Reset (a calibration error, not noise), drawn with the configured sigma over machines.
-TEST(MachineSim, PressureOffsetsAreConstantPerMachineWithTheConfiguredSigma) {
+// MachineSimOptions::pressure_offset / angle_offset: constant sensor offsets per machine (six
+// pressures, three IMU angles), the same after every Reset (a calibration error, not noise),
+// drawn with the configured sigmas over machines. The joint controller reads the same IMUs, so
+// the machine holds the target minus the angle offset.
+TEST(MachineSim, SensorOffsetsAreConstantPerMachineWithTheConfiguredSigma) {
   MachineSimOptions o = Quiet();
   o.pressure_offset = 3e5;
+  o.angle_offset = 0.01;
   const Vec3 th0 = ThetaAt(0.4, 0.6, 0.5);
-  double sum = 0.0, sum2 = 0.0;
-  int n = 0;
+  double sum = 0.0, sum2 = 0.0, asum = 0.0, asum2 = 0.0;
+  int n = 0, an = 0;
   std::array<double, 6> first{};
   for (std::uint64_t seed = 1; seed <= 60; ++seed) {
     o.seed = seed;
     auto sim = MakeSim(o);
     ASSERT_TRUE(sim->Reset(th0, 7));
     const std::array<double, 6> offsets = sim->pressure_offsets();
+    const Vec3 angles = sim->angle_offsets();
     for (int s = 0; s < 3; ++s) {
       const SensorReadings& r = sim->Step(th0);
       // Boom head side: far above zero, so the clamp at 0 never acts; no noise.
       EXPECT_NEAR(r.pressure[0] - sim->mean_pressures()[0], offsets[0], 1e-6);
+      EXPECT_LT((r.theta - sim->theta() - angles).cwiseAbs().maxCoeff(), 1e-12);
     }
     ASSERT_TRUE(sim->Reset(th0, 8));  // another round: the same sensors
     EXPECT_EQ(sim->pressure_offsets(), offsets);
+    EXPECT_EQ(sim->angle_offsets(), angles);
     if (seed == 1) first = offsets;
     if (seed == 2) {
       EXPECT_NE(offsets, first);
+    }
+    if (seed <= 3) {  // the PI settles where the IMUs read the target
+      for (int s = 0; s < 500; ++s) sim->Step(th0);
+      EXPECT_LT((sim->theta() - (th0 - angles)).cwiseAbs().maxCoeff(), 1e-4) << seed;
     }
     for (double v : offsets) {
       sum += v;
       sum2 += v * v;
       ++n;
     }
+    for (int i = 0; i < 3; ++i) {
+      asum += angles(i);
+      asum2 += angles(i) * angles(i);
+      ++an;
+    }
   }
   const double mean = sum / n, sd = std::sqrt(sum2 / n - mean * mean);
   EXPECT_NEAR(sd, o.pressure_offset, 0.12 * o.pressure_offset);
   EXPECT_NEAR(mean, 0.0, 4.0 * o.pressure_offset / std::sqrt(n));
+  const double amean = asum / an, asd = std::sqrt(asum2 / an - amean * amean);
+  EXPECT_NEAR(asd, o.angle_offset, 0.2 * o.angle_offset);
+  EXPECT_NEAR(amean, 0.0, 4.0 * o.angle_offset / std::sqrt(an));
   // 0 (the default) leaves the sensors without an offset.
-  o.pressure_offset = 0.0;
+  o.pressure_offset = o.angle_offset = 0.0;
   auto clean = MakeSim(o);
   ASSERT_TRUE(clean->Reset(th0));
   for (double v : clean->pressure_offsets()) EXPECT_EQ(v, 0.0);
-  o.pressure_offset = -1.0;
+  EXPECT_EQ(clean->angle_offsets(), Vec3::Zero());
   std::string why;
+  o.pressure_offset = -1.0;
   EXPECT_FALSE(o.IsValid(&why));
   EXPECT_NE(why.find("pressure_offset"), std::string::npos) << why;
+  o.pressure_offset = 0.0;
+  o.angle_offset = 0.2;
+  EXPECT_FALSE(o.IsValid(&why));
+  EXPECT_NE(why.find("angle_offset"), std::string::npos) << why;
 }
 
 TEST(MachineSim, StepDoesNotAllocate) {

@@ -75,6 +75,8 @@ case $group in
     done
     expect 2 "--pressure-offset: Value -1 not in range" xcv-eval --model model.json \
       -o new/r.json --pressure-offset -1 "${run[@]}"
+    expect 2 "--angle-offset: Value 0.5 not in range" xcv-eval --model model.json \
+      -o new/r.json --angle-offset 0.5 "${run[@]}"
     expect 2 "--valve-lag: Value 1.5 not in range" xcv-eval --model model.json -o new/r.json \
       --valve-lag 1.5 "${run[@]}"
     expect 1 "--cases: empty case name" xcv-eval --model model.json -o new/r.json --cases , -q

@@ -124,6 +124,11 @@ int main(int argc, char** argv) {
                  "six offsets for every round of a case (robustness to sensor calibration)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  app.add_option("--angle-offset", options.machine.angle_offset,
+                 "sigma of a constant offset on each simulated IMU angle [rad], the same three "
+                 "offsets for every round of a case (robustness to IMU calibration)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 0.1));
   double command_delay = 0.0;
   app.add_option("--command-delay", command_delay,
                  "the joint targets reach the simulated machine's controller this much later "
@@ -302,6 +307,7 @@ int main(int argc, char** argv) {
                                {"overridden", overridden({"planner.tracking_relief"})}};
   report["pressure_noise"] = options.machine.pressure_noise;
   report["pressure_offset"] = options.machine.pressure_offset;
+  report["angle_offset"] = options.machine.angle_offset;
   report["command_delay"] = options.command_delay * options.machine.control_period;
   report["valve_lag"] = options.machine.valve_time_constant;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {

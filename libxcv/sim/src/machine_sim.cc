@@ -58,6 +58,9 @@ bool MachineSimOptions::IsValid(std::string* why) const {
   if (!Finite(pressure_offset) || pressure_offset < 0.0) {
     return fail("pressure_offset: must be >= 0");
   }
+  if (!(angle_offset >= 0.0 && angle_offset <= 0.1)) {
+    return fail("angle_offset: must be in [0, 0.1] rad");
+  }
   if (!(valve_time_constant >= 0.0 && valve_time_constant <= 1.0)) {
     return fail("valve_time_constant: must be in [0, 1] s");
   }
@@ -196,12 +199,11 @@ bool MachineSim::Reset(const Vec3& theta0, std::uint64_t seed) noexcept {
   mj_forward(m, d);
 
   rng_.seed(seed);
-  if (options_.pressure_offset > 0.0) {
-    std::mt19937_64 calibration(SplitMix64(options_.seed ^ 0x6f66667365747321ULL));
-    for (double& o : offset_) o = options_.pressure_offset * sim::Gauss(calibration);
-  } else {
-    offset_.fill(0.0);
-  }
+  // The sensors' calibration errors: six pressure offsets, then three angle offsets, from the
+  // machine's seed alone (the same after every Reset).
+  std::mt19937_64 calibration(SplitMix64(options_.seed ^ 0x6f66667365747321ULL));
+  for (double& o : offset_) o = options_.pressure_offset * sim::Gauss(calibration);
+  for (int i = 0; i < 3; ++i) angle_offset_(i) = options_.angle_offset * sim::Gauss(calibration);
   target_ = theta0;
   wrench_ = BucketWrench();
   demand_ = Vec3::Zero();
@@ -382,7 +384,9 @@ double MachineSim::Gauss() noexcept {
 void MachineSim::Sample() noexcept {
   readings_.time = data_->time;
   const Vec3 th = theta(), w = theta_dot();
-  for (int i = 0; i < 3; ++i) readings_.theta(i) = th(i) + options_.angle_noise * Gauss();
+  for (int i = 0; i < 3; ++i) {
+    readings_.theta(i) = th(i) + angle_offset_(i) + options_.angle_noise * Gauss();
+  }
   for (int i = 0; i < 3; ++i) readings_.theta_dot(i) = w(i) + options_.rate_noise * Gauss();
   for (std::size_t k = 0; k < 6; ++k) {
     const double p = mean_pressure_[k] + offset_[k] + options_.pressure_noise * Gauss();

@@ -88,6 +88,10 @@ struct MachineSimOptions {
   /// drawn from `seed` alone, so every Reset of this machine gives the same six offsets. 0: none
   /// (the shipped data set's sensors).
   double pressure_offset = 0.0;
+  /// Sigma of a constant offset on each of the three IMU angles [rad] (a mounting or
+  /// calibration error), drawn like pressure_offset. The machine's own joint controller reads
+  /// the same IMUs, so it holds the offset pose. 0: none.
+  double angle_offset = 0.0;
   std::uint64_t seed = 1;         ///< noise seed
 
   /// True if every value is finite and in range; otherwise `why` names the field.
@@ -179,6 +183,8 @@ class MachineSim {
   const Vec3& mean_external_torque() const noexcept { return mean_external_torque_; }
   /// The pressure sensors' constant offsets (MachineSimOptions::pressure_offset) [Pa].
   const std::array<double, 6>& pressure_offsets() const noexcept { return offset_; }
+  /// The IMU angles' constant offsets (MachineSimOptions::angle_offset) [rad].
+  const Vec3& angle_offsets() const noexcept { return angle_offset_; }
   /// PI integrator state (joint-rate demand) [rad/s].
   const Vec3& integrator() const noexcept { return integrator_; }
   /// The valves' mean opening over the last period as a joint-rate demand [rad/s]: the PI's
@@ -218,6 +224,7 @@ class MachineSim {
   Vec3 target_ = Vec3::Zero();
   Vec3 integrator_ = Vec3::Zero();
   std::array<double, 6> offset_{};  // pressure sensor offsets [Pa] (pressure_offset)
+  Vec3 angle_offset_ = Vec3::Zero();  // IMU angle offsets [rad] (angle_offset)
   Vec3 spool_ = Vec3::Zero();      // the spools' lag state at the end of the period [rad/s]
   Vec3 opening_ = Vec3::Zero();    // their mean opening over the last period [rad/s]
   Vec3 demand_ = Vec3::Zero();     // valve stall forces of this period [N]
