@@ -735,19 +735,24 @@ TEST(MomentumObserver, UpdateNeverAllocates) {
 // Soil of 3030 kg (the paper's 3.03 t) at a point inside the bucket (its centre of mass is not at
 // the tooth): held pose, actuation = gravity of the front + the soil's weight. The weighed mass is
 // the soil's, wherever its centre of mass is; the window averages and resets on motion.
-TEST(PayloadWeigher, WeighsTheSoilFromTheSteadyStateForce) {
+// Generalised torque of `mass` of soil at a point inside the bucket (not at the tooth), x(theta)
+// = P3 + R(th3) s: tau_i = F . dx/dth_i.
+Vec3 SoilTorque(const Vec3& th, double mass) {
   const MachineConfig& c = Config();
-  auto obs = MakeObserver();
-  const Vec3 th = ThetaAt(0.7, 0.3, 0.15);  // boomed up, bucket curled
-  const double mass = 3030.0;
   const Vec2 soil_bucket = 0.5 * (c.bucket.tooth + c.bucket.heel) + Vec2(0.0, 0.2);
-  // Generalised torque of the weight at point x(theta) = P3 + R(th3) s: tau_i = F . dx/dth_i.
   const FrontPoints fp = Kin().Pivots(th);
   const Vec2 x = fp.bucket_pivot + Rot2(th.z()) * soil_bucket;
   const Vec2 weight(0.0, -mass * kGravity);
-  const Vec3 tau_soil(weight.dot(Perp(fp.arm_pivot - fp.boom_foot)),
-                      weight.dot(Perp(fp.bucket_pivot - fp.arm_pivot)),
-                      weight.dot(Perp(x - fp.bucket_pivot)));
+  return Vec3(weight.dot(Perp(fp.arm_pivot - fp.boom_foot)),
+              weight.dot(Perp(fp.bucket_pivot - fp.arm_pivot)),
+              weight.dot(Perp(x - fp.bucket_pivot)));
+}
+
+TEST(PayloadWeigher, WeighsTheSoilFromTheSteadyStateForce) {
+  auto obs = MakeObserver();
+  const Vec3 th = ThetaAt(0.7, 0.3, 0.15);  // boomed up, bucket curled
+  const double mass = 3030.0;
+  const Vec3 tau_soil = SoilTorque(th, mass);
   const Dynamics& dyn = obs->dynamics();
   PayloadWeigher weigher(50, 0.02);
   int k = 0;
@@ -780,6 +785,46 @@ TEST(PayloadWeigher, WeighsTheSoilFromTheSteadyStateForce) {
   }
   EXPECT_NEAR(small.mass(), 400.0, 1e-9);
   EXPECT_NEAR(small.spread(), 100.0, 1e-9);
+}
+
+// PayloadWeigher::SetTare: the same soil as above, the actuation torque read through a torque
+// offset (what offsets of the pressure sensors of a few 0.1 MPa give: 6 kN m on the boom, -4 kN m
+// on the arm, 1.5 kN m on the bucket). Untared the weigher reads the offset as a force (a side
+// force above 1 kN: refused); against the window of the empty bucket at the same pose (a second
+// observer on gravity alone plus the same offset) it weighs the soil again.
+TEST(PayloadWeigher, ATareAtTheSamePoseCancelsATorqueOffset) {
+  const Vec3 th = ThetaAt(0.7, 0.3, 0.15);
+  const double mass = 3030.0;
+  const Vec3 tau_soil = SoilTorque(th, mass);
+  const Vec3 offset(6000.0, -4000.0, 1500.0);
+  const auto weigh = [&](const Vec3& load) {
+    auto obs = MakeObserver();
+    const Vec3 tau_u = obs->dynamics().Gravity(th) - load + offset;
+    PayloadWeigher w(50, 0.02);
+    for (int k = 0; k < 110; ++k) {
+      obs->UpdateWithTorque(k * kDt, th, Vec3::Zero(), tau_u);
+      if (k >= 60) w.Add(obs->output(), Vec3::Zero());
+    }
+    return w;
+  };
+  PayloadWeigher loaded = weigh(tau_soil);
+  const PayloadWeigher empty = weigh(Vec3::Zero());
+  std::printf("payload with a torque offset: %.1f kg untared (side force %.0f N), ", loaded.mass(),
+              loaded.side_force());
+  EXPECT_GT(std::abs(loaded.mass() - mass), 34.0);  // 1 % of the rated payload
+  EXPECT_TRUE(loaded.contact());
+  ASSERT_TRUE(empty.count() == 50);
+  EXPECT_EQ(loaded.tare(), Vec2::Zero());
+  loaded.SetTare(empty.mean_force());
+  std::printf("%.3f kg tared (true %.0f)\n", loaded.mass(), mass);
+  EXPECT_NEAR(loaded.mass(), mass, 0.01);  // both windows see the same transient
+  EXPECT_NEAR(loaded.side_force(), 0.0, 1.0);
+  EXPECT_TRUE(loaded.ready());
+  // The tare is the window's mean force without any tare; Clear keeps it.
+  EXPECT_NEAR(empty.mean_force().y(), -kGravity * empty.mass(), 1e-9);
+  loaded.Clear();
+  EXPECT_EQ(loaded.tare(), empty.mean_force());
+  EXPECT_EQ(loaded.mass(), 0.0);
 }
 
 // A weight is vertical: a window whose mean horizontal force exceeds the bound is in contact

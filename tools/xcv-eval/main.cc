@@ -158,6 +158,9 @@ int main(int argc, char** argv) {
                  "controller [s] (0: none; robustness to a slower hydraulic response)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  app.add_flag("--tare", options.tare,
+               "weigh the payload against the empty bucket: after the loaded hold the bucket is "
+               "dumped at the held pose and weighed empty there for another --hold");
   app.add_flag("--list", list, "list the suite's cases and exit");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
@@ -310,6 +313,7 @@ int main(int argc, char** argv) {
   report["angle_offset"] = options.machine.angle_offset;
   report["command_delay"] = options.command_delay * options.machine.control_period;
   report["valve_lag"] = options.machine.valve_time_constant;
+  report["tare"] = options.tare;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
     return Fail(st.ToString());
   }

@@ -290,9 +290,18 @@ double PayloadWeigher::Mean(const std::array<double, kMaxWindow>& v) const noexc
   return s / n;
 }
 
-double PayloadWeigher::mass() const noexcept { return Mean(samples_); }
+// Samples are m = -Fy / g: against the tare, -(Fy - tare_y) / g = m + tare_y / g.
+double PayloadWeigher::mass() const noexcept {
+  return count() == 0 ? 0.0 : Mean(samples_) + tare_.y() / kGravity;
+}
 
-double PayloadWeigher::side_force() const noexcept { return Mean(side_); }
+double PayloadWeigher::side_force() const noexcept {
+  return count() == 0 ? 0.0 : Mean(side_) - tare_.x();
+}
+
+Vec2 PayloadWeigher::mean_force() const noexcept {
+  return Vec2(Mean(side_), -kGravity * Mean(samples_));
+}
 
 // Written so that a NaN bound counts as contact (never ready).
 bool PayloadWeigher::contact() const noexcept {
@@ -302,7 +311,7 @@ bool PayloadWeigher::contact() const noexcept {
 double PayloadWeigher::spread() const noexcept {
   const int n = count();
   if (n < 2) return 0.0;
-  const double mean = mass();
+  const double mean = Mean(samples_);
   double s = 0.0;
   for (int i = 0; i < n; ++i) {
     const double d = samples_[static_cast<std::size_t>(i)] - mean;

@@ -138,6 +138,7 @@ Json RoundToJson(const EvalRound& r) {
   j["payload_ready"] = r.payload_ready;
   j["payload_contact"] = r.payload_contact;
   j["payload_side_force"] = Num(r.payload_side_force);
+  j["payload_tared"] = r.payload_tared;
   j["cycle_time"] = Num(r.cycle_time);
   j["tracking_rms"] = Num(r.tracking_rms);
   j["tracking_max"] = Num(r.tracking_max);
@@ -510,6 +511,8 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
 
     sim->SetContactModel(&soil);
     PayloadWeigher weigher(options.weigher_window, options.weigher_max_rate);
+    PayloadWeigher empty(options.weigher_window, options.weigher_max_rate);  // EvalOptions::tare
+    bool taring = false;
     ForceStats truth, observed;
     double tracking_sq = 0.0;
     int tracking_n = 0;
@@ -584,10 +587,18 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
         }
       } else {
         if (planner->observer().started()) {
-          weigher.Add(planner->observer().output(), sim->readings().theta_dot);
+          (taring ? empty : weigher).Add(planner->observer().output(), sim->readings().theta_dot);
         }
         hold_left -= dt;
-        if (hold_left <= 1e-9) break;
+        if (hold_left <= 1e-9) {
+          if (!options.tare || taring) break;
+          // The loaded window is done: dump where the bucket is held, weigh it empty there.
+          r.fill_volume = soil.fill_volume();
+          r.payload_true = soil.soil_mass();
+          soil.Dump();
+          taring = true;
+          hold_left = options.hold_time;
+        }
       }
     }
     sim->SetContactModel(nullptr);
@@ -598,10 +609,15 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     r.time_above_observed = observed.time_above;
     r.excess_observed = observed.excess;
     r.tracking_rms = tracking_n > 0 ? std::sqrt(tracking_sq / tracking_n) : 0.0;
-    r.fill_volume = soil.fill_volume();
+    if (!taring) {
+      r.fill_volume = soil.fill_volume();
+      r.payload_true = soil.soil_mass();
+    }
     r.fill = r.fill_volume / rated;
-    r.payload_true = soil.soil_mass();
-    r.payload_ready = weigher.ready();
+    // The tare's own side force is what it cancels, so only its window must have filled.
+    r.payload_tared = taring && empty.count() >= options.weigher_window;
+    if (r.payload_tared) weigher.SetTare(empty.mean_force());
+    r.payload_ready = weigher.ready() && (!options.tare || r.payload_tared);
     r.payload_weighed = weigher.mass();
     r.payload_spread = weigher.spread();
     r.payload_contact = weigher.contact();

@@ -243,14 +243,24 @@ class PayloadWeigher {
   /// The window is full and not in contact.
   bool ready() const noexcept { return count_ >= window_ && !contact(); }
   int count() const noexcept { return count_ < window_ ? count_ : window_; }
-  /// Mean payload mass over the samples in the window [kg] (0 if empty).
+  /// Mean payload mass over the samples in the window [kg] (0 if empty), against the tare.
   double mass() const noexcept;
   /// Standard deviation of the samples in the window [kg] (0 if fewer than 2).
   double spread() const noexcept;
-  /// Mean f_ext.x over the samples in the window [N] (0 if empty).
+  /// Mean f_ext.x over the samples in the window [N] (0 if empty), against the tare.
   double side_force() const noexcept;
   /// |side_force()| > max_side_force: the bucket is pushed by something other than a weight.
   bool contact() const noexcept;
+
+  /// Tare: the mean observed force (f_ext.x, f_ext.y) [N] of the empty bucket held at the same
+  /// pose (another weigher's mean_force() after the dump). mass() and side_force() are then
+  /// measured against it, so whatever the observer reads at that pose without a payload (the
+  /// identified model's bias, pressure sensor offsets) cancels; a torque offset cancels exactly
+  /// only at the pose it was taken. Zero (the default) is no tare; Clear() keeps it.
+  void SetTare(const Vec2& empty_force) noexcept { tare_ = empty_force; }
+  const Vec2& tare() const noexcept { return tare_; }
+  /// Mean observed (f_ext.x, f_ext.y) over the window [N], without the tare (0 if empty).
+  Vec2 mean_force() const noexcept;
 
  private:
   double Mean(const std::array<double, kMaxWindow>& v) const noexcept;
@@ -260,6 +270,7 @@ class PayloadWeigher {
   int window_ = 50;
   double max_rate_ = 0.02;
   double max_side_force_ = kDefaultMaxSideForce;
+  Vec2 tare_ = Vec2::Zero();  // empty bucket's (f_ext.x, f_ext.y) at the pose [N]
   int count_ = 0;  // samples added since the last Clear (saturates at window_)
   int next_ = 0;   // ring-buffer write index
 };

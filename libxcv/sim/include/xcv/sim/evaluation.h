@@ -119,6 +119,11 @@ struct EvalOptions {
   /// not a model of any valve.
   int command_delay = 0;
   static constexpr int kMaxCommandDelay = 20;
+  /// Tare the weighing: after the loaded hold the bucket is dumped where it is held and the
+  /// empty bucket is weighed for another hold_time at the same pose; the payload is the loaded
+  /// window against the empty one (PayloadWeigher::SetTare). An idealised tare (a real machine
+  /// dumps elsewhere and must come back to the pose).
+  bool tare = false;
   /// The planner's run-time options (bucket rule or schedule, start on the surface, ...), set
   /// before its Init; `modulation` is each run's.
   PlannerOptions planner;
@@ -175,6 +180,9 @@ struct EvalRound {
   bool payload_ready = false;        ///< the weigher's window was full and not in contact
   bool payload_contact = false;      ///< the weigher saw a side force (PayloadWeigher::contact)
   double payload_side_force = 0.0;   ///< the window's mean observed f_ext.x [N]
+  /// EvalOptions::tare: weighed against the empty bucket's window at the same pose (false: the
+  /// tare was off, or its window did not fill, and then payload_ready is false too).
+  bool payload_tared = false;
   double cycle_time = 0.0;           ///< Begin to the end of the dig [s]
   double tracking_rms = 0.0;         ///< RMS |commanded - true tooth| during the dig [m]
   double tracking_max = 0.0;         ///< its maximum [m]
