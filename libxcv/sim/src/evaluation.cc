@@ -591,10 +591,11 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
         }
         hold_left -= dt;
         if (hold_left <= 1e-9) {
-          if (!options.tare || taring) break;
-          // The loaded window is done: dump where the bucket is held, weigh it empty there.
+          if (taring) break;
           r.fill_volume = soil.fill_volume();
           r.payload_true = soil.soil_mass();
+          if (!options.tare) break;
+          // The loaded window is done: dump where the bucket is held, weigh it empty there.
           soil.Dump();
           taring = true;
           hold_left = options.hold_time;
@@ -609,10 +610,6 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     r.time_above_observed = observed.time_above;
     r.excess_observed = observed.excess;
     r.tracking_rms = tracking_n > 0 ? std::sqrt(tracking_sq / tracking_n) : 0.0;
-    if (!taring) {
-      r.fill_volume = soil.fill_volume();
-      r.payload_true = soil.soil_mass();
-    }
     r.fill = r.fill_volume / rated;
     // The tare's own side force is what it cancels, so only its window must have filled.
     r.payload_tared = taring && empty.count() >= options.weigher_window;

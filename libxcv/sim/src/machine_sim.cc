@@ -68,7 +68,13 @@ bool MachineSimOptions::IsValid(std::string* why) const {
 }
 
 MachineSim::MachineSim(const MachineConfig& config, const MachineSimOptions& options)
-    : options_(options), kin_(config) {}
+    : options_(options), kin_(config) {
+  // The sensors' calibration errors: six pressure offsets, then three angle offsets, from the
+  // machine's seed alone (the same after every Reset).
+  std::mt19937_64 calibration(SplitMix64(options_.seed ^ 0x6f66667365747321ULL));
+  for (double& o : offset_) o = options_.pressure_offset * sim::Gauss(calibration);
+  for (int i = 0; i < 3; ++i) angle_offset_(i) = options_.angle_offset * sim::Gauss(calibration);
+}
 
 Status MachineSim::Create(const MachineConfig& config, const MachineSimOptions& options,
                           std::unique_ptr<MachineSim>* out) {
@@ -199,11 +205,6 @@ bool MachineSim::Reset(const Vec3& theta0, std::uint64_t seed) noexcept {
   mj_forward(m, d);
 
   rng_.seed(seed);
-  // The sensors' calibration errors: six pressure offsets, then three angle offsets, from the
-  // machine's seed alone (the same after every Reset).
-  std::mt19937_64 calibration(SplitMix64(options_.seed ^ 0x6f66667365747321ULL));
-  for (double& o : offset_) o = options_.pressure_offset * sim::Gauss(calibration);
-  for (int i = 0; i < 3; ++i) angle_offset_(i) = options_.angle_offset * sim::Gauss(calibration);
   target_ = theta0;
   wrench_ = BucketWrench();
   demand_ = Vec3::Zero();
@@ -223,7 +224,7 @@ bool MachineSim::Reset(const Vec3& theta0, std::uint64_t seed) noexcept {
     }
     integrator_ = kin_.Absolute(w_rel);
   }
-  spool_ = opening_ = integrator_;  // at rest: the opening that holds the pose
+  spool_ = integrator_;  // at rest: the opening that holds the pose
   for (int i = 0; i < 3; ++i) {
     const std::size_t k = static_cast<std::size_t>(i);
     const double f = ValveForce(cylinders_[k], demand_(i), 0.0, &saturated_[k]);
@@ -263,7 +264,6 @@ const SensorReadings& MachineSim::Step(const Vec3& theta_target,
   } else {
     spool_ = w_pi;
   }
-  opening_ = w_cmd;
   // Relative rates -> cylinder speed demands (flow-limited) -> valve stall forces b v_cmd.
   const Vec3 w_rel(w_cmd.x(), w_cmd.y() - w_cmd.x(), w_cmd.z() - w_cmd.y());
   arm_ = kin_.MomentArms(th);

@@ -187,9 +187,6 @@ class MachineSim {
   const Vec3& angle_offsets() const noexcept { return angle_offset_; }
   /// PI integrator state (joint-rate demand) [rad/s].
   const Vec3& integrator() const noexcept { return integrator_; }
-  /// The valves' mean opening over the last period as a joint-rate demand [rad/s]: the PI's
-  /// demand, or its lag with valve_time_constant > 0.
-  const Vec3& valve_opening() const noexcept { return opening_; }
   /// False once MuJoCo has reported bad qpos / qvel / qacc (the run is invalid).
   bool healthy() const noexcept;
 
@@ -225,8 +222,7 @@ class MachineSim {
   Vec3 integrator_ = Vec3::Zero();
   std::array<double, 6> offset_{};  // pressure sensor offsets [Pa] (pressure_offset)
   Vec3 angle_offset_ = Vec3::Zero();  // IMU angle offsets [rad] (angle_offset)
-  Vec3 spool_ = Vec3::Zero();      // the spools' lag state at the end of the period [rad/s]
-  Vec3 opening_ = Vec3::Zero();    // their mean opening over the last period [rad/s]
+  Vec3 spool_ = Vec3::Zero();         // the spools' lag state at the end of the period [rad/s]
   Vec3 demand_ = Vec3::Zero();     // valve stall forces of this period [N]
   Vec3 arm_ = Vec3::Zero();        // moment arms at the measured angles [m/rad]
   Vec3 bias_ = Vec3::Zero();       // gravity-compensation forces [N]
