@@ -85,7 +85,7 @@ struct MachineSimOptions {
   double rate_noise = 5.0e-3;     ///< IMU rate noise sigma [rad/s]
   double pressure_noise = 1.0e5;  ///< pressure sensor noise sigma [Pa]
   /// Sigma of a constant offset on each of the six pressure sensors [Pa] (a calibration error):
-  /// drawn from `seed` alone, so every Reset of this machine gives the same six offsets. 0: none
+  /// drawn once from `seed` when the machine is built, the same after every Reset. 0: none
   /// (the shipped data set's sensors).
   double pressure_offset = 0.0;
   /// Sigma of a constant offset on each of the three IMU angles [rad] (a mounting or
