@@ -4,9 +4,11 @@
 #   2. xcv-identify replay  the observer over the expert digs             -> out/forces.h5
 #   3. xcv-train            trajectory model + expert force threshold      -> out/trajectory.json
 #   4. xcv-export           one model file (JSON + constexpr C++ header)   -> out/model.json, .h
-#   5. xcv-eval             closed loop in the simulator over the suite    -> out/eval_report.json
-#   6. plots                out/training_demos.png, out/training_unseen.png, out/eval_*.png
-# Reports: out/identify_report.json, out/train_report.json, out/eval_report.json.
+#   5. xcv-model shadow     the planner over the expert digs, not in control -> out/shadow_report.json
+#   6. xcv-eval             closed loop in the simulator over the suite    -> out/eval_report.json
+#   7. plots                out/training_demos.png, out/training_unseen.png, out/eval_*.png
+# Reports: out/identify_report.json, out/train_report.json, out/shadow_report.json,
+# out/eval_report.json.
 # The shipped model models/dx380lc.json is what this job writes to out/model.json
 # (`scripts/run.sh --ship` copies it there). Extra arguments go to xcv-eval (e.g. --suite quick).
 # XCV_BUILD_ROOT (default build/) and XCV_OUT (default out/) move the build tree and the outputs.
@@ -39,20 +41,22 @@ cmake --build "$build" --target xcv-identify xcv-train xcv-export xcv-eval xcv-m
 t="$build/tools"
 mkdir -p "$out"
 
-echo "== 1/6 identify the dynamics (data/logs/excitation.h5)"
+echo "== 1/7 identify the dynamics (data/logs/excitation.h5)"
 "$t/xcv-identify" --logs data/logs/excitation.h5 -o "$out"/dynamics.json \
   --report "$out"/identify_report.json
-echo "== 2/6 replay the observer over the expert digs"
+echo "== 2/7 replay the observer over the expert digs"
 "$t/xcv-identify" replay --dynamics "$out"/dynamics.json data/logs -o "$out"/forces.h5 "${observer[@]}"
-echo "== 3/6 train the trajectory model and the force threshold"
+echo "== 3/7 train the trajectory model and the force threshold"
 "$t/xcv-train" data/logs --forces "$out"/forces.h5 --c1 "$c1" -o "$out"/trajectory.json \
   --report "$out"/train_report.json --training-set "$out"/training_set.h5
-echo "== 4/6 export the model"
+echo "== 4/7 export the model"
 "$t/xcv-export" --trajectory "$out"/trajectory.json --dynamics "$out"/dynamics.json \
   -o "$out"/model.json --header "$out"/model.h
-echo "== 5/6 evaluate in closed loop"
+echo "== 5/7 the planner in shadow mode over the expert digs (sensor checks, force, step time)"
+"$t/xcv-model" shadow "$out"/model.json data/logs -o "$out"/shadow_report.json
+echo "== 6/7 evaluate in closed loop"
 "$t/xcv-eval" --model "$out"/model.json -o "$out"/eval_report.json --traces "$out"/eval_traces.h5 "$@"
-echo "== 6/6 plots"
+echo "== 7/7 plots"
 /usr/bin/python3 scripts/plot_training.py "$out"/training_set.h5 -o "$out"
 /usr/bin/python3 scripts/plot_eval.py "$out"/eval_traces.h5 -o "$out"/eval
 if [[ $ship == 1 ]]; then

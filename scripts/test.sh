@@ -52,7 +52,8 @@ run_ctest release "$build_root/release"
 # cache keeps -Werror), with the quick suite, its outputs in the build tree, not in out/.
 echo "== main job: scripts/run.sh --suite quick"
 if XCV_BUILD_ROOT="$build_root" XCV_OUT="$build_root/main-job" bash "$root/scripts/run.sh" \
-     --suite quick && [[ -s "$build_root/main-job/eval_report.json" ]]; then
+     --suite quick && [[ -s "$build_root/main-job/eval_report.json" ]] &&
+     [[ -s "$build_root/main-job/shadow_report.json" ]]; then
   passed=$((passed + 1))
 else
   echo "test: main job failed" >&2

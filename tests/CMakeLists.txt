@@ -79,6 +79,8 @@ xcv_add_test(bucket_angle_test runtime/bucket_angle_test.cc)
 xcv_add_lib_test(dynamics_test xcv::sim sim/dynamics_test.cc)
 xcv_add_lib_test(identify_test xcv::sim offline/identify_test.cc)
 xcv_add_lib_test(force_trace_test xcv::sim offline/force_trace_test.cc)
+# The planner in shadow mode over the shipped logs (xcv-model shadow).
+xcv_add_lib_test(shadow_test xcv::offline offline/shadow_test.cc)
 # Closed-loop evaluation of the planner in the simulator (issue 6).
 xcv_add_lib_test(evaluation_test xcv::sim sim/evaluation_test.cc)
 

@@ -18,6 +18,7 @@ add_library(xcv_offline
   src/identify.cc
   src/force_trace.cc
   src/train.cc
+  src/shadow.cc
 )
 add_library(xcv::offline ALIAS xcv_offline)
 target_include_directories(xcv_offline PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -108,6 +108,14 @@ case $group in
       --draft draft.json --machine bad_com.json -o new/m.json
     expect 1 "bad_relief.json: hydraulics.main_relief_pressure: must be < 1e+08 Pa" xcv-model \
       build --draft draft.json --machine bad_relief.json -o new/m.json
+    # Shadow mode: outputs that name an input, a log that is not one, a bad entry height.
+    expect 1 "-o: model.json is an input (model)" xcv-model shadow model.json logs -o model.json
+    expect 1 "--traces: logs/dig_flat_s1.h5 is an input (logs)" xcv-model shadow model.json \
+      logs -o new/r.json --traces logs/dig_flat_s1.h5
+    expect 1 "machine.json" xcv-model shadow model.json machine.json -o new/r.json
+    expect 1 "draft.json" xcv-model shadow draft.json logs -o new/r.json
+    expect 2 "--entry-height: Value 2 not in range" xcv-model shadow model.json logs \
+      -o new/r.json --entry-height 2
     ;;
   identify)
     id=(--logs logs/excitation.h5 --machine machine.json -q)

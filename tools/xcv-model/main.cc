@@ -1,4 +1,5 @@
-// xcv-model: check a model file, or build one from a draft and a machine config.
+// xcv-model: check a model file, build one from a draft and a machine config, or run its
+// planner in shadow mode over recorded dig logs.
 #include <cstdio>
 #include <string>
 
@@ -7,6 +8,7 @@
 #include "xcv/machine_config.h"
 #include "xcv/model_file.h"
 #include "xcv/offline/model_draft.h"
+#include "xcv/offline/shadow.h"
 #include "xcv/offline/tool_checks.h"
 
 #include "command_line.h"
@@ -102,7 +104,58 @@ int main(int argc, char** argv) {
   build->add_option("--machine", machine_path, "machine config JSON")->capture_default_str();
   build->add_option("-o,--out", out_path, "model file to write")->required();
 
+  xcv::offline::ShadowRequest shadow_req;
+  shadow_req.report = "out/shadow_report.json";
+  bool nominal = false, angle_rates = false, quiet = false;
+  CLI::App* shadow = app.add_subcommand(
+      "shadow",
+      "Run the model's on-board planner in shadow mode over the dig cycles of xcv-log files\n"
+      "(recorded on the machine, or xcv-sim's): Begin from each cycle's scan where the logged\n"
+      "tooth enters the planner's ground, then a Step on every later logged sample, without\n"
+      "commanding anything. Reports per cycle T, the start point against the expert's tooth,\n"
+      "how the dig ended (done, or the first fault or retreat with its reason and the sample's\n"
+      "values), the observer's force against F_th and the step time on this computer. The\n"
+      "planner is not in control: its targets leave the expert's path\n"
+      "(docs/shadow_mode.md). Faults are findings, not errors: exit 0 if every cycle ran.");
+  shadow->add_option("model", shadow_req.model_path, "model file")->required();
+  shadow->add_option("logs", shadow_req.logs, "dig log files (xcv-log v1) or directories of logs")
+      ->required();
+  shadow->add_option("-o,--output", shadow_req.report, "JSON report to write (\"\" for none)")
+      ->capture_default_str();
+  shadow->add_option("--traces", shadow_req.traces,
+                     "HDF5 file of the planner's output per sample (none if empty)");
+  shadow->add_flag("--nominal", nominal, "modulation off (default: on, as the model says)");
+  shadow->add_flag("--angle-rates", angle_rates,
+                   "rates from central differences of the logged angles even if the log has "
+                   "gyro rates");
+  shadow
+      ->add_option("--entry-height", shadow_req.options.entry_height,
+                   "Begin where the tooth is first at most this far above the scanned ground [m]")
+      ->capture_default_str()
+      ->check(CLI::Range(-1.0, 1.0));
+  shadow->add_flag("-q,--quiet", quiet, "no progress lines");
+
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
+
+  if (*shadow) {
+    shadow_req.options.modulation = !nominal;
+    shadow_req.options.use_logged_rates = !angle_rates;
+    if (!quiet) {
+      shadow_req.progress = [](const std::string& line) {
+        std::printf("xcv-model shadow: %s\n", line.c_str());
+        std::fflush(stdout);
+      };
+    }
+    xcv::offline::ShadowResult result;
+    const xcv::Status st = xcv::offline::RunShadow(shadow_req, &result);
+    if (!st.ok()) return Fail(st);
+    std::printf(
+        "xcv-model shadow: %zu dig cycles, %d begun: %d done, %d faults, %d retreats, %d still "
+        "digging at the log's end\n",
+        result.cycles.size(), result.begun, result.done, result.faults, result.retreats,
+        result.unfinished);
+    return 0;
+  }
 
   if (*check) {
     xcv::Model model;

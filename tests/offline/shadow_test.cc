@@ -1,0 +1,287 @@
+// Tests of the planner's shadow mode over logged digs (xcv/offline/shadow.h), with the shipped
+// model on the shipped logs:
+//  - every dig begins where the logged tooth first reaches the planner's ground (brute force
+//    over the samples), runs its 800 steps and ends done; the force the planner's observer
+//    sees agrees with the simulator's truth/soil_force (MuJoCo's contact force, not the
+//    observer's model) and, once the restart has decayed, with the offline observer replay
+//    (xcv/offline/force_trace.h, which feeds MomentumObserver itself) sample by sample;
+//  - a damaged sample inside the dig ends it at that sample with the reason the planner's
+//    checks give it, and a force beyond retreat_factor x F_th retreats at the first sample
+//    above it;
+//  - cycles without a scan or without an entry are skipped with the reason, excitation cycles
+//    listed; the report and traces are written atomically and name what they hold.
+// Figures are printed (grep "shadow:").
+#include "xcv/offline/shadow.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "xcv/json_io.h"
+#include "xcv/model_file.h"
+#include "xcv/offline/force_trace.h"
+#include "xcv/offline/log.h"
+
+#include "support/shipped_machine.h"
+#include "support/temp_dir.h"
+
+namespace xcv::offline {
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::string kModel = XCV_SOURCE_DIR "/models/dx380lc.json";
+
+const Model& ShippedModel() {
+  static const Model model = [] {
+    Model m;
+    const Status st = ReadModel(kModel, &m);
+    EXPECT_TRUE(st.ok()) << st.ToString();
+    return m;
+  }();
+  return model;
+}
+
+// A planner of the shipped model, set up once.
+Planner& ShippedPlanner() {
+  static const std::unique_ptr<Planner> planner = [] {
+    auto p = std::make_unique<Planner>();
+    const Status st = p->Init(ShippedModel());
+    EXPECT_TRUE(st.ok()) << st.ToString();
+    return p;
+  }();
+  return *planner;
+}
+
+LogCycle ShippedCycle(const std::string& file, const std::string& id) {
+  LogCycle c;
+  const Status st = ReadLogCycle(testing::ShippedLog(file), id, ShippedModel().machine, &c);
+  EXPECT_TRUE(st.ok()) << st.ToString();
+  return c;
+}
+
+ShadowCycle Shadow(const LogCycle& cycle, const ShadowOptions& options = {}) {
+  ShadowCycle s;
+  const Status st = ShadowCycleRun(options, cycle, &ShippedPlanner(), &s);
+  EXPECT_TRUE(st.ok()) << st.ToString();
+  return s;
+}
+
+TEST(Shadow, ShippedDigsBeginAtTheEntryRunTheirPlanAndSeeTheTrueForce) {
+  std::vector<std::string> files;
+  ASSERT_TRUE(ExpandLogInputs({XCV_SOURCE_DIR "/data/logs"}, &files).ok());
+  const Model& model = ShippedModel();
+  const Kinematics kin(model.machine);
+  int cycles = 0;
+  double worst_truth = 0.0, worst_replay = 0.0;
+  for (const std::string& path : files) {
+    std::vector<LogCycleInfo> infos;
+    ASSERT_TRUE(ListLogCycles(path, &infos).ok());
+    for (const LogCycleInfo& info : infos) {
+      if (info.kind != "dig") continue;
+      LogCycle c;
+      ASSERT_TRUE(ReadLogCycle(path, info.id, model.machine, &c).ok());
+      const ShadowCycle s = Shadow(c);
+      SCOPED_TRACE(info.id);
+      ++cycles;
+      ASSERT_EQ(s.begin_state, PlannerState::kDigging) << PlannerReasonName(s.begin_reason);
+      EXPECT_EQ(s.end_state, PlannerState::kDone) << PlannerReasonName(s.end_reason);
+      EXPECT_EQ(s.steps, model.trajectory.dmp.NominalSteps());
+      EXPECT_EQ(s.end_index - s.begin_index, s.steps);
+      EXPECT_TRUE(s.task_in_range);
+      // The entry, by brute force on the planner's ground of this scan (the planner still holds
+      // it: the bucket schedule does not carve).
+      const TerrainProfile& ground = ShippedPlanner().profile();
+      int entry = -1;
+      for (std::size_t k = 0; k < c.size() && entry < 0; ++k) {
+        const Vec3 q = kin.Forward(c.joint_angle.row(static_cast<Eigen::Index>(k)).transpose());
+        if (q.y() <= ground.Height(q.x())) entry = static_cast<int>(k);
+      }
+      EXPECT_EQ(s.begin_index, entry);
+      EXPECT_DOUBLE_EQ(s.begin_time, c.time[static_cast<std::size_t>(entry)]);
+      // MuJoCo's contact force: the observer's figure over the digs is 3.1 % of the peak.
+      EXPECT_GT(s.truth_rms_percent, 0.0);
+      EXPECT_LT(s.truth_rms_percent, 5.0);
+      worst_truth = std::max(worst_truth, s.truth_rms_percent);
+      // The offline replay with the model's observer from sample 0; the planner's restarted at
+      // Begin, which has decayed (gain 2 pi 5 1/s) 1.5 s later.
+      ReplayOptions ro;
+      ro.observer = model.observer;
+      ForceTrace trace;
+      ASSERT_TRUE(ReplayObserver(model.machine, model.dynamics, ro, c, &trace).ok());
+      int compared = 0;
+      for (std::size_t i = 0; i < s.time.size(); ++i) {
+        if (s.time[i] < s.begin_time + 1.5) continue;
+        const std::size_t k = static_cast<std::size_t>(s.begin_index) + i;
+        ASSERT_DOUBLE_EQ(trace.time[k], s.time[i]);
+        const double d = std::abs(trace.f_xcv[k] - s.f_xcv[i]);
+        worst_replay = std::max(worst_replay, d);
+        EXPECT_LT(d, 1e-6) << "sample " << k;
+        ++compared;
+      }
+      EXPECT_GT(compared, 600);
+      // The traces: one row per sample from Begin to the end.
+      EXPECT_EQ(s.time.size(), static_cast<std::size_t>(s.steps + 1));
+      EXPECT_EQ(s.tooth_measured.rows(), s.steps + 1);
+      EXPECT_EQ(s.tip_target.rows(), s.steps + 1);
+      EXPECT_NEAR(s.tooth_measured(0, 0), s.tooth.x(), 1e-12);
+      EXPECT_GT(s.f_peak, s.f_threshold);  // the experts press past their plateau
+      EXPECT_LT(s.f_peak, model.planner.retreat_factor * s.f_threshold);
+    }
+  }
+  EXPECT_EQ(cycles, 18);
+  std::printf(
+      "shadow: %d shipped digs done, force vs truth RMS <= %.2f %% of peak, vs the "
+      "offline replay <= %.1e\n",
+      cycles, worst_truth, worst_replay);
+}
+
+// A shipped dig damaged at sample `k` by `damage`, shadowed.
+template <typename Damage>
+ShadowCycle DamagedAt(int k, Damage damage) {
+  LogCycle c = ShippedCycle("dig_slope20_s1.h5", "slope20_s1_r1");
+  damage(&c, static_cast<Eigen::Index>(k));
+  return Shadow(c);
+}
+
+TEST(Shadow, ADamagedSampleEndsTheDigThereWithItsReason) {
+  const ShadowCycle clean = Shadow(ShippedCycle("dig_slope20_s1.h5", "slope20_s1_r1"));
+  ASSERT_EQ(clean.end_state, PlannerState::kDone);
+  const int k = clean.begin_index + 300;
+  struct Case {
+    const char* what;
+    PlannerReason reason;
+    void (*damage)(LogCycle*, Eigen::Index);
+  };
+  const Case cases[] = {
+      {"NaN pressure", PlannerReason::kNotFinite,
+       [](LogCycle* c, Eigen::Index i) {
+         c->cylinder_pressure(i, 3) = std::numeric_limits<double>::quiet_NaN();
+       }},
+      {"pressure of 1 GPa", PlannerReason::kPressureOutOfRange,
+       [](LogCycle* c, Eigen::Index i) { c->cylinder_pressure(i, 0) = 1e9; }},
+      {"boom gyro 50 rad/s", PlannerReason::kRateOutOfRange,
+       [](LogCycle* c, Eigen::Index i) { c->joint_velocity(i, 0) = 50.0; }},
+      {"bucket angle 3 rad off", PlannerReason::kAngleOutOfRange,
+       [](LogCycle* c, Eigen::Index i) { c->joint_angle(i, 2) += 3.0; }},
+      {"0.2 s lost", PlannerReason::kStaleInput,
+       [](LogCycle* c, Eigen::Index i) {
+         for (auto j = static_cast<std::size_t>(i); j < c->size(); ++j) c->time[j] += 0.2;
+       }},
+  };
+  for (const Case& cs : cases) {
+    SCOPED_TRACE(cs.what);
+    const ShadowCycle s = DamagedAt(k, cs.damage);
+    EXPECT_EQ(s.begin_index, clean.begin_index);
+    EXPECT_EQ(s.end_state, PlannerState::kFault);
+    EXPECT_EQ(s.end_reason, cs.reason) << PlannerReasonName(s.end_reason);
+    EXPECT_EQ(s.end_index, k);
+    EXPECT_EQ(s.steps, k - s.begin_index);
+    EXPECT_EQ(s.time.size(), static_cast<std::size_t>(s.steps + 1));
+  }
+  // The fault names the sample's values.
+  const ShadowCycle s = DamagedAt(k, cases[0].damage);
+  EXPECT_TRUE(std::isnan(s.end_sample.pressure[3]));
+  EXPECT_EQ(s.end_sample.pressure[0], ShippedCycle("dig_slope20_s1.h5", "slope20_s1_r1")
+                                          .cylinder_pressure(static_cast<Eigen::Index>(k), 0));
+}
+
+TEST(Shadow, AForceBeyondTheRetreatLevelRetreatsAtTheFirstSampleAboveIt) {
+  // From sample k on, the arm's head-side pressure reads 12 MPa more: to the observer an
+  // external torque on the arm, a force at the tooth that grows at its bandwidth.
+  const ShadowCycle clean = Shadow(ShippedCycle("dig_flat_s1.h5", "flat_s1_r1"));
+  const int k = clean.begin_index + 200;
+  LogCycle c = ShippedCycle("dig_flat_s1.h5", "flat_s1_r1");
+  for (Eigen::Index i = k; i < c.joint_angle.rows(); ++i) c.cylinder_pressure(i, 2) += 12e6;
+  const ShadowCycle s = Shadow(c);
+  ASSERT_EQ(s.end_state, PlannerState::kRetreat) << PlannerReasonName(s.end_reason);
+  EXPECT_EQ(s.end_reason, PlannerReason::kForceLimit);
+  EXPECT_GT(s.end_index, k);
+  const double level = ShippedModel().planner.retreat_factor * s.f_threshold;
+  EXPECT_GT(s.f_xcv.back(), level);
+  for (std::size_t i = 0; i + 1 < s.f_xcv.size(); ++i) ASSERT_LE(s.f_xcv[i], level) << i;
+  std::printf(
+      "shadow: +12 MPa on the arm head from t = %.2f s: retreat at t = %.2f s, F_xcv "
+      "%.2f against %.2f\n",
+      c.time[static_cast<std::size_t>(k)], s.end_time, s.f_xcv.back(), level);
+}
+
+TEST(Shadow, CyclesItCannotBeginAreSkippedWithTheReason) {
+  LogCycle c = ShippedCycle("dig_flat_s1.h5", "flat_s1_r1");
+  LogCycle no_scan = c;
+  no_scan.terrain_scan.resize(0, 3);
+  ShadowCycle s = Shadow(no_scan);
+  EXPECT_EQ(s.begin_index, -1);
+  EXPECT_NE(s.skipped.find("no terrain_scan"), std::string::npos) << s.skipped;
+  // The whole log 3 m higher than its scan: the tooth stays above the ground.
+  LogCycle high = c;
+  high.terrain_scan.col(1).array() -= 3.0;
+  s = Shadow(high);
+  EXPECT_EQ(s.begin_index, -1);
+  EXPECT_NE(s.skipped.find("never reaches"), std::string::npos) << s.skipped;
+  // A scan with nothing in it the task extraction can use: Begin's own fault.
+  LogCycle sky = c;
+  sky.terrain_scan.resize(5, 3);
+  sky.terrain_scan.setConstant(40.0);
+  s = Shadow(sky);
+  EXPECT_EQ(s.begin_index, 0);
+  EXPECT_EQ(s.begin_state, PlannerState::kFault);
+  EXPECT_EQ(s.begin_reason, PlannerReason::kScanUnusable);
+  EXPECT_EQ(s.steps, 0);
+  // An excitation cycle is not a dig.
+  LogCycle exc = c;
+  exc.kind = "excitation";
+  ShadowCycle out;
+  EXPECT_EQ(ShadowCycleRun({}, exc, &ShippedPlanner(), &out).code(), StatusCode::kInvalidArgument);
+  ShadowOptions bad;
+  bad.entry_height = 2.0;
+  EXPECT_EQ(ShadowCycleRun(bad, c, &ShippedPlanner(), &out).code(), StatusCode::kInvalidArgument);
+}
+
+TEST(Shadow, RunWritesTheReportAndTracesAndRefusesOutputsOverInputs) {
+  const std::string dir = testing::TestTempDir("shadow_test");
+  ShadowRequest req;
+  req.model_path = kModel;
+  req.logs = {testing::ShippedLog("dig_flat_s1.h5"), testing::ShippedLog("excitation.h5")};
+  req.report = dir + "/report.json";
+  req.traces = dir + "/traces.h5";
+  ShadowResult res;
+  ASSERT_TRUE(RunShadow(req, &res).ok());
+  EXPECT_EQ(res.cycles.size(), 3u);
+  EXPECT_EQ(res.done, 3);
+  EXPECT_FALSE(res.skipped.empty());
+  std::string text;
+  Json report;
+  ASSERT_TRUE(ReadTextFile(req.report, &text).ok());
+  ASSERT_TRUE(ParseJson(text, req.report, &report).ok());
+  EXPECT_EQ(report.at("format"), kShadowReportFormat);
+  EXPECT_EQ(report.at("cycles").size(), 3u);
+  EXPECT_EQ(report.at("cycles")[0].at("name"), "dig_flat_s1.h5:flat_s1_r1");
+  EXPECT_EQ(report.at("cycles")[0].at("end").at("state"), "done");
+  EXPECT_EQ(report.at("summary").at("done"), 3);
+  EXPECT_TRUE(fs::exists(req.traces));
+  // An output that names an input: refused before any work, nothing written.
+  ShadowRequest over = req;
+  over.report = dir + "/new.json";
+  over.traces = testing::ShippedLog("dig_flat_s1.h5");
+  const Status st = RunShadow(over, nullptr);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("--traces"), std::string::npos) << st.message();
+  EXPECT_FALSE(fs::exists(over.report));
+  // Only excitation: nothing to shadow.
+  over = req;
+  over.logs = {testing::ShippedLog("excitation.h5")};
+  over.report = dir + "/none.json";
+  over.traces.clear();
+  EXPECT_EQ(RunShadow(over, nullptr).code(), StatusCode::kNotFound);
+  EXPECT_FALSE(fs::exists(over.report));
+}
+
+}  // namespace
+}  // namespace xcv::offline
