@@ -6,7 +6,8 @@
 #   4. xcv-export           one model file (JSON + constexpr C++ header)   -> out/model.json, .h
 #   5. xcv-model shadow     the planner over the expert digs, not in control -> out/shadow_report.json
 #   6. xcv-eval             closed loop in the simulator over the suite    -> out/eval_report.json
-#   7. plots                out/training_demos.png, out/training_unseen.png, out/eval_*.png
+#   7. plots                out/training_demos.png, out/training_unseen.png, out/eval_*.png,
+#                           out/shadow_force.png, out/shadow_paths.png
 # Reports: out/identify_report.json, out/train_report.json, out/shadow_report.json,
 # out/eval_report.json.
 # The shipped model models/dx380lc.json is what this job writes to out/model.json
@@ -53,12 +54,14 @@ echo "== 4/7 export the model"
 "$t/xcv-export" --trajectory "$out"/trajectory.json --dynamics "$out"/dynamics.json \
   -o "$out"/model.json --header "$out"/model.h
 echo "== 5/7 the planner in shadow mode over the expert digs (sensor checks, force, step time)"
-"$t/xcv-model" shadow "$out"/model.json data/logs -o "$out"/shadow_report.json
+"$t/xcv-model" shadow "$out"/model.json data/logs -o "$out"/shadow_report.json \
+  --traces "$out"/shadow_traces.h5
 echo "== 6/7 evaluate in closed loop"
 "$t/xcv-eval" --model "$out"/model.json -o "$out"/eval_report.json --traces "$out"/eval_traces.h5 "$@"
 echo "== 7/7 plots"
 /usr/bin/python3 scripts/plot_training.py "$out"/training_set.h5 -o "$out"
 /usr/bin/python3 scripts/plot_eval.py "$out"/eval_traces.h5 -o "$out"/eval
+/usr/bin/python3 scripts/plot_shadow.py "$out"/shadow_traces.h5 -o "$out"/shadow
 if [[ $ship == 1 ]]; then
   cp "$out"/model.json models/dx380lc.json
   cp "$out"/model.h models/dx380lc.h

@@ -79,7 +79,7 @@ TEST(Shadow, ShippedDigsBeginAtTheEntryRunTheirPlanAndSeeTheTrueForce) {
   const Model& model = ShippedModel();
   const Kinematics kin(model.machine);
   int cycles = 0;
-  double worst_truth = 0.0, worst_replay = 0.0;
+  double worst_truth = 0.0, worst_replay = 0.0, worst_path = 0.0;
   for (const std::string& path : files) {
     std::vector<LogCycleInfo> infos;
     ASSERT_TRUE(ListLogCycles(path, &infos).ok());
@@ -131,6 +131,12 @@ TEST(Shadow, ShippedDigsBeginAtTheEntryRunTheirPlanAndSeeTheTrueForce) {
       EXPECT_EQ(s.tooth_measured.rows(), s.steps + 1);
       EXPECT_EQ(s.tip_target.rows(), s.steps + 1);
       EXPECT_NEAR(s.tooth_measured(0, 0), s.tooth.x(), 1e-12);
+      // The plan on this scan against the expert's dig: xcv-train's in-soil error of the demos
+      // is 0.05 m, measured here 0.03-0.25 m RMS (in space).
+      EXPECT_GT(s.plan_path_rms, 0.0);
+      EXPECT_LT(s.plan_path_rms, 0.3);
+      EXPECT_LE(s.plan_path_rms, s.plan_path_max);
+      worst_path = std::max(worst_path, s.plan_path_rms);
       EXPECT_GT(s.f_peak, s.f_threshold);  // the experts press past their plateau
       EXPECT_LT(s.f_peak, model.planner.retreat_factor * s.f_threshold);
     }
@@ -138,8 +144,26 @@ TEST(Shadow, ShippedDigsBeginAtTheEntryRunTheirPlanAndSeeTheTrueForce) {
   EXPECT_EQ(cycles, 18);
   std::printf(
       "shadow: %d shipped digs done, force vs truth RMS <= %.2f %% of peak, vs the "
-      "offline replay <= %.1e\n",
-      cycles, worst_truth, worst_replay);
+      "offline replay <= %.1e, the plan from the expert's path <= %.3f m RMS\n",
+      cycles, worst_truth, worst_replay, worst_path);
+}
+
+TEST(Shadow, DistanceToPathIsTheNearestPointOfThePolyline) {
+  // An L: (0, 0) -> (2, 0) -> (2, 1).
+  LogMatrixX2 path(3, 2);
+  path << 0.0, 0.0, 2.0, 0.0, 2.0, 1.0;
+  EXPECT_DOUBLE_EQ(DistanceToPath(Vec2(1.0, 0.5), path), 0.5);   // above the first leg
+  EXPECT_DOUBLE_EQ(DistanceToPath(Vec2(1.0, -0.3), path), 0.3);  // below it
+  EXPECT_DOUBLE_EQ(DistanceToPath(Vec2(1.8, 0.5), path), 0.2);   // nearer the second leg
+  EXPECT_DOUBLE_EQ(DistanceToPath(Vec2(-3.0, 4.0), path), 5.0);  // beyond the first end
+  EXPECT_DOUBLE_EQ(DistanceToPath(Vec2(5.0, 5.0), path), 5.0);   // beyond the last end
+  EXPECT_DOUBLE_EQ(DistanceToPath(Vec2(2.0, 0.5), path), 0.0);   // on it
+  EXPECT_NEAR(DistanceToPath(Vec2(3.0, -1.0), path), std::sqrt(2.0), 1e-15);  // the corner
+  // One point; a repeated point (a zero-length segment).
+  EXPECT_DOUBLE_EQ(DistanceToPath(Vec2(3.0, 4.0), path.topRows(1)), 5.0);
+  LogMatrixX2 still(2, 2);
+  still << 1.0, 1.0, 1.0, 1.0;
+  EXPECT_DOUBLE_EQ(DistanceToPath(Vec2(4.0, 5.0), still), 5.0);
 }
 
 // A shipped dig damaged at sample `k` by `damage`, shadowed.

@@ -31,8 +31,8 @@ PlannerInput SampleAt(const LogCycle& c, const LogMatrixX3& rates, std::size_t k
 }
 
 // Row `row` of the traces: the planner's output at `time` with the logged tooth.
-void Record(const PlannerOutput& o, double time, const Vec2& tooth, Eigen::Index row,
-            ShadowCycle* s) {
+void Record(const PlannerOutput& o, const NominalPlan& plan, double time, const Vec2& tooth,
+            Eigen::Index row, ShadowCycle* s) {
   s->time.push_back(time);
   s->state.push_back(static_cast<long long>(o.state));
   s->reason.push_back(static_cast<long long>(o.reason));
@@ -40,6 +40,8 @@ void Record(const PlannerOutput& o, double time, const Vec2& tooth, Eigen::Index
   s->f_modulation.push_back(o.f_modulation);
   s->tip_target.row(row) = o.tip_target.transpose();
   s->tooth_measured.row(row) = tooth.transpose();
+  s->plan.row(row) =
+      plan.position[static_cast<std::size_t>(std::clamp(o.step, 0, plan.steps))].transpose();
 }
 
 double Median(std::vector<double> v) {
@@ -65,12 +67,13 @@ std::string EndText(const ShadowCycle& s) {
 }
 
 // The traces file of RunShadow (see shadow.h).
-Status WriteShadowTraces(const std::string& path, const std::string& model_path,
+Status WriteShadowTraces(const std::string& path, const std::string& model_path, const Model& model,
                          const std::vector<ShadowCycle>& cycles) {
   H5Tree tree;
   tree.SetAttribute("", "format", "xcv-shadow-traces");
   tree.SetAttribute("", "version", 1LL);
   tree.SetAttribute("", "model", model_path);
+  tree.SetAttribute("", "retreat_factor", model.planner.retreat_factor);
   for (std::size_t i = 0; i < cycles.size(); ++i) {
     const ShadowCycle& s = cycles[i];
     const std::string g = Format("cycles/%03zu", i);
@@ -78,6 +81,9 @@ Status WriteShadowTraces(const std::string& path, const std::string& model_path,
     tree.SetAttribute(g, "terrain", s.terrain);
     tree.SetAttribute(g, "skipped", s.skipped);
     if (s.time.empty()) continue;
+    tree.SetAttribute(g, "f_threshold", s.f_threshold);
+    tree.SetAttribute(g, "end_state", PlannerStateName(s.end_state));
+    tree.SetAttribute(g, "end_reason", PlannerReasonName(s.end_reason));
     tree.AddVector(g + "/time", s.time);
     tree.AddIntVector(g + "/state", s.state);
     tree.AddIntVector(g + "/reason", s.reason);
@@ -85,11 +91,24 @@ Status WriteShadowTraces(const std::string& path, const std::string& model_path,
     tree.AddVector(g + "/f_modulation", s.f_modulation);
     tree.AddMatrix(g + "/tip_target", s.tip_target);
     tree.AddMatrix(g + "/tooth_measured", s.tooth_measured);
+    tree.AddMatrix(g + "/plan", s.plan);
   }
   return tree.Write(path);
 }
 
 }  // namespace
+
+double DistanceToPath(const Vec2& p, const Eigen::Ref<const LogMatrixX2>& path) {
+  double best = (path.row(0).transpose() - p).norm();
+  for (Eigen::Index i = 0; i + 1 < path.rows(); ++i) {
+    const Vec2 a = path.row(i).transpose();
+    const Vec2 ab = path.row(i + 1).transpose() - a;
+    const double len2 = ab.squaredNorm();
+    const double t = len2 > 0.0 ? std::clamp((p - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+    best = std::min(best, (a + t * ab - p).norm());
+  }
+  return best;
+}
 
 bool ShadowOptions::IsValid(std::string* why) const {
   if (!(entry_height >= -1.0 && entry_height <= 1.0)) {
@@ -183,7 +202,9 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
   const auto rows = static_cast<Eigen::Index>(cycle.size() - entry);
   s.tip_target.resize(rows, 2);
   s.tooth_measured.resize(rows, 2);
-  Record(o, s.begin_time, s.tooth, 0, &s);
+  s.plan.resize(rows, 2);
+  const NominalPlan& plan = planner->nominal();
+  Record(o, plan, s.begin_time, s.tooth, 0, &s);
 
   const bool truth = cycle.truth.soil_force.rows() == static_cast<Eigen::Index>(cycle.size());
   double truth_peak = 0.0, truth_sq = 0.0;
@@ -195,7 +216,7 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
     const auto t1 = std::chrono::steady_clock::now();
     step_us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
     ++s.steps;
-    Record(o, in.time, tooth_at(k), static_cast<Eigen::Index>(k - entry), &s);
+    Record(o, plan, in.time, tooth_at(k), static_cast<Eigen::Index>(k - entry), &s);
     s.end_index = static_cast<int>(k);
     s.end_time = in.time;
     s.end_state = o.state;
@@ -223,6 +244,21 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
   }
   s.tip_target.conservativeResize(s.end_index - s.begin_index + 1, 2);
   s.tooth_measured.conservativeResize(s.end_index - s.begin_index + 1, 2);
+  s.plan.conservativeResize(s.end_index - s.begin_index + 1, 2);
+  if (s.begin_state == PlannerState::kDigging) {
+    // The expert's path from Begin to the end of the log (the traces stop at the end state).
+    LogMatrixX2 expert(rows, 2);
+    for (Eigen::Index i = 0; i < rows; ++i) {
+      expert.row(i) = tooth_at(entry + static_cast<std::size_t>(i)).transpose();
+    }
+    double sq = 0.0;
+    for (int k = 0; k <= plan.steps; ++k) {
+      const double d = DistanceToPath(plan.position[static_cast<std::size_t>(k)], expert);
+      sq += d * d;
+      s.plan_path_max = std::max(s.plan_path_max, d);
+    }
+    s.plan_path_rms = std::sqrt(sq / (plan.steps + 1));
+  }
   s.step_median_us = Median(step_us);
   s.step_max_us = step_us.empty() ? 0.0 : *std::max_element(step_us.begin(), step_us.end());
   *out = std::move(s);
@@ -249,6 +285,8 @@ Json ShadowReportToJson(const ShadowRequest& req, const Model& model, const Shad
                     {"start", Pair(s.start)},
                     {"tooth", Pair(s.tooth)},
                     {"start_distance", (s.start - s.tooth).norm()},
+                    {"plan_path_rms", s.plan_path_rms},
+                    {"plan_path_max", s.plan_path_max},
                     {"plan_cut_area", s.plan_cut_area},
                     {"plan_deepening", s.plan_deepening}};
       c["end"] = {{"index", s.end_index},
@@ -348,10 +386,11 @@ Status RunShadow(const ShadowRequest& req, ShadowResult* result) {
       } else {
         ++res.begun;
         line += Format(
-            "T (%.1f deg, %.2f m)%s, begin at t = %.2f s %.2f m from p0(T); %s after %d steps; "
+            "T (%.1f deg, %.2f m)%s, begin at t = %.2f s %.2f m from p0(T), plan %.2f m RMS "
+            "from the expert's path; %s after %d steps; "
             "F_xcv peak %.2f F_th, %.2f s above; step median %.1f us, max %.0f us",
             s.task.slope * 57.29577951308232, s.task.depth, s.task_in_range ? "" : " out of range",
-            s.begin_time, (s.start - s.tooth).norm(), EndText(s).c_str(), s.steps,
+            s.begin_time, (s.start - s.tooth).norm(), s.plan_path_rms, EndText(s).c_str(), s.steps,
             s.f_threshold > 0.0 ? s.f_peak / s.f_threshold : 0.0, s.above_time, s.step_median_us,
             s.step_max_us);
       }
@@ -374,7 +413,7 @@ Status RunShadow(const ShadowRequest& req, ShadowResult* result) {
     say("wrote " + req.report);
   }
   if (!req.traces.empty()) {
-    XCV_RETURN_IF_ERROR(WriteShadowTraces(req.traces, req.model_path, res.cycles));
+    XCV_RETURN_IF_ERROR(WriteShadowTraces(req.traces, req.model_path, model, res.cycles));
     say("wrote " + req.traces);
   }
   if (result != nullptr) *result = std::move(res);

@@ -85,6 +85,11 @@ struct ShadowCycle {
   /// them (-1: the log has no truth).
   double truth_rms_percent = -1.0;
 
+  /// The nominal plan on this scan (every point, Begin to tau) against what the expert dug:
+  /// RMS and largest distance of a plan point to the logged tooth's path from Begin to the
+  /// log's end (DistanceToPath; in space, not in time) [m]. 0 if not begun.
+  double plan_path_rms = 0.0, plan_path_max = 0.0;
+
   double step_median_us = 0.0, step_max_us = 0.0;  ///< wall time of Step [us]
 
   /// Traces from begin_index to end_index (n = end_index - begin_index + 1): the planner's
@@ -94,7 +99,14 @@ struct ShadowCycle {
   std::vector<double> f_xcv, f_modulation;  ///< [n] [-]
   LogMatrixX2 tip_target;                   ///< [n,2] the planner's tooth target [m]
   LogMatrixX2 tooth_measured;               ///< [n,2] the logged tooth [m]
+  /// [n,2] the nominal plan's point at the DMP step of the row (Planner::nominal(), deepening
+  /// included): where the plan, unmodulated, would have the tooth [m]
+  LogMatrixX2 plan;
 };
+
+/// Distance [m] from `p` to the polyline through the rows of `path` (frame O [m], at least one
+/// row; one row: the distance to that point).
+double DistanceToPath(const Vec2& p, const Eigen::Ref<const LogMatrixX2>& path);
 
 /// Runs `planner` (Init with the model already done) over `cycle` as the file comment says and
 /// fills `*out` (replaced). Only the shapes of the cycle are checked (N >= 2 rows of time,
@@ -126,8 +138,9 @@ struct ShadowResult {
 /// or a pressure above the relief reaches the planner's checks instead of failing the read), runs
 /// each through the planner and writes the report ("xcv-shadow-report" v1: options, per cycle
 /// the fields of ShadowCycle without traces, a summary) and the traces (HDF5 through H5Tree:
-/// cycles/<k>/{time, state, reason, f_xcv, f_modulation, tip_target, tooth_measured} with the
-/// cycle's name and terrain as attributes), both atomically. Errors (nothing written): the
+/// cycles/<k>/{time, state, reason, f_xcv, f_modulation, tip_target, tooth_measured, plan} with the
+/// cycle's name, terrain, skipped, f_threshold, end_state and end_reason as attributes, the
+/// model's retreat_factor on the root), both atomically. Errors (nothing written): the
 /// checks of CheckOutputPaths and PrepareOutputFile before any work, the model's or a log's
 /// error, no dig cycle at all (kNotFound).
 Status RunShadow(const ShadowRequest& req, ShadowResult* result);
