@@ -2,7 +2,8 @@
 """Shared helpers for the xcv Python scripts (not a tool itself).
 
 - repo_root(): the repository root, found from this file's location.
-- atomic_write_text()/atomic_write_bytes(): temp file in the target directory + os.replace.
+- atomic_write_text()/atomic_write_bytes(): temp file in the target directory + os.replace;
+  save_figure(): a matplotlib figure as PNG through atomic_write_bytes.
 - dumps_json(): JSON text with full double precision (repr round-trips), numeric arrays kept on
   one line so weight matrices stay readable; NaN/Inf are refused.
 - build_torch_mlp(), mlp_to_dict(), mlp_forward_numpy(): the 3 -> 64 -> 16 -> 2 network and
@@ -71,6 +72,18 @@ def atomic_write_bytes(path, data):
         except OSError:
             pass
         raise
+
+
+def save_figure(fig, path, dpi=110):
+    """Writes the matplotlib figure `fig` to `path` as PNG atomically, closes it, says so."""
+    import io
+
+    import matplotlib.pyplot as plt
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+    print("wrote", path)
 
 
 def atomic_write_text(path, text):

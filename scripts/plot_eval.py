@@ -16,7 +16,6 @@ Files are written atomically.
 """
 
 import argparse
-import io
 import os
 import sys
 
@@ -28,7 +27,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _xcv_py import atomic_write_bytes  # noqa: E402
+from _xcv_py import save_figure  # noqa: E402
 
 MODES = ("nominal", "modulated")
 
@@ -36,14 +35,6 @@ MODES = ("nominal", "modulated")
 def rounds_of(group):
     names = [k for k in group.keys() if k.startswith("round_")]
     return sorted(names, key=lambda k: int(k.split("_")[1]))
-
-
-def save(fig, path):
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
-    print("wrote", path)
 
 
 def plot_rounds(name, case, path):
@@ -79,7 +70,7 @@ def plot_rounds(name, case, path):
     axes[0].set_ylabel("y [m]")
     axes[0].legend(fontsize=7, loc="upper left")
     fig.tight_layout()
-    save(fig, path)
+    save_figure(fig, path)
 
 
 def plot_force(name, case, path):
@@ -122,7 +113,7 @@ def plot_force(name, case, path):
         ax.legend(fontsize=7, loc="upper left")
     axes[-1][0].set_xlabel("t since Begin [s]")
     fig.tight_layout()
-    save(fig, path)
+    save_figure(fig, path)
 
 
 def main():

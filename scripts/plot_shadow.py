@@ -16,7 +16,6 @@ Files are written atomically.
 """
 
 import argparse
-import io
 import math
 import os
 import sys
@@ -28,19 +27,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _xcv_py import atomic_write_bytes  # noqa: E402
+from _xcv_py import save_figure  # noqa: E402
 
 
 def text(value):
     return value.decode() if isinstance(value, bytes) else str(value)
-
-
-def save(fig, path):
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
-    print("wrote", path)
 
 
 def main():
@@ -85,7 +76,7 @@ def main():
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")
         fig.tight_layout()
-        save(fig, f"{args.out}_force.png")
+        save_figure(fig, f"{args.out}_force.png")
 
         cols = min(6, len(digs))
         rows = math.ceil(len(digs) / cols)
@@ -109,7 +100,7 @@ def main():
         fig.suptitle("from Begin (dot): the expert's tooth (solid), the planner's nominal plan "
                      "(black, dotted), its modulated target (dashed); frame O [m]", fontsize=9)
         fig.tight_layout()
-        save(fig, f"{args.out}_paths.png")
+        save_figure(fig, f"{args.out}_paths.png")
 
 
 if __name__ == "__main__":

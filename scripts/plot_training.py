@@ -84,7 +84,7 @@ def plot_demos(goal, demos, path):
         row[0].set_ylabel("y [m]")
     fig.suptitle("Expert demos vs reproduced trajectories (dig phase, frame O)")
     fig.tight_layout()
-    xp.atomic_write_bytes(path, fig_bytes(fig))
+    xp.save_figure(fig, path)
 
 
 def plot_unseen(goal, demos, unseen, path):
@@ -109,15 +109,7 @@ def plot_unseen(goal, demos, unseen, path):
     ax.legend(fontsize=7, ncol=3, title="slope, depth", title_fontsize=7)
     ax.set_title("Planned trajectories over the task range (grey: expert demos)")
     fig.tight_layout()
-    xp.atomic_write_bytes(path, fig_bytes(fig))
-
-
-def fig_bytes(fig):
-    import io
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    xp.save_figure(fig, path)
 
 
 def main():
@@ -131,7 +123,6 @@ def main():
     os.makedirs(a.out, exist_ok=True)
     plot_demos(goal, demos, os.path.join(a.out, "training_demos.png"))
     plot_unseen(goal, demos, unseen, os.path.join(a.out, "training_unseen.png"))
-    print(f"wrote {a.out}/training_demos.png, {a.out}/training_unseen.png")
 
 
 if __name__ == "__main__":
