@@ -236,6 +236,59 @@ TEST(Shadow, AForceBeyondTheRetreatLevelRetreatsAtTheFirstSampleAboveIt) {
       c.time[static_cast<std::size_t>(k)], s.end_time, s.f_xcv.back(), level);
 }
 
+TEST(Shadow, WithoutGyrosOrAtAnotherRateItSaysWhatItRanOn) {
+  const LogCycle c = ShippedCycle("dig_slope28_s1.h5", "slope28_s1_r1");
+  const ShadowCycle gyro = Shadow(c);
+  EXPECT_EQ(gyro.rates, RateSource::kJointVelocity);
+  EXPECT_NEAR(gyro.sample_period, 0.01, 5e-4);
+  EXPECT_TRUE(gyro.warning.empty()) << gyro.warning;
+  // No gyros: central differences of the logged angles, as the offline replay takes them
+  // (equal to it once the restart has decayed). Their noise reads as force: against the truth
+  // the error is ten times the gyros' and the planner retreats (docs/shadow_mode.md).
+  LogCycle no_gyro = c;
+  no_gyro.joint_velocity.resize(0, 3);
+  const ShadowCycle diff = Shadow(no_gyro);
+  EXPECT_EQ(diff.rates, RateSource::kAngleDifferences);
+  ReplayOptions ro;
+  ro.observer = ShippedModel().observer;
+  ForceTrace trace;
+  ASSERT_TRUE(
+      ReplayObserver(ShippedModel().machine, ShippedModel().dynamics, ro, no_gyro, &trace).ok());
+  ASSERT_EQ(trace.rates, RateSource::kAngleDifferences);
+  int compared = 0;
+  for (std::size_t i = 0; i < diff.time.size(); ++i) {
+    if (diff.time[i] < diff.begin_time + 0.5) continue;
+    const std::size_t k = static_cast<std::size_t>(diff.begin_index) + i;
+    EXPECT_NEAR(diff.f_xcv[i], trace.f_xcv[k], 1e-5) << "sample " << k;
+    ++compared;
+  }
+  EXPECT_GT(compared, 50);
+  EXPECT_GT(diff.truth_rms_percent, 5.0 * gyro.truth_rms_percent);
+  std::printf(
+      "shadow: slope28_s1_r1 force vs truth %.2f %% with gyros, %.2f %% from angle "
+      "differences (%s, %s after %.2f s)\n",
+      gyro.truth_rms_percent, diff.truth_rms_percent, PlannerStateName(diff.end_state),
+      PlannerReasonName(diff.end_reason), diff.end_time - diff.begin_time);
+  // Every other sample: 50 Hz, so the plan (a DMP step per Step) runs twice as fast as the log.
+  LogCycle half;
+  half.id = c.id;
+  half.kind = c.kind;
+  half.terrain_scan = c.terrain_scan;
+  const auto n = static_cast<Eigen::Index>((c.size() + 1) / 2);
+  half.joint_angle.resize(n, 3);
+  half.joint_velocity.resize(n, 3);
+  half.cylinder_pressure.resize(n, 6);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    half.time.push_back(c.time[static_cast<std::size_t>(2 * i)]);
+    half.joint_angle.row(i) = c.joint_angle.row(2 * i);
+    half.joint_velocity.row(i) = c.joint_velocity.row(2 * i);
+    half.cylinder_pressure.row(i) = c.cylinder_pressure.row(2 * i);
+  }
+  const ShadowCycle fast = Shadow(half);
+  EXPECT_NEAR(fast.sample_period, 0.02, 1e-3);
+  EXPECT_NE(fast.warning.find("2.00x as fast"), std::string::npos) << fast.warning;
+}
+
 TEST(Shadow, CyclesItCannotBeginAreSkippedWithTheReason) {
   LogCycle c = ShippedCycle("dig_flat_s1.h5", "flat_s1_r1");
   LogCycle no_scan = c;

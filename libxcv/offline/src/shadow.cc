@@ -144,6 +144,16 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
   const bool logged = options.use_logged_rates && cycle.joint_velocity.rows() > 0;
   s.rates = logged ? RateSource::kJointVelocity : RateSource::kAngleDifferences;
   const LogMatrixX3 rates = logged ? cycle.joint_velocity : AngleDifferenceRates(cycle);
+  std::vector<double> dts(cycle.size() - 1);
+  for (std::size_t k = 0; k + 1 < cycle.size(); ++k) dts[k] = cycle.time[k + 1] - cycle.time[k];
+  s.sample_period = Median(std::move(dts));
+  const double step = planner->model().trajectory.dmp.dt;
+  if (!(std::abs(s.sample_period - step) <= 0.1 * step)) {
+    s.warning = Format(
+        "logged every %.4g s, the planner steps every %.4g s: its plan runs %.2fx as fast as the "
+        "log's time (the machine is to call Step every %.4g s)",
+        s.sample_period, step, s.sample_period / step, step);
+  }
   const int modulation = options.modulation ? 1 : 0;
   const Kinematics& kin = planner->kinematics();
   const auto tooth_at = [&](std::size_t k) -> Vec2 {
@@ -273,6 +283,8 @@ Json ShadowReportToJson(const ShadowRequest& req, const Model& model, const Shad
               {"terrain", s.terrain},
               {"samples", s.samples},
               {"rates", RateSourceName(s.rates)},
+              {"sample_period", s.sample_period},
+              {"warning", s.warning},
               {"skipped", s.skipped}};
     if (s.begin_index >= 0) {
       c["begin"] = {{"index", s.begin_index},
@@ -400,6 +412,7 @@ Status RunShadow(const ShadowRequest& req, ShadowResult* result) {
         res.retreats += s.end_state == PlannerState::kRetreat;
         res.unfinished += s.end_state == PlannerState::kDigging;
       }
+      if (!s.warning.empty()) line += "; warning: " + s.warning;
       say(line);
       res.cycles.push_back(std::move(s));
     }

@@ -79,7 +79,9 @@ const char* PlannerReasonName(PlannerReason reason) noexcept;
 struct PlannerInput {
   double time = 0.0;                 ///< [s], strictly increasing
   Vec3 theta = Vec3::Zero();         ///< absolute joint angles boom, arm, bucket [rad]
-  Vec3 theta_d = Vec3::Zero();       ///< their rates [rad/s]
+  /// Their rates [rad/s], from the IMUs' gyros: differenced angle readings are too noisy for
+  /// the observer (docs/shadow_mode.md: on the shipped digs every dig retreats with them).
+  Vec3 theta_d = Vec3::Zero();
   std::array<double, 6> pressure{};  ///< cylinder pressures [Pa], kLogPressureChannels order
 };
 
@@ -171,6 +173,8 @@ class Planner {
   /// Back to kIdle (the last target is kept in output()).
   void Reset() noexcept;
 
+  /// The model of the last successful Init (a copy).
+  const Model& model() const noexcept { return model_; }
   PlannerOptions& options() noexcept { return options_; }
   const PlannerOutput& output() const noexcept { return out_; }
   PlannerState state() const noexcept { return out_.state; }

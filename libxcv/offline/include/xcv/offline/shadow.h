@@ -54,6 +54,11 @@ struct ShadowCycle {
   std::string terrain;  ///< as in the log
   int samples = 0;      ///< N of the log
   RateSource rates = RateSource::kJointVelocity;
+  /// Median time between the log's samples [s]. The planner advances its plan by the model's
+  /// DMP step (0.01 s) per Step whatever the time stamps say, as the machine is to call it
+  /// every 10 ms: a log at another rate runs the plan at the wrong speed (`warning` says so).
+  double sample_period = 0.0;
+  std::string warning;  ///< "" or what makes the shadow run unlike the machine's
 
   /// Begin: the sample it was called with (-1: not called, see `skipped`), what it returned.
   int begin_index = -1;
