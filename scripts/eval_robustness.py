@@ -3,13 +3,14 @@
 
   scripts/eval_robustness.py [--model models/dx380lc.json] [--out out/robustness]
                              [--sweep command-delay=0,0.01,0.02,0.05] [--sweep valve-lag=...]
-                             [--jobs 2]
+                             [--jobs 2] [--eval-arg=--tau=12 ...]
 
 Each --sweep OPTION=V1,V2,... runs the default suite (xcv-eval) once per value with
 `--OPTION V` (any xcv-eval option that takes a number: command-delay, valve-lag,
 pressure-offset, angle-offset, pressure-noise, ...). Without --sweep: command-delay 0-0.05 s,
 valve-lag 0.02-0.1 s, pressure-offset 0.1-1 MPa, angle-offset 0.002-0.02 rad, each beside the
-baseline. Prints per run the checks missed, the modulated peak / F_th of every clean case above
+baseline. --eval-arg adds an xcv-eval argument to every run, the baseline's too (e.g.
+--eval-arg=--tau=12: the same sweeps for a slower dig). Prints per run the checks missed, the modulated peak / F_th of every clean case above
 1.15 (and the highest clean one), the training terrains' fill and the payload weighing of the
 clean cases (windows weighed, refused for a side force, median / worst error of the weighed); <out>/summary.json holds the same for a
 plot script, <out>/<option>_<value>/eval_report.json the reports. Needs the tools built
@@ -45,12 +46,13 @@ def parse_sweep(text):
     return option.lstrip("-"), vals
 
 
-def evaluate(tools, model, out_dir, option, value):
-    """Runs the suite with --option value (none for the baseline); returns the report."""
+def evaluate(tools, model, out_dir, option, value, extra):
+    """Runs the suite with --option value (none for the baseline) and the `extra` arguments;
+    returns the report."""
     d = os.path.join(out_dir, "baseline" if option is None else f"{option}_{value:g}")
     os.makedirs(d, exist_ok=True)
     report = os.path.join(d, "eval_report.json")
-    cmd = [os.path.join(tools, "xcv-eval"), "--model", model, "-q", "-o", report]
+    cmd = [os.path.join(tools, "xcv-eval"), "--model", model, "-q", "-o", report] + extra
     if option is not None:
         cmd += [f"--{option}", repr(value)]
     log = os.path.join(d, "eval.log")
@@ -96,6 +98,8 @@ def main():
     ap.add_argument("--out", default="out/robustness", help="directory for reports and logs")
     ap.add_argument("--sweep", action="append", default=[],
                     help="OPTION=V1,V2,...: an xcv-eval option and its values (repeat)")
+    ap.add_argument("--eval-arg", action="append", default=[],
+                    help="extra xcv-eval argument for every run (repeat; e.g. --eval-arg=--tau=12)")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                     help="suites run at once (each is single-threaded)")
     args = ap.parse_args()
@@ -117,10 +121,12 @@ def main():
     print(f"eval_robustness.py: {len(runs)} suites of {args.model}, {args.jobs} at a time",
           flush=True)
     with concurrent.futures.ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        futures = [pool.submit(evaluate, tools, args.model, args.out, o, v) for o, v in runs]
+        futures = [pool.submit(evaluate, tools, args.model, args.out, o, v, args.eval_arg)
+                   for o, v in runs]
         reports = [f.result() for f in futures]
 
-    summary = {"format": "xcv-eval-robustness", "version": 1, "model": args.model, "runs": []}
+    summary = {"format": "xcv-eval-robustness", "version": 1, "model": args.model,
+               "eval_args": args.eval_arg, "runs": []}
     print(f"\n{'run':24s} {'missed':>7s}  {'clean peaks > 1.15 (highest)':40s} "
           f"{'fill (training)':18s} payload: weighed / refused / median, worst err [kg]")
     for (option, value), report in zip(runs, reports):

@@ -142,6 +142,45 @@ TEST_F(ExportTest, ObserverDiscretisationAndBandwidthOptions) {
   EXPECT_EQ(twice.observer.gain, back.observer.gain);
 }
 
+// --tau: the same model digging slower; its rollout test vector (recomputed, every 100 steps)
+// is the 8 s plan's path slowed down (the DMP's temporal scaling: point k of the 12 s plan is
+// the 8 s plan at 2/3 of the step, to the discretisation); out of range refused, nothing
+// written.
+TEST_F(ExportTest, TauDigsTheSamePathSlower) {
+  options_.header_path.clear();
+  Model fast;
+  ASSERT_TRUE(ExportModel(options_, &fast).ok());
+  options_.tau = 12.0;
+  Model slow;
+  const Status st = ExportModel(options_, &slow);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  Model back;
+  ASSERT_TRUE(ReadModel(options_.output_path, &back).ok());
+  EXPECT_EQ(back.trajectory.dmp.tau, 12.0);
+  EXPECT_EQ(back.trajectory.dmp.NominalSteps(), 1200);
+  EXPECT_EQ(back.trajectory.mlp.w2, fast.trajectory.mlp.w2);
+  const RolloutTestVector& a = fast.rollout_vector;
+  const RolloutTestVector& b = back.rollout_vector;
+  ASSERT_EQ(a.every, 100);
+  ASSERT_EQ(b.every, 100);
+  ASSERT_EQ(a.positions.size(), 9u);
+  ASSERT_EQ(b.positions.size(), 13u);
+  // Points 0, 3, 6, 9, 12 of the slow plan (steps 0, 300, ..., 1200) are the fast plan's
+  // points 0, 2, 4, 6, 8.
+  for (std::size_t k = 0; k <= 4; ++k) {
+    EXPECT_LT((b.positions[3 * k] - a.positions[2 * k]).norm(), 5e-3) << k;
+  }
+  EXPECT_GT((b.positions[3] - a.positions[3]).norm(), 0.05);  // not the same plan in time
+  for (const double bad : {25.0, -1.0, 0.001}) {
+    options_.tau = bad;
+    options_.output_path = (dir_ / "out" / "bad.json").string();
+    const Status refused = ExportModel(options_, nullptr);
+    EXPECT_EQ(refused.code(), StatusCode::kInvalidArgument) << bad;
+    EXPECT_EQ(refused.message().rfind("--tau: ", 0), 0u) << refused.message();
+    EXPECT_FALSE(fs::exists(options_.output_path));
+  }
+}
+
 TEST_F(ExportTest, BadObserverOptionsAreNamedWithNothingWritten) {
   options_.observer_discretisation = "zoh";
   Status st = ExportModel(options_, nullptr);

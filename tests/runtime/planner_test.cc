@@ -740,6 +740,39 @@ TEST(PlannerSchedule, CommandsTheModelsBucketScheduleUnlessTheRuleIsAsked) {
   }
 }
 
+// A slower dig (dmp.tau 12 s instead of 8, xcv-eval --tau): the DMP's temporal scaling traces
+// the same path in 1200 steps instead of 800 (up to the discretisation at dt = 0.01), deepened
+// alike, and the bucket schedule, which runs on the dig's progress, gives the same attitude at
+// the same point of the path.
+TEST(PlannerSchedule, ASlowerDigTracesTheSamePath) {
+  Model fast = ScheduledModel();
+  fast.planner.min_cut_area = 10.0;  // deepened too
+  Model slow = fast;
+  slow.trajectory.dmp.tau = 12.0;
+  Planner a, b;
+  ASSERT_TRUE(a.Init(fast).ok());
+  ASSERT_TRUE(b.Init(slow).ok());
+  const PlannerInput now = Sensors(fast, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+  ASSERT_EQ(a.Begin(FlatScan(), now, 0), PlannerState::kDigging);
+  ASSERT_EQ(b.Begin(FlatScan(), now, 0), PlannerState::kDigging);
+  ASSERT_EQ(a.nominal().steps, 800);
+  ASSERT_EQ(b.nominal().steps, 1200);
+  EXPECT_GT(a.plan_deepening(), 0.0);
+  EXPECT_NEAR(b.plan_deepening(), a.plan_deepening(), 1e-3);
+  double worst = 0.0;
+  for (int k = 0; k <= 1200; ++k) {
+    const double q = 800.0 * k / 1200.0;  // the same progress on the fast plan
+    const auto i = static_cast<std::size_t>(std::min(799.0, std::floor(q)));
+    const Vec2 p =
+        a.nominal().position[i] +
+        (q - static_cast<double>(i)) * (a.nominal().position[i + 1] - a.nominal().position[i]);
+    worst = std::max(worst, (b.nominal().position[static_cast<std::size_t>(k)] - p).norm());
+  }
+  EXPECT_LT(worst, 5e-3);
+  EXPECT_GT(worst, 0.0);  // two discretisations, not one plan
+  std::printf("planner: tau 12 s against 8 s, the same path to %.2f mm\n", 1e3 * worst);
+}
+
 // The Sec. III-C rule (the example model has no bucket schedule), the schedule, and the
 // schedule with a deepened plan (planner.min_cut_area far above the plan's cut); all with the
 // tracking relief.

@@ -143,7 +143,11 @@ TEST(EvaluationTest, ModelOverridesFollowTheModelFilesRules) {
        "--bucket-rate: -1: planner.max_bucket_rate: must be finite and >= 0"},
       {{"--x", "planner.modulation", 1.0},
        "--x: planner.modulation is not a model number that can be overridden"},
-      {{"--x", "dmp.tau", 1.0}, "--x: dmp.tau is not a model number that can be overridden"},
+      {{"--x", "dmp.alpha_y", 1.0},
+       "--x: dmp.alpha_y is not a model number that can be overridden"},
+      {{"--tau", "dmp.tau", -1.0}, "--tau: -1: dmp.tau: must be > 0"},
+      {{"--tau", "dmp.tau", 25.0},
+       "--tau: 25: dmp.tau: must be at most 20 s (the planner's 2000 steps of dmp.dt)"},
   };
   for (const Bad& b : bad) {
     Model m = model;
@@ -163,13 +167,16 @@ TEST(EvaluationTest, ModelOverridesFollowTheModelFilesRules) {
   st = ApplyModelOverrides({{"--modulation-onset", "planner.modulation_onset", 0.5},
                             {"--recovery-band", "planner.recovery_band", 0.4},
                             {"--c1", "dmp.c1", 0.0},
-                            {"--bucket-rate", "planner.max_bucket_rate", 0.0}},
+                            {"--bucket-rate", "planner.max_bucket_rate", 0.0},
+                            {"--tau", "dmp.tau", 12.0}},
                            &m);
   ASSERT_TRUE(st.ok()) << st.ToString();
   EXPECT_EQ(m.planner.modulation_onset, 0.5);
   EXPECT_EQ(m.planner.recovery_band, 0.4);
   EXPECT_EQ(m.trajectory.dmp.c1, 0.0);
   EXPECT_EQ(m.planner.max_bucket_rate, 0.0);
+  EXPECT_EQ(m.trajectory.dmp.tau, 12.0);
+  EXPECT_EQ(m.trajectory.dmp.NominalSteps(), 1200);
   EXPECT_EQ(m.trajectory.dmp.c2, model.trajectory.dmp.c2);
   EXPECT_EQ(m.planner.force_lead, model.planner.force_lead);
 }

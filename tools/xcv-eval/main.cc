@@ -54,6 +54,9 @@ int main(int argc, char** argv) {
   Override overrides[] = {
       {"--c1", "dmp.c1", "coupling gain c1 of eq. (11) [m per unit C]"},
       {"--c2", "dmp.c2", "coupling gain c2 of eq. (10) [m s per unit C]"},
+      {"--tau", "dmp.tau",
+       "duration of the dig [s]: the same path slower or faster than the experts' (whose is the "
+       "model's)"},
       {"--bucket-rate", "planner.max_bucket_rate",
        "largest commanded bucket-angle rate [rad/s] (0: unlimited)"},
       {"--force-lead", "planner.force_lead",

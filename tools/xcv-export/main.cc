@@ -42,6 +42,11 @@ int main(int argc, char** argv) {
                  "observer bandwidth K0 / 2 pi [Hz] for every joint (default 0: the trajectory "
                  "model's gains, 3 Hz from xcv-train and xcv-model build); tustin allows at most "
                  "1 / (2 pi max_dt)");
+  app.add_option("--tau", o.tau,
+                 "duration of the dig [s] (0: the trajectory model's, the experts' pace): the "
+                 "same path slower, e.g. 12 for a machine with more delay than the simulator's "
+                 "(docs/evaluation.md, \"A slower dig\")")
+      ->capture_default_str();
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 
   xcv::Model model;
@@ -64,6 +69,8 @@ int main(int argc, char** argv) {
               model.observer.gain(0) / (2.0 * xcv::kPi),
               model.observer.gain(1) / (2.0 * xcv::kPi),
               model.observer.gain(2) / (2.0 * xcv::kPi));
+  std::printf("  dig          tau %.3g s (%d steps)\n", model.trajectory.dmp.tau,
+              model.trajectory.dmp.NominalSteps());
   std::printf("  threshold    F_th = max(%.4g, %.4g + %.4g slope + %.4g depth) N\n",
               model.trajectory.force_threshold.min,
               model.trajectory.force_threshold.coefficients(0),

@@ -11,6 +11,8 @@
 #include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
 
+#include "text_util.h"
+
 namespace xcv::offline {
 namespace {
 
@@ -462,6 +464,18 @@ Status ExportModel(const ExportOptions& o, Model* exported) {
   XCV_RETURN_IF_ERROR(
       OverrideObserver(o.observer_discretisation, o.observer_bandwidth, &traj.observer)
           .WithContext("nothing written"));
+  if (o.tau != 0.0) {
+    DmpParams dmp = traj.trajectory.dmp;
+    dmp.tau = o.tau;
+    std::string bad;
+    if (!std::isfinite(o.tau) || !dmp.IsValid(&bad) || dmp.NominalSteps() > kMaxPlanSteps) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           Format("--tau: %g: must be in [dmp.dt, %g] s, 0 keeps the model's "
+                                  "(nothing written)",
+                                  o.tau, kMaxPlanSteps * dmp.dt));
+    }
+    traj.trajectory.dmp = dmp;
+  }
   if (!o.machine_path.empty()) {
     MachineConfig machine;
     XCV_RETURN_IF_ERROR(LoadMachineConfig(o.machine_path, &machine));

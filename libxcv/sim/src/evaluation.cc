@@ -275,6 +275,8 @@ Status ApplyModelOverrides(const std::vector<ModelOverride>& overrides, Model* m
       dmp.c1 = o.value;
     } else if (o.field == "dmp.c2") {
       dmp.c2 = o.value;
+    } else if (o.field == "dmp.tau") {
+      dmp.tau = o.value;
     } else if (o.field == kPlanner + key && planner.contains(key) && planner[key].is_number()) {
       planner[key] = o.value;
     } else {
@@ -290,6 +292,10 @@ Status ApplyModelOverrides(const std::vector<ModelOverride>& overrides, Model* m
   };
   std::string why;
   if (!dmp.IsValid(&why)) return blame(why);
+  if (dmp.NominalSteps() > kMaxPlanSteps) {
+    return blame(Fmt("dmp.tau: must be at most %g s (the planner's %g steps of dmp.dt)",
+                     kMaxPlanSteps * dmp.dt, static_cast<double>(kMaxPlanSteps)));
+  }
   PlannerParams params;
   if (const Status st = ParsePlannerParams(planner, "planner", &params); !st.ok()) {
     return blame(st.message());

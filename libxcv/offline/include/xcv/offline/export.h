@@ -28,6 +28,12 @@ struct ExportOptions {
   /// trajectory model's gains (default 3 Hz).
   std::string observer_discretisation;
   double observer_bandwidth = 0.0;
+  /// Duration of the dig [s] (dmp.tau): 0 keeps the trajectory model's (the experts' pace,
+  /// 8 s). The same path, slower or faster (the DMP's temporal scaling; the bucket schedule
+  /// and the deepening run on the dig's progress): a slower dig keeps the modulation's margin
+  /// on a machine with more delay than the simulator's (docs/evaluation.md, "A slower dig").
+  /// At most the planner's kMaxPlanSteps DMP steps.
+  double tau = 0.0;
 
   /// True if the required paths are set, the outputs name no input and not each other
   /// (CheckOutputPaths), and the namespace is valid; otherwise `why` (optional) names the
