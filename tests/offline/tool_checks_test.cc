@@ -97,11 +97,13 @@ TEST(ToolChecks, NonFiniteNumbersNameTheOption) {
 // milliseconds) while a thread of it waits for "<out>.tmp.<pid>" to appear and then sends the
 // process SIGINT. With RemoveTemporaryFilesOnSignal the child dies of SIGINT and leaves neither
 // the output nor the temporary file; without it (the control) the temporary file stays. An
-// earlier output at the same path is untouched either way.
+// earlier output at the same path is untouched either way. SIGPIPE too: a tool whose output is
+// piped into `head` dies of it at its next progress line.
 TEST_F(ToolChecksTest, AnInterruptedHdf5WriteLeavesNoTemporaryFile) {
   const std::string out = Path("big.h5");
-  for (const bool cleanup : {true, false}) {
-    SCOPED_TRACE(cleanup);
+  for (const auto& [sig, cleanup] :
+       {std::pair{SIGINT, true}, std::pair{SIGINT, false}, std::pair{SIGPIPE, true}}) {
+    SCOPED_TRACE(::testing::Message() << "signal " << sig << ", cleanup " << cleanup);
     std::ofstream(out) << "previous";
     const pid_t child = ::fork();
     ASSERT_GE(child, 0);
@@ -112,12 +114,12 @@ TEST_F(ToolChecksTest, AnInterruptedHdf5WriteLeavesNoTemporaryFile) {
         tree.AddVector("d" + std::to_string(i), std::vector<double>(1 << 20, 1.0 + i));
       }
       const std::string tmp = out + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
-      std::thread interrupt([&tmp] {
+      std::thread interrupt([&tmp, sig = sig] {
         const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(20);
         while (!fs::exists(tmp) && std::chrono::steady_clock::now() < give_up) {
           std::this_thread::yield();
         }
-        ::kill(::getpid(), SIGINT);
+        ::kill(::getpid(), sig);
       });
       interrupt.detach();
       (void)tree.Write(out);
@@ -127,7 +129,7 @@ TEST_F(ToolChecksTest, AnInterruptedHdf5WriteLeavesNoTemporaryFile) {
     int status = 0;
     ASSERT_EQ(::waitpid(child, &status, 0), child);
     ASSERT_TRUE(WIFSIGNALED(status)) << "child exited with " << WEXITSTATUS(status);
-    EXPECT_EQ(WTERMSIG(status), SIGINT);
+    EXPECT_EQ(WTERMSIG(status), sig);
     const std::string tmp = out + ".tmp." + std::to_string(static_cast<long long>(child));
     EXPECT_EQ(fs::exists(tmp), !cleanup);
     std::ifstream in(out);

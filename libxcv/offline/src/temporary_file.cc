@@ -38,7 +38,7 @@ void RemoveTemporaryFilesOnSignal() {
   struct sigaction sa {};
   sa.sa_handler = RemoveAndDie;
   sigemptyset(&sa.sa_mask);
-  for (int sig : {SIGINT, SIGTERM, SIGHUP}) ::sigaction(sig, &sa, nullptr);
+  for (int sig : {SIGINT, SIGTERM, SIGHUP, SIGPIPE}) ::sigaction(sig, &sa, nullptr);
 }
 
 }  // namespace xcv::offline

@@ -41,7 +41,8 @@ Status CheckOutputPaths(const std::vector<ToolFile>& inputs, const std::vector<T
 /// kInvalidArgument "<option>: <value> is not a finite number" unless `value` is finite.
 Status CheckFiniteOption(const std::string& option, double value);
 
-/// Call once at the start of a tool's main: on SIGINT, SIGTERM or SIGHUP the temporary file
+/// Call once at the start of a tool's main: on SIGINT, SIGTERM, SIGHUP or SIGPIPE (output piped
+/// into a reader that exits) the temporary file
 /// an atomic HDF5 writer is filling ("<output>.tmp.<pid>": logs, data sets, force traces,
 /// training sets, evaluation traces) is removed before the tool dies of the signal. The output
 /// it would have replaced is untouched either way (the rename had not happened). The JSON
