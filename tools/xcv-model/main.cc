@@ -112,11 +112,12 @@ int main(int argc, char** argv) {
       "Run the model's on-board planner in shadow mode over the dig cycles of xcv-log files\n"
       "(recorded on the machine, or xcv-sim's): Begin from each cycle's scan where the logged\n"
       "tooth enters the planner's ground, then a Step on every later logged sample, without\n"
-      "commanding anything. Reports per cycle T, the start point against the expert's tooth,\n"
-      "how the dig ended (done, or the first fault or retreat with its reason and the sample's\n"
-      "values), the observer's force against F_th and the step time on this computer. The\n"
-      "planner is not in control: its targets leave the expert's path\n"
-      "(docs/shadow_mode.md). Faults are findings, not errors: exit 0 if every cycle ran.");
+      "commanding anything. Reports per cycle T, the start point and the nominal plan against\n"
+      "the expert's tooth and path, how the dig ended (done, or the first fault or retreat\n"
+      "with its reason and the sample's values), the observer's force against F_th and the\n"
+      "step time on this computer. The planner is not in control: its modulated targets leave\n"
+      "the expert's path (docs/shadow_mode.md). Faults are findings, not errors: exit 0 if every "
+      "cycle ran.");
   shadow->add_option("model", shadow_req.model_path, "model file")->required();
   shadow->add_option("logs", shadow_req.logs, "dig log files (xcv-log v1) or directories of logs")
       ->required();
@@ -127,7 +128,7 @@ int main(int argc, char** argv) {
   shadow->add_flag("--nominal", nominal, "modulation off (default: on, as the model says)");
   shadow->add_flag("--angle-rates", angle_rates,
                    "rates from central differences of the logged angles even if the log has "
-                   "gyro rates");
+                   "gyro rates (too noisy for the observer: what a machine without gyros does)");
   shadow
       ->add_option("--entry-height", shadow_req.options.entry_height,
                    "Begin where the tooth is first at most this far above the scanned ground [m]")

@@ -171,16 +171,13 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
       planner->Begin(cycle.terrain_scan, SampleAt(cycle, rates, 0), modulation);
   std::size_t entry = 0;
   if (first == PlannerState::kDigging) {
+    // The first sample whose tooth is at or below the ground (+ entry_height).
     const TerrainProfile& ground = planner->profile();
-    entry = cycle.size();
-    for (std::size_t k = 0; k < cycle.size(); ++k) {
+    const auto below = [&](std::size_t k) {
       const Vec2 tooth = tooth_at(k);
-      const double h = ground.Height(tooth.x());
-      if (std::isfinite(h) && tooth.y() <= h + options.entry_height) {
-        entry = k;
-        break;
-      }
-    }
+      return tooth.y() <= ground.Height(tooth.x()) + options.entry_height;  // NaN: false
+    };
+    while (entry < cycle.size() && !below(entry)) ++entry;
     if (entry == cycle.size()) {
       planner->Reset();
       s.skipped = "the tooth never reaches the planner's ground of the scan";
@@ -256,7 +253,8 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
   s.tooth_measured.conservativeResize(s.end_index - s.begin_index + 1, 2);
   s.plan.conservativeResize(s.end_index - s.begin_index + 1, 2);
   if (s.begin_state == PlannerState::kDigging) {
-    // The expert's path from Begin to the end of the log (the traces stop at the end state).
+    // Every point of the plan against the expert's path from Begin to the end of the log (the
+    // traces stop at the end state).
     LogMatrixX2 expert(rows, 2);
     for (Eigen::Index i = 0; i < rows; ++i) {
       expert.row(i) = tooth_at(entry + static_cast<std::size_t>(i)).transpose();
