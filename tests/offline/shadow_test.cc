@@ -269,6 +269,16 @@ TEST(Shadow, WithoutGyrosOrAtAnotherRateItSaysWhatItRanOn) {
       "differences (%s, %s after %.2f s)\n",
       gyro.truth_rms_percent, diff.truth_rms_percent, PlannerStateName(diff.end_state),
       PlannerReasonName(diff.end_reason), diff.end_time - diff.begin_time);
+  // Causal differences through a 1 Hz low pass (--rate-filter 1): no retreat, the force close to
+  // the gyros' (over the 18 shipped digs 3.6-5.7 % against 2.8-4.0 %, docs/shadow_mode.md).
+  ShadowOptions filtered;
+  filtered.rate_filter = 1.0;
+  const ShadowCycle low = Shadow(c, filtered);
+  EXPECT_EQ(low.rate_filter, 1.0);
+  EXPECT_EQ(low.end_state, PlannerState::kDone) << PlannerReasonName(low.end_reason);
+  EXPECT_LT(low.truth_rms_percent, 2.5 * gyro.truth_rms_percent);
+  std::printf("shadow: slope28_s1_r1 force vs truth %.2f %% from differences through 1 Hz\n",
+              low.truth_rms_percent);
   // Every other sample: 50 Hz, so the plan (a DMP step per Step) runs twice as fast as the log.
   LogCycle half;
   half.id = c.id;
@@ -287,6 +297,37 @@ TEST(Shadow, WithoutGyrosOrAtAnotherRateItSaysWhatItRanOn) {
   const ShadowCycle fast = Shadow(half);
   EXPECT_NEAR(fast.sample_period, 0.02, 1e-3);
   EXPECT_NE(fast.warning.find("2.00x as fast"), std::string::npos) << fast.warning;
+}
+
+// FilteredDifferenceRates against the first-order step response: a joint turning at a constant
+// rate w from sample 0 (uneven steps, across the +-pi wrap) reads y(t) = w (1 - exp(-2 pi fc
+// t)) exactly, since each step's difference is w and the filter is discretised exactly.
+TEST(Shadow, FilteredDifferenceRatesFollowTheFirstOrderResponse) {
+  LogCycle c;
+  const double w = 0.7, fc = 2.0;
+  double t = 0.0;
+  for (int k = 0; k < 300; ++k) {
+    c.time.push_back(t);
+    t += 0.008 + 0.004 * (k % 3);  // 8, 12, 16 ms
+  }
+  const auto n = static_cast<Eigen::Index>(c.time.size());
+  c.joint_angle.resize(n, 3);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const double tk = c.time[static_cast<std::size_t>(k)];
+    c.joint_angle(k, 0) = 0.2 + w * tk;
+    c.joint_angle(k, 1) = std::remainder(3.0 + w * tk, 2.0 * kPi);  // wraps at pi
+    c.joint_angle(k, 2) = -1.0;                                     // at rest
+  }
+  const LogMatrixX3 r = FilteredDifferenceRates(c, fc);
+  ASSERT_EQ(r.rows(), n);
+  double worst = 0.0;
+  for (Eigen::Index k = 0; k < n; ++k) {
+    const double expected =
+        w * (1.0 - std::exp(-2.0 * kPi * fc * c.time[static_cast<std::size_t>(k)]));
+    worst = std::max(
+        {worst, std::abs(r(k, 0) - expected), std::abs(r(k, 1) - expected), std::abs(r(k, 2))});
+  }
+  EXPECT_LT(worst, 1e-12);
 }
 
 TEST(Shadow, CyclesItCannotBeginAreSkippedWithTheReason) {

@@ -130,6 +130,13 @@ int main(int argc, char** argv) {
                    "rates from central differences of the logged angles even if the log has "
                    "gyro rates (too noisy for the observer: what a machine without gyros does)");
   shadow
+      ->add_option("--rate-filter", shadow_req.options.rate_filter,
+                   "rates from backward differences of the logged angles through a first-order "
+                   "low pass at this cut-off [Hz] instead (causal: what a machine without gyros "
+                   "can compute; 0: off)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 50.0));
+  shadow
       ->add_option("--entry-height", shadow_req.options.entry_height,
                    "Begin where the tooth is first at most this far above the scanned ground [m]")
       ->capture_default_str()

@@ -110,9 +110,30 @@ double DistanceToPath(const Vec2& p, const Eigen::Ref<const LogMatrixX2>& path) 
   return best;
 }
 
+LogMatrixX3 FilteredDifferenceRates(const LogCycle& cycle, double cutoff) {
+  const auto n = static_cast<Eigen::Index>(cycle.size());
+  LogMatrixX3 rates(n, 3);
+  rates.row(0).setZero();
+  for (Eigen::Index k = 1; k < n; ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    const double dt = cycle.time[i] - cycle.time[i - 1];
+    const double a = 1.0 - std::exp(-2.0 * kPi * cutoff * dt);
+    for (Eigen::Index j = 0; j < 3; ++j) {
+      const double d =
+          std::remainder(cycle.joint_angle(k, j) - cycle.joint_angle(k - 1, j), 2.0 * kPi) / dt;
+      rates(k, j) = rates(k - 1, j) + a * (d - rates(k - 1, j));
+    }
+  }
+  return rates;
+}
+
 bool ShadowOptions::IsValid(std::string* why) const {
   if (!(entry_height >= -1.0 && entry_height <= 1.0)) {
     if (why != nullptr) *why = "entry_height: must be in [-1, 1] m";
+    return false;
+  }
+  if (!(rate_filter >= 0.0 && rate_filter <= 50.0)) {
+    if (why != nullptr) *why = "rate_filter: must be 0 (off) or in (0, 50] Hz";
     return false;
   }
   return true;
@@ -143,7 +164,11 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
   s.samples = static_cast<int>(cycle.size());
   const bool logged = options.use_logged_rates && cycle.joint_velocity.rows() > 0;
   s.rates = logged ? RateSource::kJointVelocity : RateSource::kAngleDifferences;
-  const LogMatrixX3 rates = logged ? cycle.joint_velocity : AngleDifferenceRates(cycle);
+  s.rate_filter = options.rate_filter;
+  const LogMatrixX3 rates = options.rate_filter > 0.0
+                                ? FilteredDifferenceRates(cycle, options.rate_filter)
+                            : logged ? cycle.joint_velocity
+                                     : AngleDifferenceRates(cycle);
   std::vector<double> dts(cycle.size() - 1);
   for (std::size_t k = 0; k + 1 < cycle.size(); ++k) dts[k] = cycle.time[k + 1] - cycle.time[k];
   s.sample_period = Median(std::move(dts));
@@ -280,7 +305,8 @@ Json ShadowReportToJson(const ShadowRequest& req, const Model& model, const Shad
     Json c = {{"name", s.name},
               {"terrain", s.terrain},
               {"samples", s.samples},
-              {"rates", RateSourceName(s.rates)},
+              {"rates", s.rate_filter > 0.0 ? "filtered_differences" : RateSourceName(s.rates)},
+              {"rate_filter", s.rate_filter},
               {"sample_period", s.sample_period},
               {"warning", s.warning},
               {"skipped", s.skipped}};
@@ -331,6 +357,7 @@ Json ShadowReportToJson(const ShadowRequest& req, const Model& model, const Shad
       {"options",
        {{"modulation", req.options.modulation},
         {"use_logged_rates", req.options.use_logged_rates},
+        {"rate_filter", req.options.rate_filter},
         {"entry_height", req.options.entry_height}}},
       {"cycles", std::move(cycles)},
       {"skipped", r.skipped},

@@ -41,6 +41,9 @@ inline constexpr int kShadowReportVersion = 1;
 struct ShadowOptions {
   bool modulation = true;        ///< the planner modulates (eq. 12-13); false: nominal
   bool use_logged_rates = true;  ///< joint_velocity if logged, else angle differences
+  /// > 0: the rates are FilteredDifferenceRates at this cut-off [Hz] instead (what a machine
+  /// without gyros can compute on board; use_logged_rates is then ignored); 0: off.
+  double rate_filter = 0.0;
   /// Begin at the first sample whose tooth is at most this far above the planner's ground [m],
   /// in [-1, 1].
   double entry_height = 0.0;
@@ -53,7 +56,8 @@ struct ShadowCycle {
   std::string name;     ///< "<log file name>:<cycle id>"
   std::string terrain;  ///< as in the log
   int samples = 0;      ///< N of the log
-  RateSource rates = RateSource::kJointVelocity;
+  RateSource rates = RateSource::kJointVelocity;  ///< unless rate_filter > 0
+  double rate_filter = 0.0;                       ///< ShadowOptions::rate_filter [Hz]
   /// Median time between the log's samples [s]. The planner advances its plan by the model's
   /// DMP step (0.01 s) per Step whatever the time stamps say, as the machine is to call it
   /// every 10 ms: a log at another rate runs the plan at the wrong speed (`warning` says so).
@@ -108,6 +112,14 @@ struct ShadowCycle {
   /// included): where the plan, unmodulated, would have the tooth [m]
   LogMatrixX2 plan;
 };
+
+/// Causal rates from the logged angles alone [rad/s]: backward differences (theta[k] -
+/// theta[k-1]) / (t[k] - t[k-1]), each wrapped into [-pi, pi], through a first-order low pass
+/// with cut-off `cutoff` [Hz] discretised exactly for each step (y[k] = y[k-1] + a (d[k] -
+/// y[k-1]), a = 1 - exp(-2 pi cutoff dt)), starting from 0 at sample 0. Unlike the central
+/// differences of AngleDifferenceRates they use no later sample, so firmware could compute
+/// them; they lag the motion by about 1 / (2 pi cutoff). N >= 2, cutoff > 0.
+LogMatrixX3 FilteredDifferenceRates(const LogCycle& cycle, double cutoff);
 
 /// Distance [m] from `p` to the polyline through the rows of `path` (frame O [m], at least one
 /// row; one row: the distance to that point).
