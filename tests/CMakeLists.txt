@@ -44,6 +44,7 @@ xcv_add_test(machine_config_test runtime/machine_config_test.cc)
 xcv_add_test(kinematics_test runtime/kinematics_test.cc)
 xcv_add_test(dmp_test runtime/dmp_test.cc)
 xcv_add_test(force_lead_test runtime/force_lead_test.cc)
+xcv_add_test(angle_rates_test runtime/angle_rates_test.cc)
 xcv_add_test(mlp_test runtime/mlp_test.cc)
 xcv_add_test(model_file_test runtime/model_file_test.cc)
 

@@ -31,6 +31,7 @@ add_library(xcv_runtime
   src/model_data.cc
   src/planner_params.cc
   src/force_lead.cc
+  src/angle_rates.cc
   src/joint_plan.cc
   src/terrain_features.cc
   src/dig_task.cc

@@ -299,37 +299,6 @@ TEST(Shadow, WithoutGyrosOrAtAnotherRateItSaysWhatItRanOn) {
   EXPECT_NE(fast.warning.find("2.00x as fast"), std::string::npos) << fast.warning;
 }
 
-// FilteredDifferenceRates against the first-order step response: a joint turning at a constant
-// rate w from sample 0 (uneven steps, across the +-pi wrap) reads y(t) = w (1 - exp(-2 pi fc
-// t)) exactly, since each step's difference is w and the filter is discretised exactly.
-TEST(Shadow, FilteredDifferenceRatesFollowTheFirstOrderResponse) {
-  LogCycle c;
-  const double w = 0.7, fc = 2.0;
-  double t = 0.0;
-  for (int k = 0; k < 300; ++k) {
-    c.time.push_back(t);
-    t += 0.008 + 0.004 * (k % 3);  // 8, 12, 16 ms
-  }
-  const auto n = static_cast<Eigen::Index>(c.time.size());
-  c.joint_angle.resize(n, 3);
-  for (Eigen::Index k = 0; k < n; ++k) {
-    const double tk = c.time[static_cast<std::size_t>(k)];
-    c.joint_angle(k, 0) = 0.2 + w * tk;
-    c.joint_angle(k, 1) = std::remainder(3.0 + w * tk, 2.0 * kPi);  // wraps at pi
-    c.joint_angle(k, 2) = -1.0;                                     // at rest
-  }
-  const LogMatrixX3 r = FilteredDifferenceRates(c, fc);
-  ASSERT_EQ(r.rows(), n);
-  double worst = 0.0;
-  for (Eigen::Index k = 0; k < n; ++k) {
-    const double expected =
-        w * (1.0 - std::exp(-2.0 * kPi * fc * c.time[static_cast<std::size_t>(k)]));
-    worst = std::max(
-        {worst, std::abs(r(k, 0) - expected), std::abs(r(k, 1) - expected), std::abs(r(k, 2))});
-  }
-  EXPECT_LT(worst, 1e-12);
-}
-
 TEST(Shadow, CyclesItCannotBeginAreSkippedWithTheReason) {
   LogCycle c = ShippedCycle("dig_flat_s1.h5", "flat_s1_r1");
   LogCycle no_scan = c;

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <string>
 #include <utility>
@@ -593,6 +594,12 @@ TEST(EvaluationTest, CommandDelayHoldsTheTargetsBackByWholePeriods) {
     EXPECT_FALSE(options.IsValid(&why));
     EXPECT_NE(why.find("command_delay"), std::string::npos) << why;
     EXPECT_FALSE(RunEvalCase(model, FlatCase(), false, options, &late).ok());
+  }
+  options.command_delay = 0;
+  for (const double bad : {-1.0, 60.0, std::numeric_limits<double>::quiet_NaN()}) {
+    options.rate_filter = bad;
+    EXPECT_FALSE(options.IsValid(&why)) << bad;
+    EXPECT_NE(why.find("rate_filter"), std::string::npos) << why;
   }
 }
 

@@ -79,6 +79,8 @@ case $group in
       -o new/r.json --angle-offset 0.5 "${run[@]}"
     expect 2 "--valve-lag: Value 1.5 not in range" xcv-eval --model model.json -o new/r.json \
       --valve-lag 1.5 "${run[@]}"
+    expect 2 "--rate-filter: Value 60 not in range" xcv-eval --model model.json -o new/r.json \
+      --rate-filter 60 "${run[@]}"
     expect 1 "--cases: empty case name" xcv-eval --model model.json -o new/r.json --cases , -q
     expect 1 "--cases: slope20 given twice" xcv-eval --model model.json -o new/r.json \
       --cases slope20,slope20 -q
@@ -116,6 +118,8 @@ case $group in
     expect 1 "draft.json" xcv-model shadow draft.json logs -o new/r.json
     expect 2 "--entry-height: Value 2 not in range" xcv-model shadow model.json logs \
       -o new/r.json --entry-height 2
+    expect 2 "--rate-filter: Value -1 not in range" xcv-model shadow model.json logs \
+      -o new/r.json --rate-filter -1
     ;;
   identify)
     id=(--logs logs/excitation.h5 --machine machine.json -q)

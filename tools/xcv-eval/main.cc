@@ -161,6 +161,12 @@ int main(int argc, char** argv) {
                  "controller [s] (0: none; robustness to a slower hydraulic response)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  app.add_option("--rate-filter", options.rate_filter,
+                 "feed the planner rates from the simulated IMU angles through a first-order "
+                 "low pass at this cut-off [Hz] instead of the gyros (a machine without gyros; "
+                 "0: the gyros)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 50.0));
   app.add_flag("--tare", options.tare,
                "weigh the payload against the empty bucket: after the loaded hold the bucket is "
                "dumped at the held pose and weighed empty there for another --hold");
@@ -317,6 +323,7 @@ int main(int argc, char** argv) {
   report["command_delay"] = options.command_delay * options.machine.control_period;
   report["valve_lag"] = options.machine.valve_time_constant;
   report["tare"] = options.tare;
+  report["rate_filter"] = options.rate_filter;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
     return Fail(st.ToString());
   }

@@ -7,7 +7,9 @@
 #include <map>
 #include <utility>
 
+#include "xcv/angle_rates.h"
 #include "xcv/json_io.h"
+#include "xcv/offline/common_goal.h"
 #include "xcv/offline/h5_tree.h"
 #include "xcv/offline/tool_checks.h"
 
@@ -42,13 +44,6 @@ void Record(const PlannerOutput& o, const NominalPlan& plan, double time, const 
   s->tooth_measured.row(row) = tooth.transpose();
   s->plan.row(row) =
       plan.position[static_cast<std::size_t>(std::clamp(o.step, 0, plan.steps))].transpose();
-}
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
-  std::nth_element(v.begin(), mid, v.end());
-  return *mid;
 }
 
 Json Pair(const Vec2& v) { return Json::array({v.x(), v.y()}); }
@@ -111,18 +106,12 @@ double DistanceToPath(const Vec2& p, const Eigen::Ref<const LogMatrixX2>& path) 
 }
 
 LogMatrixX3 FilteredDifferenceRates(const LogCycle& cycle, double cutoff) {
-  const auto n = static_cast<Eigen::Index>(cycle.size());
-  LogMatrixX3 rates(n, 3);
-  rates.row(0).setZero();
-  for (Eigen::Index k = 1; k < n; ++k) {
-    const auto i = static_cast<std::size_t>(k);
-    const double dt = cycle.time[i] - cycle.time[i - 1];
-    const double a = 1.0 - std::exp(-2.0 * kPi * cutoff * dt);
-    for (Eigen::Index j = 0; j < 3; ++j) {
-      const double d =
-          std::remainder(cycle.joint_angle(k, j) - cycle.joint_angle(k - 1, j), 2.0 * kPi) / dt;
-      rates(k, j) = rates(k - 1, j) + a * (d - rates(k - 1, j));
-    }
+  AngleRateFilter filter(cutoff);
+  LogMatrixX3 rates(cycle.joint_angle.rows(), 3);
+  for (Eigen::Index k = 0; k < rates.rows(); ++k) {
+    rates.row(k) =
+        filter.Update(cycle.time[static_cast<std::size_t>(k)], cycle.joint_angle.row(k).transpose())
+            .transpose();
   }
   return rates;
 }
@@ -171,7 +160,7 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
                                      : AngleDifferenceRates(cycle);
   std::vector<double> dts(cycle.size() - 1);
   for (std::size_t k = 0; k + 1 < cycle.size(); ++k) dts[k] = cycle.time[k + 1] - cycle.time[k];
-  s.sample_period = Median(std::move(dts));
+  s.sample_period = Median(&dts);
   const double step = planner->model().trajectory.dmp.dt;
   if (!(std::abs(s.sample_period - step) <= 0.1 * step)) {
     s.warning = Format(
@@ -292,7 +281,7 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
     }
     s.plan_path_rms = std::sqrt(sq / (plan.steps + 1));
   }
-  s.step_median_us = Median(step_us);
+  s.step_median_us = step_us.empty() ? 0.0 : Median(&step_us);
   s.step_max_us = step_us.empty() ? 0.0 : *std::max_element(step_us.begin(), step_us.end());
   *out = std::move(s);
   return Status::Ok();

@@ -8,6 +8,7 @@
 #include <memory>
 #include <utility>
 
+#include "xcv/angle_rates.h"
 #include "xcv/momentum_observer.h"
 #include "xcv/offline/h5_tree.h"
 #include "xcv/offline/tool_checks.h"
@@ -323,6 +324,9 @@ bool EvalOptions::IsValid(std::string* why) const {
   if (command_delay < 0 || command_delay > kMaxCommandDelay) {
     return fail("command_delay: must be in [0, 20] control periods");
   }
+  if (!(rate_filter >= 0.0 && rate_filter <= 50.0)) {
+    return fail("rate_filter: must be 0 (the gyros) or in (0, 50] Hz");
+  }
   if (!std::isfinite(max_bucket_rate)) {
     return fail("max_bucket_rate: must be finite (< 0: the model's)");
   }
@@ -474,9 +478,16 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     XCV_RETURN_IF_ERROR(DecimateScan(scan, options.scan_decimation, &kept));
     const std::uint64_t round_seed = eval_case.seed * 10u + static_cast<std::uint64_t>(k);
 
+    // The planner's inputs: the readings, with EvalOptions::rate_filter's rates if it is on.
+    AngleRateFilter rates(options.rate_filter > 0.0 ? options.rate_filter : 1.0);
+    const auto input = [&]() {
+      PlannerInput in = InputFrom(sim->readings());
+      if (options.rate_filter > 0.0) in.theta_d = rates.Update(in.time, in.theta);
+      return in;
+    };
     // Begin once to learn the start pose, put the machine there, and begin on its readings.
     planner->Reset();
-    PlannerState st = planner->Begin(kept.points, InputFrom(sim->readings()), modulation);
+    PlannerState st = planner->Begin(kept.points, input(), modulation);
     if (st == PlannerState::kDigging) {
       const Vec3 pose = planner->start_pose();
       planner->Reset();
@@ -485,7 +496,8 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
                              eval_case.name + ": the machine cannot be put at the start pose");
       }
       soil.Reset();
-      st = planner->Begin(kept.points, InputFrom(sim->readings()), modulation);
+      rates.Reset();  // the machine was put at rest at the pose
+      st = planner->Begin(kept.points, input(), modulation);
     }
     const PlannerOutput& o0 = planner->output();
     r.begun = st == PlannerState::kDigging;
@@ -546,7 +558,7 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
         ++tracking_n;
         r.tracking_max = std::max(r.tracking_max, e);
       }
-      const PlannerOutput& o = planner->Step(InputFrom(sim->readings()));
+      const PlannerOutput& o = planner->Step(input());
       const Vec2 f_ext = sim->mean_external_force();
       const double f_true = f_ext.norm() / kForceScale;
       const double f_soil = (f_ext - soil.last().weight).norm() / kForceScale;

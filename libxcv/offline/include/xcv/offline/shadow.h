@@ -113,12 +113,10 @@ struct ShadowCycle {
   LogMatrixX2 plan;
 };
 
-/// Causal rates from the logged angles alone [rad/s]: backward differences (theta[k] -
-/// theta[k-1]) / (t[k] - t[k-1]), each wrapped into [-pi, pi], through a first-order low pass
-/// with cut-off `cutoff` [Hz] discretised exactly for each step (y[k] = y[k-1] + a (d[k] -
-/// y[k-1]), a = 1 - exp(-2 pi cutoff dt)), starting from 0 at sample 0. Unlike the central
-/// differences of AngleDifferenceRates they use no later sample, so firmware could compute
-/// them; they lag the motion by about 1 / (2 pi cutoff). N >= 2, cutoff > 0.
+/// Causal rates from the logged angles alone [rad/s]: the cycle's angles through an
+/// AngleRateFilter (xcv/angle_rates.h) with cut-off `cutoff` [Hz], sample by sample (the first
+/// sample's rate 0): what firmware without gyros can compute, unlike the central differences of
+/// AngleDifferenceRates. cutoff > 0.
 LogMatrixX3 FilteredDifferenceRates(const LogCycle& cycle, double cutoff);
 
 /// Distance [m] from `p` to the polyline through the rows of `path` (frame O [m], at least one

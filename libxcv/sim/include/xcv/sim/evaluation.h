@@ -124,6 +124,10 @@ struct EvalOptions {
   /// window against the empty one (PayloadWeigher::SetTare). An idealised tare (a real machine
   /// dumps elsewhere and must come back to the pose).
   bool tare = false;
+  /// > 0: the planner's rates are the IMU angles through an AngleRateFilter with this cut-off
+  /// [Hz] (xcv/angle_rates.h; a machine without gyros) instead of the simulated gyros; 0: the
+  /// gyros. At most 50 Hz.
+  double rate_filter = 0.0;
   /// The planner's run-time options (bucket rule or schedule, start on the surface, ...), set
   /// before its Init; `modulation` is each run's.
   PlannerOptions planner;

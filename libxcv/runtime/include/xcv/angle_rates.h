@@ -1,0 +1,44 @@
+// Joint rates from angle readings alone, for a machine without gyros: backward differences of
+// the absolute angles, each wrapped into [-pi, pi], through a first-order low pass with cut-off
+// `cutoff` [Hz], discretised exactly for each step:
+//   d = wrap(theta[k] - theta[k-1]) / dt,   y[k] = y[k-1] + (1 - exp(-2 pi cutoff dt)) (d -
+//   y[k-1]).
+// Causal (no later sample), so firmware can feed it to PlannerInput::theta_d. Raw differences
+// of noisy angles make the observer read their noise as force (docs/shadow_mode.md: every
+// shipped dig retreats with central differences); at 0.5-1 Hz the shipped digs' force is almost
+// as good as with gyros. The estimate lags the motion by about 1 / (2 pi cutoff).
+//
+// Fixed-size state; every method is noexcept and allocation-free.
+#pragma once
+
+#include "xcv/types.h"
+
+namespace xcv {
+
+class AngleRateFilter {
+ public:
+  /// `cutoff` [Hz] > 0 (the caller validates it).
+  explicit AngleRateFilter(double cutoff = 1.0) noexcept : cutoff_(cutoff) {}
+
+  /// Starts over: the next Update is the first sample (rate 0).
+  void Reset() noexcept {
+    started_ = false;
+    rate_.setZero();
+  }
+
+  /// Adds the angles `theta` [rad] at `time` [s] and returns the rate estimate [rad/s]. A sample
+  /// that is not finite or not after the previous one is not taken (the estimate is kept).
+  const Vec3& Update(double time, const Vec3& theta) noexcept;
+
+  const Vec3& rate() const noexcept { return rate_; }
+  double cutoff() const noexcept { return cutoff_; }
+
+ private:
+  double cutoff_;
+  bool started_ = false;
+  double last_time_ = 0.0;
+  Vec3 last_theta_ = Vec3::Zero();
+  Vec3 rate_ = Vec3::Zero();
+};
+
+}  // namespace xcv

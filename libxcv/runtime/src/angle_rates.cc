@@ -1,0 +1,28 @@
+#include "xcv/angle_rates.h"
+
+#include <cmath>
+
+namespace xcv {
+
+const Vec3& AngleRateFilter::Update(double time, const Vec3& theta) noexcept {
+  if (!std::isfinite(time) || !theta.allFinite()) return rate_;
+  if (!started_) {
+    started_ = true;
+    last_time_ = time;
+    last_theta_ = theta;
+    rate_.setZero();
+    return rate_;
+  }
+  const double dt = time - last_time_;
+  if (!(dt > 0.0)) return rate_;
+  const double a = 1.0 - std::exp(-2.0 * kPi * cutoff_ * dt);
+  for (int j = 0; j < 3; ++j) {
+    const double d = std::remainder(theta(j) - last_theta_(j), 2.0 * kPi) / dt;
+    rate_(j) += a * (d - rate_(j));
+  }
+  last_time_ = time;
+  last_theta_ = theta;
+  return rate_;
+}
+
+}  // namespace xcv
