@@ -55,8 +55,8 @@ int main(int argc, char** argv) {
       {"--c1", "dmp.c1", "coupling gain c1 of eq. (11) [m per unit C]"},
       {"--c2", "dmp.c2", "coupling gain c2 of eq. (10) [m s per unit C]"},
       {"--tau", "dmp.tau",
-       "duration of the dig [s]: the same path slower or faster than the experts' (whose is the "
-       "model's)"},
+       "duration of the dig [s]: the model's path, slower or faster than the experts' pace that "
+       "the model holds"},
       {"--bucket-rate", "planner.max_bucket_rate",
        "largest commanded bucket-angle rate [rad/s] (0: unlimited)"},
       {"--force-lead", "planner.force_lead",
@@ -241,8 +241,9 @@ int main(int argc, char** argv) {
                   "planner.modulation_onset", "planner.recovery_time", "planner.recovery_band",
                   "planner.min_cut_area", "planner.tracking_relief"});
   if (!quiet) {
-    std::printf("xcv-eval: coupling c1 = %g, c2 = %g%s\n", model.trajectory.dmp.c1,
-                model.trajectory.dmp.c2, coupling_overridden ? " (overridden)" : "");
+    std::printf("xcv-eval: coupling c1 = %g, c2 = %g%s; dig %g s%s\n", model.trajectory.dmp.c1,
+                model.trajectory.dmp.c2, coupling_overridden ? " (overridden)" : "",
+                model.trajectory.dmp.tau, overridden({"dmp.tau"}) ? " (overridden)" : "");
     std::printf(
         "xcv-eval: force lead %g s, filter %g s, force blend %g, onset %g x F_th, recovery %g s "
         "below %g x F_th, min cut area %g m^2, tracking relief %g s%s\n",
@@ -301,6 +302,7 @@ int main(int argc, char** argv) {
   report["coupling"] = {{"c1", model.trajectory.dmp.c1},
                         {"c2", model.trajectory.dmp.c2},
                         {"overridden", coupling_overridden}};
+  report["tau"] = {{"tau", model.trajectory.dmp.tau}, {"overridden", overridden({"dmp.tau"})}};
   report["force_lead"] = {
       {"lead", model.planner.force_lead},
       {"filter", model.planner.force_lead_filter},
