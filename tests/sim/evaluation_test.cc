@@ -603,5 +603,36 @@ TEST(EvaluationTest, CommandDelayHoldsTheTargetsBackByWholePeriods) {
   }
 }
 
+// EvalOptions::rate_filter: the planner's rates come from the IMU angles (AngleRateFilter), not
+// the gyros. The simulated angles carry 1e-3 rad of white noise, the gyros 5e-3 rad/s: a
+// difference quotient every 10 ms has 0.14 rad/s of noise, which a 50 Hz filter passes almost
+// whole and a 0.5 Hz one cuts to about a tenth, and the observer reads it as force. So at the
+// start of a dig (the first 0.6 s, the tooth hardly moving) the observed force's scatter grows
+// with the cut-off: 50 Hz well above the gyros', 0.5 Hz well below 50 Hz.
+TEST(EvaluationTest, RateFilterFeedsThePlannerRatesFromTheAngles) {
+  Model model;
+  ASSERT_TRUE(BuildModel(&model).ok());
+  EvalOptions options;
+  options.hold_time = 0.0;
+  options.max_dig_time = 0.6;
+  const auto scatter = [&](double cutoff) {
+    options.rate_filter = cutoff;
+    EvalRun run;
+    EXPECT_TRUE(RunEvalCase(model, FlatCase(), false, options, &run).ok());
+    const std::vector<double>& f = run.rounds.at(0).trace.f_observed;
+    // Differences between neighbouring samples: the noise, not the force's slow rise.
+    double sq = 0.0;
+    for (std::size_t k = 1; k < f.size(); ++k) sq += (f[k] - f[k - 1]) * (f[k] - f[k - 1]);
+    return std::sqrt(sq / static_cast<double>(f.size() - 1));
+  };
+  const double gyros = scatter(0.0), fast = scatter(50.0), slow = scatter(0.5);
+  std::printf(
+      "evaluation: F_xcv sample-to-sample scatter %.4f (gyros), %.4f (50 Hz), %.4f "
+      "(0.5 Hz)\n",
+      gyros, fast, slow);
+  EXPECT_GT(fast, 3.0 * gyros);
+  EXPECT_LT(slow, fast / 3.0);
+}
+
 }  // namespace
 }  // namespace xcv::sim
