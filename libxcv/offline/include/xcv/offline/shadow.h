@@ -8,14 +8,16 @@
 //      phase starts there too). T, its range, p0(T) and the plan are the planner's own.
 //   2. Step: every later sample, as logged (time stamps, angles, rates, pressures; the rates
 //      are the logged joint_velocity, or central differences of the angles as in the observer
-//      replay, xcv/offline/force_trace.h), until the planner leaves kDigging (done, fault,
+//      replay, xcv/offline/force_trace.h, or with ShadowOptions::rate_filter the angles through
+//      an AngleRateFilter, xcv/angle_rates.h), until the planner leaves kDigging (done, fault,
 //      retreat: the first such sample is the cycle's end) or the log ends.
-// The planner is not in control, so its targets leave the expert's path within a second and
-// the modulation (which reads the measured tooth) says little. What counts: whether it begins
-// on this machine's scans, whether its sensor checks accept this machine's stream (which
-// sample and which reason if not: a fault names its sample's values), the force its observer
-// sees against the expert threshold F_th(T) and whether it would have retreated, and its step
-// time on the computer this runs on.
+// The planner is not in control, so its modulated targets leave the expert's path within a
+// second and the modulation (which reads the measured tooth) says little. What counts: whether
+// it begins on this machine's scans, how far its nominal plan there is from what the expert
+// dug, whether its sensor checks accept this machine's stream (which sample and which reason if
+// not: a fault names its sample's values), the force its observer sees against the expert
+// threshold F_th(T) and whether it would have retreated, and its step time on the computer
+// this runs on.
 //
 // Set-up code: everything returns Status, may allocate and never throws.
 #pragma once
