@@ -4,6 +4,7 @@
 - repo_root(): the repository root, found from this file's location.
 - atomic_write_text()/atomic_write_bytes(): temp file in the target directory + os.replace;
   save_figure(): a matplotlib figure as PNG through atomic_write_bytes.
+- open_traces(): an HDF5 traces file of a given format, or exit naming it.
 - dumps_json(): JSON text with full double precision (repr round-trips), numeric arrays kept on
   one line so weight matrices stay readable; NaN/Inf are refused.
 - build_torch_mlp(), mlp_to_dict(), mlp_forward_numpy(): the 3 -> 64 -> 16 -> 2 network and
@@ -72,6 +73,23 @@ def atomic_write_bytes(path, data):
         except OSError:
             pass
         raise
+
+
+def open_traces(path, fmt, script):
+    """The HDF5 traces file `path` opened for reading (h5py), after checking that its root
+    attribute `format` is `fmt`; exits naming `script` and the file otherwise."""
+    import sys
+
+    import h5py
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        sys.exit(f"{script}: {path}: {e}")
+    found = f.attrs.get("format", "")
+    if (found.decode() if isinstance(found, bytes) else str(found)) != fmt:
+        f.close()
+        sys.exit(f"{script}: {path}: not an {fmt} file (format {found!r})")
+    return f
 
 
 def save_figure(fig, path, dpi=110):

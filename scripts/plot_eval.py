@@ -19,7 +19,6 @@ import argparse
 import os
 import sys
 
-import h5py
 import matplotlib
 import numpy as np
 
@@ -27,7 +26,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _xcv_py import save_figure  # noqa: E402
+from _xcv_py import open_traces, save_figure  # noqa: E402
 
 MODES = ("nominal", "modulated")
 
@@ -122,13 +121,7 @@ def main():
     ap.add_argument("-o", "--out", default="out/eval", help="prefix of the PNG files")
     ap.add_argument("--cases", default="", help="comma-separated case names (default: all)")
     args = ap.parse_args()
-    try:
-        f = h5py.File(args.traces, "r")
-    except OSError as e:
-        sys.exit(f"plot_eval.py: {args.traces}: {e}")
-    with f:
-        if f.attrs.get("format") not in ("xcv-eval-traces", b"xcv-eval-traces"):
-            sys.exit(f"plot_eval.py: {args.traces}: not an xcv-eval traces file")
+    with open_traces(args.traces, "xcv-eval-traces", "plot_eval.py") as f:
         cases = f["cases"]
         wanted = [c for c in args.cases.split(",") if c] or list(cases.keys())
         for name in wanted:

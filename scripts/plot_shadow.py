@@ -20,14 +20,13 @@ import math
 import os
 import sys
 
-import h5py
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _xcv_py import save_figure  # noqa: E402
+from _xcv_py import open_traces, save_figure  # noqa: E402
 
 
 def text(value):
@@ -39,13 +38,7 @@ def main():
     ap.add_argument("traces", help="HDF5 file from xcv-model shadow --traces")
     ap.add_argument("-o", "--out", default="out/shadow", help="prefix of the PNG files")
     args = ap.parse_args()
-    try:
-        f = h5py.File(args.traces, "r")
-    except OSError as e:
-        sys.exit(f"plot_shadow.py: {args.traces}: {e}")
-    with f:
-        if text(f.attrs.get("format", "")) != "xcv-shadow-traces":
-            sys.exit(f"plot_shadow.py: {args.traces}: not an xcv-model shadow traces file")
+    with open_traces(args.traces, "xcv-shadow-traces", "plot_shadow.py") as f:
         retreat = float(f.attrs["retreat_factor"])
         digs = [f["cycles"][k] for k in sorted(f["cycles"].keys()) if "time" in f["cycles"][k]]
         if not digs:
