@@ -546,12 +546,18 @@ TEST(EvaluationTest, ExpertTerrainsStartEachRoundFromTheExpertsGround) {
 // after the planner gave it. Nominal (the planner's targets are then a function of time alone:
 // no coupling), the first 0.6 s of the flat round with and without a 50 ms delay: the planner
 // gives the same targets, and the true tooth leaves its start 5 periods later.
-TEST(EvaluationTest, CommandDelayHoldsTheTargetsBackByWholePeriods) {
-  Model model;
-  ASSERT_TRUE(BuildModel(&model).ok());
+// The first 0.6 s of a dig, no hold: what the delay and rate-filter tests look at.
+EvalOptions StartOfDig() {
   EvalOptions options;
   options.hold_time = 0.0;
   options.max_dig_time = 0.6;
+  return options;
+}
+
+TEST(EvaluationTest, CommandDelayHoldsTheTargetsBackByWholePeriods) {
+  Model model;
+  ASSERT_TRUE(BuildModel(&model).ok());
+  EvalOptions options = StartOfDig();
   const auto departure = [](const EvalTrace& t, double distance) {
     for (std::size_t k = 0; k < t.time.size(); ++k) {
       if (std::hypot(t.tooth_x[k] - t.tooth_x[0], t.tooth_y[k] - t.tooth_y[0]) > distance) {
@@ -612,9 +618,7 @@ TEST(EvaluationTest, CommandDelayHoldsTheTargetsBackByWholePeriods) {
 TEST(EvaluationTest, RateFilterFeedsThePlannerRatesFromTheAngles) {
   Model model;
   ASSERT_TRUE(BuildModel(&model).ok());
-  EvalOptions options;
-  options.hold_time = 0.0;
-  options.max_dig_time = 0.6;
+  EvalOptions options = StartOfDig();
   const auto scatter = [&](double cutoff) {
     options.rate_filter = cutoff;
     EvalRun run;

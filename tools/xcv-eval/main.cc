@@ -10,6 +10,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "xcv/angle_rates.h"
 #include "xcv/json_io.h"
 #include "xcv/model_file.h"
 #include "xcv/offline/log.h"
@@ -166,7 +167,7 @@ int main(int argc, char** argv) {
                  "low pass at this cut-off [Hz] instead of the gyros (a machine without gyros; "
                  "0: the gyros)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 50.0));
+      ->check(CLI::Range(0.0, xcv::AngleRateFilter::kMaxCutoff));
   app.add_flag("--tare", options.tare,
                "weigh the payload against the empty bucket: after the loaded hold the bucket is "
                "dumped at the held pose and weighed empty there for another --hold");

@@ -5,6 +5,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "xcv/angle_rates.h"
 #include "xcv/machine_config.h"
 #include "xcv/model_file.h"
 #include "xcv/offline/model_draft.h"
@@ -135,7 +136,7 @@ int main(int argc, char** argv) {
                    "low pass at this cut-off [Hz] instead (causal: what a machine without gyros "
                    "can compute; 0: off)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 50.0));
+      ->check(CLI::Range(0.0, xcv::AngleRateFilter::kMaxCutoff));
   shadow
       ->add_option("--entry-height", shadow_req.options.entry_height,
                    "Begin where the tooth is first at most this far above the scanned ground [m]")

@@ -465,16 +465,12 @@ Status ExportModel(const ExportOptions& o, Model* exported) {
       OverrideObserver(o.observer_discretisation, o.observer_bandwidth, &traj.observer)
           .WithContext("nothing written"));
   if (o.tau != 0.0) {
-    DmpParams dmp = traj.trajectory.dmp;
-    dmp.tau = o.tau;
-    std::string bad;
-    if (!std::isfinite(o.tau) || !dmp.IsValid(&bad) || dmp.NominalSteps() > kMaxPlanSteps) {
+    traj.trajectory.dmp.tau = o.tau;
+    if (const Status st = ValidateTrajectoryModel(traj.trajectory, ""); !st.ok()) {
       return Status::Error(StatusCode::kInvalidArgument,
-                           Format("--tau: %g: must be in [dmp.dt, %g] s, 0 keeps the model's "
-                                  "(nothing written)",
-                                  o.tau, kMaxPlanSteps * dmp.dt));
+                           Format("--tau: %g: %s; 0 keeps the model's (nothing written)", o.tau,
+                                  st.message().c_str()));
     }
-    traj.trajectory.dmp = dmp;
   }
   if (!o.machine_path.empty()) {
     MachineConfig machine;

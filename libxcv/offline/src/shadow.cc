@@ -33,15 +33,14 @@ PlannerInput SampleAt(const LogCycle& c, const LogMatrixX3& rates, std::size_t k
 }
 
 // Row `row` of the traces: the planner's output at `time` with the logged tooth.
-void Record(const PlannerOutput& o, const NominalPlan& plan, double time, const Vec2& tooth,
-            Eigen::Index row, ShadowCycle* s) {
+void Record(const PlannerOutput& o, const NominalPlan& plan, double time, Eigen::Index row,
+            ShadowCycle* s) {
   s->time.push_back(time);
   s->state.push_back(static_cast<long long>(o.state));
   s->reason.push_back(static_cast<long long>(o.reason));
   s->f_xcv.push_back(o.f_xcv);
   s->f_modulation.push_back(o.f_modulation);
   s->tip_target.row(row) = o.tip_target.transpose();
-  s->tooth_measured.row(row) = tooth.transpose();
   s->plan.row(row) =
       plan.position[static_cast<std::size_t>(std::clamp(o.step, 0, plan.steps))].transpose();
 }
@@ -121,8 +120,10 @@ bool ShadowOptions::IsValid(std::string* why) const {
     if (why != nullptr) *why = "entry_height: must be in [-1, 1] m";
     return false;
   }
-  if (!(rate_filter >= 0.0 && rate_filter <= 50.0)) {
-    if (why != nullptr) *why = "rate_filter: must be 0 (off) or in (0, 50] Hz";
+  if (!(rate_filter >= 0.0 && rate_filter <= AngleRateFilter::kMaxCutoff)) {
+    if (why != nullptr) {
+      *why = Format("rate_filter: must be 0 (off) or in (0, %g] Hz", AngleRateFilter::kMaxCutoff);
+    }
     return false;
   }
   return true;
@@ -170,8 +171,13 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
   }
   const int modulation = options.modulation ? 1 : 0;
   const Kinematics& kin = planner->kinematics();
-  const auto tooth_at = [&](std::size_t k) -> Vec2 {
-    return kin.Forward(cycle.joint_angle.row(static_cast<Eigen::Index>(k)).transpose()).head<2>();
+  // The logged tooth of every sample (forward kinematics), once.
+  LogMatrixX2 teeth(n, 2);
+  for (Eigen::Index k = 0; k < n; ++k) {
+    teeth.row(k) = kin.Forward(cycle.joint_angle.row(k).transpose()).head<2>().transpose();
+  }
+  const auto tooth_at = [&teeth](std::size_t k) -> Vec2 {
+    return teeth.row(static_cast<Eigen::Index>(k)).transpose();
   };
 
   if (cycle.terrain_scan.rows() == 0) {
@@ -222,10 +228,9 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
   }
   const auto rows = static_cast<Eigen::Index>(cycle.size() - entry);
   s.tip_target.resize(rows, 2);
-  s.tooth_measured.resize(rows, 2);
   s.plan.resize(rows, 2);
   const NominalPlan& plan = planner->nominal();
-  Record(o, plan, s.begin_time, s.tooth, 0, &s);
+  Record(o, plan, s.begin_time, 0, &s);
 
   const bool truth = cycle.truth.soil_force.rows() == static_cast<Eigen::Index>(cycle.size());
   double truth_peak = 0.0, truth_sq = 0.0;
@@ -237,7 +242,7 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
     const auto t1 = std::chrono::steady_clock::now();
     step_us.push_back(std::chrono::duration<double, std::micro>(t1 - t0).count());
     ++s.steps;
-    Record(o, plan, in.time, tooth_at(k), static_cast<Eigen::Index>(k - entry), &s);
+    Record(o, plan, in.time, static_cast<Eigen::Index>(k - entry), &s);
     s.end_index = static_cast<int>(k);
     s.end_time = in.time;
     s.end_state = o.state;
@@ -264,15 +269,12 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
     s.truth_rms_percent = 100.0 * std::sqrt(truth_sq / digging_steps) / truth_peak;
   }
   s.tip_target.conservativeResize(s.end_index - s.begin_index + 1, 2);
-  s.tooth_measured.conservativeResize(s.end_index - s.begin_index + 1, 2);
+  s.tooth_measured = teeth.middleRows(s.begin_index, s.end_index - s.begin_index + 1);
   s.plan.conservativeResize(s.end_index - s.begin_index + 1, 2);
   if (s.begin_state == PlannerState::kDigging) {
     // Every point of the plan against the expert's path from Begin to the end of the log (the
     // traces stop at the end state).
-    LogMatrixX2 expert(rows, 2);
-    for (Eigen::Index i = 0; i < rows; ++i) {
-      expert.row(i) = tooth_at(entry + static_cast<std::size_t>(i)).transpose();
-    }
+    const auto expert = teeth.bottomRows(rows);
     double sq = 0.0;
     for (int k = 0; k <= plan.steps; ++k) {
       const double d = DistanceToPath(plan.position[static_cast<std::size_t>(k)], expert);

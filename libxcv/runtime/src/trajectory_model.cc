@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <string>
 
 #include "xcv/machine_config.h"
@@ -164,8 +165,11 @@ Status ValidateTrajectoryModel(const TrajectoryModel& m, const std::string& path
   std::string why;
   if (!m.dmp.IsValid(&why)) return invalid(why, "");
   if (m.dmp.NominalSteps() > kMaxPlanSteps) {
-    return invalid("dmp",
-                   ": tau / dt exceeds kMaxPlanSteps (" + std::to_string(kMaxPlanSteps) + ")");
+    char why_steps[96];
+    std::snprintf(why_steps, sizeof why_steps,
+                  ": must be at most %g s (the planner's %d steps of dmp.dt)",
+                  kMaxPlanSteps * m.dmp.dt, kMaxPlanSteps);
+    return invalid("dmp.tau", why_steps);
   }
   // Finite is not enough: a start model with a coefficient of 1e19 passed every check and only
   // showed as start_unreachable at the machine. Lengths within the machine config's plausibility

@@ -292,10 +292,10 @@ Status ApplyModelOverrides(const std::vector<ModelOverride>& overrides, Model* m
     return invalid(given + ": " + why);
   };
   std::string why;
-  if (!dmp.IsValid(&why)) return blame(why);
-  if (dmp.NominalSteps() > kMaxPlanSteps) {
-    return blame(Fmt("dmp.tau: must be at most %g s (the planner's %g steps of dmp.dt)",
-                     kMaxPlanSteps * dmp.dt, static_cast<double>(kMaxPlanSteps)));
+  TrajectoryModel trajectory = model->trajectory;
+  trajectory.dmp = dmp;
+  if (const Status st = ValidateTrajectoryModel(trajectory, ""); !st.ok()) {
+    return blame(st.message());
   }
   PlannerParams params;
   if (const Status st = ParsePlannerParams(planner, "planner", &params); !st.ok()) {
@@ -324,8 +324,10 @@ bool EvalOptions::IsValid(std::string* why) const {
   if (command_delay < 0 || command_delay > kMaxCommandDelay) {
     return fail("command_delay: must be in [0, 20] control periods");
   }
-  if (!(rate_filter >= 0.0 && rate_filter <= 50.0)) {
-    return fail("rate_filter: must be 0 (the gyros) or in (0, 50] Hz");
+  if (!(rate_filter >= 0.0 && rate_filter <= AngleRateFilter::kMaxCutoff)) {
+    return fail(
+        Fmt("rate_filter: must be 0 (the gyros) or in (0, %g] Hz", AngleRateFilter::kMaxCutoff)
+            .c_str());
   }
   if (!std::isfinite(max_bucket_rate)) {
     return fail("max_bucket_rate: must be finite (< 0: the model's)");

@@ -17,7 +17,11 @@ namespace xcv {
 
 class AngleRateFilter {
  public:
-  /// `cutoff` [Hz] > 0 (the caller validates it).
+  /// The largest cut-off the tools accept [Hz]: above it the filter passes the angles' noise
+  /// almost whole (docs/shadow_mode.md: 10 Hz already retreats).
+  static constexpr double kMaxCutoff = 50.0;
+
+  /// `cutoff` [Hz] in (0, kMaxCutoff] (the caller validates it).
   explicit AngleRateFilter(double cutoff = 1.0) noexcept : cutoff_(cutoff) {}
 
   /// Starts over: the next Update is the first sample (rate 0).

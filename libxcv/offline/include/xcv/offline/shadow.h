@@ -44,7 +44,8 @@ struct ShadowOptions {
   bool modulation = true;        ///< the planner modulates (eq. 12-13); false: nominal
   bool use_logged_rates = true;  ///< joint_velocity if logged, else angle differences
   /// > 0: the rates are FilteredDifferenceRates at this cut-off [Hz] instead (what a machine
-  /// without gyros can compute on board; use_logged_rates is then ignored); 0: off.
+  /// without gyros can compute on board; use_logged_rates is then ignored), at most
+  /// AngleRateFilter::kMaxCutoff; 0: off.
   double rate_filter = 0.0;
   /// Begin at the first sample whose tooth is at most this far above the planner's ground [m],
   /// in [-1, 1].

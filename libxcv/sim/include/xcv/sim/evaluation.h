@@ -126,7 +126,7 @@ struct EvalOptions {
   bool tare = false;
   /// > 0: the planner's rates are the IMU angles through an AngleRateFilter with this cut-off
   /// [Hz] (xcv/angle_rates.h; a machine without gyros) instead of the simulated gyros; 0: the
-  /// gyros. At most 50 Hz.
+  /// gyros. At most AngleRateFilter::kMaxCutoff.
   double rate_filter = 0.0;
   /// The planner's run-time options (bucket rule or schedule, start on the surface, ...), set
   /// before its Init; `modulation` is each run's.
