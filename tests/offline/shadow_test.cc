@@ -209,6 +209,18 @@ TEST(Shadow, ADamagedSampleEndsTheDigThereWithItsReason) {
     EXPECT_EQ(s.steps, k - s.begin_index);
     EXPECT_EQ(s.time.size(), static_cast<std::size_t>(s.steps + 1));
   }
+  // Damage before the entry is not the dig's: the ground comes from the first sample Begin
+  // takes, and the dig begins and ends where the clean one does.
+  ASSERT_GE(clean.begin_index, 2);
+  LogCycle early = ShippedCycle("dig_slope20_s1.h5", "slope20_s1_r1");
+  early.joint_angle(0, 1) = std::numeric_limits<double>::quiet_NaN();
+  early.joint_velocity(1, 0) = 50.0;
+  const ShadowCycle e = Shadow(early);
+  EXPECT_EQ(e.begin_state, PlannerState::kDigging) << PlannerReasonName(e.begin_reason);
+  EXPECT_EQ(e.begin_index, clean.begin_index);
+  EXPECT_EQ(e.end_state, PlannerState::kDone);
+  EXPECT_EQ(e.end_index, clean.end_index);
+  EXPECT_EQ(e.f_peak, clean.f_peak);
   // The fault names the sample's values.
   const ShadowCycle s = DamagedAt(k, cases[0].damage);
   EXPECT_TRUE(std::isnan(s.end_sample.pressure[3]));

@@ -185,11 +185,24 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
     *out = std::move(s);
     return Status::Ok();
   }
-  // The planner's ground of this scan, from a first Begin (anywhere: only the scan counts).
-  planner->Reset();
-  const PlannerState first =
-      planner->Begin(cycle.terrain_scan, SampleAt(cycle, rates, 0), modulation);
+  // The planner's ground of this scan, from a first Begin at the first sample the planner
+  // takes (only the scan counts; a damaged sample before the entry is not the dig's).
   std::size_t entry = 0;
+  PlannerState first = PlannerState::kFault;
+  for (; entry < cycle.size(); ++entry) {
+    planner->Reset();
+    first = planner->Begin(cycle.terrain_scan, SampleAt(cycle, rates, entry), modulation);
+    const PlannerReason reason = planner->output().reason;
+    if (first == PlannerState::kDigging ||
+        (reason != PlannerReason::kNotFinite && reason != PlannerReason::kRateOutOfRange)) {
+      break;
+    }
+  }
+  if (entry == cycle.size()) {  // no sample taken: sample 0's fault
+    entry = 0;
+    planner->Reset();
+    planner->Begin(cycle.terrain_scan, SampleAt(cycle, rates, 0), modulation);
+  }
   if (first == PlannerState::kDigging) {
     // The first sample whose tooth is at or below the ground (+ entry_height).
     const TerrainProfile& ground = planner->profile();

@@ -1,8 +1,9 @@
 // The on-board planner in shadow mode over recorded dig cycles (`xcv-model shadow`): what the
 // planner of a model file would have done with a machine's own sensor stream, before it is
 // given the machine. Per dig cycle of an xcv-log file:
-//   1. Begin: Planner::Init(model); Begin(scan, sample 0) once to get the planner's ground from
-//      the cycle's terrain_scan (Planner::profile()), then Reset, and Begin again at the first
+//   1. Begin: Planner::Init(model); Begin(scan, the first sample it takes: not a NaN or a rate
+//      out of range) once to get the planner's ground from the cycle's terrain_scan
+//      (Planner::profile()), then Reset, and Begin again at the first
 //      sample whose tooth (forward kinematics of the logged angles) is at or below that ground
 //      + ShadowOptions::entry_height: where the expert's dig enters the soil (xcv-train's dig
 //      phase starts there too). T, its range, p0(T) and the plan are the planner's own.
