@@ -329,7 +329,9 @@ TEST(ForceTraceReplay, EqualsRunningTheObserverDirectly) {
     ASSERT_EQ(t.f_ext(r, 2), obs->output().f_ext(2)) << k;
     ASSERT_EQ(t.f_xcv[k], obs->output().f_xcv) << k;
     // The last 50 samples are held (the pre-swing pose): weigh them by hand.
-    if (k + 50 >= c.size()) weigher.Add(obs->output(), c.joint_velocity.row(r).transpose());
+    if (k + 50 >= c.size())
+      weigher.Add(obs->output(), c.joint_angle.row(r).transpose(),
+                  c.joint_velocity.row(r).transpose());
   }
   EXPECT_EQ(t.status.front(), ObserverStatus::kStarted);
   EXPECT_EQ(t.accepted(), static_cast<int>(c.size()));

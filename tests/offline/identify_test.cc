@@ -888,7 +888,8 @@ DigFigures RunObserverOnDig(const DynamicsParams& params, const LogCycle& c) {
       }
     }
     if (swing_start >= 0.0 && t > swing_start + 0.5) {
-      weigher.Add(obs->output(), c.joint_velocity.row(k).transpose());
+      weigher.Add(obs->output(), c.joint_angle.row(k).transpose(),
+                  c.joint_velocity.row(k).transpose());
     }
   }
   fig.magnitude = 100.0 * std::sqrt(se / std::max(1, ne)) / peak;
@@ -1029,7 +1030,7 @@ TEST(IdentifyObserverConsistent, ConsistentlySampledDig) {
     } else if (!est.empty()) {
       if (dig_end < 0.0) dig_end = t;
       // The swing holds the pre-swing pose: weigh from 1.5 s after the dig.
-      if (t > dig_end + 1.5) weigher.Add(obs->output(), r.theta_dot);
+      if (t > dig_end + 1.5) weigher.Add(obs->output(), r.theta, r.theta_dot);
     }
   }
   simu->SetContactModel(nullptr);

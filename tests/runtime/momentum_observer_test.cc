@@ -719,7 +719,7 @@ TEST(MomentumObserver, UpdateNeverAllocates) {
     for (std::size_t k = 0; k < pr.size(); ++k) {
       ok += obs->Update(t[k], th[k], w[k], pr[k]) == ObserverStatus::kOk;
       obs->Update(t[k], th[k], w[k], pr[k]);  // stale: rejected
-      weigher.Add(obs->output(), w[k]);
+      weigher.Add(obs->output(), th[k], w[k]);
     }
     obs->Reset(t[0], th[0], w[0], pr[0]);
     obs->Clear();
@@ -760,7 +760,7 @@ TEST(PayloadWeigher, WeighsTheSoilFromTheSteadyStateForce) {
   for (; k < 110; ++k) {
     // The pose is held; the weigher is handed rates below its threshold (IMU noise).
     obs->UpdateWithTorque(k * kDt, th, Vec3::Zero(), dyn.Gravity(th) - tau_soil);
-    EXPECT_EQ(weigher.Add(obs->output(), Vec3(0.0, 0.005, -0.004)), PayloadStatus::kOk);
+    EXPECT_EQ(weigher.Add(obs->output(), th, Vec3(0.0, 0.005, -0.004)), PayloadStatus::kOk);
   }
   EXPECT_TRUE(weigher.ready());
   EXPECT_EQ(weigher.count(), 50);
@@ -770,18 +770,20 @@ TEST(PayloadWeigher, WeighsTheSoilFromTheSteadyStateForce) {
   EXPECT_NEAR(PayloadMass(obs->output()), mass, 1e-6 * mass);
   EXPECT_NEAR(obs->output().f_ext.x(), 0.0, 1e-6 * mass * kGravity);
   EXPECT_GT(std::abs(obs->output().f_ext.z()), 1000.0);  // the soil is not at the tooth
-  EXPECT_EQ(weigher.Add(obs->output(), Vec3(0.0, 0.1, 0.0)), PayloadStatus::kMoving);
+  EXPECT_EQ(weigher.Add(obs->output(), th, Vec3(0.0, 0.1, 0.0)), PayloadStatus::kMoving);
   EXPECT_FALSE(weigher.ready());
   EXPECT_EQ(weigher.count(), 0);
   EXPECT_EQ(weigher.mass(), 0.0);
-  EXPECT_EQ(weigher.Add(obs->output(), Vec3(std::nan(""), 0, 0)), PayloadStatus::kNotFinite);
+  EXPECT_EQ(weigher.Add(obs->output(), th, Vec3(std::nan(""), 0, 0)), PayloadStatus::kNotFinite);
+  EXPECT_EQ(weigher.Add(obs->output(), Vec3(0, std::nan(""), 0), Vec3::Zero()),
+            PayloadStatus::kNotFinite);
   // Window of 3: the mean of the last three samples.
   PayloadWeigher small(3, 0.02);
   ObserverOutput o;
   const double masses[5] = {100.0, 200.0, 300.0, 400.0, 500.0};
   for (double m : masses) {
     o.f_ext.y() = -m * kGravity;
-    small.Add(o, Vec3::Zero());
+    small.Add(o, Vec3::Zero(), Vec3::Zero());
   }
   EXPECT_NEAR(small.mass(), 400.0, 1e-9);
   EXPECT_NEAR(small.spread(), 100.0, 1e-9);
@@ -803,7 +805,7 @@ TEST(PayloadWeigher, ATareAtTheSamePoseCancelsATorqueOffset) {
     PayloadWeigher w(50, 0.02);
     for (int k = 0; k < 110; ++k) {
       obs->UpdateWithTorque(k * kDt, th, Vec3::Zero(), tau_u);
-      if (k >= 60) w.Add(obs->output(), Vec3::Zero());
+      if (k >= 60) w.Add(obs->output(), th, Vec3::Zero());
     }
     return w;
   };
@@ -815,7 +817,8 @@ TEST(PayloadWeigher, ATareAtTheSamePoseCancelsATorqueOffset) {
   EXPECT_TRUE(loaded.contact());
   ASSERT_TRUE(empty.count() == 50);
   EXPECT_EQ(loaded.tare(), Vec2::Zero());
-  loaded.SetTare(empty.mean_force());
+  EXPECT_FALSE(loaded.has_tare());
+  loaded.SetTare(empty.mean_force(), empty.mean_pose());
   std::printf("%.3f kg tared (true %.0f)\n", loaded.mass(), mass);
   EXPECT_NEAR(loaded.mass(), mass, 0.01);  // both windows see the same transient
   EXPECT_NEAR(loaded.side_force(), 0.0, 1.0);
@@ -825,6 +828,60 @@ TEST(PayloadWeigher, ATareAtTheSamePoseCancelsATorqueOffset) {
   loaded.Clear();
   EXPECT_EQ(loaded.tare(), empty.mean_force());
   EXPECT_EQ(loaded.mass(), 0.0);
+}
+
+// A tare holds only at its pose: the torque offset above reads at the tooth as J^-T(theta)
+// offset, which turns with the pose. The empty bucket weighed `delta` [rad] away on one joint:
+// the tared mass is off by the difference of the offset's vertical force at the two poses
+// (TaskWrenchFromJointTorque, independent of the observer), and a window more than
+// max_tare_pose_error from the tare's pose is not ready.
+TEST(PayloadWeigher, ATareHoldsOnlyAtItsPose) {
+  const Vec3 th = ThetaAt(0.7, 0.3, 0.15);
+  const double mass = 3030.0;
+  const Vec3 offset(6000.0, -4000.0, 1500.0);
+  const auto weigh = [&](const Vec3& pose, const Vec3& load) {
+    auto obs = MakeObserver();
+    const Vec3 tau_u = obs->dynamics().Gravity(pose) - load + offset;
+    PayloadWeigher w(50, 0.02);
+    for (int k = 0; k < 110; ++k) {
+      obs->UpdateWithTorque(k * kDt, pose, Vec3::Zero(), tau_u);
+      if (k >= 60) {
+        EXPECT_EQ(w.Add(obs->output(), pose, Vec3::Zero()), PayloadStatus::kOk);
+      }
+    }
+    return w;
+  };
+  // Static: tau_ext = load - offset, so the offset alone reads m = (J^-T offset)_y / g.
+  const auto offset_mass = [&](const Vec3& pose) {
+    Vec3 f;
+    EXPECT_TRUE(TaskWrenchFromJointTorque(Kin(), pose, offset, &f));
+    return f.y() / kGravity;
+  };
+  PayloadWeigher loaded = weigh(th, SoilTorque(th, mass));
+  EXPECT_LT((loaded.mean_pose() - th).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_TRUE(loaded.tare_matches());  // no tare
+  EXPECT_EQ(loaded.tare_pose_error(), 0.0);
+  for (int joint = 0; joint < 3; ++joint) {
+    for (const double delta : {0.01, 0.02, 0.05, 0.1}) {
+      SCOPED_TRACE(::testing::Message() << "joint " << joint << ", " << delta << " rad");
+      Vec3 there = th;
+      there(joint) += delta;
+      const PayloadWeigher empty = weigh(there, Vec3::Zero());
+      loaded.SetTare(empty.mean_force(), empty.mean_pose());
+      EXPECT_TRUE(loaded.has_tare());
+      const double expected = mass + offset_mass(th) - offset_mass(there);
+      EXPECT_NEAR(loaded.mass(), expected, 0.01);
+      EXPECT_NEAR(loaded.tare_pose_error(), delta, 1e-12);
+      const bool within = delta <= PayloadWeigher::kDefaultMaxTarePoseError;
+      EXPECT_EQ(loaded.tare_matches(), within);
+      EXPECT_EQ(loaded.ready(), within);
+      std::printf("tare %.2f rad away on joint %d: %+.1f kg\n", delta, joint, loaded.mass() - mass);
+    }
+  }
+  // A tare at a pose that is not a number never matches.
+  loaded.SetTare(Vec2::Zero(), Vec3(0.0, std::nan(""), 0.0));
+  EXPECT_FALSE(loaded.tare_matches());
+  EXPECT_FALSE(loaded.ready());
 }
 
 // A weight is vertical: a window whose mean horizontal force exceeds the bound is in contact
@@ -838,29 +895,33 @@ TEST(PayloadWeigher, AWindowWithASideForceIsNotWeighed) {
     return o;
   };
   PayloadWeigher weigher(4, 0.02, 2000.0);
-  for (double fx : {1500.0, -1500.0, 1000.0, -1000.0}) weigher.Add(sample(fx), Vec3::Zero());
+  for (double fx : {1500.0, -1500.0, 1000.0, -1000.0})
+    weigher.Add(sample(fx), Vec3::Zero(), Vec3::Zero());
   EXPECT_TRUE(weigher.ready());
   EXPECT_FALSE(weigher.contact());
   EXPECT_NEAR(weigher.side_force(), 0.0, 1e-9);
   EXPECT_NEAR(weigher.mass(), mass, 1e-9);
   // The bucket comes to rest against something: 2.5 kN mean over the window.
-  for (double fx : {3500.0, 1500.0, 3000.0, 2000.0}) weigher.Add(sample(fx), Vec3::Zero());
+  for (double fx : {3500.0, 1500.0, 3000.0, 2000.0})
+    weigher.Add(sample(fx), Vec3::Zero(), Vec3::Zero());
   EXPECT_NEAR(weigher.side_force(), 2500.0, 1e-9);
   EXPECT_TRUE(weigher.contact());
   EXPECT_FALSE(weigher.ready());
   EXPECT_EQ(weigher.count(), 4);
   // Pulled the other way, just inside the bound: weighed again.
-  for (double fx : {-1900.0, -1900.0, -2100.0, -1900.0}) weigher.Add(sample(fx), Vec3::Zero());
+  for (double fx : {-1900.0, -1900.0, -2100.0, -1900.0})
+    weigher.Add(sample(fx), Vec3::Zero(), Vec3::Zero());
   EXPECT_NEAR(weigher.side_force(), -1950.0, 1e-9);
   EXPECT_TRUE(weigher.ready());
-  EXPECT_EQ(weigher.Add(sample(std::nan("")), Vec3::Zero()), PayloadStatus::kNotFinite);
+  EXPECT_EQ(weigher.Add(sample(std::nan("")), Vec3::Zero(), Vec3::Zero()),
+            PayloadStatus::kNotFinite);
   EXPECT_TRUE(weigher.ready());
   // An empty window is neither in contact nor ready; a NaN bound never weighs.
   weigher.Clear();
   EXPECT_FALSE(weigher.contact());
   EXPECT_FALSE(weigher.ready());
   PayloadWeigher no_bound(1, 0.02, std::nan(""));
-  no_bound.Add(sample(0.0), Vec3::Zero());
+  no_bound.Add(sample(0.0), Vec3::Zero(), Vec3::Zero());
   EXPECT_TRUE(no_bound.contact());
   EXPECT_FALSE(no_bound.ready());
 }

@@ -654,7 +654,7 @@ TEST(ObserverInSim, WeighsThePayloadAtAHeldPoseUnlessPushedSideways) {
     for (int k = 1; k <= 250; ++k) {
       const sim::SensorReadings& r = s->Step(th0);
       ASSERT_EQ(obs->Update(r.time, r.theta, r.theta_dot, r.pressure), ObserverStatus::kOk);
-      if (r.time > 2.0 - 1e-9) weigher.Add(obs->output(), r.theta_dot);
+      if (r.time > 2.0 - 1e-9) weigher.Add(obs->output(), r.theta, r.theta_dot);
     }
     ASSERT_EQ(weigher.count(), 50);
     std::printf(

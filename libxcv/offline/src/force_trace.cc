@@ -398,7 +398,7 @@ Status ReplayObserver(const MachineConfig& machine, const DynamicsParams& params
       const ObserverOutput& o = obs->output();
       t.f_ext.row(r) = o.f_ext.transpose();
       t.f_xcv[k] = o.f_xcv;
-      if (time >= weigh_from && weigher.Add(o, theta_d) == PayloadStatus::kOk) {
+      if (time >= weigh_from && weigher.Add(o, theta, theta_d) == PayloadStatus::kOk) {
         window_times.push_back(time);
       }
     } else {

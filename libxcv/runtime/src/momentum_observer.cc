@@ -256,19 +256,22 @@ ObserverStatus MomentumObserver::Step(double time, const Vec3& theta, const Vec3
 
 // --- PayloadWeigher ---------------------------------------------------------------------------
 
-PayloadWeigher::PayloadWeigher(int window, double max_rate, double max_side_force) noexcept
+PayloadWeigher::PayloadWeigher(int window, double max_rate, double max_side_force,
+                               double max_tare_pose_error) noexcept
     : window_(window < 1 ? 1 : (window > kMaxWindow ? kMaxWindow : window)),
       max_rate_(max_rate),
-      max_side_force_(max_side_force) {}
+      max_side_force_(max_side_force),
+      max_tare_pose_error_(max_tare_pose_error) {}
 
 void PayloadWeigher::Clear() noexcept {
   count_ = 0;
   next_ = 0;
 }
 
-PayloadStatus PayloadWeigher::Add(const ObserverOutput& out, const Vec3& theta_d) noexcept {
+PayloadStatus PayloadWeigher::Add(const ObserverOutput& out, const Vec3& theta,
+                                  const Vec3& theta_d) noexcept {
   const double m = PayloadMass(out);
-  if (!std::isfinite(m) || !std::isfinite(out.f_ext.x()) || !Finite(theta_d)) {
+  if (!std::isfinite(m) || !std::isfinite(out.f_ext.x()) || !Finite(theta) || !Finite(theta_d)) {
     return PayloadStatus::kNotFinite;
   }
   if (theta_d.cwiseAbs().maxCoeff() > max_rate_) {
@@ -277,6 +280,7 @@ PayloadStatus PayloadWeigher::Add(const ObserverOutput& out, const Vec3& theta_d
   }
   samples_[static_cast<std::size_t>(next_)] = m;
   side_[static_cast<std::size_t>(next_)] = out.f_ext.x();
+  poses_[static_cast<std::size_t>(next_)] = theta;
   next_ = (next_ + 1) % window_;
   if (count_ < window_) ++count_;
   return PayloadStatus::kOk;
@@ -301,6 +305,28 @@ double PayloadWeigher::side_force() const noexcept {
 
 Vec2 PayloadWeigher::mean_force() const noexcept {
   return Vec2(Mean(side_), -kGravity * Mean(samples_));
+}
+
+Vec3 PayloadWeigher::mean_pose() const noexcept {
+  const int n = count();
+  Vec3 s = Vec3::Zero();
+  for (int i = 0; i < n; ++i) s += poses_[static_cast<std::size_t>(i)];
+  return n == 0 ? s : Vec3(s / n);
+}
+
+void PayloadWeigher::SetTare(const Vec2& empty_force, const Vec3& pose) noexcept {
+  has_tare_ = true;
+  tare_ = empty_force;
+  tare_pose_ = pose;
+}
+
+double PayloadWeigher::tare_pose_error() const noexcept {
+  if (!has_tare_ || count() == 0) return 0.0;
+  return (mean_pose() - tare_pose_).cwiseAbs().maxCoeff();
+}
+
+bool PayloadWeigher::tare_matches() const noexcept {
+  return !has_tare_ || (Finite(tare_pose_) && tare_pose_error() <= max_tare_pose_error_);
 }
 
 // Written so that a NaN bound counts as contact (never ready).

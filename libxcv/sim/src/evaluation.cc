@@ -140,6 +140,7 @@ Json RoundToJson(const EvalRound& r) {
   j["payload_contact"] = r.payload_contact;
   j["payload_side_force"] = Num(r.payload_side_force);
   j["payload_tared"] = r.payload_tared;
+  j["payload_tare_pose_error"] = Num(r.payload_tare_pose_error);
   j["cycle_time"] = Num(r.cycle_time);
   j["tracking_rms"] = Num(r.tracking_rms);
   j["tracking_max"] = Num(r.tracking_max);
@@ -607,7 +608,8 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
         }
       } else {
         if (planner->observer().started()) {
-          (taring ? empty : weigher).Add(planner->observer().output(), sim->readings().theta_dot);
+          (taring ? empty : weigher)
+              .Add(planner->observer().output(), sim->readings().theta, sim->readings().theta_dot);
         }
         hold_left -= dt;
         if (hold_left <= 1e-9) {
@@ -633,7 +635,8 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     r.fill = r.fill_volume / rated;
     // The tare's own side force is what it cancels, so only its window must have filled.
     r.payload_tared = taring && empty.count() >= options.weigher_window;
-    if (r.payload_tared) weigher.SetTare(empty.mean_force());
+    if (r.payload_tared) weigher.SetTare(empty.mean_force(), empty.mean_pose());
+    r.payload_tare_pose_error = weigher.tare_pose_error();
     r.payload_ready = weigher.ready() && (!options.tare || r.payload_tared);
     r.payload_weighed = weigher.mass();
     r.payload_spread = weigher.spread();

@@ -220,15 +220,18 @@ inline double PayloadMass(const ObserverOutput& out) noexcept { return -out.f_ex
 /// `max_side_force` means something else pushes on the bucket (it rests against the ground
 /// or an obstacle), and the window is not ready however full it is (contact()). A contact
 /// whose force is vertical (the bucket set straight down on flat ground) is not seen.
+/// A tare holds only at its pose: a window held elsewhere is not ready either (tare_matches()).
 class PayloadWeigher {
  public:
   static constexpr int kMaxWindow = 512;
 
   /// `window` samples (clamped to [1, kMaxWindow]); samples with any |theta_d| above
   /// `max_rate` [rad/s] empty the window; a window whose mean |f_ext.x| exceeds
-  /// `max_side_force` [N] is in contact.
+  /// `max_side_force` [N] is in contact; a window whose mean pose is more than
+  /// `max_tare_pose_error` [rad] (any joint) from the tare's is not weighed against it.
   explicit PayloadWeigher(int window = 50, double max_rate = 0.02,
-                          double max_side_force = kDefaultMaxSideForce) noexcept;
+                          double max_side_force = kDefaultMaxSideForce,
+                          double max_tare_pose_error = kDefaultMaxTarePoseError) noexcept;
 
   /// 1 kN, 100 kg of weight: in the closed-loop suite over five network seeds (1e5 Pa of
   /// pressure noise, about 1 kN per sample) the 270 held windows on clean terrain read at most
@@ -236,12 +239,18 @@ class PayloadWeigher {
   /// the pipe after a retreat that still weighed 180-690 kg wrong read 1.25-1.7 kN
   /// (docs/evaluation.md, "Payload").
   static constexpr double kDefaultMaxSideForce = 1000.0;
+  /// 0.02 rad (1.1 deg). A torque offset that reads 42 kg untared (6 / -4 / 1.5 kN m, what a
+  /// few 0.1 MPa of pressure offsets give) reads 2.1 kg off against a tare taken 0.02 rad away
+  /// on the boom, 10.9 kg at 0.1 rad (0.3 / 2.0 kg on the arm; ATareHoldsOnlyAtItsPose in
+  /// tests/runtime/momentum_observer_test.cc); the error grows with the offset.
+  static constexpr double kDefaultMaxTarePoseError = 0.02;
 
-  PayloadStatus Add(const ObserverOutput& out, const Vec3& theta_d) noexcept;
+  /// A sample at absolute angles `theta` [rad] with rates `theta_d` [rad/s].
+  PayloadStatus Add(const ObserverOutput& out, const Vec3& theta, const Vec3& theta_d) noexcept;
   void Clear() noexcept;
 
-  /// The window is full and not in contact.
-  bool ready() const noexcept { return count_ >= window_ && !contact(); }
+  /// The window is full, not in contact and at the tare's pose (if there is a tare).
+  bool ready() const noexcept { return count_ >= window_ && !contact() && tare_matches(); }
   int count() const noexcept { return count_ < window_ ? count_ : window_; }
   /// Mean payload mass over the samples in the window [kg] (0 if empty), against the tare.
   double mass() const noexcept;
@@ -252,25 +261,38 @@ class PayloadWeigher {
   /// |side_force()| > max_side_force: the bucket is pushed by something other than a weight.
   bool contact() const noexcept;
 
-  /// Tare: the mean observed force (f_ext.x, f_ext.y) [N] of the empty bucket held at the same
-  /// pose (another weigher's mean_force() after the dump). mass() and side_force() are then
-  /// measured against it, so whatever the observer reads at that pose without a payload (the
-  /// identified model's bias, pressure sensor offsets) cancels; a torque offset cancels exactly
-  /// only at the pose it was taken. Zero (the default) is no tare; Clear() keeps it.
-  void SetTare(const Vec2& empty_force) noexcept { tare_ = empty_force; }
-  const Vec2& tare() const noexcept { return tare_; }
+  /// Tare: the mean observed force (f_ext.x, f_ext.y) [N] of the empty bucket held at `pose`
+  /// (absolute angles [rad]; another weigher's mean_force() and mean_pose() after the dump).
+  /// mass() and side_force() are then measured against it, so whatever the observer reads at
+  /// that pose without a payload (the identified model's bias, pressure sensor offsets)
+  /// cancels; a torque offset cancels exactly only at the pose it was taken, so a window more
+  /// than max_tare_pose_error from it is not ready. No tare by default; Clear() keeps it.
+  void SetTare(const Vec2& empty_force, const Vec3& pose) noexcept;
+  bool has_tare() const noexcept { return has_tare_; }
+  const Vec2& tare() const noexcept { return tare_; }  ///< zero without a tare
+  const Vec3& tare_pose() const noexcept { return tare_pose_; }
+  /// max_i |mean_pose()_i - tare_pose()_i| [rad]; 0 without a tare or samples.
+  double tare_pose_error() const noexcept;
+  /// No tare, or the window within max_tare_pose_error of its pose (a NaN: false).
+  bool tare_matches() const noexcept;
   /// Mean observed (f_ext.x, f_ext.y) over the window [N], without the tare (0 if empty).
   Vec2 mean_force() const noexcept;
+  /// Mean absolute angles of the window's samples [rad] (0 if empty).
+  Vec3 mean_pose() const noexcept;
 
  private:
   double Mean(const std::array<double, kMaxWindow>& v) const noexcept;
 
   std::array<double, kMaxWindow> samples_{};
   std::array<double, kMaxWindow> side_{};  // f_ext.x of the same samples [N]
+  std::array<Vec3, kMaxWindow> poses_{};   // theta of the same samples [rad]
   int window_ = 50;
   double max_rate_ = 0.02;
   double max_side_force_ = kDefaultMaxSideForce;
-  Vec2 tare_ = Vec2::Zero();  // empty bucket's (f_ext.x, f_ext.y) at the pose [N]
+  double max_tare_pose_error_ = kDefaultMaxTarePoseError;
+  bool has_tare_ = false;
+  Vec2 tare_ = Vec2::Zero();       // empty bucket's (f_ext.x, f_ext.y) at tare_pose_ [N]
+  Vec3 tare_pose_ = Vec3::Zero();  // [rad]
   int count_ = 0;  // samples added since the last Clear (saturates at window_)
   int next_ = 0;   // ring-buffer write index
 };

@@ -187,6 +187,9 @@ struct EvalRound {
   /// EvalOptions::tare: weighed against the empty bucket's window at the same pose (false: the
   /// tare was off, or its window did not fill, and then payload_ready is false too).
   bool payload_tared = false;
+  /// With the tare: how far the loaded window's mean pose was from the empty one's [rad]
+  /// (PayloadWeigher::tare_pose_error; beyond max_tare_pose_error the round is not ready).
+  double payload_tare_pose_error = 0.0;
   double cycle_time = 0.0;           ///< Begin to the end of the dig [s]
   double tracking_rms = 0.0;         ///< RMS |commanded - true tooth| during the dig [m]
   double tracking_max = 0.0;         ///< its maximum [m]
