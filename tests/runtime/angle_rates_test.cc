@@ -49,6 +49,29 @@ TEST(AngleRateFilter, SkipsBadSamplesAndStartsOverOnReset) {
   EXPECT_EQ(filter.Update(1.0, Vec3(3.0, 3.0, 3.0)), Vec3::Zero());  // the first sample again
 }
 
+// A cut-off outside (0, kMaxCutoff] gives NaN rates from the start and after Reset, whatever
+// the samples (the planner then faults with not_finite); the bounds themselves are valid.
+TEST(AngleRateFilter, AnInvalidCutoffGivesNaNRates) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  for (const double fc : {0.0, -0.5, nan, AngleRateFilter::kMaxCutoff * 1.001, HUGE_VAL}) {
+    SCOPED_TRACE(fc);
+    AngleRateFilter filter(fc);
+    EXPECT_FALSE(filter.valid());
+    EXPECT_FALSE(AngleRateFilter::IsValidCutoff(fc));
+    EXPECT_TRUE(filter.rate().array().isNaN().all());
+    for (int k = 0; k < 5; ++k) {
+      EXPECT_TRUE(filter.Update(0.01 * k, Vec3::Constant(0.01 * k)).array().isNaN().all());
+    }
+    filter.Reset();
+    EXPECT_TRUE(filter.rate().array().isNaN().all());
+  }
+  for (const double fc : {1e-6, AngleRateFilter::kMaxCutoff}) {
+    AngleRateFilter filter(fc);
+    EXPECT_TRUE(filter.valid());
+    EXPECT_EQ(filter.Update(0.0, Vec3::Zero()), Vec3::Zero());
+  }
+}
+
 TEST(AngleRateFilter, UpdateDoesNotAllocate) {
   AngleRateFilter filter(0.5);
   testing::AllocationGuard guard;

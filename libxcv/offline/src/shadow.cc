@@ -120,7 +120,7 @@ bool ShadowOptions::IsValid(std::string* why) const {
     if (why != nullptr) *why = "entry_height: must be in [-1, 1] m";
     return false;
   }
-  if (!(rate_filter >= 0.0 && rate_filter <= AngleRateFilter::kMaxCutoff)) {
+  if (!(rate_filter == 0.0 || AngleRateFilter::IsValidCutoff(rate_filter))) {
     if (why != nullptr) {
       *why = Format("rate_filter: must be 0 (off) or in (0, %g] Hz", AngleRateFilter::kMaxCutoff);
     }

@@ -1,11 +1,19 @@
 #include "xcv/angle_rates.h"
 
 #include <cmath>
+#include <limits>
 
 namespace xcv {
 
+AngleRateFilter::AngleRateFilter(double cutoff) noexcept : cutoff_(cutoff) { Reset(); }
+
+void AngleRateFilter::Reset() noexcept {
+  started_ = false;
+  rate_ = valid() ? Vec3::Zero() : Vec3::Constant(std::numeric_limits<double>::quiet_NaN());
+}
+
 const Vec3& AngleRateFilter::Update(double time, const Vec3& theta) noexcept {
-  if (!std::isfinite(time) || !theta.allFinite()) return rate_;
+  if (!valid() || !std::isfinite(time) || !theta.allFinite()) return rate_;
   if (!started_) {
     started_ = true;
     last_time_ = time;

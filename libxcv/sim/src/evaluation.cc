@@ -325,7 +325,7 @@ bool EvalOptions::IsValid(std::string* why) const {
   if (command_delay < 0 || command_delay > kMaxCommandDelay) {
     return fail("command_delay: must be in [0, 20] control periods");
   }
-  if (!(rate_filter >= 0.0 && rate_filter <= AngleRateFilter::kMaxCutoff)) {
+  if (!(rate_filter == 0.0 || AngleRateFilter::IsValidCutoff(rate_filter))) {
     return fail(
         Fmt("rate_filter: must be 0 (the gyros) or in (0, %g] Hz", AngleRateFilter::kMaxCutoff)
             .c_str());

@@ -21,14 +21,19 @@ class AngleRateFilter {
   /// almost whole (docs/shadow_mode.md: 10 Hz already retreats).
   static constexpr double kMaxCutoff = 50.0;
 
-  /// `cutoff` [Hz] in (0, kMaxCutoff] (the caller validates it).
-  explicit AngleRateFilter(double cutoff = 1.0) noexcept : cutoff_(cutoff) {}
+  /// `cutoff` [Hz] in (0, kMaxCutoff]. Any other (zero, negative, NaN, above) makes the filter
+  /// invalid: every Update returns NaN rates, which the planner faults on (not_finite) at once,
+  /// where a negative cut-off would otherwise diverge and a huge one pass the noise.
+  explicit AngleRateFilter(double cutoff = 1.0) noexcept;
 
-  /// Starts over: the next Update is the first sample (rate 0).
-  void Reset() noexcept {
-    started_ = false;
-    rate_.setZero();
+  /// The cut-off is in (0, kMaxCutoff].
+  static bool IsValidCutoff(double cutoff) noexcept {
+    return cutoff > 0.0 && cutoff <= kMaxCutoff;  // NaN: false
   }
+  bool valid() const noexcept { return IsValidCutoff(cutoff_); }
+
+  /// Starts over: the next Update is the first sample (rate 0; NaN if not valid()).
+  void Reset() noexcept;
 
   /// Adds the angles `theta` [rad] at `time` [s] and returns the rate estimate [rad/s]. A sample
   /// that is not finite or not after the previous one is not taken (the estimate is kept).
@@ -38,7 +43,7 @@ class AngleRateFilter {
   double cutoff() const noexcept { return cutoff_; }
 
  private:
-  double cutoff_;
+  double cutoff_ = 1.0;
   bool started_ = false;
   double last_time_ = 0.0;
   Vec3 last_theta_ = Vec3::Zero();
