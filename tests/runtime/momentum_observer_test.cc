@@ -862,7 +862,7 @@ TEST(PayloadWeigher, ATareHoldsOnlyAtItsPose) {
   EXPECT_TRUE(loaded.tare_matches());  // no tare
   EXPECT_EQ(loaded.tare_pose_error(), 0.0);
   for (int joint = 0; joint < 3; ++joint) {
-    for (const double delta : {0.01, 0.02, 0.05, 0.1}) {
+    for (const double delta : {0.01, 0.019, 0.021, 0.05, 0.1}) {
       SCOPED_TRACE(::testing::Message() << "joint " << joint << ", " << delta << " rad");
       Vec3 there = th;
       there(joint) += delta;
@@ -875,9 +875,19 @@ TEST(PayloadWeigher, ATareHoldsOnlyAtItsPose) {
       const bool within = delta <= PayloadWeigher::kDefaultMaxTarePoseError;
       EXPECT_EQ(loaded.tare_matches(), within);
       EXPECT_EQ(loaded.ready(), within);
-      std::printf("tare %.2f rad away on joint %d: %+.1f kg\n", delta, joint, loaded.mass() - mass);
+      std::printf("tare %.3f rad away on joint %d: %+.1f kg\n", delta, joint, loaded.mass() - mass);
     }
   }
+  // Poses across the +-pi wrap: the mean is where the samples are, the error the short way.
+  PayloadWeigher wrapped(4, 0.02);
+  ObserverOutput o;
+  for (const double a : {kPi - 0.01, kPi - 0.02, -kPi + 0.01, -kPi + 0.02}) {
+    wrapped.Add(o, Vec3(0.1, 0.2, a), Vec3::Zero());
+  }
+  EXPECT_NEAR(std::remainder(wrapped.mean_pose().z() - kPi, 2.0 * kPi), 0.0, 1e-12);
+  wrapped.SetTare(Vec2::Zero(), Vec3(0.1, 0.2, -kPi + 0.015));
+  EXPECT_NEAR(wrapped.tare_pose_error(), 0.015, 1e-12);
+  EXPECT_TRUE(wrapped.ready());
   // A tare at a pose that is not a number never matches.
   loaded.SetTare(Vec2::Zero(), Vec3(0.0, std::nan(""), 0.0));
   EXPECT_FALSE(loaded.tare_matches());

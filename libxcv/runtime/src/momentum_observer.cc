@@ -11,6 +11,12 @@ constexpr double kMinJacobianDet = 1e-6;
 
 bool Finite(const Vec3& v) noexcept { return v.allFinite(); }
 
+// Each angle [rad] into [-pi, pi].
+Vec3 WrapAngles(const Vec3& a) noexcept {
+  return Vec3(std::remainder(a(0), 2.0 * kPi), std::remainder(a(1), 2.0 * kPi),
+              std::remainder(a(2), 2.0 * kPi));
+}
+
 }  // namespace
 
 const char* ObserverStatusName(ObserverStatus status) noexcept {
@@ -307,11 +313,15 @@ Vec2 PayloadWeigher::mean_force() const noexcept {
   return Vec2(Mean(side_), -kGravity * Mean(samples_));
 }
 
+// Angles are averaged as offsets from the first sample, each wrapped into [-pi, pi], so a
+// window across the +-pi wrap has its mean where its samples are.
 Vec3 PayloadWeigher::mean_pose() const noexcept {
   const int n = count();
+  if (n == 0) return Vec3::Zero();
+  const Vec3& first = poses_[0];
   Vec3 s = Vec3::Zero();
-  for (int i = 0; i < n; ++i) s += poses_[static_cast<std::size_t>(i)];
-  return n == 0 ? s : Vec3(s / n);
+  for (int i = 0; i < n; ++i) s += WrapAngles(poses_[static_cast<std::size_t>(i)] - first);
+  return first + s / n;
 }
 
 void PayloadWeigher::SetTare(const Vec2& empty_force, const Vec3& pose) noexcept {
@@ -322,7 +332,7 @@ void PayloadWeigher::SetTare(const Vec2& empty_force, const Vec3& pose) noexcept
 
 double PayloadWeigher::tare_pose_error() const noexcept {
   if (!has_tare_ || count() == 0) return 0.0;
-  return (mean_pose() - tare_pose_).cwiseAbs().maxCoeff();
+  return WrapAngles(mean_pose() - tare_pose_).cwiseAbs().maxCoeff();
 }
 
 bool PayloadWeigher::tare_matches() const noexcept {

@@ -240,9 +240,9 @@ class PayloadWeigher {
   /// (docs/evaluation.md, "Payload").
   static constexpr double kDefaultMaxSideForce = 1000.0;
   /// 0.02 rad (1.1 deg). A torque offset that reads 42 kg untared (6 / -4 / 1.5 kN m, what a
-  /// few 0.1 MPa of pressure offsets give) reads 2.1 kg off against a tare taken 0.02 rad away
-  /// on the boom, 10.9 kg at 0.1 rad (0.3 / 2.0 kg on the arm; ATareHoldsOnlyAtItsPose in
-  /// tests/runtime/momentum_observer_test.cc); the error grows with the offset.
+  /// few 0.1 MPa of pressure offsets give) reads 2.0-2.3 kg off against a tare taken 0.02 rad
+  /// away on the boom, 10.9 kg at 0.1 rad (0.3-0.4 / 2.0 kg on the arm; ATareHoldsOnlyAtItsPose
+  /// in tests/runtime/momentum_observer_test.cc); the error grows with the offset.
   static constexpr double kDefaultMaxTarePoseError = 0.02;
 
   /// A sample at absolute angles `theta` [rad] with rates `theta_d` [rad/s].
