@@ -482,7 +482,8 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     const std::uint64_t round_seed = eval_case.seed * 10u + static_cast<std::uint64_t>(k);
 
     // The planner's inputs: the readings, with EvalOptions::rate_filter's rates if it is on.
-    AngleRateFilter rates(options.rate_filter > 0.0 ? options.rate_filter : 1.0);
+    AngleRateFilter rates(options.rate_filter > 0.0 ? options.rate_filter
+                                                    : AngleRateFilter::kDefaultCutoff);
     const auto input = [&]() {
       PlannerInput in = InputFrom(sim->readings());
       if (options.rate_filter > 0.0) in.theta_d = rates.Update(in.time, in.theta);

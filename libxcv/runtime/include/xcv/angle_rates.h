@@ -21,10 +21,14 @@ class AngleRateFilter {
   /// almost whole (docs/shadow_mode.md: 10 Hz already retreats).
   static constexpr double kMaxCutoff = 50.0;
 
+  /// The cut-off measured best on the shipped digs and in closed loop (docs/shadow_mode.md,
+  /// docs/evaluation.md "Without gyros"): 0.5 Hz [Hz].
+  static constexpr double kDefaultCutoff = 0.5;
+
   /// `cutoff` [Hz] in (0, kMaxCutoff]. Any other (zero, negative, NaN, above) makes the filter
   /// invalid: every Update returns NaN rates, which the planner faults on (not_finite) at once,
   /// where a negative cut-off would otherwise diverge and a huge one pass the noise.
-  explicit AngleRateFilter(double cutoff = 1.0) noexcept;
+  explicit AngleRateFilter(double cutoff = kDefaultCutoff) noexcept;
 
   /// The cut-off is in (0, kMaxCutoff].
   static bool IsValidCutoff(double cutoff) noexcept {
@@ -43,7 +47,7 @@ class AngleRateFilter {
   double cutoff() const noexcept { return cutoff_; }
 
  private:
-  double cutoff_ = 1.0;
+  double cutoff_ = kDefaultCutoff;
   bool started_ = false;
   double last_time_ = 0.0;
   Vec3 last_theta_ = Vec3::Zero();

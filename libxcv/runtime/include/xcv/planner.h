@@ -81,7 +81,7 @@ struct PlannerInput {
   Vec3 theta = Vec3::Zero();         ///< absolute joint angles boom, arm, bucket [rad]
   /// Their rates [rad/s], from the IMUs' gyros: raw differenced angle readings are too noisy
   /// for the observer (every shipped dig retreats with them); without gyros, an
-  /// AngleRateFilter at about 0.5 Hz (xcv/angle_rates.h, docs/shadow_mode.md).
+  /// AngleRateFilter at its default 0.5 Hz (xcv/angle_rates.h, docs/shadow_mode.md).
   Vec3 theta_d = Vec3::Zero();
   std::array<double, 6> pressure{};  ///< cylinder pressures [Pa], kLogPressureChannels order
 };
