@@ -221,6 +221,8 @@ inline double PayloadMass(const ObserverOutput& out) noexcept { return -out.f_ex
 /// or an obstacle), and the window is not ready however full it is (contact()). A contact
 /// whose force is vertical (the bucket set straight down on flat ground) is not seen.
 /// A tare holds only at its pose: a window held elsewhere is not ready either (tare_matches()).
+/// The window is stored in place (about 20 kB for kMaxWindow samples of mass, side force and
+/// pose): keep the weigher as a member or static, not on a small task stack.
 class PayloadWeigher {
  public:
   static constexpr int kMaxWindow = 512;
