@@ -905,22 +905,25 @@ TEST(PayloadWeigher, AWindowWithASideForceIsNotWeighed) {
     return o;
   };
   PayloadWeigher weigher(4, 0.02, 2000.0);
-  for (double fx : {1500.0, -1500.0, 1000.0, -1000.0})
+  for (double fx : {1500.0, -1500.0, 1000.0, -1000.0}) {
     weigher.Add(sample(fx), Vec3::Zero(), Vec3::Zero());
+  }
   EXPECT_TRUE(weigher.ready());
   EXPECT_FALSE(weigher.contact());
   EXPECT_NEAR(weigher.side_force(), 0.0, 1e-9);
   EXPECT_NEAR(weigher.mass(), mass, 1e-9);
   // The bucket comes to rest against something: 2.5 kN mean over the window.
-  for (double fx : {3500.0, 1500.0, 3000.0, 2000.0})
+  for (double fx : {3500.0, 1500.0, 3000.0, 2000.0}) {
     weigher.Add(sample(fx), Vec3::Zero(), Vec3::Zero());
+  }
   EXPECT_NEAR(weigher.side_force(), 2500.0, 1e-9);
   EXPECT_TRUE(weigher.contact());
   EXPECT_FALSE(weigher.ready());
   EXPECT_EQ(weigher.count(), 4);
   // Pulled the other way, just inside the bound: weighed again.
-  for (double fx : {-1900.0, -1900.0, -2100.0, -1900.0})
+  for (double fx : {-1900.0, -1900.0, -2100.0, -1900.0}) {
     weigher.Add(sample(fx), Vec3::Zero(), Vec3::Zero());
+  }
   EXPECT_NEAR(weigher.side_force(), -1950.0, 1e-9);
   EXPECT_TRUE(weigher.ready());
   EXPECT_EQ(weigher.Add(sample(std::nan("")), Vec3::Zero(), Vec3::Zero()),
