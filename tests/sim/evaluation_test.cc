@@ -638,5 +638,56 @@ TEST(EvaluationTest, RateFilterFeedsThePlannerRatesFromTheAngles) {
   EXPECT_LT(slow, fast / 3.0);
 }
 
+// EvalOptions::tare in closed loop, with 0.3 MPa pressure sensor offsets (the flat case's
+// draw): untared the observer reads the offsets as a side force of kN and the weigher refuses
+// the window; tared at the loaded pose the soil model's true mass is weighed within 1 % of the
+// rated payload (measured 17.7 kg); an empty bucket held `tare_return_error` off the loaded
+// pose gives that pose error (the machine's PI holds the commanded angles: 10.1 / 50.1 mrad
+// for 10 / 50) and beyond the weigher's 0.02 rad the round is not weighed.
+TEST(EvaluationTest, TareWeighsAgainstTheEmptyBucketOnlyAtItsPose) {
+  Model model;
+  ASSERT_TRUE(BuildModel(&model).ok());
+  EvalOptions options;
+  options.traces = false;
+  options.machine.pressure_offset = 3e5;
+  const auto round = [&](const EvalOptions& o) {
+    EvalRun run;
+    EXPECT_TRUE(RunEvalCase(model, FlatCase(), false, o, &run).ok());
+    EXPECT_EQ(run.rounds.size(), 1u);
+    return run.rounds.empty() ? EvalRound{} : run.rounds[0];
+  };
+  const EvalRound untared = round(options);
+  EXPECT_TRUE(untared.payload_contact);
+  EXPECT_GT(std::abs(untared.payload_side_force), PayloadWeigher::kDefaultMaxSideForce);
+  EXPECT_FALSE(untared.payload_ready);
+  options.tare = true;
+  const EvalRound tared = round(options);
+  ASSERT_TRUE(tared.payload_tared);
+  EXPECT_TRUE(tared.payload_ready);
+  EXPECT_GT(tared.payload_true, 1000.0);
+  EXPECT_LT(std::abs(tared.payload_weighed - tared.payload_true),
+            0.01 * model.machine.bucket.rated_payload);
+  EXPECT_LT(tared.payload_tare_pose_error, 1e-3);
+  for (const double e : {0.01, 0.05}) {
+    SCOPED_TRACE(e);
+    options.tare_return_error = e;
+    const EvalRound away = round(options);
+    ASSERT_TRUE(away.payload_tared);
+    EXPECT_NEAR(away.payload_tare_pose_error, e, 1e-3);
+    EXPECT_EQ(away.payload_ready, e <= PayloadWeigher::kDefaultMaxTarePoseError);
+    std::printf("evaluation: tare %.2f rad off the pose: pose error %.4f rad, %s, %+.1f kg\n", e,
+                away.payload_tare_pose_error, away.payload_ready ? "weighed" : "refused",
+                away.payload_weighed - away.payload_true);
+  }
+  std::string why;
+  options.tare = false;
+  EXPECT_FALSE(options.IsValid(&why));
+  EXPECT_NE(why.find("needs tare"), std::string::npos) << why;
+  options.tare = true;
+  options.tare_return_error = 0.3;
+  EXPECT_FALSE(options.IsValid(&why));
+  EXPECT_NE(why.find("tare_return_error"), std::string::npos) << why;
+}
+
 }  // namespace
 }  // namespace xcv::sim

@@ -81,6 +81,10 @@ case $group in
       --valve-lag 1.5 "${run[@]}"
     expect 2 "--rate-filter: Value 60 not in range" xcv-eval --model model.json -o new/r.json \
       --rate-filter 60 "${run[@]}"
+    expect 2 "--tare-return-error requires --tare" xcv-eval --model model.json -o new/r.json \
+      --tare-return-error 0.01 "${run[@]}"
+    expect 2 "--tare-return-error: Value 0.3 not in range" xcv-eval --model model.json \
+      -o new/r.json --tare --tare-return-error 0.3 "${run[@]}"
     expect 1 "--cases: empty case name" xcv-eval --model model.json -o new/r.json --cases , -q
     expect 1 "--cases: slope20 given twice" xcv-eval --model model.json -o new/r.json \
       --cases slope20,slope20 -q

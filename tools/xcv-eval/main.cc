@@ -168,9 +168,18 @@ int main(int argc, char** argv) {
                  "0: the gyros)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, xcv::AngleRateFilter::kMaxCutoff));
-  app.add_flag("--tare", options.tare,
-               "weigh the payload against the empty bucket: after the loaded hold the bucket is "
-               "dumped at the held pose and weighed empty there for another --hold");
+  CLI::Option* tare = app.add_flag(
+      "--tare", options.tare,
+      "weigh the payload against the empty bucket: after the loaded hold the bucket is "
+      "dumped at the held pose and weighed empty there for another --hold");
+  app.add_option("--tare-return-error", options.tare_return_error,
+                 "with --tare: weigh the empty bucket this far [rad] off the loaded pose, on "
+                 "every absolute joint angle (a machine that dumps elsewhere and comes back); "
+                 "beyond the weigher's 0.02 rad the round is not weighed")
+      ->capture_default_str()
+      ->check(CLI::Range(-xcv::sim::EvalOptions::kMaxTareReturnError,
+                         xcv::sim::EvalOptions::kMaxTareReturnError))
+      ->needs(tare);
   app.add_flag("--list", list, "list the suite's cases and exit");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
@@ -326,6 +335,7 @@ int main(int argc, char** argv) {
   report["command_delay"] = options.command_delay * options.machine.control_period;
   report["valve_lag"] = options.machine.valve_time_constant;
   report["tare"] = options.tare;
+  report["tare_return_error"] = options.tare_return_error;
   report["rate_filter"] = options.rate_filter;
   if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
     return Fail(st.ToString());

@@ -325,6 +325,10 @@ bool EvalOptions::IsValid(std::string* why) const {
   if (command_delay < 0 || command_delay > kMaxCommandDelay) {
     return fail("command_delay: must be in [0, 20] control periods");
   }
+  if (!(std::abs(tare_return_error) <= kMaxTareReturnError)) {
+    return fail("tare_return_error: must be in [-0.2, 0.2] rad");
+  }
+  if (tare_return_error != 0.0 && !tare) return fail("tare_return_error: needs tare");
   if (!(rate_filter == 0.0 || AngleRateFilter::IsValidCutoff(rate_filter))) {
     return fail(
         Fmt("rate_filter: must be 0 (the gyros) or in (0, %g] Hz", AngleRateFilter::kMaxCutoff)
@@ -574,7 +578,10 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
         ++r.bucket_angle_issues;
       }
       commands.pop_front();
-      commands.emplace_back(o.theta_target,
+      // EvalOptions::tare_return_error: the empty bucket is held that far off the loaded pose.
+      commands.emplace_back(taring
+                                ? Vec3(o.theta_target + Vec3::Constant(options.tare_return_error))
+                                : o.theta_target,
                             options.rate_feedforward ? o.theta_d_target : Vec3::Zero());
       tip_target = o.tip_target;
       if (options.traces) {

@@ -124,6 +124,11 @@ struct EvalOptions {
   /// window against the empty one (PayloadWeigher::SetTare). An idealised tare (a real machine
   /// dumps elsewhere and must come back to the pose).
   bool tare = false;
+  /// With `tare`: the empty bucket is held this far [rad] from the loaded pose, on every joint
+  /// (the machine's return to the pose after a dump elsewhere); 0: the same pose. At most
+  /// kMaxTareReturnError.
+  double tare_return_error = 0.0;
+  static constexpr double kMaxTareReturnError = 0.2;
   /// > 0: the planner's rates are the IMU angles through an AngleRateFilter with this cut-off
   /// [Hz] (xcv/angle_rates.h; a machine without gyros) instead of the simulated gyros; 0: the
   /// gyros. At most AngleRateFilter::kMaxCutoff.
