@@ -121,8 +121,8 @@ struct EvalOptions {
   static constexpr int kMaxCommandDelay = 20;
   /// Tare the weighing: after the loaded hold the bucket is dumped where it is held and the
   /// empty bucket is weighed for another hold_time at the same pose; the payload is the loaded
-  /// window against the empty one (PayloadWeigher::SetTare). An idealised tare (a real machine
-  /// dumps elsewhere and must come back to the pose).
+  /// window against the empty one (PayloadWeigher::SetTare). The soil leaves in place (a real
+  /// machine dumps elsewhere and must come back to the pose: tare_return_error).
   bool tare = false;
   /// With `tare`: the empty bucket is held this far [rad] from the loaded pose, on every joint
   /// (the machine's return to the pose after a dump elsewhere); 0: the same pose. At most
