@@ -326,7 +326,9 @@ bool EvalOptions::IsValid(std::string* why) const {
     return fail("command_delay: must be in [0, 20] control periods");
   }
   if (!(std::abs(tare_return_error) <= kMaxTareReturnError)) {
-    return fail("tare_return_error: must be in [-0.2, 0.2] rad");
+    return fail(
+        Fmt("tare_return_error: must be in [-%g, %g] rad", kMaxTareReturnError, kMaxTareReturnError)
+            .c_str());
   }
   if (tare_return_error != 0.0 && !tare) return fail("tare_return_error: needs tare");
   if (!(rate_filter == 0.0 || AngleRateFilter::IsValidCutoff(rate_filter))) {

@@ -124,9 +124,9 @@ struct EvalOptions {
   /// window against the empty one (PayloadWeigher::SetTare). The soil leaves in place (a real
   /// machine dumps elsewhere and must come back to the pose: tare_return_error).
   bool tare = false;
-  /// With `tare`: the empty bucket is held this far [rad] from the loaded pose, on every joint
-  /// (the machine's return to the pose after a dump elsewhere); 0: the same pose. At most
-  /// kMaxTareReturnError.
+  /// With `tare`: the empty bucket is held this far [rad] from the loaded pose, on every
+  /// absolute joint angle (the machine's return to the pose after a dump elsewhere); 0: the
+  /// same pose. |value| at most kMaxTareReturnError.
   double tare_return_error = 0.0;
   static constexpr double kMaxTareReturnError = 0.2;
   /// > 0: the planner's rates are the IMU angles through an AngleRateFilter with this cut-off
