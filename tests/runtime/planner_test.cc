@@ -657,12 +657,27 @@ TEST(PlannerCut, MinCutAreaDeepensAPlanThatCutsLess) {
       EXPECT_LT(cut, model.planner.min_cut_area);
       EXPECT_GT(cut, a0 * 1.2);
     }
+    // PlannerOptions::min_cut_depth_factor 3: each point may go three times its depth down,
+    // so the same minimum cuts at least as much, with a smaller offset where both reach it.
+    Planner steep;
+    steep.options().min_cut_depth_factor = 3.0;
+    ASSERT_TRUE(steep.Init(model).ok());
+    ASSERT_EQ(steep.Begin(FlatScan(), now, 0), PlannerState::kDigging);
+    const NominalPlan& steep_plan = steep.nominal();
+    const double steep_cut = CutArea(plain.profile(), steep_plan.position.data(), points);
+    EXPECT_GE(steep_cut, cut - 1e-4 * a0);
+    EXPECT_LE(steep.plan_deepening(), deepening + 1e-6);
+    int shallow = 0;  // deepened points where the factor changes the drop (the check can fail)
     for (std::size_t k = 0; k < points; ++k) {
       const Vec2& q = base.position[k];
       const double u = static_cast<double>(k) / base.steps;
       const double ramp = std::clamp((u - 0.2) / 0.15, 0.0, 1.0);
       const double h = plain.profile().Height(q.x());
       const double y = h > q.y() ? q.y() - ramp * std::min(deepening, h - q.y()) : q.y();
+      const double d3 = steep.plan_deepening();
+      const double y3 = h > q.y() ? q.y() - ramp * std::min(d3, 3.0 * (h - q.y())) : q.y();
+      ASSERT_NEAR(steep_plan.position[k].y(), y3, 1e-12) << k;
+      if (ramp > 0.0 && h > q.y() && h - q.y() < d3) ++shallow;
       if (deepening == 0.0) {
         ASSERT_EQ(plan.position[k], q) << k;
       } else {
@@ -670,6 +685,9 @@ TEST(PlannerCut, MinCutAreaDeepensAPlanThatCutsLess) {
         ASSERT_NEAR(plan.position[k].y(), y, 1e-12) << k;
       }
       if (ramp == 1.0 && h > q.y() + 0.05) ++below;
+    }
+    if (steep.plan_deepening() > 0.0) {
+      EXPECT_GT(shallow, 10);
     }
     // Without modulation the dig commands the deepened preview.
     Vec3 pose = p.start_pose();
@@ -682,6 +700,13 @@ TEST(PlannerCut, MinCutAreaDeepensAPlanThatCutsLess) {
     EXPECT_EQ(p.state(), PlannerState::kDone);
   }
   EXPECT_GT(below, 100);  // the check above saw a deepened drag
+  for (const double bad : {0.5, 101.0, std::nan("")}) {
+    Planner p;
+    p.options().min_cut_depth_factor = bad;
+    const Status st = p.Init(model);
+    EXPECT_FALSE(st.ok()) << bad;
+    EXPECT_NE(st.message().find("min_cut_depth_factor"), std::string::npos) << st.ToString();
+  }
 }
 
 // The example model with a bucket schedule like the scripted expert's lever (phi - th2 from

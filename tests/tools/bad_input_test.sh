@@ -81,6 +81,8 @@ case $group in
       --valve-lag 1.5 "${run[@]}"
     expect 2 "--rate-filter: Value 60 not in range" xcv-eval --model model.json -o new/r.json \
       --rate-filter 60 "${run[@]}"
+    expect 2 "--min-cut-depth-factor: Value 0.5 not in range" xcv-eval --model model.json \
+      -o new/r.json --min-cut-depth-factor 0.5 "${run[@]}"
     expect 2 "--tare-return-error requires --tare" xcv-eval --model model.json -o new/r.json \
       --tare-return-error 0.01 "${run[@]}"
     expect 2 "--tare-return-error: Value 0.3 not in range" xcv-eval --model model.json \

@@ -102,6 +102,12 @@ int main(int argc, char** argv) {
   app.add_flag("--bucket-rule", options.planner.bucket_rule,
                "bucket angle by the Sec. III-C rule even when the model carries the experts' "
                "bucket schedule (default: the schedule if the model has one)");
+  app.add_option("--min-cut-depth-factor", options.planner.min_cut_depth_factor,
+                 "the minimum cut's offset lowers each plan point by at most this many times "
+                 "its depth below the scan (PlannerOptions::min_cut_depth_factor; 1: at most "
+                 "twice as deep)")
+      ->capture_default_str()
+      ->check(CLI::Range(1.0, 100.0));
   bool start_as_predicted = false;
   app.add_flag("--start-as-predicted", start_as_predicted,
                "start at p0(T) as the start model predicts it, above or below the scanned surface "
@@ -306,6 +312,7 @@ int main(int argc, char** argv) {
   report["suite"] = suite_name;
   report["rate_feedforward"] = options.rate_feedforward;
   report["start_as_predicted"] = !options.planner.start_on_surface;
+  report["min_cut_depth_factor"] = options.planner.min_cut_depth_factor;
   report["bucket_angle"] =
       options.planner.bucket_rule || model.trajectory.bucket_schedule.empty() ? "rule" : "schedule";
   report["expert_terrains"] = options.expert_terrains;  // empty: the planner's own rounds

@@ -23,9 +23,9 @@ constexpr int kHeadingStep = 20;
 constexpr double kRecoverySlopeMargin = 2.0 * kPi / 180.0;  // [rad]
 constexpr double kRecoveryDepthMargin = 0.1;                // [m]
 // planner.min_cut_area: the largest offset below the plan [m] (each point goes down by at most
-// its own depth below the scan, so at most twice as deep), the phase over which it ramps in
-// (0 before u = kDeepenStart, full from kDeepenFull: the plunge stays as planned, the drag goes
-// deeper; docs/evaluation.md) and the bisection steps that find it (resolution 0.3 m / 2^20).
+// PlannerOptions::min_cut_depth_factor times its own depth below the scan), the phase over which it
+// ramps in (0 before u = kDeepenStart, full from kDeepenFull: the plunge stays as planned, the drag
+// goes deeper; docs/evaluation.md) and the bisection steps that find it (resolution 0.3 m / 2^20).
 constexpr double kDeepenMax = 0.3;
 constexpr double kDeepenStart = 0.2;
 constexpr double kDeepenFull = 0.35;
@@ -100,6 +100,10 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
   }
   if (!options_.bucket.IsValid(&why)) {
     return Status::Error(StatusCode::kInvalidArgument, "bucket angle options: " + why);
+  }
+  if (!(options_.min_cut_depth_factor >= 1.0 && options_.min_cut_depth_factor <= 100.0)) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "planner options: min_cut_depth_factor must be in [1, 100]");
   }
   model_ = model;
   params_ = model.planner;
@@ -316,7 +320,7 @@ Vec2 Planner::Deepened(const Vec2& p, int step) const noexcept {
   const double ramp = std::clamp((u - kDeepenStart) / (kDeepenFull - kDeepenStart), 0.0, 1.0);
   const double h = ground_->Height(p.x());
   if (!(h > p.y())) return p;  // above the ground or off the profile (NaN)
-  return Vec2(p.x(), p.y() - ramp * std::min(deepen_, h - p.y()));
+  return Vec2(p.x(), p.y() - ramp * std::min(deepen_, options_.min_cut_depth_factor * (h - p.y())));
 }
 
 bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept {

@@ -131,6 +131,11 @@ struct PlannerOptions {
   /// demos' digs start where the tooth reaches the scanned surface; docs/evaluation.md). false:
   /// p0(T) as the start model predicts it.
   bool start_on_surface = true;
+  /// planner.min_cut_area's offset lowers each point of the plan below the scan by at most
+  /// this many times its own depth below it (>= 1; 1: at most twice as deep). 3 with a 12 s dig
+  /// met slope28's fill in four seeds of five instead of two (docs/evaluation.md, "Minimum
+  /// cut"); not the default: at the experts' 8 s it met the buried rock harder.
+  double min_cut_depth_factor = 1.0;
   BucketAngleOptions bucket;
 };
 
