@@ -107,7 +107,7 @@ int main(int argc, char** argv) {
                  "its depth below the scan (PlannerOptions::min_cut_depth_factor; 1: at most "
                  "twice as deep)")
       ->capture_default_str()
-      ->check(CLI::Range(1.0, 100.0));
+      ->check(CLI::Range(1.0, xcv::PlannerOptions::kMaxMinCutDepthFactor));
   bool start_as_predicted = false;
   app.add_flag("--start-as-predicted", start_as_predicted,
                "start at p0(T) as the start model predicts it, above or below the scanned surface "

@@ -25,7 +25,7 @@ const Vec3& AngleRateFilter::Update(double time, const Vec3& theta) noexcept {
   if (!(dt > 0.0)) return rate_;
   const double a = 1.0 - std::exp(-2.0 * kPi * cutoff_ * dt);
   for (int j = 0; j < 3; ++j) {
-    const double d = std::remainder(theta(j) - last_theta_(j), 2.0 * kPi) / dt;
+    const double d = WrapAngle(theta(j) - last_theta_(j)) / dt;
     rate_(j) += a * (d - rate_(j));
   }
   last_time_ = time;

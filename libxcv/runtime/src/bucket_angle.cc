@@ -497,8 +497,7 @@ BucketAngleResult BucketAngle(const Vec2& tooth, const Vec2& velocity, double la
   }
   r.alpha = alpha;
   double phi = heading + alpha;
-  phi = Finite(last_phi) ? last_phi + std::remainder(phi - last_phi, 2.0 * kPi)
-                         : std::remainder(phi, 2.0 * kPi);
+  phi = Finite(last_phi) ? last_phi + WrapAngle(phi - last_phi) : WrapAngle(phi);
   r.phi = phi;
   r.clearance = r.status == BucketAngleStatus::kOk || r.status == BucketAngleStatus::kOutsideProfile
                     ? answer_clearance
@@ -554,7 +553,7 @@ bool ArmRelativePhi(const Kinematics& kin, const Vec2& tooth, double arm_relativ
     Vec3 th;
     const IkStatus st = kin.Inverse(Vec3(tooth.x(), tooth.y(), p), &th);
     if (st != IkStatus::kOk && st != IkStatus::kOutsideJointLimits) return false;
-    *r = std::remainder(p - th.y() - arm_relative, 2.0 * kPi);
+    *r = WrapAngle(p - th.y() - arm_relative);
     return true;
   };
   constexpr double kH = 1e-6;  // finite-difference step of the derivative [rad]

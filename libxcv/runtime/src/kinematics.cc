@@ -11,8 +11,6 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-double Wrap(double a) noexcept { return std::remainder(a, 2.0 * kPi); }
-
 Vec2 Dir(double a) noexcept { return Vec2(std::cos(a), std::sin(a)); }
 
 double Cross(const Vec2& a, const Vec2& b) noexcept { return a.x() * b.y() - a.y() * b.x(); }
@@ -94,7 +92,7 @@ Kinematics::Kinematics(const MachineConfig& config) : config_(config) {
 }
 
 Vec3 Kinematics::Relative(const Vec3& abs) const noexcept {
-  return Vec3(Wrap(abs.x()), Wrap(abs.y() - abs.x()), Wrap(abs.z() - abs.y()));
+  return Vec3(WrapAngle(abs.x()), WrapAngle(abs.y() - abs.x()), WrapAngle(abs.z() - abs.y()));
 }
 
 Vec3 Kinematics::Absolute(const Vec3& rel) const noexcept {
@@ -125,7 +123,7 @@ FrontPoints Kinematics::Pivots(const Vec3& theta) const noexcept {
   p.bucket_pivot = p.arm_pivot + config_.arm_length * Dir(theta.y());
   p.tooth = p.bucket_pivot + config_.bucket.length * Dir(theta.z());
   Vec2 k, h;
-  const double rel3 = Wrap(theta.z() - theta.y());
+  const double rel3 = WrapAngle(theta.z() - theta.y());
   if (LinkagePoints(rel3, &k, &h)) {
     const Mat2 r = Rot2(theta.y());
     p.linkage_joint = p.arm_pivot + r * k;
@@ -150,9 +148,9 @@ IkStatus Kinematics::Inverse(const Vec3& q, Vec3* theta) const noexcept {
   c2 = c2 > 1.0 ? 1.0 : (c2 < -1.0 ? -1.0 : c2);  // round-off only: reachability checked above
   const double rel2 = arm_branch_ * std::acos(c2);
   // P3 in the boom frame is (l1 + l2 cos rel2, l2 sin rel2); rotate it onto w.
-  const double th1 = Wrap(Angle(w) - std::atan2(l2 * std::sin(rel2), l1 + l2 * c2));
+  const double th1 = WrapAngle(Angle(w) - std::atan2(l2 * std::sin(rel2), l1 + l2 * c2));
   const double th2 = th1 + rel2;
-  const double th3 = th2 + Wrap(phi - th2);
+  const double th3 = th2 + WrapAngle(phi - th2);
   *theta = Vec3(th1, th2, th3);
   return WithinJointLimits(*theta) ? IkStatus::kOk : IkStatus::kOutsideJointLimits;
 }
@@ -185,7 +183,7 @@ double Kinematics::PivotAngle(const PivotCylinder& c, double length) const noexc
   const double cd =
       (c.u_norm * c.u_norm + c.v_norm * c.v_norm - length * length) / (2.0 * c.u_norm * c.v_norm);
   if (!(cd >= -1.0 && cd <= 1.0)) return kNaN;
-  return Wrap(c.offset + c.sign * std::acos(cd));
+  return WrapAngle(c.offset + c.sign * std::acos(cd));
 }
 
 bool Kinematics::LinkagePoints(double rel3, Vec2* k, Vec2* h) const noexcept {
@@ -218,7 +216,7 @@ IkStatus Kinematics::JointAnglesFromCylinderLengths(const Vec3& lengths,
                           &h)) {
     return IkStatus::kUnreachable;
   }
-  const double rel3 = Wrap(Angle(h - bucket_pivot_arm_) - push_angle_);
+  const double rel3 = WrapAngle(Angle(h - bucket_pivot_arm_) - push_angle_);
   *theta = Absolute(Vec3(rel1, rel2, rel3));
   return WithinJointLimits(*theta) ? IkStatus::kOk : IkStatus::kOutsideJointLimits;
 }

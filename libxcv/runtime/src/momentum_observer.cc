@@ -11,12 +11,6 @@ constexpr double kMinJacobianDet = 1e-6;
 
 bool Finite(const Vec3& v) noexcept { return v.allFinite(); }
 
-// Each angle [rad] into [-pi, pi].
-Vec3 WrapAngles(const Vec3& a) noexcept {
-  return Vec3(std::remainder(a(0), 2.0 * kPi), std::remainder(a(1), 2.0 * kPi),
-              std::remainder(a(2), 2.0 * kPi));
-}
-
 }  // namespace
 
 const char* ObserverStatusName(ObserverStatus status) noexcept {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "xcv/types.h"
 
@@ -101,9 +102,13 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
   if (!options_.bucket.IsValid(&why)) {
     return Status::Error(StatusCode::kInvalidArgument, "bucket angle options: " + why);
   }
-  if (!(options_.min_cut_depth_factor >= 1.0 && options_.min_cut_depth_factor <= 100.0)) {
-    return Status::Error(StatusCode::kInvalidArgument,
-                         "planner options: min_cut_depth_factor must be in [1, 100]");
+  if (!(options_.min_cut_depth_factor >= 1.0 &&
+        options_.min_cut_depth_factor <= PlannerOptions::kMaxMinCutDepthFactor)) {
+    char why_factor[80];
+    std::snprintf(why_factor, sizeof why_factor,
+                  "planner options: min_cut_depth_factor must be in [1, %g]",
+                  PlannerOptions::kMaxMinCutDepthFactor);
+    return Status::Error(StatusCode::kInvalidArgument, why_factor);
   }
   model_ = model;
   params_ = model.planner;
@@ -343,8 +348,7 @@ bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept
   if (carve) {
     const double inv_dt = 1.0 / model_.trajectory.dmp.dt;
     for (int j = 0; j < 3; ++j) {
-      out_.theta_d_target(j) =
-          std::remainder(theta(j) - out_.theta_target(j), 2.0 * kPi) * inv_dt;
+      out_.theta_d_target(j) = WrapAngle(theta(j) - out_.theta_target(j)) * inv_dt;
     }
   } else {
     out_.theta_d_target = Vec3::Zero();

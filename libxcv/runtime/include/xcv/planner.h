@@ -136,6 +136,7 @@ struct PlannerOptions {
   /// met slope28's fill in four seeds of five instead of two (docs/evaluation.md, "Minimum
   /// cut"); not the default: at the experts' 8 s it met the buried rock harder.
   double min_cut_depth_factor = 1.0;
+  static constexpr double kMaxMinCutDepthFactor = 100.0;  ///< Init refuses a larger factor
   BucketAngleOptions bucket;
 };
 

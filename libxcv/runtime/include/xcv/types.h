@@ -2,6 +2,8 @@
 // the floor centre of the machine, x forward, y up (the digging plane is x-y).
 #pragma once
 
+#include <cmath>
+
 #include <Eigen/Core>
 
 namespace xcv {
@@ -20,6 +22,14 @@ inline Mat2 Rot2(double angle) noexcept {
   Mat2 r;
   r << c, -s, s, c;
   return r;
+}
+
+/// `a` [rad] wrapped into [-pi, pi].
+inline double WrapAngle(double a) noexcept { return std::remainder(a, 2.0 * kPi); }
+
+/// Each of the three angles [rad] wrapped into [-pi, pi].
+inline Vec3 WrapAngles(const Vec3& a) noexcept {
+  return Vec3(WrapAngle(a(0)), WrapAngle(a(1)), WrapAngle(a(2)));
 }
 
 /// `v` rotated by +90 degrees.
