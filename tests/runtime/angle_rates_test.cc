@@ -47,6 +47,14 @@ TEST(AngleRateFilter, SkipsBadSamplesAndStartsOverOnReset) {
   filter.Reset();
   EXPECT_EQ(filter.rate(), Vec3::Zero());
   EXPECT_EQ(filter.Update(1.0, Vec3(3.0, 3.0, 3.0)), Vec3::Zero());  // the first sample again
+
+  // A sub-normal step: the difference overflows to inf, and 0 x inf made every later rate NaN.
+  AngleRateFilter tiny(1.0);
+  tiny.Update(0.0, Vec3::Zero());
+  EXPECT_EQ(tiny.Update(1e-320, Vec3(0.01, 0.0, 0.0)), Vec3::Zero());  // not taken
+  const Vec3 after = tiny.Update(0.01, Vec3(0.01, 0.0, 0.0));
+  EXPECT_NEAR(after(0), a * 1.0, 1e-15);  // differenced against the sample at 0
+  EXPECT_TRUE(after.allFinite());
 }
 
 // A cut-off outside (0, kMaxCutoff] gives NaN rates from the start and after Reset, whatever

@@ -270,6 +270,15 @@ TEST(TerrainProfile, CarveRemovesTheSoilUnderThePathOnly) {
   EXPECT_TRUE(p.Carve(Vec2(5.5, -0.1), Vec2(5.2, -0.1)));
   EXPECT_NEAR(p.Height(5.4), -0.36, 1e-9);
   EXPECT_FALSE(p.Carve(Vec2(kNaN, 0.0), Vec2(1.0, 0.0)));
+  // Finite but far off the grid (the node range's conversion to int overflowed): a segment
+  // from 5.0 to 1e300 carves the nodes from 5.0 on at its height, one beside the grid nothing.
+  TerrainProfile far = Flat(0.0);
+  EXPECT_TRUE(far.Carve(Vec2(5.0, -0.5), Vec2(1e300, -0.5)));
+  EXPECT_TRUE(far.Carve(Vec2(-1e300, 0.5), Vec2(-1e299, -2.0)));
+  EXPECT_TRUE(far.Carve(Vec2(1e299, -2.0), Vec2(1e300, -2.0)));
+  for (int i = 0; i < far.nodes(); ++i) {
+    EXPECT_EQ(far.node_height(i), far.node_x(i) >= 5.0 - 1e-9 ? -0.5 : 0.0) << far.node_x(i);
+  }
   TerrainProfile empty;
   EXPECT_FALSE(empty.Carve(Vec2(0.0, 0.0), Vec2(1.0, 0.0)));
 }
@@ -437,20 +446,21 @@ TEST(BucketAngle, FastSearchAgreesWithAFineBruteForceScan) {
   // min(ground, path).
   BucketAngleOptions o;
   auto ground = [](double x) { return 0.25 * std::sin(1.3 * x) + 0.05 * x; };
-  std::vector<Vec2> path;
+  std::vector<Vec2> points;
   for (int k = 0; k <= 500; ++k) {
     const double s = k / 500.0;
-    path.emplace_back(9.5 - 4.5 * s, ground(9.5) + 0.2 - 1.5 * std::sin(kPi * s) - 0.4 * s);
+    points.emplace_back(9.5 - 4.5 * s, ground(9.5) + 0.2 - 1.5 * std::sin(kPi * s) - 0.4 * s);
   }
+  const auto path = [&points](int k) -> const Vec2& { return points[static_cast<std::size_t>(k)]; };
   int compared = 0;
   double worst = 0.0;
   for (int stop : {120, 200, 260, 330, 400, 470}) {
     TerrainProfile p;
     ASSERT_TRUE(p.Reset(0.0, kDx, 800, 0.0));
     for (int i = 0; i < p.nodes(); ++i) ASSERT_TRUE(p.SetNodeHeight(i, ground(p.node_x(i))));
-    for (int k = 1; k <= stop; ++k) p.Carve(path[k - 1], path[k]);
-    const Vec2 tooth = path[stop];
-    const Vec2 v = (path[stop] - path[stop - 1]) * 100.0;
+    for (int k = 1; k <= stop; ++k) p.Carve(path(k - 1), path(k));
+    const Vec2 tooth = path(stop);
+    const Vec2 v = (path(stop) - path(stop - 1)) * 100.0;
     // Exact carved terrain seen by the brute force: the ground (linear between the grid nodes,
     // as the profile stores it) lowered to the travelled polyline.
     TerrainProfile ground_grid;
@@ -459,8 +469,8 @@ TEST(BucketAngle, FastSearchAgreesWithAFineBruteForceScan) {
     auto terrain = [&](double x) {
       double y = ground_grid.Height(x);
       for (int k = 1; k <= stop; ++k) {
-        const Vec2& a = path[k - 1];
-        const Vec2& b = path[k];
+        const Vec2& a = path(k - 1);
+        const Vec2& b = path(k);
         const double lo = std::min(a.x(), b.x()), hi = std::max(a.x(), b.x());
         if (x < lo || x > hi || hi - lo < 1e-12) continue;
         y = std::min(y, a.y() + (x - a.x()) / (b.x() - a.x()) * (b.y() - a.y()));

@@ -1,12 +1,14 @@
 // The DMP against analytic solutions of the spring-damper, its invariances, the coupling term's
 // analytic steady state, its order of accuracy, and the allocation guard.
 #include "xcv/dmp.h"
-#include "xcv/types.h"
 
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include <gtest/gtest.h>
+
+#include "xcv/types.h"
 
 #include "support/alloc_guard.h"
 
@@ -232,10 +234,33 @@ TEST(Dmp, GoalChangeWhileRunning) {
   EXPECT_LT((d.position() - goal2).norm(), 1e-4);
 }
 
+// tau / dt beyond int's range saturates (the cast was undefined: tau 3 s with dt 1e-9 s wrapped
+// to -1294967296 steps, tau / dt = 2^32 to 0, and both passed the plan-size checks).
+TEST(Dmp, NominalStepsSaturatesInsteadOfWrapping) {
+  DmpParams p;
+  EXPECT_EQ(p.NominalSteps(), 800);
+  p.dt = 1e-9;
+  for (double tau : {3.0, 4.294967296, 8.0, 1e300}) {
+    p.tau = tau;
+    EXPECT_EQ(p.NominalSteps(), std::numeric_limits<int>::max()) << tau;
+  }
+  p.tau = 8.0;
+  p.dt = 8.0 / (4294967296.0 + 800.0);  // wrapped to 800 steps
+  EXPECT_EQ(p.NominalSteps(), std::numeric_limits<int>::max());
+  p.dt = 0.0;
+  p.tau = 0.0;
+  EXPECT_EQ(p.NominalSteps(), 0);  // NaN
+  p.tau = 8.0;
+  EXPECT_EQ(p.NominalSteps(), std::numeric_limits<int>::max());  // inf
+}
+
 TEST(Dmp, RejectsBadInputWithoutChangingState) {
   Dmp2 d;
   EXPECT_EQ(d.Reset(DmpParams{}, Vec2(5.0, 2.0), Vec2(5.0, 2.0)), DmpStatus::kDegenerateStartGoal);
   EXPECT_EQ(d.Reset(DmpParams{}, Vec2(std::nan(""), 2.0), Vec2(5.0, 2.0)), DmpStatus::kNotFinite);
+  // Finite, but so far apart that the distance overflows (a rollout of NaN reported kOk).
+  EXPECT_EQ(d.Reset(DmpParams{}, Vec2(1e300, 1e300), Vec2(5.0, 2.0)), DmpStatus::kNotFinite);
+  EXPECT_EQ(d.Reset(DmpParams{}, Vec2(-1e300, 0.0), Vec2(1e300, 0.0)), DmpStatus::kNotFinite);
   DmpParams bad;
   bad.dt = -0.01;
   EXPECT_EQ(d.Reset(bad, Vec2(8.0, 0.0), Vec2(5.0, 2.0)), DmpStatus::kInvalidParams);
@@ -262,6 +287,8 @@ TEST(Dmp, RejectsBadInputWithoutChangingState) {
   EXPECT_EQ(d.steps(), steps);
   EXPECT_EQ(d.position(), before);
   EXPECT_EQ(d.SetGoal(Vec2(8.0, 0.0)), DmpStatus::kDegenerateStartGoal);
+  EXPECT_EQ(d.SetGoal(Vec2(-1e308, 1e308)), DmpStatus::kNotFinite);
+  EXPECT_EQ(d.position(), before);
 }
 
 TEST(Dmp, PhaseFollowsCanonicalSystem) {

@@ -1,6 +1,7 @@
 // Typed JSON access with field-path messages, Status, and atomic file output.
 #include "xcv/json_io.h"
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -127,6 +128,34 @@ TEST(JsonIo, AtomicWriteReplacesWholeFileAndLeavesNoTemporary) {
   fs::remove_all(dir);
 }
 
+// Files that belong together (xcv-export's model and header) are replaced together: when the
+// second cannot be written the first keeps its old content (written one after the other, the
+// model was new and the header old) and no temporary remains.
+TEST(JsonIo, FilesWrittenTogetherAreReplacedTogetherOrNotAtAll) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("xcv_json_io_pair_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const std::string model = (dir / "m.json").string(), header = (dir / "m.h").string();
+  ASSERT_TRUE(WriteFilesAtomic({{model, "model 1"}, {header, "header 1"}}).ok());
+  const std::string unwritable = (dir / "missing" / "m.h").string();
+  const Status st = WriteFilesAtomic({{model, "model 2"}, {unwritable, "header 2"}});
+  EXPECT_EQ(st.code(), StatusCode::kIoError);
+  EXPECT_NE(st.message().find("missing"), std::string::npos) << st.message();
+  std::string text;
+  ASSERT_TRUE(ReadTextFile(model, &text).ok());
+  EXPECT_EQ(text, "model 1");
+  ASSERT_TRUE(WriteFilesAtomic({{model, "model 3"}, {header, "header 3"}}).ok());
+  ASSERT_TRUE(ReadTextFile(header, &text).ok());
+  EXPECT_EQ(text, "header 3");
+  ASSERT_TRUE(ReadTextFile(model, &text).ok());
+  EXPECT_EQ(text, "model 3");
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  EXPECT_EQ(names, (std::vector<std::string>{"m.h", "m.json"}));
+  fs::remove_all(dir);
+}
+
 TEST(JsonIo, MissingFileIsNamed) {
   std::string text;
   const Status st = ReadTextFile("/nonexistent/machine.json", &text);
@@ -231,6 +260,34 @@ TEST(JsonIo, DuplicateKeysAreRefusedByPath) {
   // The same key in different objects is no duplicate.
   const Json j = Parse(R"({"a": {"x": 1}, "b": {"x": 2, "a": [{"x": 3}, {"x": 4}]}, "x": 5})");
   EXPECT_EQ(j["b"]["a"][1]["x"], 4);
+}
+
+// Nesting beyond kMaxJsonDepth is refused: 20,000 nested arrays (40 kB) took 0.8 GB and 2.6 s
+// to parse before, 100,000 more than 20 s, and dumping such a value recursed once per level.
+TEST(JsonIo, DeepNestingIsRefused) {
+  const auto nested = [](int depth, const char* open, const char* inner, const char* close) {
+    std::string s;
+    for (int i = 0; i < depth; ++i) s += open;
+    s += inner;
+    for (int i = 0; i < depth; ++i) s += close;
+    return s;
+  };
+  Json j;
+  ASSERT_TRUE(ParseJson(nested(kMaxJsonDepth, "[", "1", "]"), "m.json", &j).ok());
+  EXPECT_EQ(DumpJson(j).size(), 2u * kMaxJsonDepth + 1);
+  ASSERT_TRUE(ParseJson(nested(kMaxJsonDepth, "{\"a\":", "1", "}"), "m.json", &j).ok());
+  const std::string message =
+      "m.json: objects and arrays nested deeper than " + std::to_string(kMaxJsonDepth) + " levels";
+  for (int depth : {kMaxJsonDepth + 1, 20000}) {
+    for (const std::string& text :
+         {nested(depth, "[", "1", "]"), nested(depth, "{\"a\":", "{}", "}"),
+          "{\"ok\": 1, \"deep\": " + nested(depth, "[", "", "]") + ", \"x\": 1, \"x\": 2}"}) {
+      const Status st = ParseJson(text, "m.json", &j);
+      EXPECT_EQ(st.code(), StatusCode::kParseError) << depth;
+      EXPECT_EQ(st.message(), message) << depth;
+      EXPECT_TRUE(j.is_null());
+    }
+  }
 }
 
 }  // namespace

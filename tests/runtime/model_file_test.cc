@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <functional>
 #include <iterator>
+#include <limits>
 #include <memory>
 #include <random>
 #include <string>
@@ -394,6 +395,15 @@ TEST(BucketSchedule, InterpolatesItsKnotsAffinelyInTheTask) {
   EXPECT_NEAR(b.Predict(0.3, t), knot(1) + 0.2 * (knot(2) - knot(1)), 1e-15);
   EXPECT_EQ(b.Predict(-1.0, t), b.Predict(0.0, t));
   EXPECT_EQ(b.Predict(2.0, t), b.Predict(1.0, t));
+  // Defined for any input: NaN for a NaN time (its conversion to a knot index was undefined)
+  // and for a schedule of fewer than two knots (it indexed row -2 or -1).
+  EXPECT_TRUE(std::isnan(b.Predict(std::nan(""), t)));
+  EXPECT_EQ(b.Predict(-std::numeric_limits<double>::infinity(), t), b.Predict(0.0, t));
+  for (int knots : {0, 1, kMaxBucketKnots + 1, -3}) {
+    BucketSchedule odd = b;
+    odd.knots = knots;
+    EXPECT_TRUE(std::isnan(odd.Predict(0.5, t))) << knots;
+  }
 }
 
 TEST_F(ModelFileTest, BucketScheduleRoundTripsAndBadOnesAreNamed) {
@@ -692,6 +702,24 @@ TEST_F(ModelFileTest, AbsurdMagnitudesAreRejected) {
   ExpectRejected(
       Resign(j), StatusCode::kInvalidArgument,
       "payload.dig_task.extractor.sensor_y: must be within +-100 m (plausibility bound)");
+  // Step counts beyond int's range (tau / dt = 2^32 used to wrap to 0 steps and load; 2^32 +
+  // 800 to an 800-step dig of 1.9 ns steps).
+  for (const double dt : {1e-9, 8.0 / (4294967296.0 + 800.0)}) {
+    j = AsJson(text_);
+    j["payload"]["trajectory"]["dmp"]["tau"] = dt == 1e-9 ? 4.294967296 : 8.0;
+    j["payload"]["trajectory"]["dmp"]["dt"] = dt;
+    ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                   "payload.trajectory.dmp.tau: must be at most");
+  }
+  Model wrapped = model_;
+  wrapped.trajectory.dmp.tau = 3.0;
+  wrapped.trajectory.dmp.dt = 1e-9;
+  EXPECT_EQ(VerifyModel(wrapped).code(), StatusCode::kInvalidArgument);
+  auto plan = std::make_unique<NominalPlan>();
+  plan->steps = 17;
+  EXPECT_EQ(wrapped.trajectory.Rollout(TaskParams{0.3, 0.8}, Vec2(8.0, -0.5), plan.get()),
+            DmpStatus::kInvalidParams);
+  EXPECT_EQ(plan->steps, 0);
   // The shipped models are far inside the dynamics' bound.
   for (const char* name : {"dx380lc.json", "example.json"}) {
     Model m;

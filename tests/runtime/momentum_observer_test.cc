@@ -777,6 +777,10 @@ TEST(PayloadWeigher, WeighsTheSoilFromTheSteadyStateForce) {
   EXPECT_EQ(weigher.Add(obs->output(), th, Vec3(std::nan(""), 0, 0)), PayloadStatus::kNotFinite);
   EXPECT_EQ(weigher.Add(obs->output(), Vec3(0, std::nan(""), 0), Vec3::Zero()),
             PayloadStatus::kNotFinite);
+  // A NaN rate bound never weighs: every sample moves.
+  PayloadWeigher no_gate(1, std::nan(""));
+  EXPECT_EQ(no_gate.Add(obs->output(), th, Vec3::Zero()), PayloadStatus::kMoving);
+  EXPECT_FALSE(no_gate.ready());
   // Window of 3: the mean of the last three samples.
   PayloadWeigher small(3, 0.02);
   ObserverOutput o;

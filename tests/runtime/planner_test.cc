@@ -79,9 +79,9 @@ PlannerInput Sensors(const Model& m, double time, const Vec3& theta, const Vec3&
   in.theta = theta;
   for (int i = 0; i < 3; ++i) {
     if (force(i) >= 0.0) {
-      in.pressure[2 * i] = force(i) / cyl[i]->HeadArea();
+      in.pressure[static_cast<std::size_t>(2 * i)] = force(i) / cyl[i]->HeadArea();
     } else {
-      in.pressure[2 * i + 1] = -force(i) / cyl[i]->RodArea();
+      in.pressure[static_cast<std::size_t>(2 * i + 1)] = -force(i) / cyl[i]->RodArea();
     }
   }
   return in;
@@ -465,6 +465,27 @@ TEST_F(PlannerTest, DefinedBehaviourOutsideADig) {
   TerrainPoints empty(0, 3);
   EXPECT_EQ(planner_.Begin(empty, now), PlannerState::kFault);
   EXPECT_EQ(planner_.output().reason, PlannerReason::kScanUnusable);
+}
+
+// Init in the middle of a dig ends it, held at its last target, whether Init succeeds or not:
+// a failed Init used to leave the dig running on a half-replaced model (a new observer, the
+// new model's gains) with Step reporting digging.
+TEST_F(PlannerTest, InitDuringADigEndsIt) {
+  ASSERT_EQ(Begin(1), PlannerState::kDigging);
+  for (int k = 1; k <= 50; ++k) ASSERT_EQ(StepWith(k, Vec3::Zero()).state, PlannerState::kDigging);
+  const Vec3 held = planner_.output().theta_target;
+  ASSERT_FALSE(planner_.Init(ExampleModel(), 0).ok());  // no scan points: refused
+  const PlannerOutput& out = StepWith(51, Vec3::Zero());
+  EXPECT_EQ(out.state, PlannerState::kFault);
+  EXPECT_EQ(out.reason, PlannerReason::kNotInitialised);
+  EXPECT_EQ(out.theta_target, held);
+  EXPECT_EQ(out.theta_d_target, Vec3::Zero());
+  EXPECT_EQ(Begin(1), PlannerState::kFault);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kNotInitialised);
+  // A successful Init: a fresh planner, idle until the next Begin.
+  ASSERT_TRUE(planner_.Init(ExampleModel()).ok());
+  EXPECT_EQ(planner_.state(), PlannerState::kIdle);
+  EXPECT_EQ(Begin(1), PlannerState::kDigging);
 }
 
 // The planner builds its observer and its task extractor from the model (xcv-model v3:

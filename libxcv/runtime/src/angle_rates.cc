@@ -23,11 +23,11 @@ const Vec3& AngleRateFilter::Update(double time, const Vec3& theta) noexcept {
   }
   const double dt = time - last_time_;
   if (!(dt > 0.0)) return rate_;
+  Vec3 d;
+  for (int j = 0; j < 3; ++j) d(j) = WrapAngle(theta(j) - last_theta_(j)) / dt;
+  if (!d.allFinite()) return rate_;  // a step so short that the difference overflows
   const double a = 1.0 - std::exp(-2.0 * kPi * cutoff_ * dt);
-  for (int j = 0; j < 3; ++j) {
-    const double d = WrapAngle(theta(j) - last_theta_(j)) / dt;
-    rate_(j) += a * (d - rate_(j));
-  }
+  rate_ += a * (d - rate_);
   last_time_ = time;
   last_theta_ = theta;
   return rate_;

@@ -255,9 +255,12 @@ bool TerrainProfile::Carve(const Vec2& from, const Vec2& to) noexcept {
   const Vec2& b = from.x() <= to.x() ? to : from;
   // Widened by kCarveSlack so that a node at an end point is carved despite round-off in
   // x0 + i dx (the segment's height is held beyond its ends).
-  const int i_lo = std::max(0, static_cast<int>(std::ceil((a.x() - kCarveSlack - x0_) / dx_)));
-  const int i_hi =
-      std::min(nodes_ - 1, static_cast<int>(std::floor((b.x() + kCarveSlack - x0_) / dx_)));
+  // Clamped before the conversion: a finite x far off the grid must not overflow an int.
+  const double lo = std::ceil((a.x() - kCarveSlack - x0_) / dx_);
+  const double hi = std::floor((b.x() + kCarveSlack - x0_) / dx_);
+  if (hi < 0.0 || lo > nodes_ - 1) return true;  // the segment lies beside the profile
+  const int i_lo = lo < 0.0 ? 0 : static_cast<int>(lo);
+  const int i_hi = hi > nodes_ - 1 ? nodes_ - 1 : static_cast<int>(hi);
   for (int i = i_lo; i <= i_hi; ++i) {
     const double y = SegmentY(a, b, node_x(i));
     double& h = h_[Index(i)];

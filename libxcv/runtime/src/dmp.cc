@@ -1,6 +1,7 @@
 #include "xcv/dmp.h"
 
 #include <cmath>
+#include <limits>
 
 #include <Eigen/LU>
 
@@ -13,7 +14,16 @@ constexpr double kMinScale = 1e-6;  // [m]
 
 }  // namespace
 
-int DmpParams::NominalSteps() const noexcept { return static_cast<int>(std::lround(tau / dt)); }
+// Saturates: converting a ratio beyond int's range is undefined (tau = 3 s, dt = 1e-9 s wrapped
+// to a negative count, tau / dt = 2^32 to 0, which a plan-size check let through).
+int DmpParams::NominalSteps() const noexcept {
+  const double r = tau / dt;
+  if (!(r >= 0.5)) return 0;  // NaN too
+  if (r >= static_cast<double>(std::numeric_limits<int>::max())) {
+    return std::numeric_limits<int>::max();
+  }
+  return static_cast<int>(std::lround(r));
+}
 
 bool DmpParams::IsValid(std::string* why) const {
   auto fail = [why](const char* msg) {
@@ -112,7 +122,11 @@ DmpStatus Dmp2::Reset(const DmpParams& params, const Vec2& start, const Vec2& go
   if (!Finite(start) || !Finite(goal)) return DmpStatus::kNotFinite;
   // IsValid allocates only when it fails and is asked for a message; pass nullptr here.
   if (!params.IsValid(nullptr)) return DmpStatus::kInvalidParams;
-  if ((goal - start).norm() < kMinScale) return DmpStatus::kDegenerateStartGoal;
+  const double distance = (goal - start).norm();
+  // Finite points 1e300 apart have an infinite distance: the scale, and then every state, would
+  // be inf and NaN.
+  if (!std::isfinite(distance)) return DmpStatus::kNotFinite;
+  if (distance < kMinScale) return DmpStatus::kDegenerateStartGoal;
   params_ = params;
   start_ = start;
   SetFrame(goal);
@@ -129,7 +143,9 @@ DmpStatus Dmp2::Reset(const DmpParams& params, const Vec2& start, const Vec2& go
 
 DmpStatus Dmp2::SetGoal(const Vec2& goal) noexcept {
   if (!Finite(goal)) return DmpStatus::kNotFinite;
-  if ((goal - start_).norm() < kMinScale) return DmpStatus::kDegenerateStartGoal;
+  const double distance = (goal - start_).norm();
+  if (!std::isfinite(distance)) return DmpStatus::kNotFinite;
+  if (distance < kMinScale) return DmpStatus::kDegenerateStartGoal;
   const Vec2 p_world = position();
   const Vec2 z_world = frame_ * z_;
   const Vec2 c_world = frame_ * c_prev_;

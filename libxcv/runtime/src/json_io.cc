@@ -54,8 +54,10 @@ Status ReadTextFile(const std::string& path, std::string* out, std::size_t max_b
   return Status::Ok();
 }
 
-Status WriteFileAtomic(const std::string& path, const std::string& content) {
-  const std::string tmp = path + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
+namespace {
+
+// Writes and syncs `content` to `tmp`; removes it on failure.
+Status WriteTemporary(const std::string& tmp, const std::string& content) {
   std::FILE* f = std::fopen(tmp.c_str(), "wb");
   if (f == nullptr) return Status::Error(StatusCode::kIoError, tmp + ": cannot open for writing");
   const std::size_t written = std::fwrite(content.data(), 1, content.size(), f);
@@ -65,9 +67,35 @@ Status WriteFileAtomic(const std::string& path, const std::string& content) {
     std::remove(tmp.c_str());
     return Status::Error(StatusCode::kIoError, tmp + ": write failed");
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    return Status::Error(StatusCode::kIoError, path + ": cannot rename temporary file into place");
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status WriteFileAtomic(const std::string& path, const std::string& content) {
+  return WriteFilesAtomic({{path, content}});
+}
+
+Status WriteFilesAtomic(const std::vector<FileContent>& files) {
+  const std::string suffix = ".tmp." + std::to_string(static_cast<long long>(::getpid()));
+  std::vector<std::string> tmps;
+  const auto remove_from = [&tmps](std::size_t first) {
+    for (std::size_t i = first; i < tmps.size(); ++i) std::remove(tmps[i].c_str());
+  };
+  for (const FileContent& file : files) {
+    const Status st = WriteTemporary(file.first + suffix, file.second);
+    if (!st.ok()) {
+      remove_from(0);
+      return st;
+    }
+    tmps.push_back(file.first + suffix);
+  }
+  for (std::size_t i = 0; i < files.size(); ++i) {
+    if (std::rename(tmps[i].c_str(), files[i].first.c_str()) != 0) {
+      remove_from(i);
+      return Status::Error(StatusCode::kIoError,
+                           files[i].first + ": cannot rename temporary file into place");
+    }
   }
   return Status::Ok();
 }
@@ -75,13 +103,20 @@ Status WriteFileAtomic(const std::string& path, const std::string& content) {
 namespace {
 
 // Follows the parser's events to name the first key that an object repeats (the parser itself
-// keeps the last value silently): one frame per open object or array.
+// keeps the last value silently): one frame per open object or array, up to kMaxJsonDepth of
+// them (each frame holds its path, so a file of 20,000 nested arrays took 0.8 GB here, and
+// dumping or walking such a value recurses once per level).
 class DuplicateKeyFinder {
  public:
   bool operator()(int /*depth*/, Json::parse_event_t event, Json& parsed) {
     switch (event) {
       case Json::parse_event_t::object_start:
       case Json::parse_event_t::array_start: {
+        if (beyond_ > 0 || frames_.size() == static_cast<std::size_t>(kMaxJsonDepth)) {
+          ++beyond_;  // too deep: only its levels are counted
+          too_deep_ = true;
+          break;
+        }
         Frame f;
         f.object = event == Json::parse_event_t::object_start;
         f.path = ElementPath();
@@ -89,6 +124,7 @@ class DuplicateKeyFinder {
         break;
       }
       case Json::parse_event_t::key: {
+        if (beyond_ > 0) break;
         Frame& f = frames_.back();
         f.key = *parsed.get_ptr<const std::string*>();
         if (!f.keys.insert(f.key).second && !found_) {
@@ -98,15 +134,20 @@ class DuplicateKeyFinder {
         break;
       }
       case Json::parse_event_t::value:
-        if (!frames_.empty() && !frames_.back().object) ++frames_.back().next;
+        if (beyond_ == 0 && !frames_.empty() && !frames_.back().object) ++frames_.back().next;
         break;
       case Json::parse_event_t::object_end:
       case Json::parse_event_t::array_end:
-        frames_.pop_back();
+        if (beyond_ > 0) {
+          --beyond_;
+        } else {
+          frames_.pop_back();
+        }
         break;
     }
     return true;
   }
+  bool too_deep() const { return too_deep_; }
   bool found() const { return found_; }
   /// Path of the first repeated key.
   const std::string& duplicate() const { return duplicate_; }
@@ -127,6 +168,8 @@ class DuplicateKeyFinder {
     return f.path + "[" + std::to_string(f.next++) + "]";
   }
   std::vector<Frame> frames_;
+  std::size_t beyond_ = 0;  // objects and arrays open beyond kMaxJsonDepth (no frames)
+  bool too_deep_ = false;
   bool found_ = false;
   std::string duplicate_;
 };
@@ -139,6 +182,12 @@ Status ParseJson(const std::string& text, const std::string& source, Json* out) 
   if (out->is_discarded()) {
     return Status::Error(StatusCode::kParseError,
                          source + ": not valid JSON (truncated or malformed)");
+  }
+  if (finder.too_deep()) {
+    *out = Json();
+    return Status::Error(StatusCode::kParseError, source +
+                                                      ": objects and arrays nested deeper than " +
+                                                      std::to_string(kMaxJsonDepth) + " levels");
   }
   if (finder.found()) {
     *out = Json();

@@ -274,7 +274,7 @@ PayloadStatus PayloadWeigher::Add(const ObserverOutput& out, const Vec3& theta,
   if (!std::isfinite(m) || !std::isfinite(out.f_ext.x()) || !Finite(theta) || !Finite(theta_d)) {
     return PayloadStatus::kNotFinite;
   }
-  if (theta_d.cwiseAbs().maxCoeff() > max_rate_) {
+  if (!(theta_d.cwiseAbs().maxCoeff() <= max_rate_)) {  // a NaN bound: moving
     Clear();
     return PayloadStatus::kMoving;
   }

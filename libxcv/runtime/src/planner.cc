@@ -94,7 +94,13 @@ Planner::Planner() = default;
 Planner::~Planner() = default;
 
 Status Planner::Init(const Model& model, std::size_t max_scan_points) {
+  // Whatever follows replaces part of the state: a dig in progress ends here, held at its last
+  // target, and stays ended if Init fails (Step would have gone on with a half-set model). Out
+  // of a dig the state is left as it is (a fault's target would be a default pose).
   ready_ = false;
+  if (out_.state == PlannerState::kDigging) {
+    Fail(PlannerState::kFault, PlannerReason::kNotInitialised);
+  }
   std::string why;
   if (!model.planner.IsValid(&why)) {
     return Status::Error(StatusCode::kInvalidArgument, "planner." + why);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <string>
 
 #include "xcv/machine_config.h"
@@ -26,7 +27,7 @@ DmpStatus TrajectoryModel::Rollout(const TaskParams& t, const Vec2& start,
   plan->steps = 0;
   if (!std::isfinite(t.slope) || !std::isfinite(t.depth)) return DmpStatus::kNotFinite;
   const int steps = dmp.NominalSteps();
-  if (steps > kMaxPlanSteps) return DmpStatus::kInvalidParams;
+  if (steps < 1 || steps > kMaxPlanSteps) return DmpStatus::kInvalidParams;
   Dmp2 d;
   const DmpStatus st = d.Reset(dmp, start, goal);
   if (st != DmpStatus::kOk) return st;
@@ -47,6 +48,9 @@ DmpStatus TrajectoryModel::Rollout(const TaskParams& t, const Vec2& start,
 }
 
 double BucketSchedule::Predict(double u, const TaskParams& t) const noexcept {
+  if (knots < 2 || knots > kMaxBucketKnots || std::isnan(u)) {
+    return std::numeric_limits<double>::quiet_NaN();
+  }
   const double x = std::clamp(u, 0.0, 1.0) * (knots - 1);
   const int i = std::min(static_cast<int>(x), knots - 2);
   const double w = x - i;
@@ -206,7 +210,8 @@ Status ValidateTrajectoryModel(const TrajectoryModel& m, const std::string& path
     return invalid("bucket_schedule.coefficients",
                    ": expected 0 or 2 to " + std::to_string(kMaxBucketKnots) + " knots");
   }
-  if (!within(b.coefficients.topRows(b.knots), 4.0 * kPi)) {
+  // (An empty block has no maxCoeff: Eigen asserts in a build without NDEBUG.)
+  if (b.knots > 0 && !within(b.coefficients.topRows(b.knots), 4.0 * kPi)) {
     return invalid("bucket_schedule.coefficients",
                    ": must be within +-4 pi rad per unit of (1, slope, depth)" + bound);
   }

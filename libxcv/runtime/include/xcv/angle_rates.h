@@ -40,7 +40,8 @@ class AngleRateFilter {
   void Reset() noexcept;
 
   /// Adds the angles `theta` [rad] at `time` [s] and returns the rate estimate [rad/s]. A sample
-  /// that is not finite or not after the previous one is not taken (the estimate is kept).
+  /// that is not finite, not after the previous one, or so soon after it that the difference
+  /// overflows (a sub-normal step) is not taken (the estimate is kept).
   const Vec3& Update(double time, const Vec3& theta) noexcept;
 
   const Vec3& rate() const noexcept { return rate_; }

@@ -37,7 +37,8 @@ struct DmpParams {
   double c2 = 0.008;      ///< coupling gain of eq. (10), acceleration level [m s per unit C], >= 0
   double coupling_rate_filter = 0.05;  ///< time constant of the dC/dt low-pass [s]
 
-  /// Number of dt steps in the nominal duration tau (rounded).
+  /// Number of dt steps in the nominal duration tau (rounded; 0 if tau / dt is NaN or below
+  /// 0.5, INT_MAX if it is beyond int's range).
   int NominalSteps() const noexcept;
   /// True if every value is finite and in range; otherwise `why` names the field.
   bool IsValid(std::string* why) const;

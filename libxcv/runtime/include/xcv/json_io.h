@@ -6,6 +6,8 @@
 #include <cstddef>
 #include <initializer_list>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -32,9 +34,23 @@ Status ReadTextFile(const std::string& path, std::string* out,
 /// reader sees either the old file or the complete new one, never a half-written file.
 Status WriteFileAtomic(const std::string& path, const std::string& content);
 
+/// A file to write: (path, content).
+using FileContent = std::pair<std::string, std::string>;
+
+/// WriteFileAtomic for files that belong together (a model and its header): every temporary is
+/// written and synced before the first rename, so a failed write (a full disk) leaves every file
+/// as it was and no temporary. Only a failing rename (rare: the directory changed meanwhile) can
+/// leave the files before it renamed; it is named.
+Status WriteFilesAtomic(const std::vector<FileContent>& files);
+
+/// Deepest nesting of objects and arrays ParseJson accepts (the model file's deepest value, an
+/// MLP weight, is 7 levels down).
+inline constexpr int kMaxJsonDepth = 64;
+
 /// Parses JSON text; `source` (a file name) is used in the error message. An object with the
 /// same key twice is refused (kParseError naming the key's path, e.g. "m.json:
 /// payload.machine.boom.length: duplicate key"): JSON parsers would keep only one of them.
+/// Nesting deeper than kMaxJsonDepth is refused (kParseError) in memory linear in the depth.
 Status ParseJson(const std::string& text, const std::string& source, Json* out);
 
 /// Serialises `value` as JSON text (non-throwing: invalid UTF-8 is replaced).

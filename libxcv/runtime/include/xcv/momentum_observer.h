@@ -228,12 +228,19 @@ class PayloadWeigher {
   static constexpr int kMaxWindow = 512;
 
   /// `window` samples (clamped to [1, kMaxWindow]); samples with any |theta_d| above
-  /// `max_rate` [rad/s] empty the window; a window whose mean |f_ext.x| exceeds
-  /// `max_side_force` [N] is in contact; a window whose mean pose is more than
-  /// `max_tare_pose_error` [rad] (any joint) from the tare's is not weighed against it.
-  explicit PayloadWeigher(int window = 50, double max_rate = 0.02,
+  /// `max_rate` [rad/s] empty the window (a NaN bound: every sample); a window whose mean
+  /// |f_ext.x| exceeds `max_side_force` [N] is in contact; a window whose mean pose is more
+  /// than `max_tare_pose_error` [rad] (any joint) from the tare's is not weighed against it.
+  explicit PayloadWeigher(int window = 50, double max_rate = kDefaultMaxRate,
                           double max_side_force = kDefaultMaxSideForce,
                           double max_tare_pose_error = kDefaultMaxTarePoseError) noexcept;
+
+  /// 0.05 rad/s. At the held pose the simulated machine's rates (5e-3 rad/s of gyro noise and
+  /// the joint loop's micro-motion, 0.014-0.015 rad/s RMS) passed a 0.02 rad/s gate so rarely
+  /// that the 50-sample window filled in 26 of the closed-loop suite's 66 rounds, against 62
+  /// at 0.05 (0.1 weighs the same; docs/evaluation.md, "Payload"). On a machine the gate has
+  /// to sit above its own held-pose rate noise: check with its logs.
+  static constexpr double kDefaultMaxRate = 0.05;
 
   /// 1 kN, 100 kg of weight: in the closed-loop suite over five network seeds (1e5 Pa of
   /// pressure noise, about 1 kN per sample) the 270 held windows on clean terrain read at most

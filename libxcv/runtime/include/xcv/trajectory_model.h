@@ -74,8 +74,8 @@ struct BucketSchedule {
       Eigen::Matrix<double, kMaxBucketKnots, 3>::Zero();
 
   bool empty() const noexcept { return knots == 0; }
-  /// phi - th2 at dig time u (clamped to [0, 1]) for task T [rad]. Requires knots >= 2.
-  /// noexcept, no allocation.
+  /// phi - th2 at dig time u (clamped to [0, 1]) for task T [rad]; NaN if u is NaN or knots
+  /// is not in [2, kMaxBucketKnots]. noexcept, no allocation.
   double Predict(double u, const TaskParams& t) const noexcept;
 };
 
