@@ -418,6 +418,33 @@ TEST_F(ExportTest, MachineDifferenceNamesTheField) {
   EXPECT_NE(MachineDifference(machine_, "a", other, "b").find("sources"), std::string::npos);
 }
 
+// Text from the model reaches the header only as escaped string literals: a machine name with a
+// newline used to end the "// Machine:" comment and put its next line into the code
+// ("#error ..." or a definition; found by a review, session 16).
+TEST_F(ExportTest, TextFromTheModelCannotEscapeIntoTheHeadersCode) {
+  Model m;
+  ASSERT_TRUE(ReadModel(kExample, &m).ok());
+  m.machine.name = "DX380\n#error \"injected\"\nstatic int injected = 1; // \\";
+  ASSERT_TRUE(ComputeTestVectors(&m).ok());
+  std::string header;
+  const Status st = ModelHeader(m, "ns", "x.h", &header);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EXPECT_NE(header.find("// Machine: \"DX380\\012#error \\\"injected\\\"\\012static int injected = "
+                        "1; // \\\\\"."),
+            std::string::npos)
+      << header.substr(0, 400);
+  // Every line outside the arrays' string literals is a comment or one of the header's own.
+  std::size_t at = 0;
+  while (at < header.size()) {
+    const std::size_t end = header.find('\n', at);
+    const std::string line = header.substr(at, end - at);
+    at = end == std::string::npos ? header.size() : end + 1;
+    EXPECT_NE(line.rfind("static", 0), 0u) << line;
+    EXPECT_NE(line.rfind("#error", 0), 0u) << line;
+    EXPECT_FALSE(!line.empty() && line.back() == '\\') << line;  // no line splice
+  }
+}
+
 TEST_F(ExportTest, HeaderSelfCheckCatchesAModelThatWouldNotLoad) {
   Model m;
   ASSERT_TRUE(ReadModel(kExample, &m).ok());

@@ -846,6 +846,10 @@ TEST(ForceTraceFile, WriteRejectsInconsistentTracesAndWritesNothing) {
   traces[0].f_ext(10, 1) = std::nan("");
   ExpectContains(WriteForceTraces(path, traces, w.provenance),
                  {path, "f_ext[10][1]", "not finite at an accepted sample"});
+  traces = {w.traces[0]};
+  traces[0].f_xcv[10] = -0.5;
+  ExpectContains(WriteForceTraces(path, traces, w.provenance),
+                 {path, "f_xcv[10]", "negative (a magnitude)"});
   ExpectContains(WriteForceTraces(path, {}, w.provenance), {path, "no traces"});
   EXPECT_FALSE(fs::exists(path));
   EXPECT_TRUE(Temporaries(path).empty());
@@ -893,6 +897,19 @@ TEST(ForceTraceRun, WritesWhatItReplayed) {
     EXPECT_LT(c.errors.magnitude_percent, 15.0) << c.name;
     EXPECT_EQ(c.rejected, 0);
   }
+  // A dig whose truth force is zero throughout (it never touched soil) is replayed without a
+  // truth comparison; it used to refuse the whole batch.
+  LogFile log;
+  ASSERT_TRUE(ReadLog(ShippedLog("dig_slope28_s2.h5"), Machine(), &log).ok());
+  log.cycles[0].truth.soil_force.setZero();
+  const std::string no_soil = TempDir() + "/run/no_soil.h5";
+  ASSERT_TRUE(WriteLog(no_soil, log).ok());
+  req = Request({no_soil}, TempDir() + "/run/no_soil_forces.h5");
+  ASSERT_TRUE(RunReplay(req, &r).ok());
+  ASSERT_EQ(r.cycles.size(), 3u);
+  EXPECT_FALSE(r.cycles[0].has_truth);
+  EXPECT_TRUE(r.cycles[1].has_truth);
+  EXPECT_LT(r.cycles[1].errors.magnitude_percent, 15.0);
 }
 
 // Before any work: -o may name no input (a log, also one in a log directory; the dynamics;

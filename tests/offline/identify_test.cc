@@ -466,6 +466,12 @@ TEST(IdentifyBadInput, OptionsHoldoutAndGaps) {
   o.cutoff = 60.0;
   s = IdentifyDynamics(Machine(), Named(cycles), o, {}, &r);
   EXPECT_NE(s.message().find("cutoff"), std::string::npos) << s.message();
+  // A tiny cut-off passed and overflowed the filter's pad length into an int (undefined).
+  o.cutoff = 1e-7;
+  s = IdentifyDynamics(Machine(), Named(cycles), o, {}, &r);
+  EXPECT_NE(s.message().find("cutoff: 1e-07 Hz must be in [0.01,"), std::string::npos)
+      << s.message();
+  o.cutoff = IdentifyOptions().cutoff;
   // A 0.5 s hole in the time stamps.
   LogCycle gap = cycles[0];
   for (std::size_t k = 1000; k < gap.time.size(); ++k) gap.time[k] += 0.5;
@@ -474,6 +480,14 @@ TEST(IdentifyBadInput, OptionsHoldoutAndGaps) {
   s = IdentifyDynamics(Machine(), Named({gap}), o, {}, &r);
   ASSERT_FALSE(s.ok());
   EXPECT_NE(s.message().find("gap of 0.5"), std::string::npos) << s.message();
+  // Gaps within a (huge) max_gap, but a span that no grid holds: refused, not allocated.
+  LogCycle long_span = cycles[0];
+  for (double& t : long_span.time) t *= 1e9;
+  o.max_gap = 1e300;
+  s = IdentifyDynamics(Machine(), Named({long_span}), o, {}, &r);
+  ASSERT_FALSE(s.ok());
+  EXPECT_NE(s.message().find("more than 67108864 samples at 100 Hz"), std::string::npos)
+      << s.message();
 }
 
 // Outputs are checked before any work: one must be given, none may name an input (a log, also

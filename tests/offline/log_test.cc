@@ -17,6 +17,7 @@
 
 #include "xcv/kinematics.h"
 #include "xcv/machine_config.h"
+#include "xcv/sha256.h"
 
 #include "support/h5_edit.h"
 
@@ -689,6 +690,54 @@ TEST_F(LogTest, RejectsWrongKind) {
   ExpectRejected(Read(), StatusCode::kInvalidArgument, {"cycle 000", "kind", "digging"});
 }
 
+// A tool reads the bytes it hashed: after InspectLogFile the log on disk is replaced (and then
+// removed), and the image still reads the original cycle, whose bytes its SHA-256 is of.
+TEST_F(LogTest, AnInspectedLogIsReadFromTheBytesItHashed) {
+  const LogFile original = MakeLog(true);
+  ASSERT_TRUE(WriteLog(path_, original).ok());
+  const std::string bytes = ReadBytes(path_);
+  LogFileImage image;
+  const Status s = InspectLogFile(path_, machine_, &image);
+  ASSERT_TRUE(s.ok()) << s.ToString();
+  EXPECT_EQ(image.path, path_);
+  EXPECT_TRUE(image.bytes == bytes);
+  EXPECT_EQ(image.sha256, Sha256Hex(bytes));
+  ASSERT_EQ(image.cycles.size(), 1u);
+  EXPECT_EQ(image.cycles[0].num_samples, kN);
+
+  LogFile changed = MakeLog(true);
+  changed.cycles[0].round = 7;
+  changed.cycles[0].joint_angle(3, 1) += 1e-3;
+  ASSERT_TRUE(WriteLog(path_, changed).ok());
+  LogFile from_file;
+  ASSERT_TRUE(Read(&from_file).ok());
+  EXPECT_EQ(from_file.cycles[0].round, 7);  // the file did change
+
+  LogFile from_image;
+  ASSERT_TRUE(ReadLog(image, machine_, &from_image).ok());
+  ASSERT_EQ(from_image.cycles.size(), 1u);
+  ExpectSameCycle(from_image.cycles[0], original.cycles[0]);
+  fs::remove(path_);
+  LogCycle one;
+  const Status c = ReadLogCycle(image, "000", machine_, &one);
+  ASSERT_TRUE(c.ok()) << c.ToString();
+  ExpectSameCycle(one, original.cycles[0]);
+  ExpectRejected(ReadLogCycle(image, "001", machine_, &one), StatusCode::kNotFound, {"cycle 001"});
+
+  // Bytes that are not a log: named by the file they came from.
+  LogFileImage bad = image;
+  bad.bytes = "{\"schema\": \"xcv-log\"}\n";
+  ExpectRejected(ReadLog(bad, machine_, &from_image), StatusCode::kParseError,
+                 {"not an HDF5 file"});
+  bad.bytes = bytes.substr(0, bytes.size() / 2);
+  ExpectRejected(ReadLogCycle(bad, "000", machine_, &one), StatusCode::kParseError,
+                 {"truncated or corrupt"});
+  bad.bytes.clear();
+  ExpectRejected(ReadLog(bad, machine_, &from_image), StatusCode::kParseError,
+                 {"not an HDF5 file"});
+  ExpectSameCycle(from_image.cycles[0], original.cycles[0]);  // unchanged on error
+}
+
 // Listing (what the tools that take one kind of cycle read first) rejects it too: an unknown
 // kind is an error, not a cycle of the other kind to skip.
 TEST_F(LogTest, ListingRejectsAnUnknownKind) {
@@ -700,9 +749,33 @@ TEST_F(LogTest, ListingRejectsAnUnknownKind) {
   ExpectRejected(ListLogCycles(path_, &infos), StatusCode::kInvalidArgument,
                  {"cycle 001: kind: 'foo' is not one of 'dig', 'excitation'"});
   EXPECT_TRUE(infos.empty());
-  LogFileSummary summary;
+  LogFileImage summary;
   ExpectRejected(InspectLogFile(path_, machine_, &summary), StatusCode::kInvalidArgument,
                  {"cycle 001", "kind", "foo"});
+}
+
+// A dataset's shape is metadata: a chunked `time` of 2^40 rows with nothing written is a few kB,
+// and the reader sized its buffer from it (std::bad_alloc: xcv-train aborted).
+TEST_F(LogTest, RejectsAShapeBeyondTheRowLimitBeforeAllocating) {
+  WriteValid();
+  EditFile(path_, [](hid_t f) {
+    const char* link = "/cycles/000/time";
+    ASSERT_GE(H5Ldelete(f, link, H5P_DEFAULT), 0);
+    const hsize_t dims[1] = {hsize_t{1} << 40};
+    const hsize_t chunk[1] = {1024};
+    H5Id space(H5Screate_simple(1, dims, nullptr), H5Sclose);
+    H5Id dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose);
+    ASSERT_GE(H5Pset_chunk(dcpl.id, 1, chunk), 0);
+    H5Id d(H5Dcreate2(f, link, H5T_IEEE_F64LE, space.id, H5P_DEFAULT, dcpl.id, H5P_DEFAULT),
+           H5Dclose);
+    ASSERT_GE(d.id, 0);
+  });
+  EXPECT_LT(fs::file_size(path_), 4u << 20);
+  ExpectRejected(Read(), StatusCode::kInvalidArgument,
+                 {"cycle 000", "time", "1099511627776 rows, more than the limit of 16777216"});
+  std::vector<LogCycleInfo> infos;
+  ExpectRejected(ListLogCycles(path_, &infos), StatusCode::kInvalidArgument,
+                 {"cycle 000", "time", "rows, more than the limit"});
 }
 
 TEST_F(LogTest, RejectsTerrainScanThatIsNotMx3) {

@@ -380,6 +380,19 @@ TEST(Shadow, RunWritesTheReportAndTracesAndRefusesOutputsOverInputs) {
   over.traces.clear();
   EXPECT_EQ(RunShadow(over, nullptr).code(), StatusCode::kNotFound);
   EXPECT_FALSE(fs::exists(over.report));
+  // A log whose name is not UTF-8 (Latin-1 "dig_\xe9t.h5"): the report names it with U+FFFD
+  // (its JSON dump threw, and the tool aborted).
+  const std::string latin1 = dir + "/dig_\xe9t.h5";
+  fs::copy_file(testing::ShippedLog("dig_flat_s1.h5"), latin1,
+                fs::copy_options::overwrite_existing);
+  over = req;
+  over.logs = {latin1};
+  over.report = dir + "/latin1.json";
+  over.traces.clear();
+  const Status named = RunShadow(over, nullptr);
+  ASSERT_TRUE(named.ok()) << named.ToString();
+  ASSERT_TRUE(ReadTextFile(over.report, &text).ok());
+  EXPECT_NE(text.find("dig_\xef\xbf\xbdt.h5:flat_s1_r1"), std::string::npos);
 }
 
 }  // namespace

@@ -141,6 +141,14 @@ TEST(TrainOptions, ValidationNamesTheField) {
   o.cutoff = 80.0;
   EXPECT_FALSE(o.IsValid(&why));
   EXPECT_NE(why.find("cutoff"), std::string::npos);
+  // A tiny cut-off passed and overflowed the filter's pad length into an int (undefined).
+  for (double tiny : {1e-7, 1e-300, 0.5 * kMinFilterCutoff}) {
+    o.cutoff = tiny;
+    EXPECT_FALSE(o.IsValid(&why)) << tiny;
+    EXPECT_EQ(why, "cutoff: must be in [0.01, sample_rate / 2) Hz");
+  }
+  o.cutoff = kMinFilterCutoff;
+  EXPECT_TRUE(o.IsValid(&why)) << why;
   o = TrainOptions{};
   o.trainer.batch_size = 0;
   EXPECT_FALSE(o.IsValid(&why));
@@ -355,7 +363,9 @@ TEST_F(ShippedTraining, ModelFileRoundTripsAndReplansTheSame) {
   const Demo& d = outcome_->demos.front();
   ASSERT_EQ(back.trajectory.Rollout(d.task, d.tip.row(0).transpose(), a.get()), DmpStatus::kOk);
   for (int k = 0; k <= a->steps; k += 50) {
-    EXPECT_NEAR((a->position[k] - d.reproduced.row(k).transpose()).norm(), 0.0, 1e-9) << k;
+    EXPECT_NEAR((a->position[static_cast<std::size_t>(k)] - d.reproduced.row(k).transpose()).norm(),
+                0.0, 1e-9)
+        << k;
   }
 }
 
@@ -507,12 +517,21 @@ TEST(TrainBadInput, UnusableCyclesAreSkippedWithTheirReason) {
     // The tooth never reaches the scanned surface: lift the scan 5 m.
     if (c->id == "slope20_s1_r3") c->terrain_scan.col(1).array() -= 5.0;
   });
+  const std::string frozen = EditedLog(dir, "frozen.h5", [](LogCycle* c) {
+    // Every sample at the pose of sample 300 (in the soil): the tooth never moves, the swing
+    // still starts. It was trained on, with exit 0 (a review's finding, session 16).
+    if (c->id != "slope20_s1_r2") return;
+    for (Eigen::Index i = 0; i < c->joint_angle.rows(); ++i) {
+      c->joint_angle.row(i) = c->joint_angle.row(300);
+    }
+    c->joint_velocity.setZero();
+  });
   TrainOptions o;
   o.trainer.max_epochs = 5;
   TrainOutcome out;
-  const Status st = TrainTrajectoryModel({no_swing, sparse, high}, Machine(), o, {}, &out);
+  const Status st = TrainTrajectoryModel({no_swing, sparse, high, frozen}, Machine(), o, {}, &out);
   ASSERT_TRUE(st.ok()) << st.ToString();
-  ASSERT_EQ(out.skipped.size(), 3u);
+  ASSERT_EQ(out.skipped.size(), 4u);
   auto reason = [&out](const std::string& id) {
     for (const SkippedCycle& s : out.skipped) {
       if (s.name.find(id) != std::string::npos) return s.reason;
@@ -526,6 +545,9 @@ TEST(TrainBadInput, UnusableCyclesAreSkippedWithTheirReason) {
   EXPECT_NE(reason("high.h5:slope20_s1_r3").find("never reaches the scanned surface"),
             std::string::npos)
       << reason("high.h5:slope20_s1_r3");
+  EXPECT_NE(reason("frozen.h5:slope20_s1_r2").find("the tooth moves 0.000 m in the dig phase"),
+            std::string::npos)
+      << reason("frozen.h5:slope20_s1_r2");
 }
 
 // --holdout / --validation names that name no usable dig cycle, and a validation cycle that is
@@ -668,6 +690,23 @@ TEST(ForceThreshold, NoMatchingTraceIsNamed) {
   EXPECT_EQ(st.code(), StatusCode::kNotFound);
   EXPECT_NE(st.message().find("dig.h5:c1"), std::string::npos) << st.message();
   EXPECT_NE(st.message().find("other.h5:c1"), std::string::npos) << st.message();
+}
+
+// Traces without any positive force in the dig (the reader now refuses negative f_xcv; traces
+// in memory can still hold them) have no plateau: not fitted, no crash (it read top[0] of an
+// empty vector: xcv-train --forces with negated traces died on SIGSEGV).
+TEST(ForceThreshold, ATraceWithoutPositiveForceIsNotFitted) {
+  TrainOutcome o;
+  Demo d;
+  d.name = "dig.h5:c1";
+  d.t_entry = 0.0;
+  d.t_swing = 8.0;
+  o.demos.push_back(d);
+  ForceTrace t = Trapezoid("dig.h5", "c1", 0.4, 8.0, 1e5);
+  for (double& f : t.f_xcv) f = -std::abs(f) - 1.0;
+  const Status st = FitForceThreshold({t}, "forces.h5", 0.7, &o);
+  EXPECT_FALSE(st.ok());
+  EXPECT_FALSE(o.demos[0].has_force);
 }
 
 }  // namespace

@@ -91,6 +91,8 @@ Status ValidateTrace(const ForceTrace& t, const std::string& ctx) {
     if (!std::isfinite(t.f_xcv[k])) {
       return Invalid(ctx + "f_xcv[" + Str(k) + "]: not finite at an accepted sample");
     }
+    // A magnitude (|(Fx, Fy)| / 1e5 N): negative traces crashed xcv-train --forces.
+    if (t.f_xcv[k] < 0.0) return Invalid(ctx + "f_xcv[" + Str(k) + "]: negative (a magnitude)");
   }
   if (t.payload.weighed) {
     const PayloadEstimate& p = t.payload;
@@ -601,7 +603,7 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
   ReplayResult res;
   std::vector<std::string> summary;
   for (const std::string& path : files) {
-    LogFileSummary file;
+    LogFileImage file;
     XCV_RETURN_IF_ERROR(InspectLogFile(path, machine, &file));
     const std::string& sha = file.sha256;
     const std::vector<LogCycleInfo>& infos = file.cycles;
@@ -615,7 +617,7 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
         continue;
       }
       LogCycle cycle;
-      XCV_RETURN_IF_ERROR(ReadLogCycle(path, info.id, machine, &cycle));
+      XCV_RETURN_IF_ERROR(ReadLogCycle(file, info.id, machine, &cycle));
       ReplayCycleReport rep;
       rep.name = name;
       ForceTrace trace;
@@ -630,7 +632,10 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
       rep.rejected = rep.samples - trace.accepted();
       rep.gaps = static_cast<int>(
           std::count(trace.status.begin(), trace.status.end(), ObserverStatus::kTimeGap));
-      rep.has_truth = cycle.truth.soil_force.rows() > 0;
+      // A dig that never touched soil has a truth force of zero: nothing to compare against
+      // (it refused the whole batch).
+      rep.has_truth =
+          cycle.truth.soil_force.rows() > 0 && cycle.truth.soil_force.cwiseAbs().maxCoeff() > 0.0;
       if (rep.has_truth) {
         XCV_RETURN_IF_ERROR(CompareWithTruth(machine, trace, cycle, &rep.errors).WithContext(path));
       }

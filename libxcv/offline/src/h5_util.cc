@@ -416,6 +416,10 @@ Status OpenArray(hid_t group, const std::string& field, const char* name, Elemen
     return Invalid(field + ": shape [" + Str(dims[0]) + "," + Str(dims[1]) + "], expected " +
                    expected);
   }
+  if (dims[0] > kMaxArrayRows) {
+    return Invalid(field + ": " + Str(dims[0]) + " rows, more than the limit of " +
+                   Str(kMaxArrayRows));
+  }
   *rows = dims[0];
   return Status::Ok();
 }
@@ -443,6 +447,41 @@ Status OpenFileForReading(const std::string& path, H5Handle* file) {
     return Status::Error(StatusCode::kParseError, path + ": not an HDF5 file" + Hdf5Detail());
   }
   *file = File(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT));
+  if (!file->valid()) {
+    return Status::Error(StatusCode::kParseError,
+                         path + ": cannot open as HDF5 (truncated or corrupt)" + Hdf5Detail());
+  }
+  return Status::Ok();
+}
+
+namespace {
+
+// HDF5's superblock signature lies at byte 0 or at 512 times a power of two (a user block).
+bool HasHdf5Signature(const std::string& image) {
+  static constexpr char kSignature[] = "\x89HDF\r\n\x1a\n";
+  constexpr std::size_t kLength = sizeof(kSignature) - 1;
+  for (std::size_t at = 0; at + kLength <= image.size(); at = at == 0 ? 512 : 2 * at) {
+    if (image.compare(at, kLength, kSignature, kLength) == 0) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
+Status OpenImageForReading(const std::string& path, const std::string& image, H5Handle* file) {
+  if (!HasHdf5Signature(image)) {
+    return Status::Error(StatusCode::kParseError, path + ": not an HDF5 file");
+  }
+  H5Handle fapl = Plist(H5Pcreate(H5P_FILE_ACCESS));
+  if (!fapl.valid() || H5Pset_fapl_core(fapl.get(), 1 << 20, /*backing_store=*/0) < 0 ||
+      H5Pset_file_image(fapl.get(), const_cast<char*>(image.data()), image.size()) < 0) {
+    return IoError(path + ": cannot set up the in-memory file" + Hdf5Detail());
+  }
+  // The core driver refuses an image under the name of a file that exists on disk ("file
+  // already exists"), so the image gets a name below `path`, which no file can have while
+  // `path` is a regular file.
+  const std::string name = path + "/in-memory-image";
+  *file = File(H5Fopen(name.c_str(), H5F_ACC_RDONLY, fapl.get()));
   if (!file->valid()) {
     return Status::Error(StatusCode::kParseError,
                          path + ": cannot open as HDF5 (truncated or corrupt)" + Hdf5Detail());

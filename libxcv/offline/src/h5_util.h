@@ -19,6 +19,10 @@ constexpr hsize_t kCompressMinElements = 4096;
 constexpr unsigned kGzipLevel = 4;
 // Target chunk size in elements (128 KiB of float64).
 constexpr hsize_t kChunkElements = 16384;
+// Most rows OpenArray accepts: 2^24, 46 h of samples at 100 Hz, 0.8 GB as [N,6] float64. A
+// dataset's shape is only metadata (a chunked one of 2^40 rows with nothing written is a 4 kB
+// file), and the readers size their buffers from it.
+constexpr hsize_t kMaxArrayRows = hsize_t{1} << 24;
 
 // Owns one HDF5 identifier and closes it with the matching H5?close.
 class H5Handle {
@@ -117,6 +121,12 @@ Status WriteFileAtomically(const std::string& path, const std::function<Status(h
 // (kParseError). Messages are prefixed with `path`.
 Status OpenFileForReading(const std::string& path, H5Handle* file);
 
+// Opens, read-only and in memory, the HDF5 file whose bytes `image` were read from `path` (which
+// only names it in messages: the file is not touched). kParseError if `image` does not hold an
+// HDF5 signature or does not open (truncated, corrupt). HDF5 keeps its own copy of the image
+// while the file is open.
+Status OpenImageForReading(const std::string& path, const std::string& image, H5Handle* file);
+
 // Exists: 1, absent: 0, error: -1 (e.g. an intermediate path component is missing).
 int LinkExists(hid_t loc, const std::string& name);
 
@@ -144,7 +154,8 @@ Status ReadDoubleAttribute(hid_t obj, const std::string& field, const char* name
 enum class Element { kFloat64, kUint8, kInt64 };
 
 // Opens dataset `name` of `group` and checks its dtype, rank and (for rank 2) column count.
-// `*dset` stays invalid if it is absent and not required. `*rows` receives dims[0].
+// `*dset` stays invalid if it is absent and not required. `*rows` receives dims[0], at most
+// kMaxArrayRows (kInvalidArgument beyond, before anything is read).
 // `row_symbol` names the row count in messages ("expected [N,3]").
 Status OpenArray(hid_t group, const std::string& field, const char* name, Element element, int rank,
                  hsize_t cols, bool required, const char* row_symbol, H5Handle* dset,

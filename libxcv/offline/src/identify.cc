@@ -263,9 +263,9 @@ bool IdentifyOptions::IsValid(std::string* why) const {
   if (!Finite(sample_rate) || sample_rate <= 0.0 || sample_rate > kMaxResampleRate) {
     return fail(Format("sample_rate: %g Hz must be in (0, %g] Hz", sample_rate, kMaxResampleRate));
   }
-  if (!Finite(cutoff) || cutoff <= 0.0 || cutoff >= 0.5 * sample_rate) {
-    return fail(
-        Format("cutoff: %g Hz must be in (0, sample_rate / 2 = %g Hz)", cutoff, 0.5 * sample_rate));
+  if (!Finite(cutoff) || cutoff < kMinFilterCutoff || cutoff >= 0.5 * sample_rate) {
+    return fail(Format("cutoff: %g Hz must be in [%g, sample_rate / 2 = %g Hz)", cutoff,
+                       kMinFilterCutoff, 0.5 * sample_rate));
   }
   if (!Finite(trim) || trim < 0.0) return fail("trim: must be >= 0");
   if (!Finite(max_gap) || max_gap <= 0.0) return fail("max_gap: must be > 0");
@@ -385,11 +385,11 @@ Status LoadIdentifyData(const std::vector<std::string>& inputs, const MachineCon
   for (const std::string& path : files) {
     IdentifyInputFile f;
     f.path = path;
-    LogFileSummary summary_of_file;
-    XCV_RETURN_IF_ERROR(InspectLogFile(path, machine, &summary_of_file));
-    f.sha256 = summary_of_file.sha256;
+    LogFileImage log_file;
+    XCV_RETURN_IF_ERROR(InspectLogFile(path, machine, &log_file));
+    f.sha256 = log_file.sha256;
     listing += f.sha256 + "  " + fs::path(path).filename().string() + "\n";
-    const std::vector<LogCycleInfo>& infos = summary_of_file.cycles;
+    const std::vector<LogCycleInfo>& infos = log_file.cycles;
     f.cycles = static_cast<int>(infos.size());
     int digs = 0;
     for (const LogCycleInfo& info : infos) {
@@ -399,7 +399,7 @@ Status LoadIdentifyData(const std::vector<std::string>& inputs, const MachineCon
       }
       NamedCycle nc;
       nc.name = fs::path(path).filename().string() + ":" + info.id;
-      XCV_RETURN_IF_ERROR(ReadLogCycle(path, info.id, machine, &nc.cycle));
+      XCV_RETURN_IF_ERROR(ReadLogCycle(log_file, info.id, machine, &nc.cycle));
       data.cycles.push_back(std::move(nc));
       ++f.excitation_cycles;
     }
@@ -479,7 +479,12 @@ Status PrepareCycle(const MachineConfig& machine, const NamedCycle& named,
   // Uniform grid.
   p.dt = 1.0 / options.sample_rate;
   p.t0 = c.time.front();
-  const auto m = static_cast<std::size_t>(std::floor((c.time.back() - p.t0) / p.dt + 1e-9)) + 1;
+  const double span = std::floor((c.time.back() - p.t0) / p.dt + 1e-9);
+  if (!(span < kMaxResampledSamples)) {
+    return Invalid(where + Format(": time spans %.6g s, more than %.0f samples at %g Hz",
+                                  c.time.back() - p.t0, kMaxResampledSamples, options.sample_rate));
+  }
+  const auto m = static_cast<std::size_t>(span) + 1;
   const auto mi = static_cast<Eigen::Index>(m);
   if (m < 5) return Invalid(where + ": shorter than 5 grid samples");
   std::vector<double> tg(m);

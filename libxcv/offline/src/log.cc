@@ -532,23 +532,6 @@ Status WriteLogImpl(const std::string& path, const LogFile& log, const MachineCo
 // ---------------------------------------------------------------------------------------------
 // Public API.
 
-Status InspectLogFile(const std::string& path, const MachineConfig& machine, LogFileSummary* out) {
-  LogFileSummary s;
-  s.path = path;
-  std::string bytes;
-  // Logs are hashed whole, whatever their size (kMaxTextFileBytes is for JSON inputs).
-  XCV_RETURN_IF_ERROR(ReadTextFile(path, &bytes, std::numeric_limits<std::size_t>::max()));
-  s.sha256 = Sha256Hex(bytes);
-  std::string machine_name;
-  XCV_RETURN_IF_ERROR(ListLogCycles(path, &s.cycles, &machine_name));
-  if (machine_name != machine.name) {
-    return Invalid(path + ": log of machine \"" + machine_name +
-                   "\", but the machine config is \"" + machine.name + "\"");
-  }
-  *out = std::move(s);
-  return Status::Ok();
-}
-
 Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::string>* files) {
   namespace fs = std::filesystem;
   if (inputs.empty()) return NotFound("no log file given");
@@ -604,13 +587,27 @@ Status ValidateCycle(const LogCycle& cycle, const MachineConfig& machine,
   return Status::Ok();
 }
 
-Status ReadLog(const std::string& path, const MachineConfig& machine, LogFile* out,
-               const LogReadOptions& options) {
+namespace {
+
+// Where a log is read from: the file at `path`, or the bytes `image` read from it.
+struct LogSource {
+  const std::string& path;
+  const std::string* image;  // null: the file
+};
+
+Status Open(const LogSource& src, H5Handle* file) {
+  return src.image == nullptr ? h5::OpenFileForReading(src.path, file)
+                              : h5::OpenImageForReading(src.path, *src.image, file);
+}
+
+Status ReadLogFrom(const LogSource& src, const MachineConfig& machine, LogFile* out,
+                   const LogReadOptions& options) {
+  const std::string& path = src.path;
   std::string why;
   if (!options.IsValid(&why)) return Invalid(path + ": options: " + why);
   SilenceHdf5Errors silence;
   H5Handle file;
-  XCV_RETURN_IF_ERROR(h5::OpenFileForReading(path, &file));
+  XCV_RETURN_IF_ERROR(Open(src, &file));
   LogFile log;
   H5Handle cycles;
   XCV_RETURN_IF_ERROR(OpenRoot(file.get(), &log.machine, &cycles).WithContext(path));
@@ -628,13 +625,14 @@ Status ReadLog(const std::string& path, const MachineConfig& machine, LogFile* o
   return Status::Ok();
 }
 
-Status ReadLogCycle(const std::string& path, const std::string& id, const MachineConfig& machine,
-                    LogCycle* out, const LogReadOptions& options) {
+Status ReadLogCycleFrom(const LogSource& src, const std::string& id, const MachineConfig& machine,
+                        LogCycle* out, const LogReadOptions& options) {
+  const std::string& path = src.path;
   std::string why;
   if (!options.IsValid(&why)) return Invalid(path + ": options: " + why);
   SilenceHdf5Errors silence;
   H5Handle file;
-  XCV_RETURN_IF_ERROR(h5::OpenFileForReading(path, &file));
+  XCV_RETURN_IF_ERROR(Open(src, &file));
   std::string machine_name;
   H5Handle cycles;
   XCV_RETURN_IF_ERROR(OpenRoot(file.get(), &machine_name, &cycles).WithContext(path));
@@ -644,11 +642,12 @@ Status ReadLogCycle(const std::string& path, const std::string& id, const Machin
   return Status::Ok();
 }
 
-Status ListLogCycles(const std::string& path, std::vector<LogCycleInfo>* cycles,
-                     std::string* machine) {
+Status ListLogCyclesFrom(const LogSource& src, std::vector<LogCycleInfo>* cycles,
+                         std::string* machine) {
+  const std::string& path = src.path;
   SilenceHdf5Errors silence;
   H5Handle file;
-  XCV_RETURN_IF_ERROR(h5::OpenFileForReading(path, &file));
+  XCV_RETURN_IF_ERROR(Open(src, &file));
   std::string machine_name;
   H5Handle group;
   XCV_RETURN_IF_ERROR(OpenRoot(file.get(), &machine_name, &group).WithContext(path));
@@ -680,6 +679,49 @@ Status ListLogCycles(const std::string& path, std::vector<LogCycleInfo>* cycles,
   }
   *cycles = std::move(infos);
   if (machine != nullptr) *machine = std::move(machine_name);
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status ReadLog(const std::string& path, const MachineConfig& machine, LogFile* out,
+               const LogReadOptions& options) {
+  return ReadLogFrom({path, nullptr}, machine, out, options);
+}
+
+Status ReadLog(const LogFileImage& file, const MachineConfig& machine, LogFile* out,
+               const LogReadOptions& options) {
+  return ReadLogFrom({file.path, &file.bytes}, machine, out, options);
+}
+
+Status ReadLogCycle(const std::string& path, const std::string& id, const MachineConfig& machine,
+                    LogCycle* out, const LogReadOptions& options) {
+  return ReadLogCycleFrom({path, nullptr}, id, machine, out, options);
+}
+
+Status ReadLogCycle(const LogFileImage& file, const std::string& id, const MachineConfig& machine,
+                    LogCycle* out, const LogReadOptions& options) {
+  return ReadLogCycleFrom({file.path, &file.bytes}, id, machine, out, options);
+}
+
+Status ListLogCycles(const std::string& path, std::vector<LogCycleInfo>* cycles,
+                     std::string* machine) {
+  return ListLogCyclesFrom({path, nullptr}, cycles, machine);
+}
+
+Status InspectLogFile(const std::string& path, const MachineConfig& machine, LogFileImage* out) {
+  LogFileImage s;
+  s.path = path;
+  // Logs are read whole, whatever their size (kMaxTextFileBytes is for JSON inputs).
+  XCV_RETURN_IF_ERROR(ReadTextFile(path, &s.bytes, std::numeric_limits<std::size_t>::max()));
+  s.sha256 = Sha256Hex(s.bytes);
+  std::string machine_name;
+  XCV_RETURN_IF_ERROR(ListLogCyclesFrom({path, &s.bytes}, &s.cycles, &machine_name));
+  if (machine_name != machine.name) {
+    return Invalid(path + ": log of machine \"" + machine_name +
+                   "\", but the machine config is \"" + machine.name + "\"");
+  }
+  *out = std::move(s);
   return Status::Ok();
 }
 

@@ -1035,7 +1035,9 @@ Status TrainMlp(const MlpTrainingData& data, const TrainerOptions& options, Trai
         if (core.steps() == 1) {
           average = w;
         } else {
-          for (int q = 0; q < kParams; ++q) average[q] = decay * average[q] + (1.0 - decay) * w[q];
+          for (std::size_t q = 0; q < average.size(); ++q) {
+            average[q] = decay * average[q] + (1.0 - decay) * w[q];
+          }
         }
       }
     }

@@ -400,7 +400,7 @@ Status RunShadow(const ShadowRequest& req, ShadowResult* result) {
   read_options.check_machine_ranges = false;
   ShadowResult res;
   for (const std::string& path : files) {
-    LogFileSummary file;
+    LogFileImage file;
     XCV_RETURN_IF_ERROR(InspectLogFile(path, model.machine, &file));
     const std::string file_name = fs::path(path).filename().string();
     for (const LogCycleInfo& info : file.cycles) {
@@ -410,7 +410,7 @@ Status RunShadow(const ShadowRequest& req, ShadowResult* result) {
         continue;
       }
       LogCycle cycle;
-      XCV_RETURN_IF_ERROR(ReadLogCycle(path, info.id, model.machine, &cycle, read_options));
+      XCV_RETURN_IF_ERROR(ReadLogCycle(file, info.id, model.machine, &cycle, read_options));
       // Set up for this cycle's scan, as the machine's computer would be for its scanner.
       const auto points = static_cast<std::size_t>(cycle.terrain_scan.rows());
       XCV_RETURN_IF_ERROR(
@@ -451,7 +451,7 @@ Status RunShadow(const ShadowRequest& req, ShadowResult* result) {
   }
   if (!req.report.empty()) {
     XCV_RETURN_IF_ERROR(
-        WriteFileAtomic(req.report, ShadowReportToJson(req, model, res).dump(1) + "\n"));
+        WriteFileAtomic(req.report, DumpJson(ShadowReportToJson(req, model, res), 1) + "\n"));
     say("wrote " + req.report);
   }
   if (!req.traces.empty()) {

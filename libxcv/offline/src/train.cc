@@ -182,6 +182,12 @@ std::string PrepareDemo(const Kinematics& kin, const LogCycle& c, const TrainOpt
       demo->exit_step = k;
     }
   }
+  double path = 0.0;
+  for (int k = 1; k <= steps; ++k) path += (demo->tip.row(k) - demo->tip.row(k - 1)).norm();
+  if (!(path >= o.min_dig_path)) {
+    return Format("the tooth moves %.3f m in the dig phase (t = %.2f to %.2f s), less than %.2f m",
+                  path, demo->t_entry, t_swing, o.min_dig_path);
+  }
   return "";
 }
 
@@ -370,8 +376,8 @@ bool TrainOptions::IsValid(std::string* why) const {
   if (!(sample_rate > 0.0 && sample_rate <= kMaxResampleRate)) {
     return fail(Format("sample_rate: must be in (0, %g] Hz", kMaxResampleRate));
   }
-  if (!(cutoff > 0.0 && cutoff < 0.5 * sample_rate)) {
-    return fail("cutoff: must be in (0, sample_rate / 2)");
+  if (!(cutoff >= kMinFilterCutoff && cutoff < 0.5 * sample_rate)) {
+    return fail(Format("cutoff: must be in [%g, sample_rate / 2) Hz", kMinFilterCutoff));
   }
   if (!(max_gap > 0.0 && std::isfinite(max_gap))) return fail("max_gap: must be > 0");
   if (!std::isfinite(entry_height)) return fail("entry_height: must be finite");
@@ -381,6 +387,9 @@ bool TrainOptions::IsValid(std::string* why) const {
   if (!(min_dig_duration > 0.0 && max_dig_duration > min_dig_duration &&
         std::isfinite(max_dig_duration))) {
     return fail("min_dig_duration / max_dig_duration: need 0 < min < max");
+  }
+  if (!(min_dig_path >= 0.0 && std::isfinite(min_dig_path))) {
+    return fail("min_dig_path: must be finite and >= 0 [m]");
   }
   std::string sub;
   if (!task.IsValid(&sub)) return fail("task: " + sub);
@@ -418,7 +427,12 @@ Status SmoothAngles(const LogCycle& c, const TrainOptions& o, std::vector<double
     }
   }
   const double dt = 1.0 / o.sample_rate;
-  const auto m = static_cast<std::size_t>(std::floor((c.time.back() - c.time.front()) / dt)) + 1;
+  const double span = std::floor((c.time.back() - c.time.front()) / dt);
+  if (!(span < kMaxResampledSamples)) {
+    return Invalid(Format("time: %.6g s spans more than %.0f samples at %g Hz",
+                          c.time.back() - c.time.front(), kMaxResampledSamples, o.sample_rate));
+  }
+  const auto m = static_cast<std::size_t>(span) + 1;
   std::vector<double> grid(m);
   for (std::size_t i = 0; i < m; ++i) grid[i] = c.time.front() + static_cast<double>(i) * dt;
   const auto mi = static_cast<Eigen::Index>(m);
@@ -529,13 +543,13 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   XCV_RETURN_IF_ERROR(extractor.Init(options.task, 40000).WithContext("task"));
   std::string listing;
   for (const std::string& path : out.files) {
-    LogFileSummary file;
+    LogFileImage file;
     XCV_RETURN_IF_ERROR(InspectLogFile(path, machine, &file));
     const std::string file_name = fs::path(path).filename().string();
     listing += file.sha256 + "  " + file_name + "\n";
     out.file_sha256.push_back(file.sha256);
     LogFile log;
-    XCV_RETURN_IF_ERROR(ReadLog(path, machine, &log));
+    XCV_RETURN_IF_ERROR(ReadLog(file, machine, &log));
     int used = 0, digs = 0;
     for (const LogCycle& c : log.cycles) {
       if (c.kind != "dig") continue;
@@ -740,6 +754,7 @@ Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::strin
     }
     if (f.size() < 10) continue;
     d.force_peak = *std::max_element(f.begin(), f.end());
+    if (!(d.force_peak > 0.0)) continue;  // no force at all (none of it above 0.7 x peak)
     std::vector<double> top;
     for (double v : f) {
       if (v >= plateau_fraction * d.force_peak) top.push_back(v);

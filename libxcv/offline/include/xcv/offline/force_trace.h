@@ -62,7 +62,8 @@ struct ReplayOptions {
   /// Use the logged joint_velocity when the cycle has it (else central differences of angles).
   bool use_logged_rates = true;
   int payload_window = 50;         ///< samples averaged for the payload, in [1, 512]
-  double payload_max_rate = 0.05;  ///< a sample with any |theta_d| above this moves [rad/s]
+  /// A sample with any |theta_d| above this moves [rad/s].
+  double payload_max_rate = PayloadWeigher::kDefaultMaxRate;
   double payload_settle = 0.5;     ///< wait after the last moving sample [s], >= 0
 
   /// True if the observer options are valid and the payload values in range; otherwise `why`
@@ -178,7 +179,7 @@ struct ReplayRequest {
 struct ReplayCycleReport {
   std::string name;  ///< "<log file name>:<cycle id>"
   int samples = 0, rejected = 0, gaps = 0;
-  bool has_truth = false;
+  bool has_truth = false;   ///< the log has a truth soil force that is not zero throughout
   ForceTraceErrors errors;  ///< valid if has_truth
   double seconds = 0.0;     ///< replay time of the cycle [s]
 };

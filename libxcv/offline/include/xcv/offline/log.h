@@ -47,6 +47,12 @@ inline constexpr int kLogMaxScanRing = 15;
 /// (IdentifyOptions, TrainOptions::sample_rate) [Hz]: ten times the logs' 100 Hz. A finer grid
 /// adds nothing but memory (a grid of 1e9 Hz does not fit it).
 inline constexpr double kMaxResampleRate = 1000.0;
+/// Lowest low-pass cut-off of those grids (IdentifyOptions, TrainOptions::cutoff) [Hz]: the
+/// zero-phase filter pads each end by 3 / cutoff seconds.
+inline constexpr double kMinFilterCutoff = 0.01;
+/// Most samples one cycle is resampled onto: 2^26 (a day at 1000 Hz); a cycle whose time span
+/// needs more (its gaps are bounded by max_gap, not its length) is refused, not allocated.
+inline constexpr double kMaxResampledSamples = 67108864.0;
 
 /// Simulator ground truth of one cycle (group `truth/`); real machine logs have none. Every
 /// member is optional on its own: an empty member (0 rows / 0 elements) is absent from the file.
@@ -157,17 +163,27 @@ Status ListLogCycles(const std::string& path, std::vector<LogCycleInfo>* cycles,
 /// without .h5 files (kNotFound), a directory that cannot be listed (kIoError).
 Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::string>* files);
 
-/// A log file as offline tools see it before reading its data: its SHA-256 (over the bytes, for
-/// provenance) and its cycles (ListLogCycles).
-struct LogFileSummary {
+/// A log file read once into memory, as offline tools take it: its bytes, their SHA-256 (for
+/// provenance) and its cycles (as ListLogCycles lists them). ReadLog and ReadLogCycle on it
+/// read these bytes, not the file again, so the hash a tool records names exactly the data it
+/// read, even if the file changes meanwhile.
+struct LogFileImage {
   std::string path;
   std::string sha256;
   std::vector<LogCycleInfo> cycles;
+  std::string bytes;
 };
 
-/// Hashes and lists the log at `path` and checks that it was written for `machine` (root
-/// attribute `machine` equal to MachineConfig::name; otherwise kInvalidArgument naming both).
-Status InspectLogFile(const std::string& path, const MachineConfig& machine, LogFileSummary* out);
+/// Reads the log at `path` into memory, hashes and lists it and checks that it was written for
+/// `machine` (root attribute `machine` equal to MachineConfig::name; otherwise kInvalidArgument
+/// naming both). Errors as ListLogCycles.
+Status InspectLogFile(const std::string& path, const MachineConfig& machine, LogFileImage* out);
+
+/// ReadLog and ReadLogCycle on the bytes of `file` (errors name file.path).
+Status ReadLog(const LogFileImage& file, const MachineConfig& machine, LogFile* out,
+               const LogReadOptions& options = {});
+Status ReadLogCycle(const LogFileImage& file, const std::string& id, const MachineConfig& machine,
+                    LogCycle* out, const LogReadOptions& options = {});
 
 /// Validates `log` with the rules that need no machine (ValidateCycle(cycle), non-empty machine
 /// name, at least one cycle, unique ids), then writes it to `path` through "<path>.tmp.<pid>"

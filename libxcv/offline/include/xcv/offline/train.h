@@ -75,6 +75,10 @@ struct TrainOptions {
   double swing_threshold = 0.005;  ///< the swing starts when |swing - swing(0)| > this [rad]
   double min_dig_duration = 2.0;   ///< shorter dig phases skip the cycle [s]
   double max_dig_duration = 20.0;  ///< longer dig phases skip the cycle [s]
+  /// A dig phase whose tooth path is shorter skips the cycle [m] (a frozen log: the shipped
+  /// experts' paths are several metres; one frozen cycle among them took the model's training
+  /// error from 0.09 to 0.15 m with exit 0).
+  double min_dig_path = 1.0;
   /// DMP constants of the model; tau and dt fix the normalisation (tau / dt steps, <=
   /// kMaxPlanSteps).
   DmpParams dmp;
