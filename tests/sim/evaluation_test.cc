@@ -607,6 +607,15 @@ TEST(EvaluationTest, CommandDelayHoldsTheTargetsBackByWholePeriods) {
     EXPECT_FALSE(options.IsValid(&why)) << bad;
     EXPECT_NE(why.find("rate_filter"), std::string::npos) << why;
   }
+  options.rate_filter = 0.0;
+  // A profile spacing too small to move x (1e-300 m: the recording loop never ended).
+  for (const double bad : {1e-300, 0.0, 5e-4, 2.0, std::numeric_limits<double>::quiet_NaN()}) {
+    options.profile_dx = bad;
+    EXPECT_FALSE(options.IsValid(&why)) << bad;
+    EXPECT_EQ(why, "profile_dx: must be in [0.001, 1] m") << bad;
+  }
+  options.profile_dx = 1e-3;
+  EXPECT_TRUE(options.IsValid(&why)) << why;
 }
 
 // EvalOptions::rate_filter: the planner's rates come from the IMU angles (AngleRateFilter), not

@@ -714,7 +714,7 @@ TEST(MachineSim, DeterministicForTheSameSeedAndInputs) {
       ASSERT_EQ(ra.theta(i), rb.theta(i)) << s;
       ASSERT_EQ(ra.theta_dot(i), rb.theta_dot(i)) << s;
     }
-    for (int i = 0; i < 6; ++i) ASSERT_EQ(ra.pressure[i], rb.pressure[i]) << s;
+    for (std::size_t i = 0; i < 6; ++i) ASSERT_EQ(ra.pressure[i], rb.pressure[i]) << s;
   }
   // Reset replays the run; another seed changes the noise only.
   ASSERT_TRUE(a->Reset(th0));

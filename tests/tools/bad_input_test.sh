@@ -122,6 +122,8 @@ case $group in
       logs -o new/r.json --traces logs/dig_flat_s1.h5
     expect 1 "machine.json" xcv-model shadow model.json machine.json -o new/r.json
     expect 1 "draft.json" xcv-model shadow draft.json logs -o new/r.json
+    expect 1 "--rounds: must be in [0, 100]" xcv-eval --model model.json -o new/r.json \
+      --suite quick --cases flat -q --rounds 2147483647
     expect 2 "--entry-height: Value 2 not in range" xcv-model shadow model.json logs \
       -o new/r.json --entry-height 2
     expect 2 "--rate-filter: Value -1 not in range" xcv-model shadow model.json logs \
@@ -140,6 +142,8 @@ case $group in
     expect 1 "no output path given" xcv-identify "${id[@]}" -o '' --report ''
     expect 2 "--rate: Value 1e9 not in range" xcv-identify "${id[@]}" -o new/d.json \
       --report '' --rate 1e9
+    expect 1 "cutoff: 1e-07 Hz must be in [0.01, sample_rate / 2 = 50 Hz)" xcv-identify \
+      "${id[@]}" -o new/d.json --report '' --cutoff 1e-7
     expect 1 "-o: logs/dig_flat_s1.h5 is an input (logs)" xcv-identify replay \
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o logs/dig_flat_s1.h5 -q
     expect 1 "-o: dynamics.json is an input (--dynamics)" xcv-identify replay \
@@ -167,6 +171,8 @@ case $group in
       --validation nosuch
     expect 1 "--validation: dig_flat_s1.h5:flat_s1_r1 is held out (--holdout)" xcv-train \
       "${tr[@]}" "${out[@]}" --validation flat_s1_r1 --holdout flat_s1_r1
+    expect 1 "cutoff: must be in [0.01, sample_rate / 2) Hz" xcv-train "${tr[@]}" "${out[@]}" \
+      --cutoff 1e-7
     ;;
   export)
     ex=(--trajectory model.json --dynamics dynamics.json)
@@ -191,6 +197,12 @@ case $group in
     expect 1 "--excitation-cycles: must be >= 1" "${sim[@]}" dataset -o ds --excitation-cycles 0
     expect 1 "--rounds: must be >= 1" "${sim[@]}" dig --rounds 0 -o new/d.h5
     expect 1 "--cycles: must be >= 1" "${sim[@]}" excitation --cycles 0 -o new/e.h5
+    # Counts that ran for hours before writing anything.
+    expect 1 "--sessions: must be <= 1000" "${sim[@]}" dataset -o ds --sessions 1001
+    expect 1 "--rounds: must be <= 100" "${sim[@]}" dig --rounds 2147483647 -o new/d.h5
+    expect 1 "--excitation-cycles: must be <= 1000" "${sim[@]}" dataset -o ds \
+      --excitation-cycles 1001
+    expect 1 "--cycles: must be <= 1000" "${sim[@]}" excitation --cycles 1001 -o new/e.h5
     expect 1 "-o: machine.json is an input (--machine)" "${sim[@]}" dig -o machine.json
     expect 1 "bad_mass.json: mass_priors.boom.mass: must be < 1e+06 kg" xcv-sim \
       --machine bad_mass.json dig -o new/d.h5

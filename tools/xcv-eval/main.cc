@@ -215,7 +215,9 @@ int main(int argc, char** argv) {
     }
     suite = std::move(picked);
   }
-  if (rounds < 0) return Fail("--rounds: must be >= 0");
+  if (rounds < 0 || rounds > xcv::sim::kMaxRounds) {
+    return Fail("--rounds: must be in [0, " + std::to_string(xcv::sim::kMaxRounds) + "]");
+  }
   if (rounds > 0) {
     for (auto& c : suite) c.rounds = rounds;
   }
@@ -344,7 +346,8 @@ int main(int argc, char** argv) {
   report["tare"] = options.tare;
   report["tare_return_error"] = options.tare_return_error;
   report["rate_filter"] = options.rate_filter;
-  if (xcv::Status st = xcv::WriteFileAtomic(report_path, report.dump(1) + "\n"); !st.ok()) {
+  if (xcv::Status st = xcv::WriteFileAtomic(report_path, xcv::DumpJson(report, 1) + "\n");
+      !st.ok()) {
     return Fail(st.ToString());
   }
   std::printf("wrote %s\n", report_path.c_str());

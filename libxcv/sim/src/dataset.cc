@@ -53,10 +53,15 @@ bool DatasetSpec::IsValid(std::string* why) const {
     }
   }
   if (sessions < 1) return fail("sessions: must be >= 1");
+  if (sessions > kMaxSessions) return fail("sessions: must be <= " + std::to_string(kMaxSessions));
   if (rounds < 1) return fail("rounds: must be >= 1");
+  if (rounds > kMaxRounds) return fail("rounds: must be <= " + std::to_string(kMaxRounds));
   SoilParams soil_params;
   if (const Status st = SoilByName(soil, &soil_params); !st.ok()) return fail(st.message());
   if (excitation_cycles < 1) return fail("excitation_cycles: must be >= 1");
+  if (excitation_cycles > kMaxExcitationCycles) {
+    return fail("excitation_cycles: must be <= " + std::to_string(kMaxExcitationCycles));
+  }
   ExcitationSpec excitation;
   excitation.duration = excitation_duration;
   if (!(excitation_duration <= kMaxExcitationDuration) || !excitation.IsValid(nullptr)) {

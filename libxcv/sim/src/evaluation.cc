@@ -321,7 +321,10 @@ bool EvalOptions::IsValid(std::string* why) const {
     return fail("weigher_window: must be in [1, 512]");
   }
   if (!(weigher_max_rate > 0.0)) return fail("weigher_max_rate: must be > 0");
-  if (!(profile_dx > 0.0)) return fail("profile_dx: must be > 0");
+  // (At 1e-300 m the profile's x += profile_dx stopped moving and the loop never ended.)
+  if (!(profile_dx >= 1e-3 && profile_dx <= 1.0)) {
+    return fail("profile_dx: must be in [0.001, 1] m");
+  }
   if (command_delay < 0 || command_delay > kMaxCommandDelay) {
     return fail("command_delay: must be in [0, 20] control periods");
   }
@@ -410,8 +413,9 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
   if (!options.IsValid(&why)) {
     return Status::Error(StatusCode::kInvalidArgument, "evaluation options: " + why);
   }
-  if (eval_case.rounds < 1) {
-    return Status::Error(StatusCode::kInvalidArgument, eval_case.name + ": rounds must be >= 1");
+  if (eval_case.rounds < 1 || eval_case.rounds > kMaxRounds) {
+    return Status::Error(StatusCode::kInvalidArgument, eval_case.name + ": rounds must be in [1, " +
+                                                           std::to_string(kMaxRounds) + "]");
   }
   const MachineConfig& machine = model.machine;
   const std::string mode = modulation ? "modulated" : "nominal";

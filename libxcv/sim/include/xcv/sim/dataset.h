@@ -37,14 +37,18 @@ struct DatasetSpec {
   static DatasetSpec Default();
 
   /// True if every terrain is a valid TerrainSpec, sessions, rounds and excitation_cycles are
-  /// >= 1, the soil is known (SoilByName), excitation_duration is finite, longer than the
-  /// excitation's fades and at most kMaxExcitationDuration, and the imperfections are in range;
-  /// otherwise `why` (optional) names the field ("rounds: must be >= 1").
+  /// >= 1 and at most kMaxSessions, kMaxRounds, kMaxExcitationCycles, the soil is known
+  /// (SoilByName), excitation_duration is finite, longer than the excitation's fades and at most
+  /// kMaxExcitationDuration, and the imperfections are in range; otherwise `why` (optional) names
+  /// the field ("rounds: must be >= 1").
   bool IsValid(std::string* why) const;
 };
 
 /// Longest excitation cycle the generators accept [s] (an hour: 360 000 samples).
 inline constexpr double kMaxExcitationDuration = 3600.0;
+/// Most sessions (operators) and excitation cycles of a data set.
+inline constexpr int kMaxSessions = 1000;
+inline constexpr int kMaxExcitationCycles = 1000;
 
 /// Progress of a long run: (what was done, e.g. "slope20 session 1 round 2: ...").
 using ProgressFn = std::function<void(const std::string&)>;

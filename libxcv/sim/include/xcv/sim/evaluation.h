@@ -95,15 +95,11 @@ struct EvalOptions {
   /// Keep every k-th azimuth of the scan (the data set's decimation; see dataset.cc).
   int scan_decimation = 4;
   int weigher_window = 50;  ///< PayloadWeigher window [samples]
-  /// PayloadWeigher rate limit [rad/s]. Above the weigher's own default (0.02): the simulated
-  /// machine's rate noise (5e-3 rad/s) and its micro-motion at the held pose emptied the
-  /// 50-sample window so often that it filled in 26 of 66 rounds of the suite (62 of 66 at
-  /// 0.05; docs/evaluation.md).
-  double weigher_max_rate = 0.05;
+  double weigher_max_rate = PayloadWeigher::kDefaultMaxRate;  ///< PayloadWeigher rate limit [rad/s]
   bool traces = true;  ///< record the 100 Hz traces
   /// Simulated machine (noise, PI); its seed is replaced by the case's.
   MachineSimOptions machine;
-  /// Spacing of the recorded terrain profiles [m].
+  /// Spacing of the recorded terrain profiles [m], in [0.001, 1].
   double profile_dx = 0.05;
   /// Largest commanded bucket-angle rate of the planner [rad/s] (PlannerParams); < 0 keeps
   /// the model's, 0 is unlimited; finite.

@@ -14,6 +14,11 @@
 
 namespace xcv::sim {
 
+/// Most consecutive rounds the generators and the evaluation dig on one terrain
+/// (DatasetSpec::rounds, EvalCase::rounds): the rounds of a terrain are run and kept in memory
+/// before anything is written.
+inline constexpr int kMaxRounds = 100;
+
 struct TerrainSpec {
   double ground_level = 0.0;  ///< height of the flat ground in front of the toe [m]
   double slope = 0.0;         ///< slope angle [rad]; the slope rises away from the machine
