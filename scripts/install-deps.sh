@@ -5,6 +5,7 @@ set -euo pipefail
 
 packages=(
   build-essential cmake ninja-build pkg-config git
+  clang  # the consumer test builds the runtime with clang too (tests/consumer)
   libeigen3-dev nlohmann-json3-dev libcli11-dev
   libceres-dev libnlopt-cxx-dev libnlopt-dev libhdf5-dev
   libmujoco-dev libqhull-dev  # the mujoco CMake target names libqhull_r headers

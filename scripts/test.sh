@@ -4,9 +4,11 @@
 #   release   Release, -Werror: every test (unit, golden, and the consumer builds, one of which
 #             adds the runtime alone as a firmware tree would, with -fno-exceptions -Werror),
 #             benchmarks built, then the main job (scripts/run.sh --suite quick) on that tree
-#   sanitize  AddressSanitizer + UndefinedBehaviorSanitizer: every unit test. -O1 -g1: line
-#             tables are enough for the reports; -O1 builds in 60 % of -O2's time and the tests
-#             run about twice as long, a net gain of about 5 minutes on 2 cores.
+#   sanitize  AddressSanitizer + UndefinedBehaviorSanitizer (with float-cast-overflow, which
+#             GCC's "undefined" leaves out: a NaN or huge double converted to an int) and with
+#             assertions on (no NDEBUG: Eigen checks indices and empty reductions): every unit
+#             test. -O1 -g1: line tables are enough for the reports; -O1 builds in 60 % of -O2's
+#             time and the tests run about twice as long, a net gain of about 5 minutes on 2 cores.
 # Build trees go to $XCV_BUILD_ROOT (default: build/ in the repo). Ends with one summary line
 # "test: N passed, N failed".
 set -euo pipefail
@@ -61,8 +63,8 @@ else
 fi
 
 configure_build sanitize "$root" "$build_root/sanitize" \
-  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DXCV_SANITIZE=address,undefined \
-  "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1 -DNDEBUG" \
+  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DXCV_SANITIZE=address,undefined,float-cast-overflow \
+  "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1" \
   -DXCV_BUILD_BENCHMARKS=OFF -DXCV_BUILD_TOOLS=OFF -DXCV_WERROR=ON
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
   run_ctest sanitize "$build_root/sanitize" -LE consumer

@@ -4,6 +4,7 @@ find_package(GTest REQUIRED)
 add_library(xcv_test_support STATIC support/alloc_guard.cc)
 target_include_directories(xcv_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(xcv_test_support PUBLIC GTest::gtest PRIVATE xcv_warnings)
+target_compile_features(xcv_test_support PUBLIC cxx_std_17)
 
 set(XCV_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
 set(XCV_SOURCE_DIR ${PROJECT_SOURCE_DIR})
@@ -34,6 +35,7 @@ endfunction()
 add_library(xcv_alloc_guard_obj OBJECT support/alloc_guard_new.cc)
 target_include_directories(xcv_alloc_guard_obj PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(xcv_alloc_guard_obj PRIVATE xcv_warnings)
+target_compile_features(xcv_alloc_guard_obj PUBLIC cxx_std_17)
 
 include(GoogleTest)
 

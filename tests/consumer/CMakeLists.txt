@@ -12,3 +12,16 @@ add_test(NAME consumer_add_subdirectory_no_exceptions
           -DXCV_WERROR=${XCV_WERROR})
 set_tests_properties(consumer_find_package consumer_add_subdirectory_no_exceptions
   PROPERTIES LABELS consumer TIMEOUT 300)
+# The firmware build again with clang (scripts/install-deps.sh installs it), whatever compiler
+# this tree uses: clang's -Wconversion includes -Wsign-conversion, GCC's does not, so a runtime
+# that GCC builds with -Werror could still fail a firmware tree built with clang.
+find_program(XCV_CLANGXX NAMES clang++ clang++-14)
+if(XCV_CLANGXX)
+  add_test(NAME consumer_add_subdirectory_no_exceptions_clang
+    COMMAND bash ${_run} subdirectory ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}
+            ${CMAKE_CURRENT_BINARY_DIR}/subdirectory_clang
+            -DCMAKE_CXX_COMPILER=${XCV_CLANGXX} -DCMAKE_CXX_FLAGS=-fno-exceptions
+            -DXCV_RUNTIME_NO_EXCEPTIONS=ON -DXCV_WERROR=${XCV_WERROR})
+  set_tests_properties(consumer_add_subdirectory_no_exceptions_clang
+    PROPERTIES LABELS consumer TIMEOUT 300)
+endif()
