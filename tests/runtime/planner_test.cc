@@ -8,6 +8,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <memory>
 #include <random>
 #include <utility>
@@ -449,6 +450,59 @@ TEST_F(PlannerTest, BadSensorInputFaultsWithItsReasonAndHolds) {
     EXPECT_TRUE(out.theta_target.allFinite()) << b.what;
     // Latched until Begin.
     EXPECT_EQ(StepWith(7, Vec3::Zero()).state, PlannerState::kFault) << b.what;
+  }
+}
+
+// Each Step advances the DMP by one dmp.dt: a caller stepping faster than the plan would dig
+// faster than planned. The plan's lead on the sensor clock, counted here by hand, may reach
+// max_plan_lead (2) steps and not more; late samples buy at most one step of credit; the check
+// can be turned off (the DMP still advances one step per call).
+TEST_F(PlannerTest, SteppingFasterThanThePlanFaultsUnlessTheCheckIsOff) {
+  const double dt = ExampleModel().trajectory.dmp.dt;
+  ASSERT_DOUBLE_EQ(planner_.options().max_plan_lead, 2.0);
+  const auto run = [&](const std::vector<double>& gaps) {
+    EXPECT_EQ(Begin(1), PlannerState::kDigging);
+    double t = 0.0;
+    int k = 0;
+    for (double gap : gaps) {
+      t += gap;
+      if (planner_.Step(Sensors(ExampleModel(), t, pose_, Vec3::Zero())).state !=
+          PlannerState::kDigging) {
+        break;
+      }
+      ++k;
+    }
+    return k;  // steps done before the first that did not dig
+  };
+  // Jitter: 3.7 ms, 16.3 ms, ... (lead 0.63 steps at most), 300 steps.
+  std::vector<double> jitter;
+  for (int k = 0; k < 300; ++k) jitter.push_back(k % 2 == 0 ? 0.37 * dt : 1.63 * dt);
+  EXPECT_EQ(run(jitter), 300);
+  // 1 kHz: leads 0.9, 1.8, 2.7 steps: the third step faults, held.
+  EXPECT_EQ(run(std::vector<double>(10, 0.1 * dt)), 2);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kStepsTooFast);
+  EXPECT_EQ(planner_.output().step, 2);
+  EXPECT_EQ(planner_.output().theta_d_target, Vec3::Zero());
+  EXPECT_STREQ(PlannerReasonName(PlannerReason::kStepsTooFast), "steps_too_fast");
+  // 4.5 ms steps after ten late ones (20 ms: lead clamped at -1): -0.45, 0.1, 0.65, 1.2, 1.75
+  // pass, 2.3 faults.
+  std::vector<double> late_then_fast(10, 2.0 * dt);
+  for (int k = 0; k < 20; ++k) late_then_fast.push_back(0.45 * dt);
+  EXPECT_EQ(run(late_then_fast), 15);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kStepsTooFast);
+  // Slower than the plan (digs slower, bounded by max_sensor_age): no fault.
+  EXPECT_EQ(run(std::vector<double>(100, 4.0 * dt)), 100);
+
+  planner_.options().max_plan_lead = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(run(std::vector<double>(10, 0.1 * dt)), 10);
+  EXPECT_EQ(planner_.output().step, 10);
+
+  for (double bad : {0.5, -1.0, std::nan("")}) {
+    Planner p;
+    p.options().max_plan_lead = bad;
+    const Status st = p.Init(ExampleModel());
+    EXPECT_FALSE(st.ok()) << bad;
+    EXPECT_NE(st.message().find("max_plan_lead"), std::string::npos) << st.message();
   }
 }
 

@@ -86,6 +86,8 @@ const char* PlannerReasonName(PlannerReason reason) noexcept {
       return "target_unreachable";
     case PlannerReason::kRateOutOfRange:
       return "rate_out_of_range";
+    case PlannerReason::kStepsTooFast:
+      return "steps_too_fast";
   }
   return "unknown";
 }
@@ -115,6 +117,10 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
                   "planner options: min_cut_depth_factor must be in [1, %g]",
                   PlannerOptions::kMaxMinCutDepthFactor);
     return Status::Error(StatusCode::kInvalidArgument, why_factor);
+  }
+  if (!(options_.max_plan_lead >= 1.0)) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "planner options: max_plan_lead must be >= 1 DMP step");
   }
   model_ = model;
   params_ = model.planner;
@@ -246,6 +252,7 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   lead_.Reset(params_.force_lead, params_.force_lead_filter, tm.dmp.dt);
   last_tip_ = start_;
   last_time_ = now.time;
+  plan_lead_ = 0.0;
   out_ = PlannerOutput{};
   out_.state = PlannerState::kDigging;
   out_.reason = PlannerReason::kNone;
@@ -377,6 +384,14 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
   if (bad != PlannerReason::kNone) {
     Fail(PlannerState::kFault, bad);
     return out_;
+  }
+  if (st == PlannerState::kDigging) {  // this step advances the DMP by one dmp.dt
+    const double dt = model_.trajectory.dmp.dt;
+    plan_lead_ = std::max(plan_lead_ + dt - (in.time - last_time_), -dt);
+    if (plan_lead_ > options_.max_plan_lead * dt) {
+      Fail(PlannerState::kFault, PlannerReason::kStepsTooFast);
+      return out_;
+    }
   }
   const ObserverStatus os = observer_->Update(in.time, in.theta, in.theta_d, in.pressure);
   last_time_ = in.time;

@@ -72,6 +72,10 @@ enum class PlannerReason {
   /// an absolute joint rate above PlannerOptions::max_joint_rate (appended after the others:
   /// their codes keep their values)
   kRateOutOfRange,
+  /// while digging, the plan ran more than PlannerOptions::max_plan_lead DMP steps ahead of
+  /// the sensor clock: the caller steps faster than the plan's period, which would run the dig
+  /// faster than planned (each Step advances the DMP by one dmp.dt)
+  kStepsTooFast,
 };
 const char* PlannerReasonName(PlannerReason reason) noexcept;
 
@@ -119,6 +123,15 @@ struct PlannerOptions {
   /// Without the check a finite but absurd gyro reading (1e300 rad/s) reached the observer,
   /// whose momentum then read as an infinite force and retreated for force_limit.
   double max_joint_rate = 5.0;
+  /// Step advances the DMP by one dmp.dt whatever time has passed: a caller that steps at 1 kHz
+  /// on a 10 ms plan would dig ten times faster than planned. While digging, the planner keeps
+  /// the plan's lead on the sensor clock, lead += dmp.dt - (time since the previous sample),
+  /// never below -1 step (late or lost samples do not buy credit for early ones), and faults
+  /// with kStepsTooFast once it exceeds this many DMP steps [-]. 2 passes the shipped logs'
+  /// jittered time stamps (samples 3.7-30 ms apart; their largest lead, from any sample, is
+  /// 0.64 steps) and
+  /// stops a 1 kHz caller at its third step. >= 1 (Init refuses less); infinity: no check.
+  double max_plan_lead = 2.0;
   /// Retreat: the tooth target is the measured tooth moved this far along the observed force on
   /// it, the way the ground pushes the bucket (along the terrain's upward normal if that force
   /// is zero) [m].
@@ -242,6 +255,7 @@ class Planner {
   Vec3 start_pose_ = Vec3::Zero();
   Vec2 last_tip_ = Vec2::Zero();
   double last_time_ = 0.0;
+  double plan_lead_ = 0.0;  // [s] the DMP's time since Begin minus the sensor clock's
   int steps_ = 0;
   PlannerOutput out_;
 };
