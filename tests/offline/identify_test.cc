@@ -264,6 +264,35 @@ TEST(IdentifySignal, LinearInterpolationIsExactOnLinesAndHeldOutside) {
   EXPECT_EQ(y(6), x(4));
 }
 
+// The grid against counting by hand: 8 s at 100 Hz from t0 = 0.3 s has 801 samples ending on
+// t1, also when t1 is a rounding error short of it (0.3 + 0.01 * 800 computed in steps); a
+// span beyond kMaxResampledSamples or a negative one is refused before anything is allocated.
+TEST(IdentifySignal, UniformGridCountsTheSamplesAndRefusesHugeSpans) {
+  std::vector<double> grid;
+  ASSERT_TRUE(UniformGrid(0.3, 8.3, 100.0, &grid).ok());
+  ASSERT_EQ(grid.size(), 801u);
+  EXPECT_NEAR(grid.back(), 8.3, 1e-12);
+  EXPECT_NEAR(grid[400] - grid[399], 0.01, 1e-12);
+  double t1 = 0.3;
+  for (int k = 0; k < 800; ++k) t1 += 0.01;
+  ASSERT_TRUE(UniformGrid(0.3, std::nextafter(8.3, 0.0), 100.0, &grid).ok());
+  EXPECT_EQ(grid.size(), 801u);
+  ASSERT_TRUE(UniformGrid(0.3, t1, 100.0, &grid).ok());
+  EXPECT_EQ(grid.size(), 801u) << t1 - 8.3;
+  ASSERT_TRUE(UniformGrid(0.3, 8.295, 100.0, &grid).ok());
+  EXPECT_EQ(grid.size(), 800u);
+  ASSERT_TRUE(UniformGrid(2.0, 2.0, 100.0, &grid).ok());
+  EXPECT_EQ(grid.size(), 1u);
+  grid.assign(3, 1.0);
+  for (double t : {1e6, -0.5, std::nan("")}) {
+    const Status st = UniformGrid(0.0, t, 1000.0, &grid);
+    EXPECT_FALSE(st.ok()) << t;
+    EXPECT_NE(st.message().find("spans more than 67108864 samples at 1000 Hz"), std::string::npos)
+        << st.message();
+    EXPECT_EQ(grid.size(), 3u);  // untouched
+  }
+}
+
 // The friction block of CycleRegressor (from PreparedCycle::friction) is Dynamics::Regressor's
 // when the friction signals are computed from the same rates.
 TEST(IdentifySignal, CycleRegressorFrictionBlockMatchesTheDynamicsRegressor) {

@@ -17,6 +17,7 @@
 
 #include "xcv/kinematics.h"
 #include "xcv/machine_config.h"
+#include "xcv/offline/h5_tree.h"
 #include "xcv/sha256.h"
 
 #include "support/h5_edit.h"
@@ -344,6 +345,28 @@ TEST_F(LogTest, SameLogGivesByteIdenticalFiles) {
   ASSERT_TRUE(ReadLog(a, machine_, &back).ok());
   ASSERT_TRUE(WriteLog(b, back).ok());
   EXPECT_TRUE(bytes == ReadBytes(b));
+}
+
+// A derived file made in memory (H5Tree::Image, what xcv-train writes with its other outputs)
+// has the bytes H5Tree::Write puts on disk, compressed datasets and attributes included, and
+// touches nothing on disk.
+TEST_F(LogTest, AnH5TreeImageHasTheBytesOfTheWrittenFile) {
+  H5Tree tree;
+  tree.SetAttribute("", "format", "test");
+  tree.SetAttribute("g", "n", 7LL);
+  tree.AddVector("g/big", std::vector<double>(100000, 0.25));
+  tree.AddMatrix("m", Eigen::Matrix2d::Identity());
+  tree.AddIntVector("ints", {1, 2, 3});
+  const std::string path = (dir_ / "tree.h5").string();
+  const std::string not_written = (dir_ / "image.h5").string();
+  ASSERT_TRUE(tree.Write(path).ok());
+  std::string image;
+  ASSERT_TRUE(tree.Image(not_written, &image).ok());
+  EXPECT_FALSE(fs::exists(not_written));
+  const std::string bytes = ReadBytes(path);
+  EXPECT_GT(bytes.size(), 1000u);
+  EXPECT_EQ(image.size(), bytes.size());
+  EXPECT_TRUE(image == bytes);
 }
 
 TEST_F(LogTest, LargeDatasetsAreShuffledAndGzipped) {

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include "xcv/dmp.h"
 #include "xcv/json_io.h"
@@ -410,6 +411,41 @@ TEST(TrainRun, SameSeedSameModelAndNothingWrittenOnFailure) {
   for (const auto& e : fs::directory_iterator(dir)) {
     EXPECT_EQ(e.path().string().find(".tmp."), std::string::npos) << e.path();
   }
+
+  // The three outputs are replaced together: a run whose model cannot be written (its
+  // temporary's name taken by a directory once the outputs were checked, as a full disk would
+  // fail it) leaves the previous training set and report too, and no temporary.
+  std::string set_before, report_before;
+  ASSERT_TRUE(ReadTextFile(req.training_set_out, &set_before, 1 << 30).ok());
+  ASSERT_TRUE(ReadTextFile(req.report_out, &report_before).ok());
+  const fs::path blocked = req.model_out + ".tmp." + std::to_string(::getpid());
+  TrainRequest other = req;
+  other.options.trainer.max_epochs = 30;  // a different network, report and model
+  int messages = 0;
+  other.callbacks.message = [&](const std::string&) {  // the first comes after the checks
+    if (messages++ == 0) fs::create_directory(blocked);
+  };
+  const Status blocked_st = RunTrain(other, nullptr);
+  fs::remove(blocked);
+  EXPECT_GT(messages, 3);
+  EXPECT_EQ(blocked_st.code(), StatusCode::kIoError) << blocked_st.ToString();
+  std::string set_after, report_after;
+  ASSERT_TRUE(ReadTextFile(req.model_out, &after).ok());
+  ASSERT_TRUE(ReadTextFile(req.training_set_out, &set_after, 1 << 30).ok());
+  ASSERT_TRUE(ReadTextFile(req.report_out, &report_after).ok());
+  EXPECT_TRUE(before == after);  // (no dump of three files on failure)
+  EXPECT_TRUE(set_before == set_after);
+  EXPECT_TRUE(report_before == report_after);
+  for (const auto& e : fs::directory_iterator(dir)) {
+    EXPECT_EQ(e.path().string().find(".tmp."), std::string::npos) << e.path();
+  }
+  // Unblocked, the same run writes all three.
+  other.callbacks.message = nullptr;
+  ASSERT_TRUE(RunTrain(other, nullptr).ok());
+  ASSERT_TRUE(ReadTextFile(req.report_out, &report_after).ok());
+  EXPECT_TRUE(report_before != report_after);
+  ASSERT_TRUE(ReadTextFile(req.model_out, &after).ok());
+  EXPECT_TRUE(before != after);
 }
 
 // An output that cannot be written (a report path below a regular file) fails the run before

@@ -144,4 +144,10 @@ Status H5Tree::Write(const std::string& path) const {
       /*track_root_order=*/true);
 }
 
+Status H5Tree::Image(const std::string& path, std::string* image) const {
+  return h5::WriteFileImage(
+      path, [this](hid_t f) { return WriteNode(f, "", groups_, datasets_); },
+      /*track_root_order=*/true, image);
+}
+
 }  // namespace xcv::offline

@@ -141,8 +141,11 @@ Status WriteArray(hid_t loc, const char* name, hid_t file_type, hid_t mem_type, 
 
 namespace {
 
-Status WriteTemporary(const std::string& tmp, const std::function<Status(hid_t)>& fill,
-                      bool track_root_order) {
+// Creates the file `name` (no time stamps, HDF5 1.8 format), on disk or, with `image`, in
+// memory only (the core driver without a backing store), and lets `fill` write its content.
+// With `image`: the file's bytes, as they would be on disk.
+Status WriteNewFile(const std::string& name, const std::function<Status(hid_t)>& fill,
+                    bool track_root_order, std::string* image) {
   if (H5Zfilter_avail(H5Z_FILTER_DEFLATE) <= 0 || H5Zfilter_avail(H5Z_FILTER_SHUFFLE) <= 0) {
     return Status::Error(StatusCode::kUnsupported,
                          "the HDF5 library lacks the gzip (deflate) or shuffle filter");
@@ -153,13 +156,23 @@ Status WriteTemporary(const std::string& tmp, const std::function<Status(hid_t)>
       (track_root_order &&
        H5Pset_link_creation_order(fcpl.get(), H5P_CRT_ORDER_TRACKED | H5P_CRT_ORDER_INDEXED) < 0) ||
       H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_EARLIEST, H5F_LIBVER_V18) < 0 ||
-      H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG) < 0) {
+      H5Pset_fclose_degree(fapl.get(), H5F_CLOSE_STRONG) < 0 ||
+      (image != nullptr && H5Pset_fapl_core(fapl.get(), 1 << 20, /*backing_store=*/0) < 0)) {
     return IoError("cannot make file properties" + Hdf5Detail());
   }
-  H5Handle file = File(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()));
-  if (!file.valid()) return IoError("cannot create temporary file " + tmp + Hdf5Detail());
+  H5Handle file = File(H5Fcreate(name.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()));
+  if (!file.valid()) return IoError("cannot create file " + name + Hdf5Detail());
   XCV_RETURN_IF_ERROR(fill(file.get()));
-  if (!file.Close()) return IoError("cannot close temporary file " + tmp + Hdf5Detail());
+  if (image != nullptr) {
+    const ssize_t size =
+        H5Fflush(file.get(), H5F_SCOPE_GLOBAL) < 0 ? -1 : H5Fget_file_image(file.get(), nullptr, 0);
+    if (size < 0) return IoError("cannot take the image of " + name + Hdf5Detail());
+    image->resize(static_cast<std::size_t>(size));
+    if (H5Fget_file_image(file.get(), image->data(), image->size()) != size) {
+      return IoError("cannot take the image of " + name + Hdf5Detail());
+    }
+  }
+  if (!file.Close()) return IoError("cannot close file " + name + Hdf5Detail());
   return Status::Ok();
 }
 
@@ -172,7 +185,7 @@ Status WriteFileAtomically(const std::string& path, const std::function<Status(h
   Status status;
   {
     SilenceHdf5Errors silence;
-    status = WriteTemporary(tmp, fill, track_root_order);
+    status = WriteNewFile(tmp, fill, track_root_order, nullptr);
   }
   if (status.ok()) status = SyncFile(tmp);
   if (!status.ok()) {
@@ -185,6 +198,13 @@ Status WriteFileAtomically(const std::string& path, const std::function<Status(h
     return IoError(path + ": cannot rename temporary file into place: " + std::strerror(err));
   }
   return Status::Ok();
+}
+
+Status WriteFileImage(const std::string& path, const std::function<Status(hid_t)>& fill,
+                      bool track_root_order, std::string* image) {
+  SilenceHdf5Errors silence;
+  // The core driver without a backing store never touches `path`.
+  return WriteNewFile(path, fill, track_root_order, image).WithContext(path);
 }
 
 // ---------------------------------------------------------------------------------------------

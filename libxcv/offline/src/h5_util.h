@@ -115,6 +115,12 @@ Status WriteArray(hid_t loc, const char* name, hid_t file_type, hid_t mem_type, 
 Status WriteFileAtomically(const std::string& path, const std::function<Status(hid_t file)>& fill,
                            bool track_root_order = false);
 
+// The same file made in memory: `image` receives the bytes WriteFileAtomically would write to
+// `path` (for outputs written together with others, xcv/json_io.h WriteFilesAtomic). Nothing
+// on disk is touched; messages are prefixed with `path`.
+Status WriteFileImage(const std::string& path, const std::function<Status(hid_t file)>& fill,
+                      bool track_root_order, std::string* image);
+
 // --- reading ---------------------------------------------------------------------------------
 
 // Opens `path` read-only after telling a missing file (kNotFound) from one that is not HDF5

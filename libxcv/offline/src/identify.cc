@@ -344,6 +344,19 @@ void FiltFilt(const Biquad& filter, int pad, Eigen::Ref<Eigen::VectorXd> x) {
   for (std::size_t i = 0; i < n; ++i) x(static_cast<Eigen::Index>(i)) = ext[np + i];
 }
 
+Status UniformGrid(double t0, double t1, double rate, std::vector<double>* grid) {
+  const double dt = 1.0 / rate;
+  const double span = std::floor((t1 - t0) / dt + 1e-9);
+  if (!(span >= 0.0 && span < kMaxResampledSamples)) {
+    return Invalid(Format("time: %.6g s spans more than %.0f samples at %g Hz (or is negative)",
+                          t1 - t0, kMaxResampledSamples, rate));
+  }
+  const auto m = static_cast<std::size_t>(span) + 1;
+  grid->resize(m);
+  for (std::size_t k = 0; k < m; ++k) (*grid)[k] = t0 + static_cast<double>(k) * dt;
+  return Status::Ok();
+}
+
 void InterpolateLinear(const std::vector<double>& t, const Eigen::Ref<const Eigen::VectorXd>& x,
                        const std::vector<double>& tq, Eigen::Ref<Eigen::VectorXd> out) {
   const std::size_t n = t.size();
@@ -479,16 +492,13 @@ Status PrepareCycle(const MachineConfig& machine, const NamedCycle& named,
   // Uniform grid.
   p.dt = 1.0 / options.sample_rate;
   p.t0 = c.time.front();
-  const double span = std::floor((c.time.back() - p.t0) / p.dt + 1e-9);
-  if (!(span < kMaxResampledSamples)) {
-    return Invalid(where + Format(": time spans %.6g s, more than %.0f samples at %g Hz",
-                                  c.time.back() - p.t0, kMaxResampledSamples, options.sample_rate));
+  std::vector<double> tg;
+  if (const Status st = UniformGrid(p.t0, c.time.back(), options.sample_rate, &tg); !st.ok()) {
+    return Invalid(where + ": " + st.message());
   }
-  const auto m = static_cast<std::size_t>(span) + 1;
+  const std::size_t m = tg.size();
   const auto mi = static_cast<Eigen::Index>(m);
   if (m < 5) return Invalid(where + ": shorter than 5 grid samples");
-  std::vector<double> tg(m);
-  for (std::size_t k = 0; k < m; ++k) tg[k] = p.t0 + static_cast<double>(k) * p.dt;
   p.theta.resize(mi, 3);
   p.tau.resize(mi, 3);
   p.tau_raw.resize(mi, 3);

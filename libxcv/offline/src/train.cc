@@ -426,16 +426,9 @@ Status SmoothAngles(const LogCycle& c, const TrainOptions& o, std::vector<double
                             c.time[i], o.max_gap));
     }
   }
-  const double dt = 1.0 / o.sample_rate;
-  const double span = std::floor((c.time.back() - c.time.front()) / dt);
-  if (!(span < kMaxResampledSamples)) {
-    return Invalid(Format("time: %.6g s spans more than %.0f samples at %g Hz",
-                          c.time.back() - c.time.front(), kMaxResampledSamples, o.sample_rate));
-  }
-  const auto m = static_cast<std::size_t>(span) + 1;
-  std::vector<double> grid(m);
-  for (std::size_t i = 0; i < m; ++i) grid[i] = c.time.front() + static_cast<double>(i) * dt;
-  const auto mi = static_cast<Eigen::Index>(m);
+  std::vector<double> grid;
+  XCV_RETURN_IF_ERROR(UniformGrid(c.time.front(), c.time.back(), o.sample_rate, &grid));
+  const auto mi = static_cast<Eigen::Index>(grid.size());
   const auto ni = static_cast<Eigen::Index>(n);
   Eigen::MatrixX3d out(mi, 3);
   const Biquad lp = ButterworthLowPass(o.cutoff, o.sample_rate);
@@ -940,7 +933,7 @@ Json TrainReportToJson(const TrainOutcome& o, const TrainOptions& options) {
         {"total", o.total_seconds}}}};
 }
 
-Status WriteTrainingSet(const std::string& path, const TrainOutcome& o) {
+Status TrainingSetImage(const std::string& path, const TrainOutcome& o, std::string* image) {
   H5Tree tree;
   tree.SetAttribute("", "format", kTrainingSetFormat);
   tree.SetAttribute("", "version", static_cast<long long>(kTrainingSetVersion));
@@ -987,7 +980,7 @@ Status WriteTrainingSet(const std::string& path, const TrainOutcome& o) {
       tree.AddMatrix(g + "/planned", PlanPositions(*plan));
     }
   }
-  return tree.Write(path);
+  return tree.Image(path, image);
 }
 
 Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
@@ -1066,20 +1059,21 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
   }
   Model model;
   XCV_RETURN_IF_ERROR(ModelFromOutcome(o, machine, description, &model));
+  std::string model_text = SerializeModel(model);
   Model check;
-  XCV_RETURN_IF_ERROR(
-      ParseModel(SerializeModel(model), req.model_out, &check).WithContext("self-check"));
+  XCV_RETURN_IF_ERROR(ParseModel(model_text, req.model_out, &check).WithContext("self-check"));
+  std::vector<FileContent> files;
   if (!req.training_set_out.empty()) {
-    XCV_RETURN_IF_ERROR(WriteTrainingSet(req.training_set_out, o));
-    say("wrote " + req.training_set_out);
+    std::string image;
+    XCV_RETURN_IF_ERROR(TrainingSetImage(req.training_set_out, o, &image));
+    files.emplace_back(req.training_set_out, std::move(image));
   }
   if (!req.report_out.empty()) {
-    XCV_RETURN_IF_ERROR(
-        WriteFileAtomic(req.report_out, DumpJson(TrainReportToJson(o, req.options), 2) + "\n"));
-    say("wrote " + req.report_out);
+    files.emplace_back(req.report_out, DumpJson(TrainReportToJson(o, req.options), 2) + "\n");
   }
-  XCV_RETURN_IF_ERROR(WriteModel(req.model_out, model));
-  say("wrote " + req.model_out);
+  files.emplace_back(req.model_out, std::move(model_text));
+  XCV_RETURN_IF_ERROR(WriteFilesAtomic(files));
+  for (const FileContent& f : files) say("wrote " + f.first);
   say(Format("training took %.2f s (load %.2f, prepare %.2f, network %.2f, evaluate %.2f)",
              o.total_seconds, o.load_seconds, o.prepare_seconds, o.train_seconds,
              o.evaluate_seconds));

@@ -52,6 +52,9 @@ class H5Tree {
   /// the message names it. Fails (kInvalidArgument) if a path is both a group and a dataset or
   /// a name is empty.
   Status Write(const std::string& path) const;
+  /// The bytes Write(path) would write, made in memory (nothing on disk is touched; `path`
+  /// names the file in messages).
+  Status Image(const std::string& path, std::string* image) const;
 
   struct Array {
     std::vector<double> doubles;

@@ -278,6 +278,12 @@ Biquad ButterworthLowPass(double cutoff, double sample_rate) noexcept;
 /// transient's remainder.
 void FiltFilt(const Biquad& filter, int pad, Eigen::Ref<Eigen::VectorXd> x);
 
+/// The uniform grid t0, t0 + 1 / rate, ... up to t1 (t1 included when within 1e-9 of a grid
+/// step: rounding does not drop the last sample) that identification and training resample a
+/// cycle onto. kInvalidArgument ("time: ... spans more than ...") for a span of more than
+/// kMaxResampledSamples grid samples or t1 < t0, before anything is allocated.
+Status UniformGrid(double t0, double t1, double rate, std::vector<double>* grid);
+
 /// Linear interpolation of the samples (t[i], x[i]) (t strictly increasing) at `tq`; held
 /// constant outside [t.front(), t.back()].
 void InterpolateLinear(const std::vector<double>& t, const Eigen::Ref<const Eigen::VectorXd>& x,

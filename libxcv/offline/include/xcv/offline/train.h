@@ -237,8 +237,10 @@ Json TrainReportToJson(const TrainOutcome& outcome, const TrainOptions& options)
 /// The prepared training set and the trajectories for plots, HDF5 "xcv-training-set" v1
 /// (docs/training.md): /samples/{inputs, targets, weights, groups}, /demos/<i>/{tip, warped,
 /// reproduced, planned, profile_x, profile_y} with the demo's attributes, and /unseen/<i>/planned
-/// for task parameters between the training ones. Written atomically.
-Status WriteTrainingSet(const std::string& path, const TrainOutcome& outcome);
+/// for task parameters between the training ones. Made in memory: `image` receives the
+/// file's bytes (`path` names it in messages; nothing on disk is touched), for RunTrain to
+/// write with the other outputs.
+Status TrainingSetImage(const std::string& path, const TrainOutcome& outcome, std::string* image);
 
 /// Sec. IV-A: the expert's force rises, holds a plateau while the operator eases off, and
 /// falls (a trapezoid). Per demo with a trace (matched by "<log file name>:<cycle id>"), over
@@ -266,8 +268,10 @@ struct TrainRequest {
   TrainCallbacks callbacks;
 };
 
-/// Runs TrainTrajectoryModel and writes the training set, the report and finally the model,
-/// each atomically (parent directories are created). Before any work it checks the options and
+/// Runs TrainTrajectoryModel and writes the training set, the report and the model together
+/// (WriteFilesAtomic: every temporary file written and synced before the first is renamed
+/// into place, the model last; parent directories are created), so a failed write (a full
+/// disk) leaves the previous three as they were. Before any work it checks the options and
 /// the outputs: a model path is required, and no output may name an input (a log, also one in
 /// a log directory; the machine config; the force traces) or another output
 /// (CheckOutputPaths), or be unwritable (PrepareOutputFile). Nothing is written unless training
