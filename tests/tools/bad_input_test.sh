@@ -79,6 +79,10 @@ case $group in
       -o new/r.json --angle-offset 0.5 "${run[@]}"
     expect 2 "--valve-lag: Value 1.5 not in range" xcv-eval --model model.json -o new/r.json \
       --valve-lag 1.5 "${run[@]}"
+    for bad in -1 61; do
+      expect 2 "--hold: Value $bad not in range" xcv-eval --model model.json -o new/r.json \
+        --hold "$bad" "${run[@]}"
+    done
     expect 2 "--rate-filter: Value 60 not in range" xcv-eval --model model.json -o new/r.json \
       --rate-filter 60 "${run[@]}"
     expect 2 "--min-cut-depth-factor: Value 0.5 not in range" xcv-eval --model model.json \

@@ -98,7 +98,8 @@ int main(int argc, char** argv) {
   app.add_option("-o,--output", report_path, "JSON report to write")->capture_default_str();
   app.add_option("--traces", traces_path, "HDF5 file of traces to write (none if empty)");
   app.add_option("--hold", options.hold_time, "hold after the dig for weighing [s]")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, xcv::sim::EvalOptions::kMaxHoldTime));
   app.add_flag("--bucket-rule", options.planner.bucket_rule,
                "bucket angle by the Sec. III-C rule even when the model carries the experts' "
                "bucket schedule (default: the schedule if the model has one)");

@@ -91,6 +91,7 @@ struct EvalOptions {
   /// Hold after the dig for the payload weighing [s]. 1.5 s was too short: the machine still
   /// settles (PI lag) and the weigher read about +50 %; after 4 s it reads within 1-2 %.
   double hold_time = 4.0;
+  static constexpr double kMaxHoldTime = 60.0;  ///< IsValid refuses a longer hold_time [s]
   double max_dig_time = 30.0;  ///< a round's dig is cut off after this [s] (reported)
   /// Keep every k-th azimuth of the scan (the data set's decimation; see dataset.cc).
   int scan_decimation = 4;
