@@ -192,6 +192,24 @@ TEST(TerrainProfile, GridSetUpAndHeight) {
   fails_empty(p.SetFromSamples(xs, ys, 3, 2.0, 0.0, 25));
   fails_empty(p.Reset(0.0, 0.1, 10, kNaN));
   fails_empty(p.Reset(0.0, 0.1, 1, 0.0));
+  // Grids whose index arithmetic (x - x0) / dx overflows: a length beyond the doubles
+  // (-1e308 .. 1.05e308) and a cell so small its inverse is infinite.
+  fails_empty(p.Reset(-1e308, 1e305, TerrainProfile::kMaxNodes, 0.0));
+  fails_empty(p.Reset(0.0, 5e-324, TerrainProfile::kMaxNodes, 0.0));
+}
+
+// A grid of 1e-12 m cells is valid, but a 1 m triangle over it reaches x whose cell index,
+// about 1e12, does not fit an int: the indices are clamped before the conversion (undefined
+// behaviour before, which the sanitizer build's float-cast-overflow check reports), and the
+// answer stays defined.
+TEST(BucketAngle, TinyCellsGiveDefinedAnswers) {
+  TerrainProfile p;
+  ASSERT_TRUE(p.Reset(6.0, 1e-12, TerrainProfile::kMaxNodes, 0.0));
+  const BucketAngleResult r =
+      BucketAngle(Vec2(6.0, 0.0), Vec2(-1.0, 0.0), -2.0, p, Triangle(), BucketAngleOptions());
+  EXPECT_TRUE(std::isfinite(r.phi));
+  EXPECT_TRUE(std::isnan(p.Height(1e308)));
+  EXPECT_DOUBLE_EQ(p.Height(6.0), 0.0);
 }
 
 // CutArea against closed forms: a box-shaped dig, a parabola below flat ground and below a

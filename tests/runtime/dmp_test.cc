@@ -44,7 +44,8 @@ double FreeResponse(double e0, double sigma, double wn2, double t) {
   }
   const double r = std::sqrt(-wd2);
   const double a = (e0 * (sigma + r)) / (2 * r), b = e0 - a;  // e^{(-sigma+r)t}, e^{(-sigma-r)t}
-  return a * std::exp((-sigma + r) * t) + b * std::exp((-sigma - r) * t);
+  const double slow = -wn2 / (sigma + r);  // -sigma + r, without the cancellation of a stiff one
+  return a * std::exp(slow * t) + b * std::exp((-sigma - r) * t);
 }
 
 void ExpectZeroForcingMatchesAnalytic(const DmpParams& p) {
@@ -60,7 +61,8 @@ void ExpectZeroForcingMatchesAnalytic(const DmpParams& p) {
     const double t = k * p.dt;
     const double e = FreeResponse(-dist, sigma, wn2, t);  // local axis-1 error y - g
     const Vec2 expected = goal + e * dir;
-    worst = std::max(worst, (path[static_cast<std::size_t>(k)] - expected).norm());
+    const double error = (path[static_cast<std::size_t>(k)] - expected).norm();
+    if (!(error <= worst)) worst = error;  // a NaN is kept (std::max would drop it)
   }
   EXPECT_LT(worst, 1e-10) << "alpha_y " << p.alpha_y << " beta_y " << p.beta_y;
 }
@@ -80,6 +82,21 @@ TEST(Dmp, ZeroForcingMatchesAnalyticOverdamped) {
   DmpParams p;
   p.beta_y = 2.0;
   ExpectZeroForcingMatchesAnalytic(p);
+}
+
+// Gains IsValid accepts but stiff enough that e^(mu) underflows and cosh(d) overflows in the
+// matrix exponential of one step (mu = -alpha_y dt / (2 tau) = -812 here): the exact
+// discretisation stayed NaN and Reset and Step reported ok. Now it matches the analytic
+// response; gains whose product overflows (k = inf) are refused.
+TEST(Dmp, ZeroForcingMatchesAnalyticWhenVeryStiff) {
+  DmpParams p;
+  p.alpha_y = 1.3e6;
+  p.beta_y = 1.0;
+  ExpectZeroForcingMatchesAnalytic(p);
+  p.alpha_y = p.beta_y = 1e200;
+  ASSERT_TRUE(p.IsValid(nullptr));
+  Dmp2 d;
+  EXPECT_EQ(d.Reset(p, Vec2(8.0, 0.0), Vec2(5.0, 2.0)), DmpStatus::kInvalidParams);
 }
 
 TEST(Dmp, ConvergesToGoalWithShapingTerm) {
@@ -286,6 +303,11 @@ TEST(Dmp, RejectsBadInputWithoutChangingState) {
   EXPECT_EQ(d.Step(Vec2::Zero(), Vec2(0.0, INFINITY)), DmpStatus::kNotFinite);
   EXPECT_EQ(d.steps(), steps);
   EXPECT_EQ(d.position(), before);
+  // Finite, but the state would overflow (it became inf with kOk): refused, unchanged.
+  EXPECT_EQ(d.Step(Vec2(1.7e308, 0.0), Vec2::Zero()), DmpStatus::kNotFinite);
+  EXPECT_EQ(d.steps(), steps);
+  EXPECT_EQ(d.position(), before);
+  EXPECT_TRUE(d.velocity().allFinite());
   EXPECT_EQ(d.SetGoal(Vec2(8.0, 0.0)), DmpStatus::kDegenerateStartGoal);
   EXPECT_EQ(d.SetGoal(Vec2(-1e308, 1e308)), DmpStatus::kNotFinite);
   EXPECT_EQ(d.position(), before);

@@ -7,16 +7,17 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <memory>
 #include <random>
 
 #include <gtest/gtest.h>
 
-#include "support/shipped_machine.h"
-
+#include "xcv/joint_plan.h"
 #include "xcv/machine_config.h"
 #include "xcv/types.h"
 
 #include "support/alloc_guard.h"
+#include "support/shipped_machine.h"
 
 namespace xcv {
 namespace {
@@ -393,6 +394,38 @@ TEST(Kinematics, WorkingRangeMatchesPublishedClassFigures) {
   // and 7.399 m for the shipped file.
   EXPECT_NEAR(reach, 11.364, 0.02);
   EXPECT_NEAR(depth, 7.399, 0.01);
+}
+
+// The joint plan of a straight 20-step path against forward kinematics (each point's angles
+// give back its pose), a point out of reach reported as the first failure, and a steps count
+// that no Rollout gives refused instead of indexing past the arrays.
+TEST(JointPlan, AnglesGiveBackThePosesAndBadStepCountsAreRefused) {
+  const Kinematics& kin = Kin();
+  const Vec3 a = kin.Forward(kin.Absolute(Vec3(0.3, -1.6, -1.0)));
+  const Vec3 b = kin.Forward(kin.Absolute(Vec3(0.1, -1.2, -1.4)));
+  auto plan = std::make_unique<NominalPlan>();
+  plan->steps = 20;
+  for (int k = 0; k <= 20; ++k) {
+    plan->position[static_cast<std::size_t>(k)] = (a + (b - a) * (k / 20.0)).head<2>();
+  }
+  const BucketAngleSchedule schedule{a.z(), b.z()};
+  auto joints = std::make_unique<JointPlan>();
+  ASSERT_EQ(PlanJointAngles(kin, *plan, schedule, joints.get()), IkStatus::kOk);
+  EXPECT_EQ(joints->steps, 20);
+  EXPECT_EQ(joints->failures, 0);
+  for (int k = 0; k <= 20; ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    EXPECT_LT((kin.Forward(joints->theta[i]) - joints->pose[i]).norm(), 1e-9) << k;
+  }
+  plan->position[7] = Vec2(40.0, 0.0);
+  EXPECT_EQ(PlanJointAngles(kin, *plan, schedule, joints.get()), IkStatus::kUnreachable);
+  EXPECT_EQ(joints->first_failure, 7);
+  EXPECT_EQ(joints->failures, 1);
+  for (int steps : {-1, kMaxPlanSteps + 1, 1 << 30}) {
+    plan->steps = steps;
+    EXPECT_EQ(PlanJointAngles(kin, *plan, schedule, joints.get()), IkStatus::kNotFinite) << steps;
+    EXPECT_EQ(joints->steps, 0);
+  }
 }
 
 }  // namespace

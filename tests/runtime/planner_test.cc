@@ -8,6 +8,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <limits>
 #include <memory>
 #include <random>
@@ -540,6 +541,109 @@ TEST_F(PlannerTest, InitDuringADigEndsIt) {
   ASSERT_TRUE(planner_.Init(ExampleModel()).ok());
   EXPECT_EQ(planner_.state(), PlannerState::kIdle);
   EXPECT_EQ(Begin(1), PlannerState::kDigging);
+}
+
+// A successful Init ends whatever was going on in kIdle with the last target still held (it
+// reset the target to the zero pose, which a controller following output() would have driven
+// to); a failed Init after a dig (here during a retreat, which keeps observing) faults the
+// next Step instead of letting it observe with the half-replaced observer.
+TEST_F(PlannerTest, InitHoldsTheLastTargetAndAFailedOneFaultsARetreat) {
+  ASSERT_EQ(Begin(1), PlannerState::kDigging);
+  for (int k = 1; k <= 20; ++k) StepWith(k, Vec3::Zero());
+  const Vec3 held = planner_.output().theta_target;
+  const Vec2 held_tip = planner_.output().tip_target;
+  ASSERT_GT(held.norm(), 1.0);
+  ASSERT_TRUE(planner_.Init(ExampleModel()).ok());
+  EXPECT_EQ(planner_.state(), PlannerState::kIdle);
+  EXPECT_EQ(planner_.output().theta_target, held);
+  EXPECT_EQ(planner_.output().tip_target, held_tip);
+  EXPECT_EQ(planner_.output().theta_d_target, Vec3::Zero());
+
+  ASSERT_EQ(Begin(1), PlannerState::kDigging);
+  const double fth = planner_.output().f_threshold * kForceScale;
+  int k = 1;
+  while (k < 300 && StepWith(k, Vec3(0.0, 3.0 * fth, 0.0)).state == PlannerState::kDigging) ++k;
+  ASSERT_EQ(planner_.state(), PlannerState::kRetreat);
+  const Vec3 retreat = planner_.output().theta_target;
+  ASSERT_FALSE(planner_.Init(ExampleModel(), 0).ok());  // fails after the observer was replaced
+  const PlannerOutput& out = StepWith(k + 1, Vec3::Zero());
+  EXPECT_EQ(out.state, PlannerState::kFault);
+  EXPECT_EQ(out.reason, PlannerReason::kNotInitialised);
+  EXPECT_EQ(out.theta_target, retreat);
+}
+
+// A retreat whose target no bucket angle reaches (retreat_lift 50 m here; on a machine the
+// tooth near full reach with the force pointing outward) holds the measured pose instead of
+// the last digging target ahead of the stalled tooth, which it kept before.
+TEST_F(PlannerTest, AnUnreachableRetreatHoldsTheMeasuredPose) {
+  planner_.options().retreat_lift = 50.0;
+  ASSERT_EQ(Begin(1), PlannerState::kDigging);
+  const double fth = planner_.output().f_threshold * kForceScale;
+  int k = 1;
+  while (k < 300 && StepWith(k, Vec3(0.0, 3.0 * fth, 0.0)).state == PlannerState::kDigging) ++k;
+  ASSERT_EQ(planner_.state(), PlannerState::kRetreat);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kForceLimit);
+  const Vec3 tooth = planner_.kinematics().Forward(pose_);
+  EXPECT_LT((planner_.output().tip_target - tooth.head<2>()).norm(), 1e-9);
+  const Vec3 q = planner_.kinematics().Forward(planner_.output().theta_target);
+  EXPECT_LT((q - tooth).norm(), 1e-9);
+  EXPECT_NEAR(planner_.output().phi, tooth.z(), 1e-12);
+  EXPECT_EQ(planner_.output().bucket, BucketAngleStatus::kNoReachableAngle);
+  EXPECT_EQ(planner_.output().theta_d_target, Vec3::Zero());
+  EXPECT_EQ(StepWith(k + 1, Vec3::Zero()).theta_target, planner_.output().theta_target);
+}
+
+// Options that would switch a check off (NaN compares false) or make no sense are refused by
+// Init, and by Begin once changed through options() after Init.
+TEST_F(PlannerTest, BadOptionsAreRefusedAtInitAndAtBegin) {
+  const double inf = std::numeric_limits<double>::infinity();
+  struct Bad {
+    const char* field;
+    std::function<void(PlannerOptions*)> edit;
+  };
+  const Bad cases[] = {
+      {"angle_margin", [](PlannerOptions* o) { o->angle_margin = std::nan(""); }},
+      {"angle_margin", [](PlannerOptions* o) { o->angle_margin = -0.1; }},
+      {"max_joint_rate", [](PlannerOptions* o) { o->max_joint_rate = std::nan(""); }},
+      {"max_joint_rate", [](PlannerOptions* o) { o->max_joint_rate = 0.0; }},
+      {"retreat_lift", [inf](PlannerOptions* o) { o->retreat_lift = inf; }},
+      {"retreat_lift", [](PlannerOptions* o) { o->retreat_lift = -1.0; }},
+      {"min_cut_depth_factor", [](PlannerOptions* o) { o->min_cut_depth_factor = 0.5; }},
+      {"max_plan_lead", [](PlannerOptions* o) { o->max_plan_lead = std::nan(""); }},
+      {"coarse_samples", [](PlannerOptions* o) { o->bucket.coarse_samples = 1; }},
+  };
+  for (const Bad& b : cases) {
+    Planner p;
+    b.edit(&p.options());
+    const Status st = p.Init(ExampleModel());
+    EXPECT_FALSE(st.ok()) << b.field;
+    EXPECT_NE(st.message().find(b.field), std::string::npos) << st.message();
+    ASSERT_EQ(Begin(1), PlannerState::kDigging);
+    const PlannerOptions good = planner_.options();
+    planner_.Reset();
+    b.edit(&planner_.options());
+    EXPECT_EQ(Begin(1), PlannerState::kFault) << b.field;
+    EXPECT_EQ(planner_.output().reason, PlannerReason::kInvalidOptions) << b.field;
+    planner_.options() = good;
+  }
+  EXPECT_STREQ(PlannerReasonName(PlannerReason::kInvalidOptions), "invalid_options");
+  PlannerOptions infinite;
+  infinite.max_joint_rate = inf;  // no rate check: allowed
+  infinite.max_plan_lead = inf;
+  EXPECT_EQ(infinite.Error(), nullptr);
+}
+
+// A force threshold the model's fit makes infinite for this scan's T would switch the retreat
+// and the modulation off (f > inf never holds): Begin refuses the dig.
+TEST(PlannerModel, AnInfiniteThresholdFailsTheBegin) {
+  Model m = ExampleModel();
+  m.trajectory.force_threshold.coefficients << 1.5e308, 1.5e308, 1.5e308;
+  Planner p;
+  ASSERT_TRUE(p.Init(m).ok());
+  const PlannerInput now = Sensors(m, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+  EXPECT_EQ(p.Begin(FlatScan(), now, 1), PlannerState::kFault);
+  EXPECT_EQ(p.output().reason, PlannerReason::kPlanFailed);
+  EXPECT_TRUE(std::isfinite(p.output().f_threshold));
 }
 
 // The planner builds its observer and its task extractor from the model (xcv-model v3:

@@ -54,6 +54,14 @@ LowerChain MakeChain(Vec2 a, Vec2 b, Vec2 c) noexcept {
   return ch;
 }
 
+// floor(v) as an int in [lo, hi] (NaN: lo), clamped before the conversion: a grid index of a
+// far-off x must not overflow an int.
+int FloorIndex(double v, int lo, int hi) noexcept {
+  const double f = std::floor(v);
+  if (!(f >= lo)) return lo;
+  return f > hi ? hi : static_cast<int>(f);
+}
+
 // The terrain seen from one tooth position: the carved grid with the tooth point inserted as
 // a node (in the grid cell that holds the tooth, two straight pieces through (tooth.x, th)).
 // Built once per BucketAngle call; the checks only rotate the triangle.
@@ -85,10 +93,7 @@ struct ToothView {
       th = std::min(t.y(), Grid(t.x()));
     }
   }
-  int Cell(double x) const noexcept {
-    const int i = static_cast<int>(std::floor((x - x0) * inv_dx));
-    return std::min(std::max(i, 0), n - 2);
-  }
+  int Cell(double x) const noexcept { return FloorIndex((x - x0) * inv_dx, 0, n - 2); }
   // Grid interpolation at x in [x0, xl].
   double Grid(double x) const noexcept {
     const int i = Cell(x);
@@ -138,8 +143,8 @@ double Clearance(const ToothView& g, const Vec2& e, const CollisionTriangle& tri
   if ((lo > chain.v0.x() && visit(lo)) || (hi < chain.v2.x() && visit(hi))) return best;
   // Grid nodes under the triangle: the terrain there is the node height itself, and the lower
   // chain is one straight piece per chain segment, y = c0 + c1 i at node i (a tight loop).
-  const int i_lo = std::max(0, static_cast<int>(std::ceil((lo - x0) * g.inv_dx)));
-  const int i_hi = std::min(g.n - 1, static_cast<int>(std::floor((hi - x0) * g.inv_dx)));
+  const int i_lo = -FloorIndex(-(lo - x0) * g.inv_dx, 1 - g.n, 0);  // ceil, in [0, n - 1]
+  const int i_hi = FloorIndex((hi - x0) * g.inv_dx, -1, g.n - 1);
   const double* h = g.h;
   auto scan = [&](const Vec2& a, const Vec2& b, int first, int last) noexcept {
     const double w = b.x() - a.x();
@@ -168,7 +173,7 @@ double Clearance(const ToothView& g, const Vec2& e, const CollisionTriangle& tri
   };
   if (chain.via_mid) {
     // Nodes up to v1 on v0-v1, the rest on v1-v2.
-    const int i_mid = std::min(i_hi, static_cast<int>(std::floor((chain.v1.x() - x0) * g.inv_dx)));
+    const int i_mid = FloorIndex((chain.v1.x() - x0) * g.inv_dx, -1, i_hi);
     if (scan(chain.v0, chain.v1, i_lo, i_mid)) return best;
     scan(chain.v1, chain.v2, std::max(i_lo, i_mid + 1), i_hi);
   } else {
@@ -190,7 +195,10 @@ bool Reachable(const Kinematics& kin, const Vec2& tooth, double phi) noexcept {
 bool TerrainProfile::SetGrid(double x0, double dx, int nodes) noexcept {
   nodes_ = 0;
   if (!(Finite(x0) && Finite(dx) && dx > 0.0 && nodes >= 2 && nodes <= kMaxNodes)) return false;
-  if (!Finite(x0 + dx * (nodes - 1))) return false;
+  // The grid's length and 1 / dx finite too: indices are computed as (x - x0) / dx.
+  if (!Finite(x0 + dx * (nodes - 1)) || !Finite(dx * (nodes - 1)) || !Finite(1.0 / dx)) {
+    return false;
+  }
   x0_ = x0;
   dx_ = dx;
   return true;
@@ -271,8 +279,7 @@ bool TerrainProfile::Carve(const Vec2& from, const Vec2& to) noexcept {
 
 double TerrainProfile::Height(double x) const noexcept {
   if (empty() || !(x >= x0_ && x <= x_last())) return kNaN;
-  int i = static_cast<int>(std::floor((x - x0_) / dx_));
-  i = std::min(std::max(i, 0), nodes_ - 2);
+  const int i = FloorIndex((x - x0_) / dx_, 0, nodes_ - 2);
   const double t = (x - node_x(i)) / dx_;
   return h_[Index(i)] + t * (h_[Index(i + 1)] - h_[Index(i)]);
 }

@@ -86,9 +86,13 @@ Mat2 Expm2(const Mat2& m) noexcept {
     c = 1.0 + d2 / 2.0 + d2 * d2 / 24.0;
     s = 1.0 + d2 / 6.0 + d2 * d2 / 120.0;
   } else if (d2 > 0.0) {
+    // e^mu cosh d and e^mu sinh d as sums of e^(mu +- d): for a stiff, overdamped system mu is
+    // about -d, where e^mu underflows to 0 and cosh d overflows (0 inf = NaN).
+    // mu + d = -det(M) / (d - mu) (d^2 = mu^2 - det) without the cancellation for mu < 0.
     const double d = std::sqrt(d2);
-    c = std::cosh(d);
-    s = std::sinh(d) / d;
+    const double ep = std::exp(mu < 0.0 ? -m.determinant() / (d - mu) : mu + d);
+    const double em = std::exp(mu - d);
+    return 0.5 * (ep + em) * Mat2::Identity() + (0.5 * (ep - em) / d) * n;
   } else {
     const double w = std::sqrt(-d2);
     c = std::cos(w);
@@ -97,16 +101,18 @@ Mat2 Expm2(const Mat2& m) noexcept {
   return std::exp(mu) * (c * Mat2::Identity() + s * n);
 }
 
-void Dmp2::UpdateDiscretisation() noexcept {
-  const double k = params_.alpha_y * params_.beta_y;
+bool Dmp2::Discretisation::Set(const DmpParams& p) noexcept {
+  const double k = p.alpha_y * p.beta_y;
   Mat2 a;
-  a << 0.0, 1.0, -k, -params_.alpha_y;
-  a /= params_.tau;
-  phi_ = Expm2(a * params_.dt);
+  a << 0.0, 1.0, -k, -p.alpha_y;
+  a /= p.tau;
+  phi = Expm2(a * p.dt);
   // gamma = A^-1 (phi - I); A is invertible because alpha_y beta_y > 0.
-  gamma_ = a.inverse() * (phi_ - Mat2::Identity());
-  decay_ = std::exp(-params_.alpha_s * params_.dt / params_.tau);
-  mid_decay_ = std::exp(-0.5 * params_.alpha_s * params_.dt / params_.tau);
+  gamma = a.inverse() * (phi - Mat2::Identity());
+  decay = std::exp(-p.alpha_s * p.dt / p.tau);
+  mid_decay = std::exp(-0.5 * p.alpha_s * p.dt / p.tau);
+  // Gains that IsValid accepts can still be too stiff for doubles (alpha_y beta_y = 1e400).
+  return phi.allFinite() && gamma.allFinite() && std::isfinite(decay) && std::isfinite(mid_decay);
 }
 
 void Dmp2::SetFrame(const Vec2& goal) noexcept {
@@ -127,6 +133,9 @@ DmpStatus Dmp2::Reset(const DmpParams& params, const Vec2& start, const Vec2& go
   // be inf and NaN.
   if (!std::isfinite(distance)) return DmpStatus::kNotFinite;
   if (distance < kMinScale) return DmpStatus::kDegenerateStartGoal;
+  Discretisation disc;
+  if (!disc.Set(params)) return DmpStatus::kInvalidParams;
+  disc_ = disc;
   params_ = params;
   start_ = start;
   SetFrame(goal);
@@ -137,7 +146,6 @@ DmpStatus Dmp2::Reset(const DmpParams& params, const Vec2& start, const Vec2& go
   s_ = 1.0;
   t_ = 0.0;
   steps_ = 0;
-  UpdateDiscretisation();
   return DmpStatus::kOk;
 }
 
@@ -161,11 +169,15 @@ DmpStatus Dmp2::SetGoal(const Vec2& goal) noexcept {
 DmpStatus Dmp2::SetTau(double tau) noexcept {
   if (!std::isfinite(tau)) return DmpStatus::kNotFinite;
   if (!(tau > 0.0) || params_.dt > tau) return DmpStatus::kInvalidParams;
+  DmpParams p = params_;
+  p.tau = tau;
+  Discretisation disc;
+  if (!disc.Set(p)) return DmpStatus::kInvalidParams;
   // Keep the world velocity (z + c1 C) / tau continuous.
   const Vec2 v = local_velocity();
-  params_.tau = tau;
+  params_ = p;
+  disc_ = disc;
   z_ = tau * v - params_.c1 * c_prev_;
-  UpdateDiscretisation();
   return DmpStatus::kOk;
 }
 
@@ -177,25 +189,31 @@ DmpStatus Dmp2::Step(const Vec2& h, const Vec2& coupling) noexcept {
   // Filtered derivative of the coupling term (backward-Euler first-order low-pass).
   const Vec2 raw_rate = (coupling - c_prev_) / p.dt;
   const double blend = p.dt / (p.coupling_rate_filter + p.dt);
-  c_rate_ += blend * (raw_rate - c_rate_);
-  c_prev_ = coupling;
+  const Vec2 c_rate = c_rate_ + blend * (raw_rate - c_rate_);
 
   const double s_mid = NextMidPhase();
   const Vec2 f = h * (scale_ * s_mid);
   const Vec2 goal_local(scale_, 0.0);
   const double k = p.alpha_y * p.beta_y;
+  Vec2 y, z;
   for (int axis = 0; axis < 2; ++axis) {
     // x' = A x + u with u = (c1 C, k g + f + c2 dC/dt) / tau.
     const Vec2 u(p.c1 * coupling[axis] / p.tau,
-                 (k * goal_local[axis] + f[axis] + p.c2 * c_rate_[axis]) / p.tau);
+                 (k * goal_local[axis] + f[axis] + p.c2 * c_rate[axis]) / p.tau);
     const Vec2 x(y_[axis], z_[axis]);
-    const Vec2 next = phi_ * x + gamma_ * u;
-    y_[axis] = next[0];
-    z_[axis] = next[1];
+    const Vec2 next = disc_.phi * x + disc_.gamma * u;
+    y[axis] = next[0];
+    z[axis] = next[1];
   }
-  s_ *= decay_;
+  // Finite inputs can still overflow (a shaping term of 1e300): the state stays as it was.
+  if (!Finite(y) || !Finite(z) || !Finite(c_rate)) return DmpStatus::kNotFinite;
+  y_ = y;
+  z_ = z;
+  c_rate_ = c_rate;
+  c_prev_ = coupling;
+  s_ *= disc_.decay;
   t_ += p.dt;
-  ++steps_;
+  if (steps_ < std::numeric_limits<int>::max()) ++steps_;  // saturates (248 days at 100 Hz)
   return DmpStatus::kOk;
 }
 

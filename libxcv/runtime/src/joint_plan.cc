@@ -6,9 +6,14 @@ namespace xcv {
 
 IkStatus PlanJointAngles(const Kinematics& kin, const NominalPlan& plan,
                          const BucketAngleSchedule& schedule, JointPlan* out) noexcept {
-  out->steps = plan.steps;
   out->failures = 0;
   out->first_failure = -1;
+  // NominalPlan is a plain struct: a steps count no Rollout gives would index past the arrays.
+  if (plan.steps < 0 || plan.steps > kMaxPlanSteps) {
+    out->steps = 0;
+    return IkStatus::kNotFinite;
+  }
+  out->steps = plan.steps;
   IkStatus first = IkStatus::kOk;
   const double n = plan.steps > 0 ? static_cast<double>(plan.steps) : 1.0;
   for (int k = 0; k <= plan.steps; ++k) {

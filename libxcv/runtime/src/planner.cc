@@ -88,8 +88,26 @@ const char* PlannerReasonName(PlannerReason reason) noexcept {
       return "rate_out_of_range";
     case PlannerReason::kStepsTooFast:
       return "steps_too_fast";
+    case PlannerReason::kInvalidOptions:
+      return "invalid_options";
   }
   return "unknown";
+}
+
+const char* PlannerOptions::Error() const noexcept {
+  static_assert(kMaxMinCutDepthFactor == 100.0, "the message below names the bound");
+  if (!(std::isfinite(angle_margin) && angle_margin >= 0.0)) {
+    return "angle_margin must be finite and >= 0 [rad]";
+  }
+  if (!(max_joint_rate > 0.0)) return "max_joint_rate must be > 0 [rad/s]";
+  if (!(std::isfinite(retreat_lift) && retreat_lift >= 0.0)) {
+    return "retreat_lift must be finite and >= 0 [m]";
+  }
+  if (!(min_cut_depth_factor >= 1.0 && min_cut_depth_factor <= kMaxMinCutDepthFactor)) {
+    return "min_cut_depth_factor must be in [1, 100]";
+  }
+  if (!(max_plan_lead >= 1.0)) return "max_plan_lead must be >= 1 DMP step";
+  return nullptr;
 }
 
 Planner::Planner() = default;
@@ -110,17 +128,8 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
   if (!options_.bucket.IsValid(&why)) {
     return Status::Error(StatusCode::kInvalidArgument, "bucket angle options: " + why);
   }
-  if (!(options_.min_cut_depth_factor >= 1.0 &&
-        options_.min_cut_depth_factor <= PlannerOptions::kMaxMinCutDepthFactor)) {
-    char why_factor[80];
-    std::snprintf(why_factor, sizeof why_factor,
-                  "planner options: min_cut_depth_factor must be in [1, %g]",
-                  PlannerOptions::kMaxMinCutDepthFactor);
-    return Status::Error(StatusCode::kInvalidArgument, why_factor);
-  }
-  if (!(options_.max_plan_lead >= 1.0)) {
-    return Status::Error(StatusCode::kInvalidArgument,
-                         "planner options: max_plan_lead must be >= 1 DMP step");
+  if (const char* bad = options_.Error()) {
+    return Status::Error(StatusCode::kInvalidArgument, std::string("planner options: ") + bad);
   }
   model_ = model;
   params_ = model.planner;
@@ -138,8 +147,13 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
   profile_x_.assign(kMaxProfileBins, 0.0);
   profile_y_.assign(kMaxProfileBins, 0.0);
   triangle_ = CollisionTriangle::FromBucket(model_.machine.bucket);
+  // Idle, the last target still held (a default pose before the first dig).
+  const PlannerOutput held = out_;
   out_ = PlannerOutput{};
   out_.reason = PlannerReason::kNone;
+  out_.theta_target = held.theta_target;
+  out_.tip_target = held.tip_target;
+  out_.phi = held.phi;
   ready_ = true;
   return Status::Ok();
 }
@@ -163,6 +177,10 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   if (out_.state == PlannerState::kDigging) {
     return Fail(PlannerState::kFault, PlannerReason::kAlreadyDigging);
   }
+  // options() may have changed since Init: Step relies on them.
+  if (options_.Error() != nullptr || !options_.bucket.Valid()) {
+    return Fail(PlannerState::kFault, PlannerReason::kInvalidOptions);
+  }
   modulation_ = modulation < 0 ? options_.modulation : modulation > 0;
   if (!std::isfinite(now.time) || !Finite(now.theta) || !Finite(now.theta_d)) {
     return Fail(PlannerState::kFault, PlannerReason::kNotFinite);
@@ -174,6 +192,12 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
     return Fail(PlannerState::kFault, PlannerReason::kScanUnusable);
   }
   const TrajectoryModel& tm = model_.trajectory;
+  // A threshold the model's fit makes infinite (or 0) far outside its range would switch the
+  // retreat and the modulation off for this dig.
+  const double f_threshold = tm.force_threshold.Predict(task_.task) / kForceScale;
+  if (!(std::isfinite(f_threshold) && f_threshold > 0.0)) {
+    return Fail(PlannerState::kFault, PlannerReason::kPlanFailed);
+  }
   in_range_ = tm.task_range.Contains(task_.task);
   recover_ = params_.recovery_time > 0.0 &&
              tm.task_range.Near(task_.task, kRecoverySlopeMargin, kRecoveryDepthMargin);
@@ -260,7 +284,7 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   out_.tip_target = start_;
   out_.phi = phi0;
   out_.bucket = phi0 == b.phi ? b.status : BucketAngleStatus::kNoReachableAngle;
-  out_.f_threshold = tm.force_threshold.Predict(task_.task) / kForceScale;
+  out_.f_threshold = f_threshold;
   return out_.state;
 }
 
@@ -332,6 +356,19 @@ bool PlannerGroundProfile(const double* xs, const double* ys, int n, const Terra
   return true;
 }
 
+void Planner::HoldPose(const Vec3& theta) noexcept {
+  const JointLimits& lim = model_.machine.joint_limits;
+  const JointRange ranges[3] = {lim.boom, lim.arm, lim.bucket};
+  Vec3 rel = kin_->Relative(theta);
+  for (int j = 0; j < 3; ++j) rel(j) = std::clamp(rel(j), ranges[j].min, ranges[j].max);
+  out_.theta_target = kin_->Absolute(rel);
+  const Vec3 q = kin_->Forward(out_.theta_target);
+  out_.tip_target = q.head<2>();
+  out_.phi = q.z();
+  out_.bucket = BucketAngleStatus::kNoReachableAngle;
+  last_tip_ = out_.tip_target;
+}
+
 Vec2 Planner::Deepened(const Vec2& p, int step) const noexcept {
   if (!(deepen_ > 0.0)) return p;
   const double u = static_cast<double>(step) / model_.trajectory.dmp.NominalSteps();
@@ -380,6 +417,10 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
     if (st == PlannerState::kIdle) out_.reason = PlannerReason::kNotDigging;
     return out_;
   }
+  if (!ready_) {  // an Init failed during a retreat or after a dig: its parts are half-replaced
+    Fail(PlannerState::kFault, PlannerReason::kNotInitialised);
+    return out_;
+  }
   const PlannerReason bad = CheckInput(in);
   if (bad != PlannerReason::kNone) {
     Fail(PlannerState::kFault, bad);
@@ -415,8 +456,10 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
     // Back off from where the tooth is (the target may be far from a stalled tooth) along the
     // observed force (blend 1; the normal without a force): away from a buried obstacle above
     // or in front of the bucket, where a lift along the normal would pull the bucket against it.
-    Target(tooth() + options_.retreat_lift * ModulationDirection(normal, f_ext, 1.0), Vec2::Zero(),
-           false);
+    if (!Target(tooth() + options_.retreat_lift * ModulationDirection(normal, f_ext, 1.0),
+                Vec2::Zero(), false)) {
+      HoldPose(in.theta);  // out of reach: not the digging target ahead of the stalled tooth
+    }
     return out_;
   }
   if (!modulation_) {

@@ -67,11 +67,12 @@ class Dmp2 {
   DmpStatus SetTau(double tau) noexcept;
 
   /// Phase s at the middle of the next step, where the shaping term h should be evaluated.
-  double NextMidPhase() const noexcept { return s_ * mid_decay_; }
+  double NextMidPhase() const noexcept { return s_ * disc_.mid_decay; }
 
   /// Advances one step of dt. `h`: shaping term (2, DMP frame, dimensionless, eq. 3) evaluated
   /// at NextMidPhase(). `coupling`: modulation term C (2, DMP frame, eq. 13). Non-finite
-  /// inputs leave the state unchanged and return kNotFinite.
+  /// inputs, or finite ones that would make the state overflow, leave the state unchanged and
+  /// return kNotFinite.
   DmpStatus Step(const Vec2& h, const Vec2& coupling) noexcept;
 
   /// Position [m] and velocity [m/s] in frame O.
@@ -95,7 +96,16 @@ class Dmp2 {
   const Mat2& frame() const noexcept { return frame_; }
 
  private:
-  void UpdateDiscretisation() noexcept;
+  // The exact discretisation of eq. (1)-(2) over one dt: x_k+1 = phi x_k + gamma u_k, and the
+  // phase's decay over a step and half a step.
+  struct Discretisation {
+    Mat2 phi = Mat2::Identity();
+    Mat2 gamma = Mat2::Zero();
+    double decay = 1.0;
+    double mid_decay = 1.0;
+    // From `params` (IsValid); false if a value is not finite (gains too stiff for doubles).
+    bool Set(const DmpParams& params) noexcept;
+  };
   void SetFrame(const Vec2& goal) noexcept;
 
   DmpParams params_;
@@ -110,11 +120,7 @@ class Dmp2 {
   double s_ = 1.0;
   double t_ = 0.0;
   int steps_ = 0;
-  // Exact discretisation of x' = A x + u for x = (y, z) per axis: x+ = phi x + gamma u.
-  Mat2 phi_ = Mat2::Identity();
-  Mat2 gamma_ = Mat2::Zero();
-  double decay_ = 1.0;
-  double mid_decay_ = 1.0;
+  Discretisation disc_;
 };
 
 /// The terrain's upward normal n = (-sin slope, cos slope) in frame O (slope counter-clockwise

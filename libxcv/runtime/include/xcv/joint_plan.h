@@ -37,7 +37,8 @@ struct JointPlan {
 
 /// Fills `out` from `plan` with the bucket angle of `schedule`. Returns kOk when every point is
 /// reachable within the joint limits, else the status of the first point that is not (its
-/// theta is then for diagnosis only). noexcept, no allocation.
+/// theta is then for diagnosis only). A plan whose steps lies outside [0, kMaxPlanSteps] is
+/// refused with kNotFinite (out->steps = 0, nothing else filled). noexcept, no allocation.
 IkStatus PlanJointAngles(const Kinematics& kin, const NominalPlan& plan,
                          const BucketAngleSchedule& schedule, JointPlan* out) noexcept;
 

@@ -23,10 +23,14 @@
 //   kDigging --bad sensor input / unreachable--> kFault (hold the last target)
 //   kDigging --F > retreat_factor F_th--> kRetreat (tooth target: the measured tooth moved by
 //                                         retreat_lift along the observed force, the way the
-//                                         ground pushes the bucket; held)
-//   any --Reset()--> kIdle;  Begin is accepted in kIdle, kDone, kFault and kRetreat.
-// A fault or retreat is latched with its reason until Begin or Reset; commands stay defined
-// (the last finite joint target) in every state.
+//                                         ground pushes the bucket; held; the measured
+//                                         pose, clamped into the limits, if that is out of
+//                                         reach)
+//   kDone, kRetreat --bad sensor input--> kFault;  a failed Init, then Step --> kFault
+//   any --Reset() or a successful Init--> kIdle;  Begin is accepted in kIdle, kDone, kFault and
+//   kRetreat.
+// A fault or retreat is latched with its reason until Begin, Reset or Init; commands stay
+// defined (the last finite joint target) in every state.
 //
 // Runtime contract: Begin and Step are noexcept and allocation-free after Init; every size is
 // fixed (NominalPlan, TerrainProfile). The start pose (Begin's p0 with the first bucket angle)
@@ -76,6 +80,9 @@ enum class PlannerReason {
   /// the sensor clock: the caller steps faster than the plan's period, which would run the dig
   /// faster than planned (each Step advances the DMP by one dmp.dt)
   kStepsTooFast,
+  /// Begin: PlannerOptions (options() may be changed after Init) fail PlannerOptions::Error or
+  /// BucketAngleOptions::IsValid
+  kInvalidOptions,
 };
 const char* PlannerReasonName(PlannerReason reason) noexcept;
 
@@ -134,7 +141,7 @@ struct PlannerOptions {
   double max_plan_lead = 2.0;
   /// Retreat: the tooth target is the measured tooth moved this far along the observed force on
   /// it, the way the ground pushes the bucket (along the terrain's upward normal if that force
-  /// is zero) [m].
+  /// is zero) [m]. If no bucket angle reaches that point, the measured pose is held instead.
   double retreat_lift = 0.3;
   /// Use the Sec. III-C rule for the bucket angle even when the model carries a bucket schedule
   /// (TrajectoryModel::bucket_schedule; read at Begin).
@@ -151,6 +158,11 @@ struct PlannerOptions {
   double min_cut_depth_factor = 1.0;
   static constexpr double kMaxMinCutDepthFactor = 100.0;  ///< Init refuses a larger factor
   BucketAngleOptions bucket;
+
+  /// What is wrong with the numbers above ("max_plan_lead must be >= 1 DMP step"), nullptr if
+  /// nothing. Init refuses such options; Begin, which reads them for the dig, faults with
+  /// kInvalidOptions. noexcept, no allocation.
+  const char* Error() const noexcept;
 };
 
 /// The planner's ground from a scan: 2 cm nodes over x = 1-15 m of frame O, linear between the
@@ -223,6 +235,8 @@ class Planner {
   PlannerState Fail(PlannerState state, PlannerReason reason) noexcept;
   PlannerReason CheckInput(const PlannerInput& in) const noexcept;
   bool Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept;
+  // Holds the measured pose `theta` (clamped into the joint limits) as the target.
+  void HoldPose(const Vec3& theta) noexcept;
   // The bucket angle the dig asks for at `tip` moving with `velocity` after `steps_` steps: the
   // schedule's (kOk; kNoReachableAngle with last_phi if it has no solution) or the rule's.
   BucketAngleResult WantedPhi(const Vec2& tip, const Vec2& velocity, double last_phi) noexcept;
