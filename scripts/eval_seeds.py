@@ -45,8 +45,9 @@ def main():
     root = repo_root()
     tools = os.path.join(os.environ.get("XCV_BUILD_ROOT", os.path.join(root, "build")),
                          "release", "tools")
-    forces = os.path.join(root, "out", "forces.h5")
-    dynamics = os.path.join(root, "out", "dynamics.json")
+    out = os.environ.get("XCV_OUT", os.path.join(root, "out"))  # as scripts/run.sh
+    forces = os.path.join(out, "forces.h5")
+    dynamics = os.path.join(out, "dynamics.json")
     for need in (os.path.join(tools, "xcv-train"), forces, dynamics):
         if not os.path.exists(need):
             sys.exit(f"eval_seeds.py: {need} is missing: run `bash scripts/run.sh` first")

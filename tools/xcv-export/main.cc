@@ -37,10 +37,12 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--observer-discretisation", o.observer_discretisation,
                  "observer discretisation: tustin or period_mean (default: the trajectory "
-                 "model's; xcv-train and xcv-model build write tustin)");
+                 "model's: tustin from xcv-model build and xcv-train, xcv-train --forces the force "
+                 "traces' observer)");
   app.add_option("--observer-bandwidth", o.observer_bandwidth,
                  "observer bandwidth K0 / 2 pi [Hz] for every joint (default 0: the trajectory "
-                 "model's gains, 3 Hz from xcv-train and xcv-model build); tustin allows at most "
+                 "model's gains: 3 Hz from xcv-model build and xcv-train, xcv-train --forces the "
+                 "force traces'); tustin allows at most "
                  "1 / (2 pi max_dt)");
   app.add_option("--tau", o.tau,
                  "duration of the dig [s] (0: the trajectory model's, the experts' pace): the "

@@ -189,7 +189,7 @@ std::vector<EvalCase> DefaultSuite() {
     suite.push_back(c);
   }
   suite.push_back(
-      Case("slope10", "unseen slope 10 deg (below the trained range)", 10.0, 0.5, 8.7, 9101));
+      Case("slope10", "unseen slope 10 deg (inside the trained range, between flat and 20 deg)", 10.0, 0.5, 8.7, 9101));
   suite.push_back(
       Case("slope24", "unseen slope 24 deg (inside the trained range)", 24.0, 0.5, 8.9, 9102));
   suite.push_back(

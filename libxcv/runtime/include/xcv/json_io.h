@@ -44,7 +44,7 @@ using FileContent = std::pair<std::string, std::string>;
 Status WriteFilesAtomic(const std::vector<FileContent>& files);
 
 /// Deepest nesting of objects and arrays ParseJson accepts (the model file's deepest value, an
-/// MLP weight, is 7 levels down).
+/// MLP weight, sits in 8 nested objects and arrays).
 inline constexpr int kMaxJsonDepth = 64;
 
 /// Parses JSON text; `source` (a file name) is used in the error message. An object with the
