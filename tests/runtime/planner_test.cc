@@ -512,6 +512,9 @@ TEST_F(PlannerTest, DefinedBehaviourOutsideADig) {
   PlannerInput now = Sensors(ExampleModel(), 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
   EXPECT_EQ(fresh.Begin(FlatScan(), now), PlannerState::kFault);
   EXPECT_EQ(fresh.output().reason, PlannerReason::kNotInitialised);
+  Planner idle;  // Step before any Init says so (it said not_digging)
+  EXPECT_EQ(idle.Step(now).reason, PlannerReason::kNotInitialised);
+  EXPECT_EQ(idle.state(), PlannerState::kIdle);
   EXPECT_EQ(planner_.Step(now).reason, PlannerReason::kNotDigging);
   EXPECT_EQ(planner_.state(), PlannerState::kIdle);
   ASSERT_EQ(Begin(0), PlannerState::kDigging);
@@ -520,6 +523,10 @@ TEST_F(PlannerTest, DefinedBehaviourOutsideADig) {
   TerrainPoints empty(0, 3);
   EXPECT_EQ(planner_.Begin(empty, now), PlannerState::kFault);
   EXPECT_EQ(planner_.output().reason, PlannerReason::kScanUnusable);
+  PlannerInput nan_pressure = now;  // at Begin as in Step (it said observer_fault)
+  nan_pressure.pressure[2] = std::nan("");
+  EXPECT_EQ(planner_.Begin(FlatScan(), nan_pressure), PlannerState::kFault);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kNotFinite);
 }
 
 // Init in the middle of a dig ends it, held at its last target, whether Init succeeds or not:

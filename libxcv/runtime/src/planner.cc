@@ -268,9 +268,10 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   }
   const ObserverStatus os = observer_->Reset(now.time, now.theta, now.theta_d, now.pressure);
   if (os != ObserverStatus::kOk && os != ObserverStatus::kStarted) {
-    return Fail(PlannerState::kFault, os == ObserverStatus::kPressureOutOfRange
-                                          ? PlannerReason::kPressureOutOfRange
-                                          : PlannerReason::kObserverFault);
+    return Fail(PlannerState::kFault,
+                os == ObserverStatus::kPressureOutOfRange ? PlannerReason::kPressureOutOfRange
+                : os == ObserverStatus::kNotFinite        ? PlannerReason::kNotFinite
+                                                          : PlannerReason::kObserverFault);
   }
   start_pose_ = pose;
   lead_.Reset(params_.force_lead, params_.force_lead_filter, tm.dmp.dt);
@@ -414,7 +415,9 @@ bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept
 const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
   const PlannerState st = out_.state;
   if (st == PlannerState::kIdle || st == PlannerState::kFault) {
-    if (st == PlannerState::kIdle) out_.reason = PlannerReason::kNotDigging;
+    if (st == PlannerState::kIdle) {
+      out_.reason = ready_ ? PlannerReason::kNotDigging : PlannerReason::kNotInitialised;
+    }
     return out_;
   }
   if (!ready_) {  // an Init failed during a retreat or after a dig: its parts are half-replaced

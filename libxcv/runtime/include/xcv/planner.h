@@ -59,7 +59,7 @@ const char* PlannerStateName(PlannerState state) noexcept;
 enum class PlannerReason {
   kNone = 0,
   kNotInitialised,      ///< Init did not succeed
-  kNotDigging,          ///< Step outside kDigging (the output holds)
+  kNotDigging,          ///< Step in kIdle (the output holds; done and retreat keep observing)
   kAlreadyDigging,      ///< Begin while digging: the dig is stopped (fault), Begin again
   kScanUnusable,        ///< Begin: no task parameters from the scan
   kStartUnreachable,    ///< Begin: p0(T) has no inverse in the limits with any bucket angle

@@ -1,7 +1,8 @@
 // The learned nominal-trajectory model of Sec. III: DMP constants, the common goal of eq. (9),
 // the shaping network h(s, T), the start-point model p0(T) and the expert force threshold
 // F_th(T) of Sec. IV-A; and the nominal rollout that turns task parameters and a start point into
-// an 800-step plan of the bucket tip.
+// a plan of the bucket tip of tau / dt steps (800 for the experts' 8 s at 10 ms; at most
+// kMaxPlanSteps).
 #pragma once
 
 #include <array>
