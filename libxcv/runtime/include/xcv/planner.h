@@ -205,7 +205,10 @@ class Planner {
   /// Back to kIdle (the last target is kept in output()).
   void Reset() noexcept;
 
-  /// The model of the last successful Init (a copy).
+  /// The model of the last successful Init (a copy). output(), state(), options() and model()
+  /// may be called at any time; the accessors from task() on read the parts Init builds and
+  /// need one Init to have succeeded (before it, nominal(), profile(), observer() and
+  /// kinematics() dereference null).
   const Model& model() const noexcept { return model_; }
   PlannerOptions& options() noexcept { return options_; }
   const PlannerOutput& output() const noexcept { return out_; }
