@@ -640,6 +640,21 @@ TEST_F(PlannerTest, BadOptionsAreRefusedAtInitAndAtBegin) {
   EXPECT_EQ(infinite.Error(), nullptr);
 }
 
+// The observer's own limits can be tighter than the planner's: with max_dt 20 ms (below
+// max_sensor_age, 50 ms) a 30 ms gap is the observer's time gap, reported as stale input (it was
+// observer_fault).
+TEST(PlannerModel, TheObserversTimeGapIsStaleInput) {
+  Model m = ExampleModel();
+  m.observer.max_dt = 0.02;
+  Planner p;
+  ASSERT_TRUE(p.Init(m).ok());
+  const Vec3 pose(0.3, -1.5, -3.0);
+  ASSERT_EQ(p.Begin(FlatScan(), Sensors(m, 0.0, pose, Vec3::Zero()), 1), PlannerState::kDigging);
+  const Vec3 start = p.start_pose();
+  ASSERT_EQ(p.Step(Sensors(m, 0.01, start, Vec3::Zero())).state, PlannerState::kDigging);
+  EXPECT_EQ(p.Step(Sensors(m, 0.04, start, Vec3::Zero())).reason, PlannerReason::kStaleInput);
+}
+
 // A force threshold the model's fit makes infinite for this scan's T would switch the retreat
 // and the modulation off (f > inf never holds): Begin refuses the dig.
 TEST(PlannerModel, AnInfiniteThresholdFailsTheBegin) {

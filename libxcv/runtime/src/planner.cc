@@ -9,6 +9,24 @@
 namespace xcv {
 namespace {
 
+// The planner's reason for a sample the observer refused (its own checks name most of these
+// first; the observer's limits, e.g. max_dt below max_sensor_age, can be tighter).
+PlannerReason ObserverReason(ObserverStatus status) noexcept {
+  switch (status) {
+    case ObserverStatus::kNotFinite:
+      return PlannerReason::kNotFinite;
+    case ObserverStatus::kPressureOutOfRange:
+      return PlannerReason::kPressureOutOfRange;
+    case ObserverStatus::kStaleTimestamp:
+    case ObserverStatus::kTimeWentBackwards:
+      return PlannerReason::kTimeWentBackwards;
+    case ObserverStatus::kTimeGap:
+      return PlannerReason::kStaleInput;
+    default:
+      return PlannerReason::kObserverFault;
+  }
+}
+
 // Terrain profile grid of the bucket angle: 2 cm from 1 m to 15 m in front of the swing axis.
 constexpr double kProfileX0 = 1.0;
 constexpr double kProfileDx = 0.02;
@@ -268,10 +286,7 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   }
   const ObserverStatus os = observer_->Reset(now.time, now.theta, now.theta_d, now.pressure);
   if (os != ObserverStatus::kOk && os != ObserverStatus::kStarted) {
-    return Fail(PlannerState::kFault,
-                os == ObserverStatus::kPressureOutOfRange ? PlannerReason::kPressureOutOfRange
-                : os == ObserverStatus::kNotFinite        ? PlannerReason::kNotFinite
-                                                          : PlannerReason::kObserverFault);
+    return Fail(PlannerState::kFault, ObserverReason(os));
   }
   start_pose_ = pose;
   lead_.Reset(params_.force_lead, params_.force_lead_filter, tm.dmp.dt);
@@ -440,7 +455,7 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
   const ObserverStatus os = observer_->Update(in.time, in.theta, in.theta_d, in.pressure);
   last_time_ = in.time;
   if (os != ObserverStatus::kOk && os != ObserverStatus::kStarted) {
-    Fail(PlannerState::kFault, PlannerReason::kObserverFault);
+    Fail(PlannerState::kFault, ObserverReason(os));
     return out_;
   }
   out_.f_xcv = observer_->output().f_xcv;
