@@ -142,6 +142,9 @@ TEST(TerrainFeatureParams, ValidationNamesTheField) {
   p = TerrainFeatureParams();
   p.max_non_finite_fraction = 1.5;
   expect_bad(p, "max_non_finite_fraction");
+  p = TerrainFeatureParams();
+  p.max_lm_trials = TerrainFeatureParams::kMaxLmTrials + 1;  // Begin's time is the model's
+  expect_bad(p, "max_lm_trials");
   TerrainFeatureExtractor ex;
   EXPECT_EQ(ex.Init(TerrainFeatureParams(), 0).code(), StatusCode::kInvalidArgument);
 }

@@ -173,7 +173,9 @@ bool TerrainFeatureParams::IsValid(std::string* why) const {
   if (max_lm_iterations < 1 || max_lm_iterations > 1000) {
     return fail("terrain_features.max_lm_iterations: must be in [1, 1000]");
   }
-  if (max_lm_trials < 1) return fail("terrain_features.max_lm_trials: must be >= 1");
+  if (max_lm_trials < 1 || max_lm_trials > kMaxLmTrials) {
+    return fail("terrain_features.max_lm_trials: must be in [1, 100000]");
+  }
   return true;
 }
 

@@ -108,8 +108,10 @@ struct TerrainFeatureParams {
   int max_irls_iterations = 8;  ///< weight updates per start [-]
   int max_lm_iterations = 10;   ///< Levenberg-Marquardt steps per weight update [-]
   /// Budget of Levenberg-Marquardt trial steps per Extract (all starts and passes); bounds the
-  /// worst case (a scan typically takes 500-1600) [-].
+  /// worst case (a scan typically takes 500-1600) [-]; at most kMaxLmTrials, so that a model
+  /// file cannot make Begin's extraction take minutes.
   int max_lm_trials = 4000;
+  static constexpr int kMaxLmTrials = 100000;
 
   /// True if every value is finite and in range; otherwise `why` names the field.
   bool IsValid(std::string* why) const;
