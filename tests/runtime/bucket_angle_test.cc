@@ -179,8 +179,19 @@ TEST(TerrainProfile, GridSetUpAndHeight) {
   EXPECT_DOUBLE_EQ(p.Height(3.5), 0.5);
   EXPECT_DOUBLE_EQ(p.Height(5.0), 0.5);
   EXPECT_DOUBLE_EQ(p.Height(8.0), 0.0);
+  // Two bins at one x (a vertical face; Begin refused such a scan as scan_unusable): a step,
+  // the node at that x on the first one's height.
+  const double tied_x[] = {3.0, 4.0, 4.0, 6.0};
+  const double tied_y[] = {0.0, 1.0, 2.0, 0.0};
+  ASSERT_TRUE(p.SetFromSamples(tied_x, tied_y, 4, 2.0, 0.25, 25));
+  EXPECT_DOUBLE_EQ(p.Height(3.5), 0.5);
+  EXPECT_DOUBLE_EQ(p.Height(4.0), 1.0);
+  EXPECT_DOUBLE_EQ(p.Height(5.0), 1.0);
+  EXPECT_DOUBLE_EQ(p.Height(4.5), 1.5);
+  for (int i = 0; i < p.nodes(); ++i) EXPECT_TRUE(std::isfinite(p.node_height(i))) << i;
+  ASSERT_TRUE(p.SetFromSamples(xs, ys, 3, 2.0, 0.25, 25));
   // Every failure leaves the profile empty, whatever it held.
-  const double unsorted[] = {3.0, 3.0, 6.0};
+  const double unsorted[] = {3.0, 2.9, 6.0};
   auto fails_empty = [&](bool result) {
     EXPECT_FALSE(result);
     EXPECT_TRUE(p.empty());

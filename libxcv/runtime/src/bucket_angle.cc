@@ -230,9 +230,11 @@ bool TerrainProfile::SetFromSamples(const double* xs, const double* ys, int n, d
   if (xs == nullptr || ys == nullptr || n < 2 || !SetGrid(x0, dx, nodes)) return false;
   for (int k = 0; k < n; ++k) {
     if (!Finite(xs[k]) || !Finite(ys[k])) return false;
-    if (k > 0 && !(xs[k] > xs[k - 1])) return false;
+    if (k > 0 && !(xs[k] >= xs[k - 1])) return false;
   }
-  int k = 0;  // samples k, k + 1 bracket the node
+  // Samples k, k + 1 bracket the node with xs[k] < x <= xs[k + 1], so equal x (a vertical
+  // face in the scan, or quantised returns) never divide by zero: they make a step.
+  int k = 0;
   for (int i = 0; i < nodes; ++i) {
     const double x = x0 + dx * i;
     double y;

@@ -51,9 +51,11 @@ class TerrainProfile {
   /// on bad grid arguments or if the surface is not finite at a node.
   bool SetFromSurface(const TerrainSurface& surface, double x0, double dx, int nodes) noexcept;
 
-  /// Interpolates `n` >= 2 samples (xs[k] [m] strictly ascending, ys[k] [m], all finite; e.g.
+  /// Interpolates `n` >= 2 samples (xs[k] [m] ascending, ys[k] [m], all finite; e.g.
   /// TerrainFeatureExtractor::profile_x/profile_y) linearly onto the grid; nodes beyond the
-  /// first/last sample take its height. False (profile empty) on bad arguments.
+  /// first/last sample take its height. Samples of equal x (the extractor's bins of a vertical
+  /// face) are a vertical step: a node at that x takes the first one's height. False (profile
+  /// empty) on bad arguments.
   bool SetFromSamples(const double* xs, const double* ys, int n, double x0, double dx,
                       int nodes) noexcept;
 
