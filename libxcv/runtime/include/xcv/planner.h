@@ -195,7 +195,9 @@ class Planner {
   /// trench's), p0 = start_model(T) (on that profile, PlannerOptions::start_on_surface),
   /// the nominal plan (nominal()), the DMP at p0 at rest; the
   /// observer restarts at `now`. Returns kDigging, or kFault with the reason. noexcept, no
-  /// allocation. `modulation` < 0 keeps PlannerOptions::modulation, 0 off, 1 on.
+  /// allocation for a TerrainPoints or a block of one (a scan in another layout, e.g. a
+  /// column-major matrix, is copied by the Eigen::Ref at the call, which allocates).
+  /// `modulation` < 0 keeps PlannerOptions::modulation, 0 off, 1 on.
   PlannerState Begin(const Eigen::Ref<const TerrainPoints>& scan, const PlannerInput& now,
                      int modulation = -1) noexcept;
 
@@ -224,8 +226,8 @@ class Planner {
   /// The scan's trench profile; carved along the dig only when the bucket angle is the rule's.
   const TerrainProfile& profile() const noexcept { return *profile_; }
   /// The network's plan's cut of the scanned ground [m^2] (CutArea) and the offset [m] by which
-  /// the plan was deepened below it for planner.min_cut_area (0: not deepened; nominal() and the
-  /// targets include it).
+  /// the plan was deepened below it for planner.min_cut_area (0: not deepened; nominal()'s
+  /// positions and the targets include it, its velocities are the undeepened plan's).
   double plan_cut_area() const noexcept { return cut_area_; }
   double plan_deepening() const noexcept { return deepen_; }
   const MomentumObserver& observer() const noexcept { return *observer_; }
