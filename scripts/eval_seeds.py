@@ -45,7 +45,7 @@ def main():
     root = repo_root()
     tools = os.path.join(os.environ.get("XCV_BUILD_ROOT", os.path.join(root, "build")),
                          "release", "tools")
-    out = os.environ.get("XCV_OUT", os.path.join(root, "out"))  # as scripts/run.sh
+    out = os.path.join(root, os.environ.get("XCV_OUT", "out"))  # as scripts/run.sh, from the root
     forces = os.path.join(out, "forces.h5")
     dynamics = os.path.join(out, "dynamics.json")
     for need in (os.path.join(tools, "xcv-train"), forces, dynamics):

@@ -291,7 +291,8 @@ TEST(Shadow, WithoutGyrosOrAtAnotherRateItSaysWhatItRanOn) {
   EXPECT_LT(low.truth_rms_percent, 2.5 * gyro.truth_rms_percent);
   std::printf("shadow: slope28_s1_r1 force vs truth %.2f %% from differences through 1 Hz\n",
               low.truth_rms_percent);
-  // Every other sample: 50 Hz, so the plan (a DMP step per Step) runs twice as fast as the log.
+  // Every other sample: 50 Hz, so the plan (a DMP step of 10 ms per Step of 20 ms) runs at half
+  // the log's pace.
   LogCycle half;
   half.id = c.id;
   half.kind = c.kind;
@@ -308,7 +309,7 @@ TEST(Shadow, WithoutGyrosOrAtAnotherRateItSaysWhatItRanOn) {
   }
   const ShadowCycle fast = Shadow(half);
   EXPECT_NEAR(fast.sample_period, 0.02, 1e-3);
-  EXPECT_NE(fast.warning.find("2.00x as fast"), std::string::npos) << fast.warning;
+  EXPECT_NE(fast.warning.find("0.50x as fast"), std::string::npos) << fast.warning;
 }
 
 TEST(Shadow, CyclesItCannotBeginAreSkippedWithTheReason) {

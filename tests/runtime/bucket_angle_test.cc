@@ -189,6 +189,10 @@ TEST(TerrainProfile, GridSetUpAndHeight) {
   EXPECT_DOUBLE_EQ(p.Height(5.0), 1.0);
   EXPECT_DOUBLE_EQ(p.Height(4.5), 1.5);
   for (int i = 0; i < p.nodes(); ++i) EXPECT_TRUE(std::isfinite(p.node_height(i))) << i;
+  const double end_x[] = {3.0, 6.0, 6.0};  // a tie at the last sample: the first one's height
+  ASSERT_TRUE(p.SetFromSamples(end_x, tied_y, 3, 2.0, 0.25, 25));
+  EXPECT_DOUBLE_EQ(p.Height(6.0), 1.0);
+  EXPECT_DOUBLE_EQ(p.Height(7.0), 2.0);
   ASSERT_TRUE(p.SetFromSamples(xs, ys, 3, 2.0, 0.25, 25));
   // Every failure leaves the profile empty, whatever it held.
   const double unsorted[] = {3.0, 2.9, 6.0};

@@ -455,9 +455,10 @@ TEST_F(PlannerTest, BadSensorInputFaultsWithItsReasonAndHolds) {
 }
 
 // Each Step advances the DMP by one dmp.dt: a caller stepping faster than the plan would dig
-// faster than planned. The plan's lead on the sensor clock, counted here by hand, may reach
-// max_plan_lead (2) steps and not more; late samples buy at most one step of credit; the check
-// can be turned off (the DMP still advances one step per call).
+// faster than planned. The plan's lead on the sensor clock with 10 % tolerance, counted here by
+// hand (lead += dt - 1.1 gap), may reach max_plan_lead (2) steps and not more; late samples buy
+// at most one step of credit; the check can be turned off (the DMP still advances one step per
+// call).
 TEST_F(PlannerTest, SteppingFasterThanThePlanFaultsUnlessTheCheckIsOff) {
   const double dt = ExampleModel().trajectory.dmp.dt;
   ASSERT_DOUBLE_EQ(planner_.options().max_plan_lead, 2.0);
@@ -475,18 +476,24 @@ TEST_F(PlannerTest, SteppingFasterThanThePlanFaultsUnlessTheCheckIsOff) {
     }
     return k;  // steps done before the first that did not dig
   };
-  // Jitter: 3.7 ms, 16.3 ms, ... (lead 0.63 steps at most), 300 steps.
+  ASSERT_DOUBLE_EQ(PlannerOptions::kPlanClockTolerance, 0.1);
+  // Jitter: 3.7 ms, 16.3 ms, ... (lead 0.59 steps at most), 300 steps.
   std::vector<double> jitter;
   for (int k = 0; k < 300; ++k) jitter.push_back(k % 2 == 0 ? 0.37 * dt : 1.63 * dt);
   EXPECT_EQ(run(jitter), 300);
-  // 1 kHz: leads 0.9, 1.8, 2.7 steps: the third step faults, held.
+  // A loop paced by a 1024 Hz tick (10 ticks, 9.77 ms): the dig 2.4 % faster, no fault.
+  EXPECT_EQ(run(std::vector<double>(700, 0.009765625)), 700);
+  // 15 % fast (8.5 ms): 0.065 steps per step, 30 pass (1.95), the 31st (2.015) faults.
+  EXPECT_EQ(run(std::vector<double>(100, 0.85 * dt)), 30);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kStepsTooFast);
+  // 1 kHz: leads 0.89, 1.78, 2.67 steps: the third step faults, held.
   EXPECT_EQ(run(std::vector<double>(10, 0.1 * dt)), 2);
   EXPECT_EQ(planner_.output().reason, PlannerReason::kStepsTooFast);
   EXPECT_EQ(planner_.output().step, 2);
   EXPECT_EQ(planner_.output().theta_d_target, Vec3::Zero());
   EXPECT_STREQ(PlannerReasonName(PlannerReason::kStepsTooFast), "steps_too_fast");
-  // 4.5 ms steps after ten late ones (20 ms: lead clamped at -1): -0.45, 0.1, 0.65, 1.2, 1.75
-  // pass, 2.3 faults.
+  // 4.5 ms steps after ten late ones (20 ms: lead clamped at -1): -0.495, 0.01, 0.515, 1.02,
+  // 1.525 pass, 2.03 faults.
   std::vector<double> late_then_fast(10, 2.0 * dt);
   for (int k = 0; k < 20; ++k) late_then_fast.push_back(0.45 * dt);
   EXPECT_EQ(run(late_then_fast), 15);
@@ -597,7 +604,8 @@ TEST_F(PlannerTest, AnUnreachableRetreatHoldsTheMeasuredPose) {
   EXPECT_NEAR(planner_.output().phi, tooth.z(), 1e-12);
   EXPECT_EQ(planner_.output().bucket, BucketAngleStatus::kNoReachableAngle);
   EXPECT_EQ(planner_.output().theta_d_target, Vec3::Zero());
-  EXPECT_EQ(StepWith(k + 1, Vec3::Zero()).theta_target, planner_.output().theta_target);
+  const Vec3 held = planner_.output().theta_target;
+  EXPECT_EQ(StepWith(k + 1, Vec3::Zero()).theta_target, held);
 }
 
 // Options that would switch a check off (NaN compares false) or make no sense are refused by

@@ -83,6 +83,8 @@ case $group in
       expect 2 "--hold: Value $bad not in range" xcv-eval --model model.json -o new/r.json \
         --hold "$bad" "${run[@]}"
     done
+    expect 1 "--hold: nan is not a finite number" xcv-eval --model model.json -o new/r.json \
+      --hold nan "${run[@]}"
     expect 2 "--rate-filter: Value 60 not in range" xcv-eval --model model.json -o new/r.json \
       --rate-filter 60 "${run[@]}"
     expect 2 "--min-cut-depth-factor: Value 0.5 not in range" xcv-eval --model model.json \

@@ -190,6 +190,11 @@ int main(int argc, char** argv) {
   app.add_flag("--list", list, "list the suite's cases and exit");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
+  // CLI::Range lets NaN through (its comparisons are false).
+  if (const xcv::Status st = xcv::offline::CheckFiniteOption("--hold", options.hold_time);
+      !st.ok()) {
+    return Fail(st.message());
+  }
   options.planner.start_on_surface = !start_as_predicted;
   options.command_delay =
       static_cast<int>(std::lround(command_delay / options.machine.control_period));

@@ -166,8 +166,9 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
   if (!(std::abs(s.sample_period - step) <= 0.1 * step)) {
     s.warning = Format(
         "logged every %.4g s, the planner steps every %.4g s: its plan runs %.2fx as fast as the "
-        "log's time (the machine is to call Step every %.4g s)",
-        s.sample_period, step, s.sample_period / step, step);
+        "log's time (the machine is to call Step every %.4g s; a log more than 10 %% faster "
+        "ends in steps_too_fast)",
+        s.sample_period, step, step / s.sample_period, step);
   }
   const int modulation = options.modulation ? 1 : 0;
   const Kinematics& kin = planner->kinematics();

@@ -240,7 +240,7 @@ bool TerrainProfile::SetFromSamples(const double* xs, const double* ys, int n, d
     double y;
     if (x <= xs[0]) {
       y = ys[0];
-    } else if (x >= xs[n - 1]) {
+    } else if (x > xs[n - 1]) {  // a node on the last x goes through the bracket (ties)
       y = ys[n - 1];
     } else {
       while (xs[k + 1] < x) ++k;

@@ -203,6 +203,9 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   if (!std::isfinite(now.time) || !Finite(now.theta) || !Finite(now.theta_d)) {
     return Fail(PlannerState::kFault, PlannerReason::kNotFinite);
   }
+  for (double p : now.pressure) {  // before the scan's extraction and the plan (milliseconds)
+    if (!std::isfinite(p)) return Fail(PlannerState::kFault, PlannerReason::kNotFinite);
+  }
   if (now.theta_d.cwiseAbs().maxCoeff() > options_.max_joint_rate) {
     return Fail(PlannerState::kFault, PlannerReason::kRateOutOfRange);
   }
@@ -446,7 +449,8 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
   }
   if (st == PlannerState::kDigging) {  // this step advances the DMP by one dmp.dt
     const double dt = model_.trajectory.dmp.dt;
-    plan_lead_ = std::max(plan_lead_ + dt - (in.time - last_time_), -dt);
+    const double gap = in.time - last_time_;
+    plan_lead_ = std::max(plan_lead_ + dt - (1.0 + PlannerOptions::kPlanClockTolerance) * gap, -dt);
     if (plan_lead_ > options_.max_plan_lead * dt) {
       Fail(PlannerState::kFault, PlannerReason::kStepsTooFast);
       return out_;

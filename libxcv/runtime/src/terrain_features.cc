@@ -173,6 +173,7 @@ bool TerrainFeatureParams::IsValid(std::string* why) const {
   if (max_lm_iterations < 1 || max_lm_iterations > 1000) {
     return fail("terrain_features.max_lm_iterations: must be in [1, 1000]");
   }
+  static_assert(kMaxLmTrials == 100000, "the message names the bound");
   if (max_lm_trials < 1 || max_lm_trials > kMaxLmTrials) {
     return fail("terrain_features.max_lm_trials: must be in [1, 100000]");
   }

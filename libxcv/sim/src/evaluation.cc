@@ -312,8 +312,10 @@ bool EvalOptions::IsValid(std::string* why) const {
     if (why != nullptr) *why = m;
     return false;
   };
-  if (!(hold_time >= 0.0 && hold_time <= kMaxHoldTime))
+  static_assert(kMaxHoldTime == 60.0, "the message names the bound");
+  if (!(hold_time >= 0.0 && hold_time <= kMaxHoldTime)) {
     return fail("hold_time: must be in [0, 60] s");
+  }
   if (!(max_dig_time > 0.0 && max_dig_time <= 600.0)) {
     return fail("max_dig_time: must be in (0, 600] s");
   }

@@ -20,7 +20,7 @@
 //
 // State machine:
 //   kIdle --Begin ok--> kDigging --tau elapsed--> kDone
-//   kDigging --bad sensor input / unreachable--> kFault (hold the last target)
+//   kDigging --bad sensor input / steps_too_fast / unreachable--> kFault (hold the last target)
 //   kDigging --F > retreat_factor F_th--> kRetreat (tooth target: the measured tooth moved by
 //                                         retreat_lift along the observed force, the way the
 //                                         ground pushes the bucket; held; the measured
@@ -64,10 +64,11 @@ enum class PlannerReason {
   kScanUnusable,        ///< Begin: no task parameters from the scan
   kStartUnreachable,    ///< Begin: p0(T) has no inverse in the limits with any bucket angle
                         ///< near the first one (NearestReachablePhi)
-  kPlanFailed,          ///< Begin: the nominal rollout failed
+  kPlanFailed,          ///< Begin: the nominal rollout failed, or F_th(T) is not finite and > 0
   kNotFinite,           ///< a sensor value is NaN or infinite
   kTimeWentBackwards,   ///< sensor time not after the previous sample's
-  kStaleInput,          ///< sensor time more than max_sensor_age after the previous sample
+  kStaleInput,          ///< sensor time more than max_sensor_age (or the observer's max_dt)
+                        ///< after the previous sample
   kAngleOutOfRange,     ///< a relative joint angle outside the limits (+ angle_margin)
   kPressureOutOfRange,  ///< a pressure outside the observer's plausible range
   kObserverFault,       ///< the observer rejected the sample otherwise (singular Jacobian)
@@ -77,8 +78,9 @@ enum class PlannerReason {
   /// their codes keep their values)
   kRateOutOfRange,
   /// while digging, the plan ran more than PlannerOptions::max_plan_lead DMP steps ahead of
-  /// the sensor clock: the caller steps faster than the plan's period, which would run the dig
-  /// faster than planned (each Step advances the DMP by one dmp.dt)
+  /// the sensor clock (PlannerOptions::kPlanClockTolerance allowed): the caller steps faster
+  /// than the plan's period, which would run the dig faster than planned (each Step advances
+  /// the DMP by one dmp.dt)
   kStepsTooFast,
   /// Begin: PlannerOptions (options() may be changed after Init) fail PlannerOptions::Error or
   /// BucketAngleOptions::IsValid
@@ -132,13 +134,17 @@ struct PlannerOptions {
   double max_joint_rate = 5.0;
   /// Step advances the DMP by one dmp.dt whatever time has passed: a caller that steps at 1 kHz
   /// on a 10 ms plan would dig ten times faster than planned. While digging, the planner keeps
-  /// the plan's lead on the sensor clock, lead += dmp.dt - (time since the previous sample),
-  /// never below -1 step (late or lost samples do not buy credit for early ones), and faults
-  /// with kStepsTooFast once it exceeds this many DMP steps [-]. 2 passes the shipped logs'
-  /// jittered time stamps (samples 3.7-30 ms apart; their largest lead, from any sample, is
-  /// 0.64 steps) and
-  /// stops a 1 kHz caller at its third step. >= 1 (Init refuses less); infinity: no check.
+  /// the plan's lead on the sensor clock allowing kPlanClockTolerance, lead += dmp.dt - (1 +
+  /// kPlanClockTolerance) x (time since the previous sample), never below -1 step (late or
+  /// lost samples do not buy credit for early ones), and faults with kStepsTooFast once it
+  /// exceeds this many DMP steps [-]. 2 passes the shipped logs' jittered time stamps (samples
+  /// 3.7-30 ms apart; their largest lead, from any sample and without the tolerance, is 0.64
+  /// steps) and a loop paced by a 1024 Hz tick (9.77 ms), and stops a 1 kHz caller at its third
+  /// step and one 15 % fast (8.5 ms) at its 31st. >= 1 (Init refuses less); infinity: no check.
   double max_plan_lead = 2.0;
+  /// A caller's period may be this much shorter than dmp.dt for good (a clock or tick that is
+  /// not quite the plan's; the dig is then that much faster) [-].
+  static constexpr double kPlanClockTolerance = 0.1;
   /// Retreat: the tooth target is the measured tooth moved this far along the observed force on
   /// it, the way the ground pushes the bucket (along the terrain's upward normal if that force
   /// is zero) [m]. If no bucket angle reaches that point, the measured pose is held instead.
@@ -160,8 +166,9 @@ struct PlannerOptions {
   BucketAngleOptions bucket;
 
   /// What is wrong with the numbers above ("max_plan_lead must be >= 1 DMP step"), nullptr if
-  /// nothing. Init refuses such options; Begin, which reads them for the dig, faults with
-  /// kInvalidOptions. noexcept, no allocation.
+  /// nothing. Init refuses such options and Begin faults with kInvalidOptions; Step reads them
+  /// live and does not check them again: change options() between digs. noexcept, no
+  /// allocation.
   const char* Error() const noexcept;
 };
 
@@ -207,7 +214,8 @@ class Planner {
   /// Back to kIdle (the last target is kept in output()).
   void Reset() noexcept;
 
-  /// The model of the last successful Init (a copy). output(), state(), options() and model()
+  /// The model of the last Init past its option checks (a copy; a later step of that Init may
+  /// have failed: ready only after a successful one). output(), state(), options() and model()
   /// may be called at any time; the accessors from task() on read the parts Init builds and
   /// need one Init to have succeeded (before it, nominal(), profile(), observer() and
   /// kinematics() dereference null).
