@@ -10,6 +10,8 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "xcv/json_io.h"
+
 #include "temporary_file.h"
 #include "text_util.h"
 
@@ -180,7 +182,7 @@ Status WriteNewFile(const std::string& name, const std::function<Status(hid_t)>&
 
 Status WriteFileAtomically(const std::string& path, const std::function<Status(hid_t)>& fill,
                            bool track_root_order) {
-  const std::string tmp = path + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
+  const std::string tmp = TemporaryFileName(path);
   const ScopedTemporaryFile interruptible(tmp);  // removed on SIGINT / SIGTERM / SIGHUP
   Status status;
   {

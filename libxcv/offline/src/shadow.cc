@@ -163,7 +163,8 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
   for (std::size_t k = 0; k + 1 < cycle.size(); ++k) dts[k] = cycle.time[k + 1] - cycle.time[k];
   s.sample_period = Median(&dts);
   const double step = planner->model().trajectory.dmp.dt;
-  if (!(std::abs(s.sample_period - step) <= 0.1 * step)) {
+  // Off by more than the planner's clock tolerance (faster by more ends in steps_too_fast).
+  if (!(std::abs(s.sample_period - step) <= PlannerOptions::kPlanClockTolerance * step)) {
     s.warning = Format(
         "logged every %.4g s, the planner steps every %.4g s: its plan runs %.2fx as fast as the "
         "log's time (the machine is to call Step every %.4g s; a log more than 10 %% faster "

@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <system_error>
 
-#include <unistd.h>
+#include "xcv/json_io.h"
 
 #include "text_util.h"
 
@@ -28,7 +28,7 @@ Status PrepareOutputFile(const std::string& path) {
   if (fs::is_directory(path, ec)) {
     return Status::Error(StatusCode::kIoError, path + ": is a directory, not a file to write");
   }
-  const std::string probe = path + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
+  const std::string probe = TemporaryFileName(path);
   std::FILE* f = std::fopen(probe.c_str(), "wb");
   if (f == nullptr) {
     const int err = errno;

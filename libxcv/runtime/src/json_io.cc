@@ -72,23 +72,27 @@ Status WriteTemporary(const std::string& tmp, const std::string& content) {
 
 }  // namespace
 
+std::string TemporaryFileName(const std::string& path) {
+  return path + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
+}
+
 Status WriteFileAtomic(const std::string& path, const std::string& content) {
   return WriteFilesAtomic({{path, content}});
 }
 
 Status WriteFilesAtomic(const std::vector<FileContent>& files) {
-  const std::string suffix = ".tmp." + std::to_string(static_cast<long long>(::getpid()));
   std::vector<std::string> tmps;
   const auto remove_from = [&tmps](std::size_t first) {
     for (std::size_t i = first; i < tmps.size(); ++i) std::remove(tmps[i].c_str());
   };
   for (const FileContent& file : files) {
-    const Status st = WriteTemporary(file.first + suffix, file.second);
+    const std::string tmp = TemporaryFileName(file.first);
+    const Status st = WriteTemporary(tmp, file.second);
     if (!st.ok()) {
       remove_from(0);
       return st;
     }
-    tmps.push_back(file.first + suffix);
+    tmps.push_back(tmp);
   }
   for (std::size_t i = 0; i < files.size(); ++i) {
     if (std::rename(tmps[i].c_str(), files[i].first.c_str()) != 0) {

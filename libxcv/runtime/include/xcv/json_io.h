@@ -34,6 +34,9 @@ Status ReadTextFile(const std::string& path, std::string* out,
 /// reader sees either the old file or the complete new one, never a half-written file.
 Status WriteFileAtomic(const std::string& path, const std::string& content);
 
+/// The temporary file the atomic writers fill before the rename: "<path>.tmp.<pid>".
+std::string TemporaryFileName(const std::string& path);
+
 /// A file to write: (path, content).
 using FileContent = std::pair<std::string, std::string>;
 
