@@ -97,7 +97,7 @@ TEST(Shadow, ShippedDigsBeginAtTheEntryRunTheirPlanAndSeeTheTrueForce) {
       EXPECT_TRUE(s.task_in_range);
       // The entry, by brute force on the planner's ground of this scan (the planner still holds
       // it: the bucket schedule does not carve).
-      const TerrainProfile& ground = ShippedPlanner().profile();
+      const TerrainProfile& ground = *ShippedPlanner().profile();
       int entry = -1;
       for (std::size_t k = 0; k < c.size() && entry < 0; ++k) {
         const Vec3 q = kin.Forward(c.joint_angle.row(static_cast<Eigen::Index>(k)).transpose());

@@ -137,17 +137,17 @@ TEST_F(PlannerTest, BeginPlansFromTheScan) {
   // p0(T), put on the scanned surface.
   const Vec2 p0 = tm.start_model.Predict(planner_.task());
   EXPECT_EQ(planner_.start().x(), p0.x());
-  EXPECT_EQ(planner_.start().y(), planner_.profile().Height(p0.x()));
-  EXPECT_EQ(planner_.nominal().steps, tm.dmp.NominalSteps());
+  EXPECT_EQ(planner_.start().y(), planner_.profile()->Height(p0.x()));
+  EXPECT_EQ(planner_.nominal()->steps, tm.dmp.NominalSteps());
   // The start pose puts the tooth on the start point.
-  const Vec3 q = planner_.kinematics().Forward(planner_.start_pose());
+  const Vec3 q = planner_.kinematics()->Forward(planner_.start_pose());
   EXPECT_LT((q.head<2>() - planner_.start()).norm(), 1e-9);
   EXPECT_GT(planner_.output().f_threshold, 0.0);
 }
 
 TEST_F(PlannerTest, WithoutModulationItCommandsTheNominalPlan) {
   ASSERT_EQ(Begin(0), PlannerState::kDigging);
-  const NominalPlan& plan = planner_.nominal();
+  const NominalPlan& plan = *planner_.nominal();
   const Vec3 big_force(0.7e5, 0.2e5, 0.0);  // above the threshold, below retreat
   int k = 1;
   Vec3 last = planner_.output().theta_target;
@@ -161,7 +161,7 @@ TEST_F(PlannerTest, WithoutModulationItCommandsTheNominalPlan) {
     ASSERT_LT((out.theta_d_target - rate).norm(), 1e-9) << k;
     last = out.theta_target;
     // The joint target reaches the tooth target.
-    const Vec3 q = planner_.kinematics().Forward(out.theta_target);
+    const Vec3 q = planner_.kinematics()->Forward(out.theta_target);
     ASSERT_LT((q.head<2>() - out.tip_target).norm(), 1e-9) << k;
     if (out.state == PlannerState::kDone) break;
   }
@@ -185,7 +185,7 @@ TEST_F(PlannerTest, ExcessForceMakesTheDigShallower) {
   model.trajectory.dmp.c2 = 0.0;
   ASSERT_TRUE(planner_.Init(model).ok());
   ASSERT_EQ(Begin(1), PlannerState::kDigging);
-  const NominalPlan& plan = planner_.nominal();
+  const NominalPlan& plan = *planner_.nominal();
   const double fth = planner_.output().f_threshold * kForceScale;
   const Vec3 force(1.3 * fth, 0.0, 0.0);  // 1.3 x threshold, resisting the drag
   const Vec2 normal(-std::sin(planner_.task().slope), std::cos(planner_.task().slope));
@@ -223,7 +223,7 @@ TEST_F(PlannerTest, ForceBlendTurnsTheModulationTowardTheObservedForce) {
     model.planner.force_blend = blend;
     ASSERT_TRUE(planner_.Init(model).ok());
     ASSERT_EQ(Begin(1), PlannerState::kDigging);
-    const NominalPlan& plan = planner_.nominal();
+    const NominalPlan& plan = *planner_.nominal();
     const double fth = planner_.output().f_threshold * kForceScale;
     const Vec2 force = 1.3 * fth * f_hat;
     Vec2 offset = Vec2::Zero();
@@ -264,7 +264,7 @@ TEST_F(PlannerTest, RecoveryReturnsTheDigToItsPlanAfterTheForceFalls) {
     if (recover == 2) {
       ASSERT_FALSE(planner_.task_in_range());
     }
-    const NominalPlan& plan = planner_.nominal();
+    const NominalPlan& plan = *planner_.nominal();
     const double fth = planner_.output().f_threshold * kForceScale;
     for (int k = 1; k <= 250; ++k) {
       const double f = k <= 50 ? 1.3 * fth : 0.0;
@@ -317,7 +317,7 @@ TEST_F(PlannerTest, TrackingReliefKeepsTheTargetAtAStalledTooth) {
     }
     // Below the onset (0.8 x threshold): the nominal plan, relief or not.
     ASSERT_EQ(Begin(1), PlannerState::kDigging);
-    const NominalPlan& plan = planner_.nominal();
+    const NominalPlan& plan = *planner_.nominal();
     for (int k = 1; k <= 300; ++k) {
       const PlannerOutput& out = StepWith(k, Vec3(0.8 * fth, 0.0, 0.0));
       ASSERT_LT((out.tip_target - plan.position[static_cast<std::size_t>(k)]).norm(), 1e-9) << k;
@@ -406,13 +406,13 @@ TEST_F(PlannerTest, ForceFarAboveTheThresholdRetreats) {
   ASSERT_EQ(st, PlannerState::kRetreat);
   EXPECT_EQ(planner_.output().reason, PlannerReason::kForceLimit);
   EXPECT_EQ(planner_.output().theta_d_target, Vec3::Zero());  // the retreat target is held
-  const Vec2 tooth = planner_.kinematics().Forward(pose_).head<2>();
+  const Vec2 tooth = planner_.kinematics()->Forward(pose_).head<2>();
   const Vec2 expected = tooth + planner_.options().retreat_lift * dir;
   EXPECT_LT((planner_.output().tip_target - expected).norm(),
             planner_.options().retreat_lift * std::sin(5.0 * kPi / 180.0))
       << planner_.output().tip_target.transpose() << " vs " << expected.transpose();
   // The joint target reaches it.
-  const Vec3 q = planner_.kinematics().Forward(planner_.output().theta_target);
+  const Vec3 q = planner_.kinematics()->Forward(planner_.output().theta_target);
   EXPECT_LT((q.head<2>() - planner_.output().tip_target).norm(), 1e-9);
   // Latched: a calm sample does not resume digging.
   EXPECT_EQ(StepWith(k + 1, Vec3::Zero()).state, PlannerState::kRetreat);
@@ -519,6 +519,11 @@ TEST_F(PlannerTest, DefinedBehaviourOutsideADig) {
   PlannerInput now = Sensors(ExampleModel(), 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
   EXPECT_EQ(fresh.Begin(FlatScan(), now), PlannerState::kFault);
   EXPECT_EQ(fresh.output().reason, PlannerReason::kNotInitialised);
+  // The parts Init builds are null before it (the references dereferenced null).
+  EXPECT_EQ(fresh.nominal(), nullptr);
+  EXPECT_EQ(fresh.profile(), nullptr);
+  EXPECT_EQ(fresh.observer(), nullptr);
+  EXPECT_EQ(fresh.kinematics(), nullptr);
   Planner idle;  // Step before any Init says so (it said not_digging)
   EXPECT_EQ(idle.Step(now).reason, PlannerReason::kNotInitialised);
   EXPECT_EQ(idle.state(), PlannerState::kIdle);
@@ -551,9 +556,18 @@ TEST_F(PlannerTest, InitDuringADigEndsIt) {
   EXPECT_EQ(out.theta_d_target, Vec3::Zero());
   EXPECT_EQ(Begin(1), PlannerState::kFault);
   EXPECT_EQ(planner_.output().reason, PlannerReason::kNotInitialised);
+  // Half-replaced parts are not handed out either.
+  EXPECT_EQ(planner_.nominal(), nullptr);
+  EXPECT_EQ(planner_.profile(), nullptr);
+  EXPECT_EQ(planner_.observer(), nullptr);
+  EXPECT_EQ(planner_.kinematics(), nullptr);
   // A successful Init: a fresh planner, idle until the next Begin.
   ASSERT_TRUE(planner_.Init(ExampleModel()).ok());
   EXPECT_EQ(planner_.state(), PlannerState::kIdle);
+  EXPECT_NE(planner_.nominal(), nullptr);
+  EXPECT_NE(planner_.profile(), nullptr);
+  EXPECT_NE(planner_.observer(), nullptr);
+  EXPECT_NE(planner_.kinematics(), nullptr);
   EXPECT_EQ(Begin(1), PlannerState::kDigging);
 }
 
@@ -597,9 +611,9 @@ TEST_F(PlannerTest, AnUnreachableRetreatHoldsTheMeasuredPose) {
   while (k < 300 && StepWith(k, Vec3(0.0, 3.0 * fth, 0.0)).state == PlannerState::kDigging) ++k;
   ASSERT_EQ(planner_.state(), PlannerState::kRetreat);
   EXPECT_EQ(planner_.output().reason, PlannerReason::kForceLimit);
-  const Vec3 tooth = planner_.kinematics().Forward(pose_);
+  const Vec3 tooth = planner_.kinematics()->Forward(pose_);
   EXPECT_LT((planner_.output().tip_target - tooth.head<2>()).norm(), 1e-9);
-  const Vec3 q = planner_.kinematics().Forward(planner_.output().theta_target);
+  const Vec3 q = planner_.kinematics()->Forward(planner_.output().theta_target);
   EXPECT_LT((q - tooth).norm(), 1e-9);
   EXPECT_NEAR(planner_.output().phi, tooth.z(), 1e-12);
   EXPECT_EQ(planner_.output().bucket, BucketAngleStatus::kNoReachableAngle);
@@ -685,11 +699,11 @@ TEST(PlannerModel, UsesTheModelsObserverDiscretisationAndDigTask) {
   ASSERT_TRUE(ComputeTestVectors(&m).ok());
   Planner p;
   ASSERT_TRUE(p.Init(m).ok());
-  EXPECT_EQ(p.observer().options().discretisation, ObserverDiscretisation::kPeriodMean);
-  EXPECT_EQ(p.observer().options().gain, m.observer.gain);
+  EXPECT_EQ(p.observer()->options().discretisation, ObserverDiscretisation::kPeriodMean);
+  EXPECT_EQ(p.observer()->options().gain, m.observer.gain);
   Planner tustin;
   ASSERT_TRUE(tustin.Init(ExampleModel()).ok());
-  EXPECT_EQ(tustin.observer().options().discretisation, ObserverDiscretisation::kTustin);
+  EXPECT_EQ(tustin.observer()->options().discretisation, ObserverDiscretisation::kTustin);
 
   const PlannerInput now = Sensors(ExampleModel(), 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
   ASSERT_EQ(tustin.Begin(FlatScan(), now, 0), PlannerState::kDigging);
@@ -747,14 +761,14 @@ TEST(PlannerStart, OnTheScannedSurface) {
       EXPECT_EQ(planner.start().x(), p0.x());
       if (on_surface) {
         EXPECT_NEAR(planner.start().y(), ground, 0.03) << lift;
-        EXPECT_EQ(planner.start().y(), planner.profile().Height(p0.x()));
+        EXPECT_EQ(planner.start().y(), planner.profile()->Height(p0.x()));
       } else {
         EXPECT_EQ(planner.start().y(), p0.y()) << lift;
       }
       // The case is the one it claims.
       EXPECT_TRUE(lift > 0.0 ? p0.y() > ground + 0.3 : p0.y() < ground - 0.05) << p0.y();
       // The plan starts where the planner starts.
-      EXPECT_LT((planner.nominal().position[0] - planner.start()).norm(), 1e-12);
+      EXPECT_LT((planner.nominal()->position[0] - planner.start()).norm(), 1e-12);
     }
   }
 }
@@ -839,10 +853,10 @@ TEST(PlannerCut, MinCutAreaDeepensAPlanThatCutsLess) {
   Planner plain;
   ASSERT_TRUE(plain.Init(model).ok());
   ASSERT_EQ(plain.Begin(FlatScan(), now, 0), PlannerState::kDigging);
-  const NominalPlan& base = plain.nominal();
+  const NominalPlan& base = *plain.nominal();
   const auto points = static_cast<std::size_t>(base.steps) + 1;
   const double a0 = plain.plan_cut_area();
-  EXPECT_EQ(a0, CutArea(plain.profile(), base.position.data(), points));
+  EXPECT_EQ(a0, CutArea(*plain.profile(), base.position.data(), points));
   ASSERT_GT(a0, 0.2);  // the example's plan digs into the flat scan
   EXPECT_EQ(plain.plan_deepening(), 0.0);
   int below = 0;  // points of the deepened part of the plan below the ground
@@ -853,8 +867,8 @@ TEST(PlannerCut, MinCutAreaDeepensAPlanThatCutsLess) {
     ASSERT_EQ(p.Begin(FlatScan(), now, 0), PlannerState::kDigging);
     EXPECT_EQ(p.plan_cut_area(), a0);
     const double deepening = p.plan_deepening();
-    const NominalPlan& plan = p.nominal();
-    const double cut = CutArea(plain.profile(), plan.position.data(), points);
+    const NominalPlan& plan = *p.nominal();
+    const double cut = CutArea(*plain.profile(), plan.position.data(), points);
     if (factor < 1.0) {
       EXPECT_EQ(deepening, 0.0);
     } else if (factor == 1.2) {  // reachable: the preview cuts the minimum
@@ -872,8 +886,8 @@ TEST(PlannerCut, MinCutAreaDeepensAPlanThatCutsLess) {
     steep.options().min_cut_depth_factor = 3.0;
     ASSERT_TRUE(steep.Init(model).ok());
     ASSERT_EQ(steep.Begin(FlatScan(), now, 0), PlannerState::kDigging);
-    const NominalPlan& steep_plan = steep.nominal();
-    const double steep_cut = CutArea(plain.profile(), steep_plan.position.data(), points);
+    const NominalPlan& steep_plan = *steep.nominal();
+    const double steep_cut = CutArea(*plain.profile(), steep_plan.position.data(), points);
     EXPECT_GE(steep_cut, cut - 1e-4 * a0);
     EXPECT_LE(steep.plan_deepening(), deepening + 1e-6);
     int shallow = 0;  // deepened points where the factor changes the drop (the check can fail)
@@ -881,7 +895,7 @@ TEST(PlannerCut, MinCutAreaDeepensAPlanThatCutsLess) {
       const Vec2& q = base.position[k];
       const double u = static_cast<double>(k) / base.steps;
       const double ramp = std::clamp((u - 0.2) / 0.15, 0.0, 1.0);
-      const double h = plain.profile().Height(q.x());
+      const double h = plain.profile()->Height(q.x());
       const double y = h > q.y() ? q.y() - ramp * std::min(deepening, h - q.y()) : q.y();
       const double d3 = steep.plan_deepening();
       const double y3 = h > q.y() ? q.y() - ramp * std::min(d3, 3.0 * (h - q.y())) : q.y();
@@ -944,9 +958,9 @@ TEST(PlannerSchedule, CommandsTheModelsBucketScheduleUnlessTheRuleIsAsked) {
     ASSERT_EQ(planner.Begin(FlatScan(), now, 0), PlannerState::kDigging);
     EXPECT_EQ(planner.bucket_scheduled(), !rule);
     const BucketSchedule& b = model.trajectory.bucket_schedule;
-    const Kinematics& kin = planner.kinematics();
+    const Kinematics& kin = *planner.kinematics();
     const TaskParams t = planner.task();
-    const int n = planner.nominal().steps;
+    const int n = planner.nominal()->steps;
     auto attitude_error = [&](const Vec3& theta, int k) {
       const double rel = kin.Forward(theta).z() - theta.y();
       return std::abs(std::remainder(rel - b.Predict(static_cast<double>(k) / n, t), 2.0 * kPi));
@@ -958,7 +972,7 @@ TEST(PlannerSchedule, CommandsTheModelsBucketScheduleUnlessTheRuleIsAsked) {
       const PlannerOutput& out = planner.Step(Sensors(model, 0.01 * k, pose, Vec3::Zero()));
       ASSERT_NE(out.state, PlannerState::kFault) << PlannerReasonName(out.reason) << " at " << k;
       ASSERT_LT((kin.Forward(out.theta_target).head<2>() - out.tip_target).norm(), 1e-9) << k;
-      ASSERT_LT((out.tip_target - planner.nominal().position[static_cast<std::size_t>(k)]).norm(),
+      ASSERT_LT((out.tip_target - planner.nominal()->position[static_cast<std::size_t>(k)]).norm(),
                 1e-9);
       if (out.bucket == BucketAngleStatus::kOk) {
         worst = std::max(worst, attitude_error(out.theta_target, k));
@@ -989,8 +1003,8 @@ TEST(PlannerSchedule, ASlowerDigTracesTheSamePath) {
   const PlannerInput now = Sensors(fast, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
   ASSERT_EQ(a.Begin(FlatScan(), now, 0), PlannerState::kDigging);
   ASSERT_EQ(b.Begin(FlatScan(), now, 0), PlannerState::kDigging);
-  ASSERT_EQ(a.nominal().steps, 800);
-  ASSERT_EQ(b.nominal().steps, 1200);
+  ASSERT_EQ(a.nominal()->steps, 800);
+  ASSERT_EQ(b.nominal()->steps, 1200);
   EXPECT_GT(a.plan_deepening(), 0.0);
   EXPECT_NEAR(b.plan_deepening(), a.plan_deepening(), 1e-3);
   double worst = 0.0;
@@ -998,9 +1012,9 @@ TEST(PlannerSchedule, ASlowerDigTracesTheSamePath) {
     const double q = 800.0 * k / 1200.0;  // the same progress on the fast plan
     const auto i = static_cast<std::size_t>(std::min(799.0, std::floor(q)));
     const Vec2 p =
-        a.nominal().position[i] +
-        (q - static_cast<double>(i)) * (a.nominal().position[i + 1] - a.nominal().position[i]);
-    worst = std::max(worst, (b.nominal().position[static_cast<std::size_t>(k)] - p).norm());
+        a.nominal()->position[i] +
+        (q - static_cast<double>(i)) * (a.nominal()->position[i + 1] - a.nominal()->position[i]);
+    worst = std::max(worst, (b.nominal()->position[static_cast<std::size_t>(k)] - p).norm());
   }
   EXPECT_LT(worst, 5e-3);
   EXPECT_GT(worst, 0.0);  // two discretisations, not one plan
@@ -1066,7 +1080,7 @@ TEST(PlannerRobustness, RandomisedInputsKeepEveryOutputDefined) {
     const Model* model = &variant;
     Planner planner;
     ASSERT_TRUE(planner.Init(*model).ok());
-    const Kinematics& kin = planner.kinematics();
+    const Kinematics& kin = *planner.kinematics();
     const JointLimits& lim = model->machine.joint_limits;
     const JointRange ranges[3] = {lim.boom, lim.arm, lim.bucket};
     bool targets_set = false;

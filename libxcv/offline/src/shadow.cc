@@ -172,7 +172,7 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
         s.sample_period, step, step / s.sample_period, step);
   }
   const int modulation = options.modulation ? 1 : 0;
-  const Kinematics& kin = planner->kinematics();
+  const Kinematics& kin = *planner->kinematics();
   // The logged tooth of every sample (forward kinematics), once.
   LogMatrixX2 teeth(n, 2);
   for (Eigen::Index k = 0; k < n; ++k) {
@@ -207,7 +207,7 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
   }
   if (first == PlannerState::kDigging) {
     // The first sample whose tooth is at or below the ground (+ entry_height).
-    const TerrainProfile& ground = planner->profile();
+    const TerrainProfile& ground = *planner->profile();
     const auto below = [&](std::size_t k) {
       const Vec2 tooth = tooth_at(k);
       return tooth.y() <= ground.Height(tooth.x()) + options.entry_height;  // NaN: false
@@ -244,7 +244,7 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
   const auto rows = static_cast<Eigen::Index>(cycle.size() - entry);
   s.tip_target.resize(rows, 2);
   s.plan.resize(rows, 2);
-  const NominalPlan& plan = planner->nominal();
+  const NominalPlan& plan = *planner->nominal();
   Record(o, plan, s.begin_time, 0, &s);
 
   const bool truth = cycle.truth.soil_force.rows() == static_cast<Eigen::Index>(cycle.size());

@@ -534,11 +534,11 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     r.depth = planner->task().depth;
     r.in_range = planner->task_in_range();
     r.plan_cut_area = planner->plan_cut_area();
-    for (double x : r.profile_x) r.profile_scanned.push_back(planner->profile().Height(x));
+    for (double x : r.profile_x) r.profile_scanned.push_back(planner->profile()->Height(x));
     r.plan_deepening = planner->plan_deepening();
     r.start = planner->start();
     r.f_threshold = o0.f_threshold;
-    const NominalPlan& plan = planner->nominal();
+    const NominalPlan& plan = *planner->nominal();
     for (int i = 0; i <= plan.steps; ++i) {
       r.nominal_x.push_back(plan.position[static_cast<std::size_t>(i)].x());
       r.nominal_y.push_back(plan.position[static_cast<std::size_t>(i)].y());
@@ -624,9 +624,9 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
           r.retreat = o.state == PlannerState::kRetreat;
         }
       } else {
-        if (planner->observer().started()) {
+        if (planner->observer()->started()) {
           (taring ? empty : weigher)
-              .Add(planner->observer().output(), sim->readings().theta, sim->readings().theta_dot);
+              .Add(planner->observer()->output(), sim->readings().theta, sim->readings().theta_dot);
         }
         hold_left -= dt;
         if (hold_left <= 1e-9) {

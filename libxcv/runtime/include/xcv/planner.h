@@ -217,8 +217,8 @@ class Planner {
   /// The model of the last Init past its option checks (a copy; a later step of that Init may
   /// have failed: ready only after a successful one). output(), state(), options() and model()
   /// may be called at any time; the accessors from task() on read the parts Init builds and
-  /// need one Init to have succeeded (before it, nominal(), profile(), observer() and
-  /// kinematics() dereference null).
+  /// mean something after one Init has succeeded: nominal(), profile(), observer() and
+  /// kinematics() return null until then (and after a failed Init).
   const Model& model() const noexcept { return model_; }
   PlannerOptions& options() noexcept { return options_; }
   const PlannerOutput& output() const noexcept { return out_; }
@@ -230,16 +230,16 @@ class Planner {
   bool task_in_range() const noexcept { return in_range_; }
   const Vec2& start() const noexcept { return start_; }
   const Vec3& start_pose() const noexcept { return start_pose_; }
-  const NominalPlan& nominal() const noexcept { return *plan_; }
+  const NominalPlan* nominal() const noexcept { return ready_ ? plan_.get() : nullptr; }
   /// The scan's trench profile; carved along the dig only when the bucket angle is the rule's.
-  const TerrainProfile& profile() const noexcept { return *profile_; }
+  const TerrainProfile* profile() const noexcept { return ready_ ? profile_.get() : nullptr; }
   /// The network's plan's cut of the scanned ground [m^2] (CutArea) and the offset [m] by which
   /// the plan was deepened below it for planner.min_cut_area (0: not deepened; nominal()'s
   /// positions and the targets include it, its velocities are the undeepened plan's).
   double plan_cut_area() const noexcept { return cut_area_; }
   double plan_deepening() const noexcept { return deepen_; }
-  const MomentumObserver& observer() const noexcept { return *observer_; }
-  const Kinematics& kinematics() const noexcept { return *kin_; }
+  const MomentumObserver* observer() const noexcept { return ready_ ? observer_.get() : nullptr; }
+  const Kinematics* kinematics() const noexcept { return ready_ ? kin_.get() : nullptr; }
   bool modulation() const noexcept { return modulation_; }
   /// Whether this dig's bucket angle follows the model's bucket schedule (else the rule).
   bool bucket_scheduled() const noexcept { return scheduled_; }
