@@ -791,6 +791,32 @@ TEST(PayloadWeigher, WeighsTheSoilFromTheSteadyStateForce) {
   }
   EXPECT_NEAR(small.mass(), 400.0, 1e-9);
   EXPECT_NEAR(small.spread(), 100.0, 1e-9);
+  // Absurd but finite forces are refused: three samples of 1e308 N summed to inf (mass inf,
+  // spread NaN) in a window reported ready.
+  for (double f : {1e308, -1e308, 2.0 * PayloadWeigher::kMaxSampleForce}) {
+    ObserverOutput huge;
+    huge.f_ext.y() = f;
+    EXPECT_EQ(small.Add(huge, Vec3::Zero(), Vec3::Zero()), PayloadStatus::kNotFinite) << f;
+    huge.f_ext = Vec3(f, 0.0, 0.0);
+    EXPECT_EQ(small.Add(huge, Vec3::Zero(), Vec3::Zero()), PayloadStatus::kNotFinite) << f;
+  }
+  EXPECT_NEAR(small.mass(), 400.0, 1e-9);  // the window is what it was
+  ObserverOutput at_bound;
+  at_bound.f_ext.y() = -PayloadWeigher::kMaxSampleForce;
+  EXPECT_EQ(small.Add(at_bound, Vec3::Zero(), Vec3::Zero()), PayloadStatus::kOk);
+  // A tare that is not finite, or beyond the bound, never weighs (a NaN tare_.y read ready
+  // with a NaN mass).
+  for (const Vec2& bad : {Vec2(0.0, std::nan("")), Vec2(std::nan(""), 0.0), Vec2(0.0, 1e300)}) {
+    PayloadWeigher tared(3, 0.02);
+    for (double m : masses) {
+      o.f_ext.y() = -m * kGravity;
+      tared.Add(o, Vec3::Zero(), Vec3::Zero());
+    }
+    ASSERT_TRUE(tared.ready());
+    tared.SetTare(bad, Vec3::Zero());
+    EXPECT_FALSE(tared.tare_matches()) << bad.transpose();
+    EXPECT_FALSE(tared.ready()) << bad.transpose();
+  }
 }
 
 // PayloadWeigher::SetTare: the same soil as above, the actuation torque read through a torque

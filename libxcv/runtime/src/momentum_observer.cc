@@ -10,6 +10,11 @@ namespace {
 constexpr double kMinJacobianDet = 1e-6;
 
 bool Finite(const Vec3& v) noexcept { return v.allFinite(); }
+// The weigher's bound on a force sample or a tare, written so that NaN fails too.
+bool InForceRange(const Vec2& f) noexcept {
+  return std::abs(f.x()) <= PayloadWeigher::kMaxSampleForce &&
+         std::abs(f.y()) <= PayloadWeigher::kMaxSampleForce;
+}
 
 }  // namespace
 
@@ -271,7 +276,7 @@ void PayloadWeigher::Clear() noexcept {
 PayloadStatus PayloadWeigher::Add(const ObserverOutput& out, const Vec3& theta,
                                   const Vec3& theta_d) noexcept {
   const double m = PayloadMass(out);
-  if (!std::isfinite(m) || !std::isfinite(out.f_ext.x()) || !Finite(theta) || !Finite(theta_d)) {
+  if (!InForceRange(out.f_ext.head<2>()) || !Finite(theta) || !Finite(theta_d)) {
     return PayloadStatus::kNotFinite;
   }
   if (!(theta_d.cwiseAbs().maxCoeff() <= max_rate_)) {  // a NaN bound: moving
@@ -330,7 +335,8 @@ double PayloadWeigher::tare_pose_error() const noexcept {
 }
 
 bool PayloadWeigher::tare_matches() const noexcept {
-  return !has_tare_ || (Finite(tare_pose_) && tare_pose_error() <= max_tare_pose_error_);
+  return !has_tare_ || (InForceRange(tare_) && Finite(tare_pose_) &&
+                        tare_pose_error() <= max_tare_pose_error_);
 }
 
 // Written so that a NaN bound counts as contact (never ready).

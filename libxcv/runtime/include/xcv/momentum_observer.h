@@ -202,7 +202,7 @@ class MomentumObserver {
 enum class PayloadStatus {
   kOk = 0,     ///< sample added; ready() tells whether the window is full
   kMoving,     ///< some |theta_d| > max_rate: the window was emptied
-  kNotFinite,  ///< the sample was ignored
+  kNotFinite,  ///< the sample was ignored: not finite, or a force beyond kMaxSampleForce
 };
 
 /// Soil mass [kg] in the bucket from a steady-state observer output at a held pose (theta_d ~
@@ -226,6 +226,9 @@ inline double PayloadMass(const ObserverOutput& out) noexcept { return -out.f_ex
 class PayloadWeigher {
  public:
   static constexpr int kMaxWindow = 512;
+  /// 1e9 N (100,000 t): no machine's observer reads that; a sample with |f_ext.x| or |f_ext.y|
+  /// beyond it is refused (kNotFinite), so the window's sums and spread cannot overflow.
+  static constexpr double kMaxSampleForce = 1e9;
 
   /// `window` samples (clamped to [1, kMaxWindow]); samples with any |theta_d| above
   /// `max_rate` [rad/s] empty the window (a NaN bound: every sample); a window whose mean
@@ -237,7 +240,7 @@ class PayloadWeigher {
 
   /// 0.05 rad/s. At the held pose the simulated machine's rates (5e-3 rad/s of gyro noise and
   /// the joint loop's micro-motion, 0.014-0.015 rad/s RMS) passed a 0.02 rad/s gate so rarely
-  /// that the 50-sample window filled in 26 of the closed-loop suite's 66 rounds, against 62
+  /// that the 50-sample window filled in 26 of the closed-loop suite's 66 rounds, against 62-63
   /// at 0.05 (0.1 weighs the same; docs/evaluation.md, "Payload"). On a machine the gate has
   /// to sit above its own held-pose rate noise: check with its logs.
   static constexpr double kDefaultMaxRate = 0.05;
@@ -282,7 +285,8 @@ class PayloadWeigher {
   const Vec3& tare_pose() const noexcept { return tare_pose_; }
   /// max_i |mean_pose()_i - tare_pose()_i| [rad]; 0 without a tare or samples.
   double tare_pose_error() const noexcept;
-  /// No tare, or the window within max_tare_pose_error of its pose (a NaN: false).
+  /// No tare, or a tare within kMaxSampleForce and the window within max_tare_pose_error of
+  /// its pose (a NaN: false).
   bool tare_matches() const noexcept;
   /// Mean observed (f_ext.x, f_ext.y) over the window [N], without the tare (0 if empty).
   Vec2 mean_force() const noexcept;
