@@ -16,8 +16,11 @@ function(xcv_add_test name)
   cmake_parse_arguments(PARSE_ARGV 1 arg "" "ONE_PROCESS" "")
   add_executable(${name} ${arg_UNPARSED_ARGUMENTS})
   target_link_libraries(${name} PRIVATE xcv::runtime xcv_test_support GTest::gtest_main xcv_warnings)
-  # The allocation guard's operator new must be linked into the executable itself.
+  # The allocation guard's operator new must be linked into the executable itself, and the C
+  # allocators wrapped (support/alloc_guard_new.cc): Eigen allocates with malloc.
   target_link_libraries(${name} PRIVATE $<TARGET_OBJECTS:xcv_alloc_guard_obj>)
+  target_link_options(${name} PRIVATE
+    LINKER:--wrap=malloc,--wrap=calloc,--wrap=realloc,--wrap=aligned_alloc,--wrap=posix_memalign)
   target_compile_definitions(${name} PRIVATE
     XCV_TEST_DATA_DIR="${XCV_TEST_DATA_DIR}" XCV_SOURCE_DIR="${XCV_SOURCE_DIR}")
   if(arg_ONE_PROCESS)
@@ -74,7 +77,7 @@ xcv_add_lib_test(dig_task_test xcv::sim runtime/dig_task_test.cc)
 xcv_add_lib_test(train_test xcv::offline ONE_PROCESS ShippedTraining offline/train_test.cc)
 # The bucket schedule is checked against the scripted expert's lever settings (xcv/sim/expert.h).
 target_link_libraries(train_test PRIVATE xcv::sim)
-xcv_add_lib_test(planner_test xcv::sim runtime/planner_test.cc)
+xcv_add_lib_test(planner_test xcv::sim runtime/planner_test.cc runtime/noexcept_test.cc)
 xcv_add_test(momentum_observer_test runtime/momentum_observer_test.cc)
 
 # Bucket angle of Sec. III-C (issue 6).

@@ -1023,19 +1023,28 @@ TEST(PlannerSchedule, ASlowerDigTracesTheSamePath) {
 
 // The Sec. III-C rule (the example model has no bucket schedule), the schedule, and the
 // schedule with a deepened plan (planner.min_cut_area far above the plan's cut); all with the
-// tracking relief.
-enum Variant { kRule = 0, kScheduled, kDeepened };
-std::array<Model, 3> PlannerVariants() {
-  std::array<Model, 3> m = {ExampleModel(), ScheduledModel(), ScheduledModel()};
+// tracking relief; and the schedule with the shipped model's force lead, force blend, onset and
+// recovery (the example model's planner section leaves them at the paper's 0 / 1).
+enum Variant { kRule = 0, kScheduled, kDeepened, kShippedPlanner };
+std::array<Model, 4> PlannerVariants() {
+  std::array<Model, 4> m = {ExampleModel(), ScheduledModel(), ScheduledModel(), ScheduledModel()};
   for (Model& model : m) model.planner.tracking_relief = 0.05;
   m[kDeepened].planner.min_cut_area = 10.0;
+  PlannerParams& shipped = m[kShippedPlanner].planner;
+  shipped.force_lead = 0.1;
+  shipped.force_lead_filter = 0.05;
+  shipped.force_blend = 0.5;
+  shipped.modulation_onset = 0.9;
+  shipped.recovery_time = 0.5;
+  shipped.recovery_band = 0.6;
   return m;
 }
 
 TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
-  // Every variant, modulating (the force below is 1.4 x the threshold).
-  const std::array<Model, 3> variants = PlannerVariants();
-  for (int v = kRule; v <= kDeepened; ++v) {
+  // Every variant, modulating (the force below is 1.4 x the threshold for the first 3 s), then
+  // recovering where it can (0.2 x from there on, below the shipped recovery band).
+  const std::array<Model, 4> variants = PlannerVariants();
+  for (int v = kRule; v <= kShippedPlanner; ++v) {
     const Model* model = &variants[static_cast<std::size_t>(v)];
     Planner planner;
     ASSERT_TRUE(planner.Init(*model).ok());
@@ -1047,12 +1056,21 @@ TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
     // honest.
     std::vector<PlannerInput> inputs;
     for (int k = 1; k <= 820; ++k) {
-      inputs.push_back(Sensors(*model, 0.01 * k, pose, Vec3(0.7e5, 0.2e5, 0.0)));
+      const Vec3 soil = k <= 300 ? Vec3(0.7e5, 0.2e5, 0.0) : Vec3(0.1e5, 0.03e5, 0.0);
+      inputs.push_back(Sensors(*model, 0.01 * k, pose, soil));
     }
+    int modulated = 0, recovering = 0;  // steps with a coupling term above / below the band
     testing::AllocationGuard guard;
     planner.Begin(FlatScan(), now, 1);
-    for (const PlannerInput& in : inputs) planner.Step(in);
+    for (const PlannerInput& in : inputs) {
+      const PlannerOutput& out = planner.Step(in);
+      if (out.coupling.norm() > 0.0) {
+        ++(out.f_modulation < 0.6 * out.f_threshold ? recovering : modulated);
+      }
+    }
     EXPECT_EQ(guard.allocations(), 0u);
+    EXPECT_GT(modulated, 50) << v;
+    EXPECT_EQ(recovering > 0, v == kShippedPlanner) << v;  // the recovery term ran, guarded
     EXPECT_EQ(planner.state(), PlannerState::kDone) << PlannerReasonName(planner.output().reason);
     EXPECT_EQ(planner.bucket_scheduled(), v != kRule);
     EXPECT_EQ(planner.plan_deepening() > 0.0, v == kDeepened);
@@ -1070,7 +1088,7 @@ TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
 // limits and the target's tooth is the forward kinematics of the joint targets; kDone, kRetreat and
 // kFault hold their target and state until Begin or Reset; nothing allocates.
 TEST(PlannerRobustness, RandomisedInputsKeepEveryOutputDefined) {
-  const std::array<Model, 3> variants = PlannerVariants();
+  const std::array<Model, 4> variants = PlannerVariants();
   std::mt19937_64 rng(20261222);
   std::uniform_real_distribution<double> unit(0.0, 1.0);
   const auto pick = [&](int n) { return static_cast<int>(unit(rng) * n) % n; };
@@ -1175,10 +1193,14 @@ TEST(PlannerRobustness, RandomisedInputsKeepEveryOutputDefined) {
         ++steps;
         const PlannerOutput& out = planner.output();
         const PlannerState s = out.state;
-        ASSERT_TRUE(s == PlannerState::kIdle || s == PlannerState::kDigging ||
-                    s == PlannerState::kDone || s == PlannerState::kRetreat ||
-                    s == PlannerState::kFault);
+        ASSERT_STRNE(PlannerStateName(s), "unknown");
         ASSERT_STRNE(PlannerReasonName(out.reason), "unknown");
+        if (s == PlannerState::kDigging) {
+          ASSERT_EQ(out.reason, PlannerReason::kNone);
+        }
+        if (s == PlannerState::kFault) {
+          ASSERT_NE(out.reason, PlannerReason::kNone);
+        }
         ASSERT_TRUE(out.theta_target.allFinite() && out.theta_d_target.allFinite() &&
                     out.tip_target.allFinite() && out.coupling.allFinite())
             << "dig " << dig << " step " << k;

@@ -1,4 +1,6 @@
-// AllocationGuard counts global operator new calls made while it is alive on this thread.
+// AllocationGuard counts heap allocations made while it is alive on this thread: every form of
+// global operator new, and malloc / calloc / realloc / aligned_alloc / posix_memalign called from
+// the test's objects or the static xcv libraries (Eigen's dynamic storage; alloc_guard_new.cc).
 // Tests use it to prove that a 100 Hz code path never touches the heap:
 //   xcv::testing::AllocationGuard guard;
 //   dmp.Step(h, c);
@@ -16,14 +18,14 @@ class AllocationGuard {
   AllocationGuard(const AllocationGuard&) = delete;
   AllocationGuard& operator=(const AllocationGuard&) = delete;
 
-  /// Number of operator new calls on this thread since construction.
+  /// Number of allocations on this thread since construction.
   std::size_t allocations() const noexcept;
 
  private:
   std::size_t start_;
 };
 
-/// Total operator new calls on this thread (counted by the replacement operator new).
+/// Total allocations on this thread (counted by alloc_guard_new.cc).
 std::size_t ThreadAllocationCount() noexcept;
 
 }  // namespace xcv::testing
