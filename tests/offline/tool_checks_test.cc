@@ -17,6 +17,7 @@
 #include <thread>
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -93,6 +94,59 @@ TEST(ToolChecks, NonFiniteNumbersNameTheOption) {
   }
 }
 
+// An output path that exists and is not a regular file is refused by every writer before it
+// writes: the rename replaced a FIFO, or a device behind a link ("--report /dev/null" as root
+// replaced /dev/null), with a regular file. Regular files next to them are left as they were.
+TEST_F(ToolChecksTest, OutputsThatAreNotRegularFilesAreRefused) {
+  const std::string fifo = Path("fifo"), null_link = Path("null");
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  fs::create_symlink("/dev/null", null_link);
+  std::ofstream(Path("report.json")) << "previous";
+  for (const std::string& out : {fifo, null_link, Path("sub")}) {
+    SCOPED_TRACE(out);
+    const Status prepared = PrepareOutputFile(out);
+    EXPECT_EQ(prepared.code(), StatusCode::kIoError);
+    EXPECT_EQ(prepared.message().rfind(out + ": ", 0), 0u) << prepared.message();
+    const Status single = WriteFileAtomic(out, "x");
+    EXPECT_NE(single.message().find("not a regular file"), std::string::npos)
+        << single.message();
+    const Status both = WriteOutputFiles({{Path("report.json"), "new"}, {out, "x"}});
+    EXPECT_EQ(both.code(), StatusCode::kIoError);
+    H5Tree tree;
+    tree.AddVector("d", {1.0});
+    EXPECT_NE(tree.Write(out).message().find("not a regular file"), std::string::npos);
+  }
+  EXPECT_TRUE(fs::is_fifo(fifo));
+  EXPECT_TRUE(fs::is_symlink(null_link));
+  EXPECT_EQ(fs::read_symlink(null_link), "/dev/null");
+  std::ifstream in(Path("report.json"));
+  std::string text;
+  in >> text;
+  EXPECT_EQ(text, "previous");
+  // A regular file behind a link is written (the link is replaced by the file, as before).
+  std::ofstream(Path("target.json")) << "old";
+  fs::create_symlink(Path("target.json"), Path("link.json"));
+  EXPECT_TRUE(PrepareOutputFile(Path("link.json")).ok());
+  for (const auto& e : fs::directory_iterator(dir_)) {
+    EXPECT_EQ(e.path().string().find(".tmp."), std::string::npos) << e.path();
+  }
+}
+
+// A file name near the 255-byte limit is written: its temporary's name is cut to fit (the
+// ".tmp.<pid>" suffix made it 'File name too long').
+TEST_F(ToolChecksTest, AFileNameNearTheLimitIsWritten) {
+  const std::string out = Path(std::string(250, 'a') + ".json");
+  ASSERT_TRUE(PrepareOutputFile(out).ok());
+  ASSERT_TRUE(WriteOutputFiles({{out, "model"}}).ok());
+  EXPECT_TRUE(fs::exists(out));
+  const std::string tmp = fs::path(TemporaryFileName(out)).filename().string();
+  EXPECT_LE(tmp.size(), 255u);
+  EXPECT_EQ(tmp.substr(tmp.size() - 5 - std::to_string(::getpid()).size(), 5), ".tmp.");
+  H5Tree tree;
+  tree.AddVector("d", {1.0});
+  EXPECT_TRUE(tree.Write(Path(std::string(252, 'b') + ".h5")).ok());
+}
+
 // A child process writes a large HDF5 tree (tens of MB: the temporary file exists for tens of
 // milliseconds) while a thread of it waits for "<out>.tmp.<pid>" to appear and then sends the
 // process SIGINT. With RemoveTemporaryFilesOnSignal the child dies of SIGINT and leaves neither
@@ -105,6 +159,7 @@ TEST_F(ToolChecksTest, AnInterruptedHdf5WriteLeavesNoTemporaryFile) {
        {std::pair{SIGINT, true}, std::pair{SIGINT, false}, std::pair{SIGPIPE, true}}) {
     SCOPED_TRACE(::testing::Message() << "signal " << sig << ", cleanup " << cleanup);
     std::ofstream(out) << "previous";
+    std::ofstream(Path("report.json")) << "previous";
     const pid_t child = ::fork();
     ASSERT_GE(child, 0);
     if (child == 0) {
@@ -122,7 +177,10 @@ TEST_F(ToolChecksTest, AnInterruptedHdf5WriteLeavesNoTemporaryFile) {
         ::kill(::getpid(), sig);
       });
       interrupt.detach();
-      (void)tree.Write(out);
+      // The tools' outputs written together (a report and traces): the temporaries of both.
+      std::string image;
+      if (!tree.Image(out, &image).ok()) ::_exit(4);
+      (void)WriteOutputFiles({{Path("report.json"), std::string(64 << 20, 'r')}, {out, image}});
       std::this_thread::sleep_for(std::chrono::seconds(5));  // the signal comes before this ends
       ::_exit(3);  // the write finished before the signal: the test cannot tell
     }
@@ -130,13 +188,17 @@ TEST_F(ToolChecksTest, AnInterruptedHdf5WriteLeavesNoTemporaryFile) {
     ASSERT_EQ(::waitpid(child, &status, 0), child);
     ASSERT_TRUE(WIFSIGNALED(status)) << "child exited with " << WEXITSTATUS(status);
     EXPECT_EQ(WTERMSIG(status), sig);
-    const std::string tmp = out + ".tmp." + std::to_string(static_cast<long long>(child));
-    EXPECT_EQ(fs::exists(tmp), !cleanup);
-    std::ifstream in(out);
-    std::string text;
-    in >> text;
-    EXPECT_EQ(text, "previous");
+    const std::string suffix = ".tmp." + std::to_string(static_cast<long long>(child));
+    const std::string tmp = out + suffix, report_tmp = Path("report.json") + suffix;
+    EXPECT_EQ(fs::exists(tmp) || fs::exists(report_tmp), !cleanup);
+    for (const std::string& f : {out, Path("report.json")}) {
+      std::ifstream in(f);
+      std::string text;
+      in >> text;
+      EXPECT_EQ(text, "previous") << f;
+    }
     fs::remove(tmp);
+    fs::remove(report_tmp);
   }
 }
 

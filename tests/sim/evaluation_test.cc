@@ -294,8 +294,10 @@ void TracesWithARoundThatDidNotBegin([[maybe_unused]] const Model* model,
   failed.profile_after = failed.profile_before;
   c.nominal.rounds.push_back(failed);
   const std::string path = testing::TestTempDir("evaluation") + "/traces.h5";
-  const Status st = WriteEvalTraces(path, {c});
-  EXPECT_TRUE(st.ok()) << st.ToString();
+  std::string image;
+  const Status st = EvalTracesImage(path, {c}, &image);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  ASSERT_TRUE(WriteFileAtomic(path, image).ok());
   EXPECT_TRUE(std::filesystem::exists(path));
 }
 

@@ -352,16 +352,16 @@ int main(int argc, char** argv) {
   report["tare"] = options.tare;
   report["tare_return_error"] = options.tare_return_error;
   report["rate_filter"] = options.rate_filter;
-  if (xcv::Status st = xcv::WriteFileAtomic(report_path, xcv::DumpJson(report, 1) + "\n");
-      !st.ok()) {
-    return Fail(st.ToString());
-  }
-  std::printf("wrote %s\n", report_path.c_str());
+  // The report and the traces together, or neither.
+  std::vector<xcv::FileContent> files = {{report_path, xcv::DumpJson(report, 1) + "\n"}};
   if (!traces_path.empty()) {
-    if (xcv::Status st = xcv::sim::WriteEvalTraces(traces_path, results); !st.ok()) {
+    files.emplace_back(traces_path, "");
+    if (xcv::Status st = xcv::sim::EvalTracesImage(traces_path, results, &files.back().second);
+        !st.ok()) {
       return Fail(st.ToString());
     }
-    std::printf("wrote %s\n", traces_path.c_str());
   }
+  if (xcv::Status st = xcv::offline::WriteOutputFiles(files); !st.ok()) return Fail(st.ToString());
+  for (const xcv::FileContent& f : files) std::printf("wrote %s\n", f.first.c_str());
   return 0;
 }

@@ -504,7 +504,7 @@ Status ExportModel(const ExportOptions& o, Model* exported) {
   }
   std::vector<FileContent> files = {{o.output_path, text}};
   if (!o.header_path.empty()) files.emplace_back(o.header_path, header);
-  XCV_RETURN_IF_ERROR(WriteFilesAtomic(files));  // the model and its header, or neither
+  XCV_RETURN_IF_ERROR(WriteOutputFiles(files));  // the model and its header, or neither
   if (exported != nullptr) *exported = std::move(model);
   return Status::Ok();
 }

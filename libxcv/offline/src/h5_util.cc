@@ -182,6 +182,7 @@ Status WriteNewFile(const std::string& name, const std::function<Status(hid_t)>&
 
 Status WriteFileAtomically(const std::string& path, const std::function<Status(hid_t)>& fill,
                            bool track_root_order) {
+  XCV_RETURN_IF_ERROR(CheckReplaceable(path));
   const std::string tmp = TemporaryFileName(path);
   const ScopedTemporaryFile interruptible(tmp);  // removed on SIGINT / SIGTERM / SIGHUP
   Status status;

@@ -1191,17 +1191,17 @@ Status RunIdentify(const IdentifyRequest& req, IdentifyResult* result) {
                res.holdout.rmse(0), res.holdout.rmse(1), res.holdout.rmse(2),
                res.holdout.percent(0), res.holdout.percent(1), res.holdout.percent(2)));
   }
-  auto write = [&](const std::string& path, const std::function<Status()>& fn) -> Status {
-    if (path.empty()) return Status::Ok();
-    XCV_RETURN_IF_ERROR(fn());
-    say("wrote " + path);
-    return Status::Ok();
-  };
-  XCV_RETURN_IF_ERROR(
-      write(req.params_out, [&] { return WriteDynamicsParams(req.params_out, res.params); }));
-  XCV_RETURN_IF_ERROR(write(req.report_out, [&] {
-    return WriteFileAtomic(req.report_out, DumpJson(IdentifyReportToJson(res), 2) + "\n");
-  }));
+  // The parameters and the report together, or neither.
+  std::vector<FileContent> files;
+  if (!req.params_out.empty()) {
+    files.emplace_back(req.params_out, "");
+    XCV_RETURN_IF_ERROR(DynamicsParamsText(req.params_out, res.params, &files.back().second));
+  }
+  if (!req.report_out.empty()) {
+    files.emplace_back(req.report_out, DumpJson(IdentifyReportToJson(res), 2) + "\n");
+  }
+  XCV_RETURN_IF_ERROR(WriteOutputFiles(files));
+  for (const FileContent& f : files) say("wrote " + f.first);
   say(Format("identification took %.2f s", res.timings.total));
   if (result != nullptr) *result = std::move(res);
   return Status::Ok();

@@ -60,9 +60,9 @@ std::string EndText(const ShadowCycle& s) {
   return text + Format(" at t = %.2f s", s.end_time);
 }
 
-// The traces file of RunShadow (see shadow.h).
-Status WriteShadowTraces(const std::string& path, const std::string& model_path, const Model& model,
-                         const std::vector<ShadowCycle>& cycles) {
+// The traces file of RunShadow (see shadow.h), as the bytes of the HDF5 file.
+Status ShadowTracesImage(const std::string& path, const std::string& model_path, const Model& model,
+                         const std::vector<ShadowCycle>& cycles, std::string* image) {
   H5Tree tree;
   tree.SetAttribute("", "format", "xcv-shadow-traces");
   tree.SetAttribute("", "version", 1LL);
@@ -87,7 +87,7 @@ Status WriteShadowTraces(const std::string& path, const std::string& model_path,
     tree.AddMatrix(g + "/tooth_measured", s.tooth_measured);
     tree.AddMatrix(g + "/plan", s.plan);
   }
-  return tree.Write(path);
+  return tree.Image(path, image);
 }
 
 }  // namespace
@@ -451,15 +451,18 @@ Status RunShadow(const ShadowRequest& req, ShadowResult* result) {
   if (res.cycles.empty()) {
     return NotFound("no dig cycles (kind \"dig\") in the logs given: the planner digs");
   }
+  // The report and the traces together, or neither.
+  std::vector<FileContent> outputs;
   if (!req.report.empty()) {
-    XCV_RETURN_IF_ERROR(
-        WriteFileAtomic(req.report, DumpJson(ShadowReportToJson(req, model, res), 1) + "\n"));
-    say("wrote " + req.report);
+    outputs.emplace_back(req.report, DumpJson(ShadowReportToJson(req, model, res), 1) + "\n");
   }
   if (!req.traces.empty()) {
-    XCV_RETURN_IF_ERROR(WriteShadowTraces(req.traces, req.model_path, model, res.cycles));
-    say("wrote " + req.traces);
+    outputs.emplace_back(req.traces, "");
+    XCV_RETURN_IF_ERROR(
+        ShadowTracesImage(req.traces, req.model_path, model, res.cycles, &outputs.back().second));
   }
+  XCV_RETURN_IF_ERROR(WriteOutputFiles(outputs));
+  for (const FileContent& f : outputs) say("wrote " + f.first);
   if (result != nullptr) *result = std::move(res);
   return Status::Ok();
 }

@@ -10,13 +10,15 @@
 namespace xcv::offline {
 namespace {
 
-// The registered path, NUL-terminated; valid while `g_registered` is 1. Written only outside
-// the handler, read only inside it.
-char g_path[4096];
-volatile std::sig_atomic_t g_registered = 0;
+// The registered paths, NUL-terminated; slot i valid while `g_registered[i]` is 1. Written
+// only outside the handler, read only inside it.
+char g_path[ScopedTemporaryFile::kSlots][4096];
+volatile std::sig_atomic_t g_registered[ScopedTemporaryFile::kSlots] = {};
 
 void RemoveAndDie(int sig) {
-  if (g_registered != 0) ::unlink(g_path);  // async-signal-safe
+  for (int i = 0; i < ScopedTemporaryFile::kSlots; ++i) {
+    if (g_registered[i] != 0) ::unlink(g_path[i]);  // async-signal-safe
+  }
   std::signal(sig, SIG_DFL);
   std::raise(sig);  // die of the signal, as without the handler
 }
@@ -24,14 +26,18 @@ void RemoveAndDie(int sig) {
 }  // namespace
 
 ScopedTemporaryFile::ScopedTemporaryFile(const std::string& path) noexcept {
-  if (g_registered != 0 || path.size() >= sizeof(g_path)) return;
-  std::memcpy(g_path, path.c_str(), path.size() + 1);
-  g_registered = 1;
-  registered_ = true;
+  if (path.size() >= sizeof(g_path[0])) return;
+  for (int i = 0; i < kSlots; ++i) {
+    if (g_registered[i] != 0) continue;
+    std::memcpy(g_path[i], path.c_str(), path.size() + 1);
+    g_registered[i] = 1;
+    slot_ = i;
+    return;
+  }
 }
 
 ScopedTemporaryFile::~ScopedTemporaryFile() {
-  if (registered_) g_registered = 0;
+  if (slot_ >= 0) g_registered[slot_] = 0;
 }
 
 void RemoveTemporaryFilesOnSignal() {

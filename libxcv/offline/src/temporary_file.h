@@ -6,19 +6,20 @@
 
 namespace xcv::offline {
 
-/// Registers `path` as the temporary file being written for the scope's lifetime (one at a
-/// time: the tools write their outputs one after the other; a nested one is not registered).
-/// On SIGINT, SIGTERM or SIGHUP, once RemoveTemporaryFilesOnSignal was called, the handler
-/// removes it.
+/// Registers `path` as a temporary file being written for the scope's lifetime (up to kSlots at
+/// a time: the outputs of one run written together, WriteOutputFiles; more are not
+/// registered). On SIGINT, SIGTERM, SIGHUP or SIGPIPE, once RemoveTemporaryFilesOnSignal was
+/// called, the handler removes them.
 class ScopedTemporaryFile {
  public:
+  static constexpr int kSlots = 8;
   explicit ScopedTemporaryFile(const std::string& path) noexcept;
   ~ScopedTemporaryFile();
   ScopedTemporaryFile(const ScopedTemporaryFile&) = delete;
   ScopedTemporaryFile& operator=(const ScopedTemporaryFile&) = delete;
 
  private:
-  bool registered_ = false;
+  int slot_ = -1;  // -1: not registered
 };
 
 }  // namespace xcv::offline

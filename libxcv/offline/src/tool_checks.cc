@@ -5,10 +5,12 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <list>
 #include <system_error>
 
 #include "xcv/json_io.h"
 
+#include "temporary_file.h"
 #include "text_util.h"
 
 namespace xcv::offline {
@@ -28,6 +30,7 @@ Status PrepareOutputFile(const std::string& path) {
   if (fs::is_directory(path, ec)) {
     return Status::Error(StatusCode::kIoError, path + ": is a directory, not a file to write");
   }
+  XCV_RETURN_IF_ERROR(CheckReplaceable(path));
   const std::string probe = TemporaryFileName(path);
   std::FILE* f = std::fopen(probe.c_str(), "wb");
   if (f == nullptr) {
@@ -38,6 +41,12 @@ Status PrepareOutputFile(const std::string& path) {
   std::fclose(f);
   std::remove(probe.c_str());
   return Status::Ok();
+}
+
+Status WriteOutputFiles(const std::vector<FileContent>& files) {
+  std::list<ScopedTemporaryFile> registered;  // not movable: a list constructs in place
+  for (const FileContent& file : files) registered.emplace_back(TemporaryFileName(file.first));
+  return WriteFilesAtomic(files);
 }
 
 bool SamePath(const std::string& a, const std::string& b) {

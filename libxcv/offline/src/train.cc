@@ -1072,7 +1072,7 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
     files.emplace_back(req.report_out, DumpJson(TrainReportToJson(o, req.options), 2) + "\n");
   }
   files.emplace_back(req.model_out, std::move(model_text));
-  XCV_RETURN_IF_ERROR(WriteFilesAtomic(files));
+  XCV_RETURN_IF_ERROR(WriteOutputFiles(files));
   for (const FileContent& f : files) say("wrote " + f.first);
   say(Format("training took %.2f s (load %.2f, prepare %.2f, network %.2f, evaluate %.2f)",
              o.total_seconds, o.load_seconds, o.prepare_seconds, o.train_seconds,

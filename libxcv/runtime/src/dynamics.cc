@@ -216,12 +216,20 @@ Status ReadDynamicsParams(const std::string& path, DynamicsParams* out) {
   return ParseDynamicsParams(j, path, out);
 }
 
-Status WriteDynamicsParams(const std::string& path, const DynamicsParams& params) {
+Status DynamicsParamsText(const std::string& path, const DynamicsParams& params,
+                          std::string* text) {
   std::string why;
   if (!params.IsValid(&why)) {
     return Status::Error(StatusCode::kInvalidArgument, path + " (not written): " + why);
   }
-  return WriteFileAtomic(path, DumpJson(DynamicsParamsToJson(params), 1) + "\n");
+  *text = DumpJson(DynamicsParamsToJson(params), 1) + "\n";
+  return Status::Ok();
+}
+
+Status WriteDynamicsParams(const std::string& path, const DynamicsParams& params) {
+  std::string text;
+  XCV_RETURN_IF_ERROR(DynamicsParamsText(path, params, &text));
+  return WriteFileAtomic(path, text);
 }
 
 // --- Dynamics ---------------------------------------------------------------------------------

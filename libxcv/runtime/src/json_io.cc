@@ -73,7 +73,30 @@ Status WriteTemporary(const std::string& tmp, const std::string& content) {
 }  // namespace
 
 std::string TemporaryFileName(const std::string& path) {
-  return path + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
+  const std::string suffix = ".tmp." + std::to_string(static_cast<long long>(::getpid()));
+  // A file name near the 255-byte limit must not fail for its temporary's: its name is cut.
+  constexpr std::size_t kMaxName = 255;
+  const std::size_t slash = path.find_last_of('/');
+  const std::size_t name = slash == std::string::npos ? 0 : slash + 1;
+  const std::size_t keep = kMaxName > suffix.size() ? kMaxName - suffix.size() : 0;
+  if (path.size() - name <= keep) return path + suffix;
+  return path.substr(0, name + keep) + suffix;
+}
+
+Status CheckReplaceable(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) return Status::Ok();  // absent (or unreachable: the write says)
+  if (S_ISREG(st.st_mode)) return Status::Ok();
+  return Status::Error(StatusCode::kIoError,
+                       path + ": exists and is not a regular file (" +
+                           (S_ISDIR(st.st_mode)    ? "a directory"
+                            : S_ISCHR(st.st_mode)  ? "a character device"
+                            : S_ISBLK(st.st_mode)  ? "a block device"
+                            : S_ISFIFO(st.st_mode) ? "a FIFO"
+                            : S_ISSOCK(st.st_mode) ? "a socket"
+                                                   : "not a file") +
+                           "): outputs are written by renaming a temporary file over the path, "
+                           "which would replace it; name a regular file");
 }
 
 Status WriteFileAtomic(const std::string& path, const std::string& content) {
@@ -81,6 +104,7 @@ Status WriteFileAtomic(const std::string& path, const std::string& content) {
 }
 
 Status WriteFilesAtomic(const std::vector<FileContent>& files) {
+  for (const FileContent& file : files) XCV_RETURN_IF_ERROR(CheckReplaceable(file.first));
   std::vector<std::string> tmps;
   const auto remove_from = [&tmps](std::size_t first) {
     for (std::size_t i = first; i < tmps.size(); ++i) std::remove(tmps[i].c_str());

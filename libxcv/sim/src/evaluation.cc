@@ -821,7 +821,8 @@ std::string EvalTable(const std::vector<EvalComparison>& results) {
   return s;
 }
 
-Status WriteEvalTraces(const std::string& path, const std::vector<EvalComparison>& results) {
+Status EvalTracesImage(const std::string& path, const std::vector<EvalComparison>& results,
+                       std::string* image) {
   offline::H5Tree tree;
   tree.SetAttribute("", "format", "xcv-eval-traces");
   tree.SetAttribute("", "version", 1LL);
@@ -890,7 +891,7 @@ Status WriteEvalTraces(const std::string& path, const std::vector<EvalComparison
       }
     }
   }
-  return tree.Write(path);
+  return tree.Image(path, image);
 }
 
 }  // namespace xcv::sim

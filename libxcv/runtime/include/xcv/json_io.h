@@ -31,11 +31,19 @@ Status ReadTextFile(const std::string& path, std::string* out,
                     std::size_t max_bytes = kMaxTextFileBytes);
 
 /// Writes `content` to `path` through a temporary file in the same directory and a rename, so a
-/// reader sees either the old file or the complete new one, never a half-written file.
+/// reader sees either the old file or the complete new one, never a half-written file. Refuses
+/// a `path` that exists and is not a regular file (CheckReplaceable).
 Status WriteFileAtomic(const std::string& path, const std::string& content);
 
-/// The temporary file the atomic writers fill before the rename: "<path>.tmp.<pid>".
+/// The temporary file the atomic writers fill before the rename: "<path>.tmp.<pid>" (the file
+/// name cut so that the temporary's stays within 255 bytes).
 std::string TemporaryFileName(const std::string& path);
+
+/// kIoError naming `path` if it exists and is not a regular file (a device such as /dev/null, a
+/// FIFO, a directory, also through a symbolic link): the rename of the atomic writers would
+/// replace it with a regular file. Ok if it is absent or a regular file. The atomic writers
+/// and PrepareOutputFile call it.
+Status CheckReplaceable(const std::string& path);
 
 /// A file to write: (path, content).
 using FileContent = std::pair<std::string, std::string>;

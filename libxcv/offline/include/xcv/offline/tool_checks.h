@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "xcv/json_io.h"
 #include "xcv/status.h"
 
 namespace xcv::offline {
@@ -42,11 +43,16 @@ Status CheckOutputPaths(const std::vector<ToolFile>& inputs, const std::vector<T
 Status CheckFiniteOption(const std::string& option, double value);
 
 /// Call once at the start of a tool's main: on SIGINT, SIGTERM, SIGHUP or SIGPIPE (output piped
-/// into a reader that exits) the temporary file
-/// an atomic HDF5 writer is filling ("<output>.tmp.<pid>": logs, data sets, force traces,
-/// training sets, evaluation traces) is removed before the tool dies of the signal. The output
-/// it would have replaced is untouched either way (the rename had not happened). The JSON
-/// writers' temporary files (WriteFileAtomic) are not covered: they exist for milliseconds.
+/// into a reader that exits) the temporary files being filled by an atomic HDF5 writer
+/// ("<output>.tmp.<pid>": logs, data sets, force traces) or by WriteOutputFiles are removed
+/// before the tool dies of the signal. The outputs they would have replaced are untouched (the
+/// renames had not happened). The lone JSON writer's temporary (WriteFileAtomic) is not
+/// covered: it exists for milliseconds.
 void RemoveTemporaryFilesOnSignal();
+
+/// The outputs of one run, all or none (xcv/json_io.h WriteFilesAtomic: every temporary written
+/// and synced before the first rename), their temporaries registered for removal on a signal.
+/// A failed write leaves every previous output as it was.
+Status WriteOutputFiles(const std::vector<FileContent>& files);
 
 }  // namespace xcv::offline

@@ -282,11 +282,13 @@ Json EvalReportToJson(const std::vector<EvalComparison>& results,
 /// The terminal table: one line per case (nominal vs modulated).
 std::string EvalTable(const std::vector<EvalComparison>& results);
 
-/// Writes the traces, terrain profiles and nominal paths of every round to an HDF5 file
-/// (offline::H5Tree, atomically): cases/<case>/<nominal|modulated>/round_<k>/{time, target,
+/// The traces, terrain profiles and nominal paths of every round as the bytes of an HDF5 file
+/// (offline::H5Tree::Image; `path` names it in messages), for xcv-eval to write with its report
+/// (offline::WriteOutputFiles): cases/<case>/<nominal|modulated>/round_<k>/{time, target,
 /// tooth, f_true, f_soil, f_observed, f_modulation, f_threshold, phi_target, phi, phase, fill,
 /// state, profile_x, profile_before, profile_after, profile_scanned, nominal} with the round's
 /// metrics as attributes.
-Status WriteEvalTraces(const std::string& path, const std::vector<EvalComparison>& results);
+Status EvalTracesImage(const std::string& path, const std::vector<EvalComparison>& results,
+                       std::string* image);
 
 }  // namespace xcv::sim
