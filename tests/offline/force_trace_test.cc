@@ -850,6 +850,16 @@ TEST(ForceTraceFile, WriteRejectsInconsistentTracesAndWritesNothing) {
   traces[0].f_xcv[10] = -0.5;
   ExpectContains(WriteForceTraces(path, traces, w.provenance),
                  {path, "f_xcv[10]", "negative (a magnitude)"});
+  for (int what = 0; what < 2; ++what) {  // finite but beyond any machine's force
+    traces = {w.traces[0]};
+    if (what == 0) {
+      traces[0].f_xcv[10] = 1e300;
+    } else {
+      traces[0].f_ext(10, 0) = -2e9;
+    }
+    ExpectContains(WriteForceTraces(path, traces, w.provenance),
+                   {path, "f_xcv[10] / f_ext[10]", "a force beyond 1e9 N"});
+  }
   ExpectContains(WriteForceTraces(path, {}, w.provenance), {path, "no traces"});
   EXPECT_FALSE(fs::exists(path));
   EXPECT_TRUE(Temporaries(path).empty());

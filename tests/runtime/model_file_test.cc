@@ -357,7 +357,20 @@ TEST_F(ModelFileTest, BadForceThreshold) {
   Json j = AsJson(text_);
   j["payload"]["trajectory"]["force_threshold"]["min"] = 0.0;
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
-                 "payload.trajectory.force_threshold.min: must be finite and > 0");
+                 "payload.trajectory.force_threshold.min: must be finite and in (0, 1e9]");
+  // Finite but absurd: what one 1e300 N force sample fitted (xcv-train then wrote it, every
+  // tool loaded it, and the evaluation's targets passed against a threshold of 4e304 N).
+  for (int i = 0; i < 3; ++i) {
+    j = AsJson(text_);
+    j["payload"]["trajectory"]["force_threshold"]["coefficients"][i] = i == 1 ? -4.2e304 : 3.9e304;
+    ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                   "payload.trajectory.force_threshold.coefficients[" + std::to_string(i) +
+                       "]: must be finite and within +-1e9");
+  }
+  j = AsJson(text_);
+  j["payload"]["trajectory"]["force_threshold"]["min"] = 2e9;
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.trajectory.force_threshold.min: must be finite and in (0, 1e9]");
   j = AsJson(text_);
   j["payload"]["trajectory"]["force_threshold"]["coefficients"] = {1.5e5, 0.0};
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument,

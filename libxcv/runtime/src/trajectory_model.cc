@@ -11,12 +11,16 @@
 namespace xcv {
 
 bool ForceThresholdModel::IsValid(std::string* why) const {
-  if (!coefficients.allFinite()) {
-    if (why != nullptr) *why = "coefficients: must be finite";
-    return false;
+  for (int i = 0; i < 3; ++i) {
+    if (!(std::abs(coefficients(i)) <= kMaxCoefficient)) {  // NaN fails too
+      if (why != nullptr) {
+        *why = "coefficients[" + std::to_string(i) + "]: must be finite and within +-1e9";
+      }
+      return false;
+    }
   }
-  if (!std::isfinite(min) || !(min > 0.0)) {
-    if (why != nullptr) *why = "min: must be finite and > 0 [N]";
+  if (!(min > 0.0 && min <= kMaxCoefficient)) {
+    if (why != nullptr) *why = "min: must be finite and in (0, 1e9] [N]";
     return false;
   }
   return true;
