@@ -761,6 +761,43 @@ TEST_F(LogTest, AnInspectedLogIsReadFromTheBytesItHashed) {
   ExpectSameCycle(from_image.cycles[0], original.cycles[0]);  // unchanged on error
 }
 
+// A log given twice is refused, named, however it is spelt (a directory and a file in it, a
+// "dir/../" spelling, a link), and so is a copy under another name (by content): xcv-train
+// trained on a cycle it also held out.
+TEST_F(LogTest, ALogGivenTwiceIsRefused) {
+  ASSERT_TRUE(WriteLog(path_, MakeLog(true)).ok());
+  const fs::path file(path_), dir = file.parent_path();
+  const std::string spelt = (dir / ".." / dir.filename() / file.filename()).string();
+  const std::string link = (dir / "link.h5").string(), copy = (dir / "copy.h5").string();
+  fs::create_symlink(file, link);
+  std::vector<std::string> files = {"sentinel"};
+  for (const std::vector<std::string>& inputs : std::vector<std::vector<std::string>>{
+           {path_, path_}, {dir.string(), path_}, {path_, spelt}, {path_, link}}) {
+    const Status st = ExpandLogInputs(inputs, &files);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << inputs[1];
+    EXPECT_EQ(st.message().rfind(inputs[1] + ": the same file as ", 0), 0u) << st.message();
+    EXPECT_NE(st.message().find("a log given twice"), std::string::npos) << st.message();
+  }
+  EXPECT_EQ(files, std::vector<std::string>{"sentinel"});  // unchanged on error
+  fs::remove(link);
+  fs::copy_file(file, copy);
+  ASSERT_TRUE(ExpandLogInputs({path_, copy}, &files).ok());
+  DistinctLogs distinct;
+  LogFileImage a, b;
+  ASSERT_TRUE(InspectLogFile(path_, machine_, &a).ok());
+  ASSERT_TRUE(InspectLogFile(copy, machine_, &b).ok());
+  EXPECT_TRUE(distinct.Add(a).ok());
+  const Status st = distinct.Add(b);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(st.message().rfind(copy + ": the same content as " + path_, 0), 0u) << st.message();
+  LogFile other = MakeLog(true);
+  other.cycles[0].round = 9;
+  ASSERT_TRUE(WriteLog(copy, other).ok());
+  ASSERT_TRUE(InspectLogFile(copy, machine_, &b).ok());
+  EXPECT_TRUE(distinct.Add(b).ok());  // different bytes
+  fs::remove(copy);
+}
+
 // Listing (what the tools that take one kind of cycle read first) rejects it too: an unknown
 // kind is an error, not a cycle of the other kind to skip.
 TEST_F(LogTest, ListingRejectsAnUnknownKind) {

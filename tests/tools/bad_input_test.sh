@@ -43,6 +43,11 @@ sed 's/"main_relief_pressure": 34300000.0/"main_relief_pressure": 3.43e15/' mach
 sed 's/"boom": {"mass": 3750.0/"boom": {"mass": 1e300/' machine.json > bad_mass.json
 sed 's/"boom.j": 201260.1975/"boom.j": 1e300/' dynamics.json > bad_dynamics.json
 [[ $group == model ]] && mkfifo fifo.json
+# A copy of a log under another name (train), and an output path that is a device behind a link
+# (identify: the rename replaced it with a regular file; as root, --report /dev/null replaced
+# /dev/null).
+[[ $group == train ]] && cp "$src/data/logs/dig_flat_s1.h5" copy_of_flat.h5
+[[ $group == identify ]] && ln -s /dev/null null.json
 if [[ $group == sim ]]; then
   mkdir ds
   cp "$src/data/logs/dig_flat_s1.h5" ds/  # an older data set in the output directory
@@ -146,6 +151,11 @@ case $group in
     expect 1 "--report: new/x is the same file as -o" xcv-identify "${id[@]}" -o new/x \
       --report new/x
     expect 1 "no output path given" xcv-identify "${id[@]}" -o '' --report ''
+    expect 1 "null.json: exists and is not a regular file (a character device)" xcv-identify \
+      "${id[@]}" -o new/d.json --report null.json
+    expect 1 "logs/excitation.h5: the same file as logs/excitation.h5" xcv-identify \
+      --logs logs/excitation.h5 logs/excitation.h5 --machine machine.json -q -o new/d.json \
+      --report ''
     expect 2 "--rate: Value 1e9 not in range" xcv-identify "${id[@]}" -o new/d.json \
       --report '' --rate 1e9
     expect 1 "cutoff: 1e-07 Hz must be in [0.01, sample_rate / 2 = 50 Hz)" xcv-identify \
@@ -179,6 +189,11 @@ case $group in
       "${tr[@]}" "${out[@]}" --validation flat_s1_r1 --holdout flat_s1_r1
     expect 1 "cutoff: must be in [0.01, sample_rate / 2) Hz" xcv-train "${tr[@]}" "${out[@]}" \
       --cutoff 1e-7
+    # A log given twice (its cycles trained on and held out at once) or a copy of one.
+    expect 1 "logs/dig_flat_s1.h5: the same file as logs/dig_flat_s1.h5" xcv-train \
+      "${tr[@]}" logs/dig_flat_s1.h5 "${out[@]}"
+    expect 1 "copy_of_flat.h5: the same content as logs/dig_flat_s1.h5" xcv-train \
+      "${tr[@]}" copy_of_flat.h5 "${out[@]}"
     ;;
   export)
     ex=(--trajectory model.json --dynamics dynamics.json)

@@ -609,9 +609,11 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
 
   ReplayResult res;
   std::vector<std::string> summary;
+  DistinctLogs distinct;
   for (const std::string& path : files) {
     LogFileImage file;
     XCV_RETURN_IF_ERROR(InspectLogFile(path, machine, &file));
+    XCV_RETURN_IF_ERROR(distinct.Add(file));
     const std::string& sha = file.sha256;
     const std::vector<LogCycleInfo>& infos = file.cycles;
     const std::string file_name = fs::path(path).filename().string();

@@ -395,11 +395,13 @@ Status LoadIdentifyData(const std::vector<std::string>& inputs, const MachineCon
   IdentifyData data;
   std::string listing;
   std::vector<std::string> summary;
+  DistinctLogs distinct;
   for (const std::string& path : files) {
     IdentifyInputFile f;
     f.path = path;
     LogFileImage log_file;
     XCV_RETURN_IF_ERROR(InspectLogFile(path, machine, &log_file));
+    XCV_RETURN_IF_ERROR(distinct.Add(log_file));
     f.sha256 = log_file.sha256;
     listing += f.sha256 + "  " + fs::path(path).filename().string() + "\n";
     const std::vector<LogCycleInfo>& infos = log_file.cycles;

@@ -553,8 +553,27 @@ Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::
       return NotFound(in + ": no such file or directory");
     }
   }
+  // A file given twice (a directory and a file in it, two spellings, a link) would count its
+  // cycles twice: a training cycle also held out, a held-out error that means nothing.
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    for (std::size_t j = 0; j < i; ++j) {
+      std::error_code ec;
+      if (fs::equivalent(out[j], out[i], ec) && !ec) {
+        return Invalid(out[i] + ": the same file as " + out[j] +
+                       " (a log given twice: its cycles would be counted twice)");
+      }
+    }
+  }
   *files = std::move(out);
   return Status::Ok();
+}
+
+Status DistinctLogs::Add(const LogFileImage& file) {
+  const auto [it, inserted] = by_sha256_.emplace(file.sha256, file.path);
+  if (inserted) return Status::Ok();
+  return Invalid(file.path + ": the same content as " + it->second + " (sha256 " +
+                 file.sha256.substr(0, 12) +
+                 "...; a copy of a log given twice: its cycles would be counted twice)");
 }
 
 bool LogTruth::empty() const noexcept {

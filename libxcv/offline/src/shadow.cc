@@ -401,9 +401,11 @@ Status RunShadow(const ShadowRequest& req, ShadowResult* result) {
   LogReadOptions read_options;
   read_options.check_machine_ranges = false;
   ShadowResult res;
+  DistinctLogs distinct;
   for (const std::string& path : files) {
     LogFileImage file;
     XCV_RETURN_IF_ERROR(InspectLogFile(path, model.machine, &file));
+    XCV_RETURN_IF_ERROR(distinct.Add(file));
     const std::string file_name = fs::path(path).filename().string();
     for (const LogCycleInfo& info : file.cycles) {
       const std::string name = file_name + ":" + info.id;

@@ -535,9 +535,11 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   DigTaskExtractor extractor;
   XCV_RETURN_IF_ERROR(extractor.Init(options.task, 40000).WithContext("task"));
   std::string listing;
+  DistinctLogs distinct;
   for (const std::string& path : out.files) {
     LogFileImage file;
     XCV_RETURN_IF_ERROR(InspectLogFile(path, machine, &file));
+    XCV_RETURN_IF_ERROR(distinct.Add(file));
     const std::string file_name = fs::path(path).filename().string();
     listing += file.sha256 + "  " + file_name + "\n";
     out.file_sha256.push_back(file.sha256);

@@ -14,6 +14,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -160,7 +161,8 @@ Status ListLogCycles(const std::string& path, std::vector<LogCycleInfo>* cycles,
 
 /// Expands log inputs: each entry is a log file, or a directory whose *.h5 files are taken in
 /// name order. Errors: no input (kNotFound), a missing path (kNotFound, naming it), a directory
-/// without .h5 files (kNotFound), a directory that cannot be listed (kIoError).
+/// without .h5 files (kNotFound), a directory that cannot be listed (kIoError), a file given
+/// twice (kInvalidArgument naming both: a directory and a file in it, two spellings, a link).
 Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::string>* files);
 
 /// A log file read once into memory, as offline tools take it: its bytes, their SHA-256 (for
@@ -178,6 +180,17 @@ struct LogFileImage {
 /// `machine` (root attribute `machine` equal to MachineConfig::name; otherwise kInvalidArgument
 /// naming both). Errors as ListLogCycles.
 Status InspectLogFile(const std::string& path, const MachineConfig& machine, LogFileImage* out);
+
+/// The logs a tool has taken so far, by content: Add refuses (kInvalidArgument naming both
+/// files) a log whose bytes equal an earlier one's (a copy under another name, which
+/// ExpandLogInputs cannot see).
+class DistinctLogs {
+ public:
+  Status Add(const LogFileImage& file);
+
+ private:
+  std::map<std::string, std::string> by_sha256_;  // sha256 -> path
+};
 
 /// ReadLog and ReadLogCycle on the bytes of `file` (errors name file.path).
 Status ReadLog(const LogFileImage& file, const MachineConfig& machine, LogFile* out,
