@@ -728,6 +728,42 @@ TEST(ForceThreshold, NoMatchingTraceIsNamed) {
   EXPECT_NE(st.message().find("other.h5:c1"), std::string::npos) << st.message();
 }
 
+// Traces that do not belong to the logs trained on are refused, not fitted around: a train
+// demo without a trace (the threshold was fitted on the others without a word: its slope
+// coefficient moved from 2325 to 216 N/rad when the shipped traces lost one cycle), and a trace
+// of another version of the log (log_sha256 not the log's).
+TEST(ForceThreshold, TracesOfOtherLogsAreRefused) {
+  TrainOutcome o;
+  for (const char* id : {"c1", "c2", "c3"}) {
+    Demo d;
+    d.name = std::string("dig.h5:") + id;
+    d.log_sha256 = std::string(64, 'a');
+    d.t_swing = 8.0;
+    o.demos.push_back(d);
+  }
+  o.demos[2].role = DemoRole::kHeldOut;
+  std::vector<ForceTrace> traces;
+  for (const char* id : {"c1", "c2", "c3"}) {
+    traces.push_back(Trapezoid("dig.h5", id, 0.4, 8.0, 1e5));
+    traces.back().log_sha256 = std::string(64, 'a');
+  }
+  ASSERT_TRUE(FitForceThreshold(traces, "forces.h5", 0.7, &o).ok());
+  // Without the held-out demo's trace: still fitted (it is not fitted on).
+  ASSERT_TRUE(FitForceThreshold({traces[0], traces[1]}, "forces.h5", 0.7, &o).ok());
+  Status st = FitForceThreshold({traces[0], traces[2]}, "forces.h5", 0.7, &o);
+  EXPECT_EQ(st.code(), StatusCode::kNotFound);
+  EXPECT_NE(st.message().find("no force trace of the train / validation demos dig.h5:c2"),
+            std::string::npos)
+      << st.message();
+  traces[1].log_sha256 = std::string(64, 'b');
+  st = FitForceThreshold(traces, "forces.h5", 0.7, &o);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("forces.h5: cycle dig.h5:c2: log_sha256 bbbbbbbbbbbb... is not the "
+                              "log's (aaaaaaaaaaaa...)"),
+            std::string::npos)
+      << st.message();
+}
+
 // Traces without any positive force in the dig (the reader now refuses negative f_xcv; traces
 // in memory can still hold them) have no plateau: not fitted, no crash (it read top[0] of an
 // empty vector: xcv-train --forces with negated traces died on SIGSEGV).

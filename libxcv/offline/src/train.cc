@@ -551,6 +551,7 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
       ++digs;
       Demo d;
       d.name = file_name + ":" + c.id;
+      d.log_sha256 = file.sha256;
       d.terrain = c.terrain;
       d.operator_name = c.operator_name;
       d.round = c.round;
@@ -736,11 +737,23 @@ Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::strin
     by_name[fs::path(t.log).filename().string() + ":" + t.cycle_id] = &t;
   }
   std::vector<const Demo*> fit;
+  std::string missing;  // train and validation demos without a trace
   for (Demo& d : o->demos) {
     d.has_force = false;
     const auto it = by_name.find(d.name);
-    if (it == by_name.end()) continue;
+    const bool fitted = d.role != DemoRole::kHeldOut;
+    if (it == by_name.end()) {
+      if (fitted) missing += (missing.empty() ? "" : ", ") + d.name;
+      continue;
+    }
     const ForceTrace& t = *it->second;
+    if (!d.log_sha256.empty() && t.log_sha256 != d.log_sha256) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           source + ": cycle " + d.name + ": log_sha256 " +
+                               t.log_sha256.substr(0, 12) + "... is not the log's (" +
+                               d.log_sha256.substr(0, 12) +
+                               "...): traced from another version of it; replay it again");
+    }
     std::vector<double> f;
     for (std::size_t i = 0; i < t.size(); ++i) {
       if (t.time[i] >= d.t_entry && t.time[i] <= d.t_swing && std::isfinite(t.f_xcv[i])) {
@@ -758,7 +771,7 @@ Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::strin
                      top.end());
     d.force_plateau = top[top.size() / 2];
     d.has_force = true;
-    if (d.role != DemoRole::kHeldOut) fit.push_back(&d);
+    if (fitted) fit.push_back(&d);
   }
   if (fit.empty()) {
     std::string demos, have;
@@ -767,6 +780,11 @@ Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::strin
     return Status::Error(
         StatusCode::kNotFound,
         source + ": no force trace of a fitted demo (demos: " + demos + "; traces: " + have + ")");
+  }
+  if (!missing.empty()) {  // fitted on the others without a word before
+    return Status::Error(StatusCode::kNotFound,
+                         source + ": no force trace of the train / validation demos " + missing +
+                             " (traces of other logs: replay these logs)");
   }
   ForceThresholdModel& th = o->trajectory.force_threshold;
   double lowest = fit.front()->force_plateau;

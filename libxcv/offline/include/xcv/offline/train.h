@@ -134,6 +134,7 @@ struct TrainOptions {
 /// t = k dt of the normalised time), columns (x, y) in frame O [m].
 struct Demo {
   std::string name;     ///< "<file name>:<cycle id>"
+  std::string log_sha256;  ///< of the log file the cycle was read from
   std::string terrain;  ///< terrain label of the log
   std::string operator_name;
   int round = 0;
@@ -249,7 +250,9 @@ Status TrainingSetImage(const std::string& path, const TrainOutcome& outcome, st
 /// affine fit of the plateaus of the train and validation demos in (1, slope, depth) (constant
 /// if fewer than 4 demos have a trace), with the floor at half the smallest plateau. Sets
 /// outcome->trajectory.force_threshold and the demos' force fields. Errors: no demo matches a
-/// trace (kNotFound, naming both sides).
+/// trace (kNotFound, naming both sides); a train or validation demo without a trace (kNotFound:
+/// the threshold would be fitted on the others without a word), or with a trace whose
+/// log_sha256 is not its log's (kInvalidArgument: replayed from another version of the log).
 Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::string& source,
                          double plateau_fraction, TrainOutcome* outcome);
 
