@@ -120,7 +120,14 @@ TEST_F(ModelFileTest, TestVectorsCoverEverySection) {
   const auto& f = model_.force_threshold_vectors;
   const ForceThresholdTestVector& low = f[f.size() - 2];
   const ForceThresholdTestVector& high = f[f.size() - 1];
-  EXPECT_EQ(model_.trajectory.force_threshold.Predict(low.task), low.threshold);
+  // Against the affine law written out from the fixture's coefficients (1.5e5, -1.2e5, 2e4) and
+  // floor 6e4, not against Predict, which computed the vectors.
+  const auto by_hand = [](const TaskParams& t) {
+    return std::max(1.5e5 - 1.2e5 * t.slope + 2.0e4 * t.depth, 6.0e4);
+  };
+  for (const ForceThresholdTestVector& v : f) {
+    EXPECT_NEAR(v.threshold, by_hand(v.task), 1e-9 * v.threshold) << v.task.slope;
+  }
   EXPECT_EQ(high.threshold, 6.0e4);  // 1.5e5 - 1.8e5 + 7e4 < floor
   EXPECT_GT(low.threshold, 6.0e4);
 }

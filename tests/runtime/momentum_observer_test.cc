@@ -607,12 +607,12 @@ TEST(MomentumObserver, BadInputIsReportedAndLeavesTheStateUnchanged) {
       // Straight arm: the Jacobian is singular.
       const Vec3 straight(0.3, 0.3, -1.0);
       EXPECT_EQ(obs->Update(t_next, straight, plant.theta_d, p), ObserverStatus::kSingularJacobian);
-      rejected += 13;
+      ++rejected;
       EXPECT_TRUE(SameOutput(obs->output(), before));
     }
     plant.Advance();
   }
-  EXPECT_EQ(rejected, 130);
+  EXPECT_EQ(rejected, 10);  // the loop reached the rejections every 10th period
   // The rejected samples left no trace: bit-identical to the observer that never saw them.
   EXPECT_TRUE(SameOutput(obs->output(), ref->output()));
   EXPECT_GT(obs->output().tau_ext.norm(), 0.5 * plant.ext.norm());

@@ -945,6 +945,43 @@ const Model& ScheduledModel() {
   return m;
 }
 
+// planner.max_bucket_rate bounds the commanded bucket angle's change per step (rate x dt)
+// wherever a reachable angle exists; without it (0) the bucket schedule (1.8 rad over the 8 s
+// dig) turns faster than the 0.1 rad/s limit, so the bound is what holds it. (The Sec. III-C rule
+// on this pit start wants an angle beyond the bucket's stop from the first step and, unlimited,
+// faults target_unreachable at step 8; limited, it turns toward it at the limit.)
+TEST_F(PlannerTest, BucketRateLimitBoundsTheCommandedAngle) {
+  const auto largest_step = [this](double rate, int* unreachable) {
+    Model m = ScheduledModel();
+    m.planner.max_bucket_rate = rate;
+    EXPECT_TRUE(planner_.Init(m).ok());
+    EXPECT_EQ(Begin(0), PlannerState::kDigging);
+    double phi = planner_.output().phi, worst = 0.0;
+    *unreachable = 0;
+    for (int k = 1; k <= 900 && planner_.state() == PlannerState::kDigging; ++k) {
+      const PlannerOutput& out = StepWith(k, Vec3::Zero());
+      if (out.state != PlannerState::kDigging) break;
+      if (out.bucket == BucketAngleStatus::kNoReachableAngle) {
+        ++*unreachable;  // at a joint stop: the nearest reachable angle, not rate-limited
+      } else {
+        worst = std::max(worst, std::abs(WrapAngle(out.phi - phi)));
+      }
+      phi = out.phi;
+    }
+    EXPECT_EQ(planner_.state(), PlannerState::kDone)
+        << rate << ": " << PlannerReasonName(planner_.output().reason) << " at "
+        << planner_.output().step;
+    return worst;
+  };
+  int unreachable = 0;
+  const double free = largest_step(0.0, &unreachable);
+  const double limit = 0.1;  // [rad/s]
+  const double bounded = largest_step(limit, &unreachable);
+  EXPECT_GT(free, 2.0 * limit * 0.01);  // the rule alone turns faster than the limit
+  EXPECT_LE(bounded, limit * 0.01 + 1e-12);
+  EXPECT_LT(unreachable, 100);
+}
+
 // With a schedule the commanded attitude is the schedule's, phi - th2 of the joint targets
 // (forward kinematics) = BucketSchedule::Predict(step / steps, T), from the start pose on; the
 // tooth still follows the plan; with PlannerOptions::bucket_rule the rule's angle is back.
