@@ -47,6 +47,11 @@ sed 's/"boom.j": 201260.1975/"boom.j": 1e300/' dynamics.json > bad_dynamics.json
 # (identify: the rename replaced it with a regular file; as root, --report /dev/null replaced
 # /dev/null).
 [[ $group == train ]] && cp "$src/data/logs/dig_flat_s1.h5" copy_of_flat.h5
+# An expert log under another terrain's name (eval).
+if [[ $group == eval ]]; then
+  mkdir wrong
+  cp "$src/data/logs/dig_slope20_s1.h5" wrong/dig_flat_s1.h5
+fi
 [[ $group == identify ]] && ln -s /dev/null null.json
 if [[ $group == sim ]]; then
   mkdir ds
@@ -64,6 +69,8 @@ case $group in
       --traces new/../new/x "${run[@]}"
     expect 1 "--traces: logs/dig_flat_s1.h5 is an input (--expert-terrains)" xcv-eval \
       --model model.json --expert-terrains logs -o new/r.json --traces logs/dig_flat_s1.h5 "${run[@]}"
+    expect 1 'wrong/dig_flat_s1.h5: cycle slope20_s1_r1: terrain "slope20", not the case'"'"'s "flat"' \
+      xcv-eval --model model.json --expert-terrains wrong -o new/r.json "${run[@]}"
     # Each message starts with the option and the value: "--c1: -60: dmp.c1: must be >= 0",
     # "--c1: nan is not a finite number".
     for bad in "--c1 -60" "--c1 nan" "--c1 inf" "--c2 nan" "--c2 -1" "--force-lead nan" \

@@ -470,6 +470,16 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
                                std::to_string(expert_log.cycles.size()) + " cycles, the case " +
                                std::to_string(eval_case.rounds) + " rounds");
     }
+    // The file's name picks it; its cycles say what ground they are (a slope20 log copied
+    // under the flat name ran the flat case on slope20 ground).
+    for (int k = 0; k < eval_case.rounds; ++k) {
+      const offline::LogCycle& c = expert_log.cycles[static_cast<std::size_t>(k)];
+      if (c.terrain != eval_case.name) {
+        return Status::Error(StatusCode::kInvalidArgument,
+                             "expert_terrains: " + path + ": cycle " + c.id + ": terrain \"" +
+                                 c.terrain + "\", not the case's \"" + eval_case.name + "\"");
+      }
+    }
   }
   LidarScan scan, kept;
   for (int k = 1; k <= eval_case.rounds; ++k) {
