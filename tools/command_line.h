@@ -1,12 +1,36 @@
 // The tools' shared command-line handling (CLI11): one exit code for a bad command line.
 #pragma once
 
+#include <cmath>
+#include <string>
+
 #include <CLI/CLI.hpp>
 
 namespace xcv::tools {
 
-/// Exit code of a bad command line (unknown option, missing or out-of-range value, extra
-/// argument), whatever CLI11's own code for it; errors of the run itself exit 1.
+/// A finite number above 0 (`strict`) or at least 0. CLI11's PositiveNumber and
+/// NonNegativeNumber said "Value 0 not in range 0.000000 to 1797693134862315708145...", the
+/// largest double in 309 digits, and let inf through to that message too.
+inline CLI::Validator FiniteAtLeastZero(bool strict) {
+  return CLI::Validator(
+      [strict](std::string& value) -> std::string {
+        double v = 0.0;
+        if (!CLI::detail::lexical_cast(value, v)) return value + " is not a number";
+        if (!std::isfinite(v)) return value + " is not a finite number";
+        if (strict ? !(v > 0.0) : !(v >= 0.0)) {
+          return value + (strict ? " is not > 0" : " is not >= 0");
+        }
+        return std::string();
+      },
+      strict ? "> 0" : ">= 0", strict ? "POSITIVE" : "NONNEGATIVE");
+}
+inline const CLI::Validator kPositive = FiniteAtLeastZero(true);
+inline const CLI::Validator kNonNegative = FiniteAtLeastZero(false);
+
+/// Exit code of a bad command line as CLI11 sees it (unknown option, missing value, not a
+/// number, a value its validators refuse, extra argument), whatever CLI11's own code for it.
+/// The tools' own checks of option values (after parsing: NaN, unknown names, ranges that the
+/// library checks) exit 1 with the option named, as errors of the run do.
 inline constexpr int kUsageError = 2;
 
 /// Parses the command line. Returns -1 when the tool should run, otherwise the code main

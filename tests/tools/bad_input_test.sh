@@ -85,8 +85,11 @@ case $group in
       expect 2 "--command-delay: " xcv-eval --model model.json -o new/r.json \
         --command-delay "$bad" "${run[@]}"
     done
-    expect 2 "--pressure-offset: Value -1 not in range" xcv-eval --model model.json \
+    expect 2 "--pressure-offset: -1 is not >= 0" xcv-eval --model model.json \
       -o new/r.json --pressure-offset -1 "${run[@]}"
+    # Readable (CLI11's PositiveNumber printed the largest double in 309 digits).
+    expect 2 "--pressure-noise: inf is not a finite number" xcv-eval --model model.json \
+      -o new/r.json --pressure-noise inf "${run[@]}"
     expect 2 "--angle-offset: Value 0.5 not in range" xcv-eval --model model.json \
       -o new/r.json --angle-offset 0.5 "${run[@]}"
     expect 2 "--valve-lag: Value 1.5 not in range" xcv-eval --model model.json -o new/r.json \
@@ -163,6 +166,8 @@ case $group in
     expect 1 "logs/excitation.h5: the same file as logs/excitation.h5" xcv-identify \
       --logs logs/excitation.h5 logs/excitation.h5 --machine machine.json -q -o new/d.json \
       --report ''
+    expect 2 "--max-iterations: 0 is not > 0" xcv-identify "${id[@]}" -o new/d.json \
+      --report '' --max-iterations 0
     expect 2 "--rate: Value 1e9 not in range" xcv-identify "${id[@]}" -o new/d.json \
       --report '' --rate 1e9
     expect 1 "cutoff: 1e-07 Hz must be in [0.01, sample_rate / 2 = 50 Hz)" xcv-identify \

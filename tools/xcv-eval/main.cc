@@ -129,12 +129,12 @@ int main(int argc, char** argv) {
                  "sigma of the simulated cylinder-pressure sensors' noise [Pa] (robustness of "
                  "the observer and the force lead)")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(xcv::tools::kNonNegative);
   app.add_option("--pressure-offset", options.machine.pressure_offset,
                  "sigma of a constant offset on each simulated pressure sensor [Pa], the same "
                  "six offsets for every round of a case (robustness to sensor calibration)")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(xcv::tools::kNonNegative);
   app.add_option("--angle-offset", options.machine.angle_offset,
                  "sigma of a constant offset on each simulated IMU angle [rad], the same three "
                  "offsets for every round of a case (robustness to IMU calibration)")

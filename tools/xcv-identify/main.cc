@@ -107,26 +107,26 @@ int main(int argc, char** argv) {
                  "number of excitation cycles (the last ones) held out of the fit for the "
                  "prediction-error report")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(xcv::tools::kNonNegative);
   app.add_option("--cutoff", o.cutoff, "low-pass cut-off [Hz] (zero-phase Butterworth, order 2)")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(xcv::tools::kPositive);
   app.add_option("--rate", o.sample_rate, "resampling rate [Hz]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber & CLI::Range(0.0, xcv::offline::kMaxResampleRate));
+      ->check(xcv::tools::kPositive & CLI::Range(0.0, xcv::offline::kMaxResampleRate));
   app.add_option("--trim", o.trim, "seconds dropped at each end of a cycle")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(xcv::tools::kNonNegative);
   app.add_option("--loss", loss, "robust loss of the Ceres refinement")
       ->capture_default_str()
       ->check(CLI::IsMember({"huber", "cauchy", "none"}));
   app.add_option("--loss-scale", o.loss_scale,
                  "robust-loss scale in units of the robust sigma of the least-squares residuals")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(xcv::tools::kPositive);
   app.add_option("--max-iterations", o.max_iterations, "Ceres iterations")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(xcv::tools::kPositive);
   app.add_option("--max-condition", o.max_condition,
                  "largest accepted condition number of the scaled regressor")
       ->capture_default_str();
@@ -172,7 +172,7 @@ int main(int argc, char** argv) {
       ->add_option("--bandwidth", bandwidth,
                    "observer bandwidth K0 / 2 pi [Hz], the same for every joint")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(xcv::tools::kPositive);
   std::string discretisation = xcv::ObserverDiscretisationName(ro.observer.discretisation);
   replay
       ->add_option("--discretisation", discretisation,
@@ -184,7 +184,7 @@ int main(int argc, char** argv) {
       ->add_option("--max-dt", ro.observer.max_dt,
                    "largest accepted time step [s]; longer gaps restart the observer")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(xcv::tools::kPositive);
   replay
       ->add_option("--payload-window", ro.payload_window,
                    "samples averaged for the payload at the final held pose")
@@ -194,7 +194,7 @@ int main(int argc, char** argv) {
       ->add_option("--payload-settle", ro.payload_settle,
                    "wait after the last moving sample before weighing [s]")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(xcv::tools::kNonNegative);
   replay->add_flag("--angle-rates", replay_angle_rates,
                    "rates from central differences of the logged angles even if the log has "
                    "gyro rates");

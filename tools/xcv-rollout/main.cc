@@ -59,7 +59,7 @@ int main(int argc, char** argv) {
   app.add_option("--phi-end", phi_end_deg, "bucket angle at the goal [deg]")->capture_default_str();
   app.add_option("--every", every, "print every N-th step")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(xcv::tools::kPositive);
   app.add_option("-o,--csv", csv_path, "CSV output (one row per 10 ms step)")
       ->capture_default_str();
   app.add_flag("--allow-extrapolation", allow_extrapolation,

@@ -93,7 +93,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--cutoff", o.cutoff, "low-pass cut-off of the angles [Hz]")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(xcv::tools::kPositive);
   app.add_option("--entry-height", o.entry_height,
                  "the dig starts when the tooth is this far above the scanned surface [m]")
       ->capture_default_str();
