@@ -27,6 +27,18 @@ inline CLI::Validator FiniteAtLeastZero(bool strict) {
 inline const CLI::Validator kPositive = FiniteAtLeastZero(true);
 inline const CLI::Validator kNonNegative = FiniteAtLeastZero(false);
 
+/// A seed: decimal digits only, below 2^63 (CLI11 read "-1" into a std::uint64_t as
+/// 18446744073709551615 and saturated 99999999999999999999999 to it, both recorded as given).
+inline const CLI::Validator kSeed = CLI::Validator(
+    [](std::string& value) -> std::string {
+      if (value.empty() || value.size() > 18 ||
+          value.find_first_not_of("0123456789") != std::string::npos) {
+        return value + " is not a seed (decimal digits, at most 18)";
+      }
+      return std::string();
+    },
+    "< 10^18", "SEED");
+
 /// Exit code of a bad command line as CLI11 sees it (unknown option, missing value, not a
 /// number, a value its validators refuse, extra argument), whatever CLI11's own code for it.
 /// The tools' own checks of option values (after parsing: NaN, unknown names, ranges that the

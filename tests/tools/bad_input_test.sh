@@ -201,6 +201,8 @@ case $group in
       "${tr[@]}" "${out[@]}" --validation flat_s1_r1 --holdout flat_s1_r1
     expect 1 "cutoff: must be in [0.01, sample_rate / 2) Hz" xcv-train "${tr[@]}" "${out[@]}" \
       --cutoff 1e-7
+    expect 2 "--seed: 99999999999999999999999 is not a seed" xcv-train "${tr[@]}" \
+      "${out[@]}" --seed 99999999999999999999999
     # A log given twice (its cycles trained on and held out at once) or a copy of one.
     expect 1 "logs/dig_flat_s1.h5: the same file as logs/dig_flat_s1.h5" xcv-train \
       "${tr[@]}" logs/dig_flat_s1.h5 "${out[@]}"
@@ -230,6 +232,9 @@ case $group in
     expect 1 "--excitation-cycles: must be >= 1" "${sim[@]}" dataset -o ds --excitation-cycles 0
     expect 1 "--rounds: must be >= 1" "${sim[@]}" dig --rounds 0 -o new/d.h5
     expect 1 "--cycles: must be >= 1" "${sim[@]}" excitation --cycles 0 -o new/e.h5
+    expect 2 "--seed: -1 is not a seed" "${sim[@]}" dig --seed -1 -o new/d.h5
+    # --machine after the subcommand is the tool's option too (it was not expected there).
+    expect 1 "--rounds: must be >= 1" xcv-sim dig --machine machine.json --rounds 0 -o new/d.h5
     # Counts that ran for hours before writing anything.
     expect 1 "--sessions: must be <= 1000" "${sim[@]}" dataset -o ds --sessions 1001
     expect 1 "--rounds: must be <= 100" "${sim[@]}" dig --rounds 2147483647 -o new/d.h5

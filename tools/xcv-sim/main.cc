@@ -72,7 +72,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   dataset->add_option("--excitation-duration", spec.excitation_duration, "[s] each")
       ->capture_default_str();
-  dataset->add_option("--seed", spec.seed, "master seed")->capture_default_str();
+  dataset->add_option("--seed", spec.seed, "master seed")
+      ->capture_default_str()
+      ->check(xcv::tools::kSeed);
 
   double slope_deg = 20.0, pit = 0.5;
   int session = 1;
@@ -84,7 +86,9 @@ int main(int argc, char** argv) {
   dig->add_option("--rounds", spec.rounds, "consecutive rounds")->capture_default_str();
   dig->add_option("--soil", spec.soil, "sand, loam or clay")->capture_default_str();
   dig->add_option("--operator", session, "operator (expert seed)")->capture_default_str();
-  dig->add_option("--seed", spec.seed, "master seed")->capture_default_str();
+  dig->add_option("--seed", spec.seed, "master seed")
+      ->capture_default_str()
+      ->check(xcv::tools::kSeed);
   dig->add_option("--rock", rocks, "buried rock X,Y,RADIUS in frame O [m] (repeatable)")
       ->take_all();
   dig->add_option("--pipe", pipes, "buried pipe across the trench X,Y,RADIUS [m] (repeatable)")
@@ -95,8 +99,13 @@ int main(int argc, char** argv) {
   CLI::App* exc = app.add_subcommand("excitation", "Free-motion excitation cycles.");
   exc->add_option("--cycles", spec.excitation_cycles, "cycles")->capture_default_str();
   exc->add_option("--duration", spec.excitation_duration, "[s] each")->capture_default_str();
-  exc->add_option("--seed", spec.seed, "master seed")->capture_default_str();
+  exc->add_option("--seed", spec.seed, "master seed")
+      ->capture_default_str()
+      ->check(xcv::tools::kSeed);
   exc->add_option("-o,--out", exc_out, "log file")->capture_default_str();
+  // --machine is the tool's: accepted after the subcommand too ("xcv-sim dig --machine m.json"
+  // was "arguments were not expected").
+  for (CLI::App* sub : {dataset, dig, exc}) sub->fallthrough();
 
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 

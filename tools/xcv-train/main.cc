@@ -123,7 +123,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 0.999999));
   app.add_option("--seed", o.trainer.seed, "seed of the initial weights and shuffles")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kSeed);
   app.add_flag("-q,--quiet", quiet, "no progress output");
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 
