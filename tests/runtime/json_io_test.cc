@@ -97,6 +97,29 @@ TEST(JsonIo, TruncatedTextIsAParseError) {
   const Status st = ParseJson(R"({"a": [1, 2)", "model.json", &j);
   EXPECT_EQ(st.code(), StatusCode::kParseError);
   EXPECT_NE(st.message().find("model.json"), std::string::npos);
+  EXPECT_NE(st.message().find("unexpected end of input"), std::string::npos) << st.message();
+}
+
+// A text that is not JSON says where (all of them said "truncated or malformed", NaN,
+// Infinity and 1e999 in a valid file too): the line and column of the offending character,
+// counted by hand below.
+TEST(JsonIo, ParseErrorsSayWhere) {
+  const struct {
+    const char* text;
+    const char* where;
+  } cases[] = {
+      {"{\n  \"a\": 1,\n  \"b\": NaN\n}", "line 3, column 8"},
+      {"{\"a\": [1, Infinity]}", "line 1, column 11"},
+      {"{\"a\": 1e999}", "number overflow parsing '1e999'"},
+      {"{\"a\": 1,, \"b\": 2}", "line 1, column 9"},
+  };
+  for (const auto& c : cases) {
+    Json j;
+    const Status st = ParseJson(c.text, "m.json", &j);
+    EXPECT_EQ(st.code(), StatusCode::kParseError) << c.text;
+    EXPECT_EQ(st.message().rfind("m.json: not valid JSON: ", 0), 0u) << st.message();
+    EXPECT_NE(st.message().find(c.where), std::string::npos) << st.message();
+  }
 }
 
 TEST(JsonIo, StatusFormatting) {

@@ -204,12 +204,49 @@ class DuplicateKeyFinder {
 
 }  // namespace
 
+// Where a text that is not JSON goes wrong: the parser's own message ("parse error at line 3,
+// column 12: syntax error while parsing value - invalid literal; last read: '"a": N'"), read
+// by a SAX pass that keeps nothing (run only after the parse failed).
+namespace {
+class ErrorLocator : public nlohmann::json_sax<Json> {
+ public:
+  bool null() override { return true; }
+  bool boolean(bool) override { return true; }
+  bool number_integer(number_integer_t) override { return true; }
+  bool number_unsigned(number_unsigned_t) override { return true; }
+  bool number_float(number_float_t, const string_t&) override { return true; }
+  bool string(string_t&) override { return true; }
+  bool binary(binary_t&) override { return true; }
+  bool start_object(std::size_t) override { return true; }
+  bool key(string_t&) override { return true; }
+  bool end_object() override { return true; }
+  bool start_array(std::size_t) override { return true; }
+  bool end_array() override { return true; }
+  bool parse_error(std::size_t, const std::string&,
+                   const nlohmann::detail::exception& ex) override {
+    message_ = ex.what();
+    const std::size_t tag = message_.find("] ");  // "[json.exception.parse_error.101] "
+    if (message_.rfind("[json.exception.", 0) == 0 && tag != std::string::npos) {
+      message_ = message_.substr(tag + 2);
+    }
+    return false;
+  }
+  const std::string& message() const { return message_; }
+
+ private:
+  std::string message_;
+};
+}  // namespace
+
 Status ParseJson(const std::string& text, const std::string& source, Json* out) {
   DuplicateKeyFinder finder;
   *out = Json::parse(text, std::ref(finder), /*allow_exceptions=*/false);
   if (out->is_discarded()) {
-    return Status::Error(StatusCode::kParseError,
-                         source + ": not valid JSON (truncated or malformed)");
+    ErrorLocator locator;
+    Json::sax_parse(text, &locator);
+    std::string where = locator.message();
+    if (where.empty()) where = "truncated or malformed";
+    return Status::Error(StatusCode::kParseError, source + ": not valid JSON: " + where);
   }
   if (finder.too_deep()) {
     *out = Json();
