@@ -167,11 +167,20 @@ TEST_F(PlannerTest, WithoutModulationItCommandsTheNominalPlan) {
   }
   EXPECT_EQ(k, plan.steps);
   EXPECT_EQ(planner_.state(), PlannerState::kDone);
-  // Done holds and keeps observing.
+  // Done holds and keeps observing: the force taken away and applied again after the dig shows
+  // in f_xcv (the observer's first-order response, 1 s each way).
   const Vec3 held = planner_.output().theta_target;
   const PlannerOutput& after = StepWith(k + 1, Vec3::Zero());
   EXPECT_EQ(after.state, PlannerState::kDone);
   EXPECT_EQ(after.theta_target, held);
+  const double f = big_force.head<2>().norm() / kForceScale;
+  int j = k + 2;
+  for (const int end = j + 100; j < end; ++j) StepWith(j, Vec3::Zero());
+  EXPECT_LT(planner_.output().f_xcv, 0.1 * f);
+  for (const int end = j + 100; j < end; ++j) StepWith(j, big_force);
+  EXPECT_GT(planner_.output().f_xcv, 0.9 * f);
+  EXPECT_EQ(planner_.state(), PlannerState::kDone);
+  EXPECT_EQ(planner_.output().theta_target, held);
   // A new dig may begin.
   EXPECT_EQ(Begin(0), PlannerState::kDigging);
 }
@@ -980,6 +989,40 @@ TEST_F(PlannerTest, BucketRateLimitBoundsTheCommandedAngle) {
   EXPECT_GT(free, 2.0 * limit * 0.01);  // the rule alone turns faster than the limit
   EXPECT_LE(bounded, limit * 0.01 + 1e-12);
   EXPECT_LT(unreachable, 100);
+}
+
+// The two geometric faults, each from a set-up that produces it (no test produced either):
+// a start point beyond the front's reach (start_unreachable at Begin, nothing commanded), and
+// the Sec. III-C rule without the bucket-rate limit on this pit start, which wants an angle
+// beyond the bucket's stop from the first step and, with the tooth held at the start, a target
+// no attitude reaches at step 8 (target_unreachable, the last target held, rate zero).
+TEST_F(PlannerTest, UnreachableStartAndTargetFault) {
+  Model far = ExampleModel();
+  far.trajectory.start_model.coefficients(0, 0) = 25.0;  // p0.x about 25 m: beyond the reach
+  ASSERT_TRUE(planner_.Init(far).ok());
+  const Vec3 before = planner_.output().theta_target;
+  EXPECT_EQ(Begin(0), PlannerState::kFault);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kStartUnreachable);
+  EXPECT_EQ(planner_.output().theta_target, before);
+  EXPECT_GT(planner_.start().x(), 20.0);
+
+  Model unlimited = ExampleModel();
+  unlimited.planner.max_bucket_rate = 0.0;
+  ASSERT_TRUE(planner_.Init(unlimited).ok());
+  ASSERT_EQ(Begin(0), PlannerState::kDigging);
+  Vec3 last = planner_.output().theta_target;
+  int k = 1;
+  for (; k <= 100; ++k) {
+    const PlannerOutput& out = StepWith(k, Vec3::Zero());
+    if (out.state != PlannerState::kDigging) break;
+    EXPECT_EQ(out.bucket, BucketAngleStatus::kNoReachableAngle) << k;  // riding at the stop
+    last = out.theta_target;
+  }
+  EXPECT_EQ(k, 8);
+  EXPECT_EQ(planner_.state(), PlannerState::kFault);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kTargetUnreachable);
+  EXPECT_EQ(planner_.output().theta_target, last);
+  EXPECT_EQ(planner_.output().theta_d_target, Vec3::Zero());
 }
 
 // With a schedule the commanded attitude is the schedule's, phi - th2 of the joint targets
