@@ -185,6 +185,27 @@ TEST_F(PlannerTest, WithoutModulationItCommandsTheNominalPlan) {
   EXPECT_EQ(Begin(0), PlannerState::kDigging);
 }
 
+// The nominal plan's velocity and phase (the planner's first bucket heading reads velocity[20])
+// against independent values: central differences of its positions, and the canonical system's
+// closed form s(t) = exp(-alpha_s t / tau) (eq. 1).
+TEST_F(PlannerTest, NominalPlanVelocityAndPhaseAreConsistent) {
+  ASSERT_EQ(Begin(0), PlannerState::kDigging);
+  const NominalPlan& plan = *planner_.nominal();
+  const DmpParams& dmp = ExampleModel().trajectory.dmp;
+  ASSERT_EQ(plan.steps, dmp.NominalSteps());
+  EXPECT_EQ(plan.velocity[0], Vec2::Zero());  // at rest
+  double peak = 0.0, worst = 0.0;
+  for (int k = 1; k < plan.steps; ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    const Vec2 central = (plan.position[i + 1] - plan.position[i - 1]) / (2.0 * dmp.dt);
+    worst = std::max(worst, (central - plan.velocity[i]).norm());
+    peak = std::max(peak, plan.velocity[i].norm());
+    EXPECT_NEAR(plan.phase[i], std::exp(-dmp.alpha_s * k * dmp.dt / dmp.tau), 1e-12) << k;
+  }
+  EXPECT_GT(peak, 0.1);  // it moves [m/s]
+  EXPECT_LT(worst, 1e-3 * peak);  // measured 7.7e-5 x peak: second-order differences
+}
+
 TEST_F(PlannerTest, ExcessForceMakesTheDigShallower) {
   // The paper's c1 = 0.03 moves the tooth by 0.7 mm in 3 s at 30 % excess force here (C enters
   // as tau dy/dt = z + c1 C with tau = 8 s); a gain of 3 makes the effect visible, and the
