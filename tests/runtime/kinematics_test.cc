@@ -415,8 +415,16 @@ TEST(JointPlan, AnglesGiveBackThePosesAndBadStepCountsAreRefused) {
   EXPECT_EQ(joints->failures, 0);
   for (int k = 0; k <= 20; ++k) {
     const auto i = static_cast<std::size_t>(k);
-    EXPECT_LT((kin.Forward(joints->theta[i]) - joints->pose[i]).norm(), 1e-9) << k;
+    // The pose written out by hand (the plan's point, the smoothstep of the bucket angle), not
+    // read back from joints->pose, which PlanJointAngles wrote itself.
+    const double u = k / 20.0;
+    const Vec3 q((a + (b - a) * u).x(), (a + (b - a) * u).y(),
+                 a.z() + (b.z() - a.z()) * (3.0 * u * u - 2.0 * u * u * u));
+    EXPECT_LT((joints->pose[i] - q).norm(), 1e-12) << k;
+    EXPECT_LT((kin.Forward(joints->theta[i]) - q).norm(), 1e-9) << k;
+    EXPECT_LT((joints->cylinder_length[i] - kin.CylinderLengths(joints->theta[i])).norm(), 1e-12);
   }
+  EXPECT_NEAR(joints->pose[10].z(), 0.5 * (a.z() + b.z()), 1e-12);  // the smoothstep's midpoint
   plan->position[7] = Vec2(40.0, 0.0);
   EXPECT_EQ(PlanJointAngles(kin, *plan, schedule, joints.get()), IkStatus::kUnreachable);
   EXPECT_EQ(joints->first_failure, 7);
