@@ -692,6 +692,38 @@ TEST_F(PlannerTest, BadOptionsAreRefusedAtInitAndAtBegin) {
   EXPECT_EQ(infinite.Error(), nullptr);
 }
 
+// The sensor checks at their bounds, 1 ms / 1 mrad either side: a gap of max_sensor_age
+// passes and one 1 ms longer is stale (max_sensor_age set below the observer's own max_dt, so the
+// planner's check is the one tested); a joint angle angle_margin past its upper limit passes and 1 mrad
+// further is out of range (the tests before used a 0.5 s gap and +3 rad).
+TEST(PlannerModel, SensorChecksHoldAtTheirBounds) {
+  Model m = ExampleModel();
+  m.planner.max_sensor_age = m.observer.max_dt - 0.01;  // inside the observer's gap limit
+  const Vec3 pose(0.3, -1.5, -3.0);
+  const auto second_step = [&m, &pose](double gap, int joint, double past_limit) {
+    Planner p;
+    const Status st = p.Init(m);
+    EXPECT_TRUE(st.ok()) << st.ToString();
+    EXPECT_EQ(p.Begin(FlatScan(), Sensors(m, 0.0, pose, Vec3::Zero()), 1), PlannerState::kDigging);
+    Vec3 theta = p.start_pose();
+    if (joint >= 0) {
+      const JointLimits& lim = m.machine.joint_limits;
+      const JointRange ranges[3] = {lim.boom, lim.arm, lim.bucket};
+      Vec3 rel = p.kinematics()->Relative(theta);
+      rel(joint) = ranges[joint].max + p.options().angle_margin + past_limit;
+      theta = p.kinematics()->Absolute(rel);
+    }
+    return p.Step(Sensors(m, gap, theta, Vec3::Zero())).reason;
+  };
+  const double age = m.planner.max_sensor_age;
+  EXPECT_EQ(second_step(age - 1e-3, -1, 0.0), PlannerReason::kNone);
+  EXPECT_EQ(second_step(age + 1e-3, -1, 0.0), PlannerReason::kStaleInput);
+  for (int j = 0; j < 3; ++j) {
+    EXPECT_EQ(second_step(0.01, j, -1e-3), PlannerReason::kNone) << j;
+    EXPECT_EQ(second_step(0.01, j, 1e-3), PlannerReason::kAngleOutOfRange) << j;
+  }
+}
+
 // The observer's own limits can be tighter than the planner's: with max_dt 20 ms (below
 // max_sensor_age, 50 ms) a 30 ms gap is the observer's time gap, reported as stale input (it was
 // observer_fault).
