@@ -116,13 +116,19 @@ case $group in
     expect 1 "-o: model.json is an input (-m)" xcv-rollout -m model.json -o model.json
     expect 1 "--phi-start: nan is not a finite number" xcv-rollout -m model.json -o new/r.csv \
       --phi-start nan
-    expect 1 "--phi-end: inf is not a finite number" xcv-rollout -m model.json -o new/r.csv \
+    expect 2 "--phi-end: Value inf not in range" xcv-rollout -m model.json -o new/r.csv \
       --phi-end inf
+    expect 2 "--phi-start: Value 1e300 not in range" xcv-rollout -m model.json -o new/r.csv \
+      --phi-start 1e300
+    expect 2 "--start: Value 1e300 not in range" xcv-rollout -m model.json -o new/r.csv \
+      --start 1e300,0
     expect 0 "model file (xcv-model v3; v2 files are read)" xcv-rollout --help
     ;;
   model)
     expect 1 "-o: draft.json is an input (--draft)" xcv-model build --draft draft.json \
       --machine machine.json -o draft.json
+    expect 2 "--angle-rates excludes --rate-filter" xcv-model shadow model.json logs \
+      --angle-rates --rate-filter 5 -o new/s.json -q
     expect 1 "-o: machine.json is an input (--machine)" xcv-model build --draft draft.json \
       --machine machine.json -o machine.json
     # Not a regular file: refused at once (a FIFO used to block, /dev/zero to fill the memory).

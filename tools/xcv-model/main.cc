@@ -127,7 +127,7 @@ int main(int argc, char** argv) {
   shadow->add_option("--traces", shadow_req.traces,
                      "HDF5 file of the planner's output per sample (none if empty)");
   shadow->add_flag("--nominal", nominal, "modulation off (default: on, as the model says)");
-  shadow->add_flag("--angle-rates", angle_rates,
+  CLI::Option* angle_rates_flag = shadow->add_flag("--angle-rates", angle_rates,
                    "rates from central differences of the logged angles even if the log has "
                    "gyro rates (too noisy for the observer: what a machine without gyros does)");
   shadow
@@ -136,7 +136,8 @@ int main(int argc, char** argv) {
                    "low pass at this cut-off [Hz] instead (causal: what a machine without gyros "
                    "can compute; 0: off)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, xcv::AngleRateFilter::kMaxCutoff));
+      ->check(CLI::Range(0.0, xcv::AngleRateFilter::kMaxCutoff))
+      ->excludes(angle_rates_flag);  // one source of rates (both were taken without a word)
   shadow
       ->add_option("--entry-height", shadow_req.options.entry_height,
                    "Begin where the tooth is first at most this far above the scanned ground [m]")

@@ -51,12 +51,18 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--slope", slope_deg, "terrain slope angle [deg]")->capture_default_str();
   app.add_option("--depth", depth, "pit depth [m]")->capture_default_str();
+  // Bounds far outside any excavator's, so that absurd values are named here (--phi-start 1e300
+  // wrote a CSV of NaNs over the previous one; --start 1e300 said only "rollout failed").
   app.add_option("--start", start, "start point x,y in frame O [m] (default: the model's p0(T))")
       ->expected(2)
-      ->delimiter(',');
+      ->delimiter(',')
+      ->check(CLI::Range(-1000.0, 1000.0));
   app.add_option("--phi-start", phi_start_deg, "bucket angle at the start [deg]")
-      ->capture_default_str();
-  app.add_option("--phi-end", phi_end_deg, "bucket angle at the goal [deg]")->capture_default_str();
+      ->capture_default_str()
+      ->check(CLI::Range(-720.0, 720.0));
+  app.add_option("--phi-end", phi_end_deg, "bucket angle at the goal [deg]")
+      ->capture_default_str()
+      ->check(CLI::Range(-720.0, 720.0));
   app.add_option("--every", every, "print every N-th step")
       ->capture_default_str()
       ->check(xcv::tools::kPositive);
