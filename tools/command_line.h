@@ -27,6 +27,26 @@ inline CLI::Validator FiniteAtLeastZero(bool strict) {
 inline const CLI::Validator kPositive = FiniteAtLeastZero(true);
 inline const CLI::Validator kNonNegative = FiniteAtLeastZero(false);
 
+/// A UTC time stamp as the tools write them, "YYYY-MM-DDTHH:MM:SSZ" ("garbage" was recorded as
+/// the provenance's time).
+inline const CLI::Validator kUtcTimestamp = CLI::Validator(
+    [](std::string& value) -> std::string {
+      const char* shape = "dddd-dd-ddTdd:dd:ddZ";
+      bool ok = value.size() == 20;
+      for (std::size_t i = 0; ok && i < value.size(); ++i) {
+        ok = shape[i] == 'd' ? (value[i] >= '0' && value[i] <= '9') : value[i] == shape[i];
+      }
+      if (ok) {
+        const int month = std::stoi(value.substr(5, 2)), day = std::stoi(value.substr(8, 2));
+        const int hour = std::stoi(value.substr(11, 2)), minute = std::stoi(value.substr(14, 2));
+        const int second = std::stoi(value.substr(17, 2));
+        ok = month >= 1 && month <= 12 && day >= 1 && day <= 31 && hour <= 23 && minute <= 59 &&
+             second <= 60;
+      }
+      return ok ? std::string() : value + " is not a UTC time stamp YYYY-MM-DDTHH:MM:SSZ";
+    },
+    "YYYY-MM-DDTHH:MM:SSZ", "UTC");
+
 /// A seed: decimal digits only, below 2^63 (CLI11 read "-1" into a std::uint64_t as
 /// 18446744073709551615 and saturated 99999999999999999999999 to it, both recorded as given).
 inline const CLI::Validator kSeed = CLI::Validator(

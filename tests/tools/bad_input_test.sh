@@ -174,6 +174,11 @@ case $group in
       --report ''
     expect 2 "--max-iterations: 0 is not > 0" xcv-identify "${id[@]}" -o new/d.json \
       --report '' --max-iterations 0
+    expect 2 "--created: garbage is not a UTC time stamp" xcv-identify "${id[@]}" \
+      -o new/d.json --report '' --created garbage
+    expect 2 "--created: 2026-13-01T00:00:00Z is not a UTC time stamp" xcv-identify replay \
+      --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o new/f.h5 -q \
+      --created 2026-13-01T00:00:00Z
     expect 2 "--rate: Value 1e9 not in range" xcv-identify "${id[@]}" -o new/d.json \
       --report '' --rate 1e9
     expect 1 "cutoff: 1e-07 Hz must be in [0.01, sample_rate / 2 = 50 Hz)" xcv-identify \

@@ -142,7 +142,8 @@ int main(int argc, char** argv) {
                "(instead of physically consistent link parameters); fails if the result is not "
                "physical");
   app.add_option("--created", req.provenance.created,
-                 "provenance time stamp (ISO 8601 UTC; default: now)");
+                 "provenance time stamp (ISO 8601 UTC; default: now)")
+      ->check(xcv::tools::kUtcTimestamp);
   app.add_flag("-q,--quiet", quiet, "no progress lines");
 
   // --- replay mode ---
@@ -199,7 +200,8 @@ int main(int argc, char** argv) {
                    "rates from central differences of the logged angles even if the log has "
                    "gyro rates");
   replay->add_option("--created", rr.provenance.created,
-                     "provenance time stamp (ISO 8601 UTC; default: now)");
+                     "provenance time stamp (ISO 8601 UTC; default: now)")
+      ->check(xcv::tools::kUtcTimestamp);
   replay->add_flag("-q,--quiet", quiet, "no progress lines");
   app.require_subcommand(0, 1);
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
