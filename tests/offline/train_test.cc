@@ -7,6 +7,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -218,6 +219,14 @@ TEST_F(ShippedTraining, UsesEveryDigCycleAndHoldsOutOnePerTerrain) {
   EXPECT_EQ(o.train.cycles, 12);
   EXPECT_EQ(o.validation.cycles, 3);
   EXPECT_EQ(o.held_out.cycles, 3);
+  std::map<std::string, int> held_out_per_terrain, per_terrain;
+  for (const Demo& d : o.demos) {
+    ++per_terrain[d.terrain];
+    if (d.role == DemoRole::kHeldOut) ++held_out_per_terrain[d.terrain];
+  }
+  EXPECT_EQ(per_terrain, (std::map<std::string, int>{{"flat", 6}, {"slope20", 6}, {"slope28", 6}}));
+  EXPECT_EQ(held_out_per_terrain,
+            (std::map<std::string, int>{{"flat", 1}, {"slope20", 1}, {"slope28", 1}}));
   for (const Demo& d : o.demos) {
     // Segments: the expert's dig is 8 s +- scatter and starts a few tenths in (approach).
     EXPECT_GT(d.t_swing - d.t_entry, 6.5) << d.name;
@@ -233,8 +242,8 @@ TEST_F(ShippedTraining, UsesEveryDigCycleAndHoldsOutOnePerTerrain) {
       EXPECT_FALSE(d.outside_range) << d.name;
     }
   }
-  // The goal lies in its box; the common goal equalises |g - y0| (eq. 9's objective is the
-  // sum of deviations from the radius, so the mean deviation is below the radius' spread).
+  // The goal lies in its box (that it solves eq. 9 is tested against brute force in
+  // common_goal_test).
   const CommonGoalBounds& b = o.goal_bounds;
   EXPECT_GE(o.goal.goal.x(), b.x_lo);
   EXPECT_LE(o.goal.goal.x(), b.x_hi);

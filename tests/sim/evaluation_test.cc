@@ -19,6 +19,7 @@
 #include "xcv/offline/common_goal.h"
 #include "xcv/offline/log.h"
 
+#include "support/h5_edit.h"
 #include "support/temp_dir.h"
 
 namespace xcv::sim {
@@ -303,7 +304,23 @@ void TracesWithARoundThatDidNotBegin([[maybe_unused]] const Model* model,
   const Status st = EvalTracesImage(path, {c}, &image);
   ASSERT_TRUE(st.ok()) << st.ToString();
   ASSERT_TRUE(WriteFileAtomic(path, image).ok());
-  EXPECT_TRUE(std::filesystem::exists(path));
+  // Read back: the failed round's group, its attributes and its profile are in the file.
+  testing::H5Id f(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+  ASSERT_GE(f.id, 0);
+  const std::string g = "cases/" + c.case_name + "/nominal/round_2";
+  ASSERT_GT(H5Lexists(f.id, ("cases/" + c.case_name).c_str(), H5P_DEFAULT), 0);
+  ASSERT_GT(H5Lexists(f.id, ("cases/" + c.case_name + "/nominal").c_str(), H5P_DEFAULT), 0);
+  ASSERT_GT(H5Lexists(f.id, g.c_str(), H5P_DEFAULT), 0);
+  for (const char* a : {"begun", "end_state", "reason"}) {
+    EXPECT_GT(H5Aexists_by_name(f.id, g.c_str(), a, H5P_DEFAULT), 0) << a;
+  }
+  testing::H5Id d(H5Dopen2(f.id, (g + "/profile_x").c_str(), H5P_DEFAULT), H5Dclose);
+  ASSERT_GE(d.id, 0);
+  testing::H5Id space(H5Dget_space(d.id), H5Sclose);
+  hsize_t n = 0;
+  ASSERT_EQ(H5Sget_simple_extent_dims(space.id, &n, nullptr), 1);
+  EXPECT_EQ(n, failed.profile_x.size());
+  EXPECT_LE(H5Lexists(f.id, (g + "/time").c_str(), H5P_DEFAULT), 0);  // no samples, no trace
 }
 
 // The run's aggregates over hand-made rounds: tracking is the mean over the rounds that began,
