@@ -1,5 +1,12 @@
 find_package(GTest REQUIRED)
 
+# The allocation guard's malloc wrappers (support/alloc_guard_new.cc) reach only what is linked
+# statically into a test: shared xcv libraries would allocate uncounted.
+if(BUILD_SHARED_LIBS)
+  message(FATAL_ERROR "the tests need static xcv libraries (BUILD_SHARED_LIBS=OFF): the "
+                      "allocation guard counts malloc only in statically linked code")
+endif()
+
 # Allocation guard: replaces global operator new/delete in each test binary to count heap use.
 add_library(xcv_test_support STATIC support/alloc_guard.cc)
 target_include_directories(xcv_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})

@@ -145,6 +145,35 @@ TEST_F(ToolChecksTest, AFileNameNearTheLimitIsWritten) {
   H5Tree tree;
   tree.AddVector("d", {1.0});
   EXPECT_TRUE(tree.Write(Path(std::string(252, 'b') + ".h5")).ok());
+  // Two long names alike in their first 246 bytes, written together: each gets its own content
+  // (they shared one temporary: the second write went over the first, the first rename put it
+  // at the first path).
+  const std::string stem = Path(std::string(246, 'c'));
+  ASSERT_NE(TemporaryFileName(stem + ".json"), TemporaryFileName(stem + ".h5"));
+  ASSERT_TRUE(WriteOutputFiles({{stem + ".json", "report"}, {stem + ".h5", "traces"}}).ok());
+  for (const auto& [file, text] : {std::pair{stem + ".json", "report"}, {stem + ".h5", "traces"}}) {
+    std::ifstream in(file);
+    std::string got;
+    in >> got;
+    EXPECT_EQ(got, text);
+  }
+  // A cut inside a UTF-8 character steps back to its start (the name stays valid UTF-8).
+  const std::string accents = Path(std::string(1, 'd') + [] {
+    std::string s;
+    for (int i = 0; i < 126; ++i) s += "\xc3\xa9";  // e acute, 2 bytes each: 253 bytes
+    return s;
+  }());
+  const std::string cut = fs::path(TemporaryFileName(accents)).filename().string();
+  EXPECT_LE(cut.size(), 255u);
+  const std::size_t tag = cut.find('.');
+  ASSERT_NE(tag, std::string::npos);
+  EXPECT_EQ(tag % 2, 1u);  // 'd' and whole 2-byte characters before the hash
+  ASSERT_TRUE(WriteOutputFiles({{accents, "x"}}).ok());
+  EXPECT_TRUE(fs::exists(accents));
+  // One output given twice is refused before anything is written.
+  EXPECT_EQ(WriteOutputFiles({{Path("twice.json"), "a"}, {Path("twice.json"), "b"}}).code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_FALSE(fs::exists(Path("twice.json")));
 }
 
 // A child process writes a large HDF5 tree (tens of MB: the temporary file exists for tens of

@@ -771,6 +771,37 @@ TEST(ForceThreshold, TracesOfOtherLogsAreRefused) {
                               "log's (aaaaaaaaaaaa...)"),
             std::string::npos)
       << st.message();
+  // A fitted demo whose trace has no force in its dig is named too (it was skipped silently).
+  traces[1].log_sha256 = std::string(64, 'a');
+  for (double& f : traces[1].f_xcv) f = 0.0;
+  st = FitForceThreshold(traces, "forces.h5", 0.7, &o);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find("no force plateau in the dig of the train / validation demos "
+                              "dig.h5:c2"),
+            std::string::npos)
+      << st.message();
+}
+
+// Two logs of one file name in two directories (two demos "dig.h5:c1") each take their own
+// trace, by content: the lookup by name kept one trace for both.
+TEST(ForceThreshold, LogsOfOneNameTakeTheirOwnTraces) {
+  TrainOutcome o;
+  std::vector<ForceTrace> traces;
+  for (int i = 0; i < 2; ++i) {
+    Demo d;
+    d.name = "dig.h5:c1";
+    d.cycle_id = "c1";
+    d.log_sha256 = std::string(64, i == 0 ? 'a' : 'b');
+    d.t_swing = 8.0;
+    o.demos.push_back(d);
+    traces.push_back(Trapezoid("dir" + std::to_string(i) + "/dig.h5", "c1", 0.4, 8.0,
+                               i == 0 ? 1e5 : 2e5));
+    traces.back().log_sha256 = d.log_sha256;
+  }
+  const Status st = FitForceThreshold(traces, "forces.h5", 0.7, &o);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EXPECT_NEAR(o.demos[0].force_plateau, 1e5, 1e3);
+  EXPECT_NEAR(o.demos[1].force_plateau, 2e5, 2e3);
 }
 
 // Traces without any positive force in the dig (the reader now refuses negative f_xcv; traces

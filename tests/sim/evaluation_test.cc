@@ -225,13 +225,10 @@ void ModulatedPeakWithinTarget([[maybe_unused]] const Model* model, const EvalCo
 
 // Target: accumulated excess at least 4x lower modulated than nominal. Round 1 on flat ground
 // stays below F_th in both modes (measured: no excess in either), which meets it, but as 0 <= 0:
-// the ratio itself is asserted where the nominal rounds exceed F_th (ThreeRoundsOnFlatGround).
-// What can fail here: the modulated dig may not add an excess the nominal one does not have.
+// what can fail here is a modulated dig that adds an excess the nominal one does not have; the
+// ratio itself is asserted where the nominal rounds exceed F_th (ThreeRoundsOnFlatGround).
 void ExcessRatioWithinTarget([[maybe_unused]] const Model* model, const EvalComparison* result) {
   EXPECT_LE(result->modulated.excess(), result->nominal.excess() / 4.0);
-  if (result->nominal.excess() == 0.0) {
-    EXPECT_EQ(result->modulated.excess(), 0.0);
-  }
 }
 
 // The metrics agree with the traces they come from, and the observer sees the true force.

@@ -20,9 +20,12 @@ class AllocationGuard {
 
   /// Number of allocations on this thread since construction.
   std::size_t allocations() const noexcept;
+  /// The part of allocations() that came through the wrapped C allocators (malloc & co.).
+  std::size_t c_allocations() const noexcept;
 
  private:
   std::size_t start_;
+  std::size_t c_start_;
 };
 
 /// Total allocations on this thread (counted by alloc_guard_new.cc).

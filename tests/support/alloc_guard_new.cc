@@ -14,7 +14,15 @@
 
 namespace xcv::testing {
 thread_local std::size_t g_thread_allocations = 0;
+thread_local std::size_t g_thread_c_allocations = 0;  // the C allocators' share of the above
 }
+
+namespace {
+void CountC() {
+  ++xcv::testing::g_thread_allocations;
+  ++xcv::testing::g_thread_c_allocations;
+}
+}  // namespace
 
 extern "C" {
 void* __real_malloc(std::size_t size);
@@ -24,23 +32,23 @@ void* __real_aligned_alloc(std::size_t alignment, std::size_t size);
 int __real_posix_memalign(void** p, std::size_t alignment, std::size_t size);
 
 void* __wrap_malloc(std::size_t size) {
-  ++xcv::testing::g_thread_allocations;
+  CountC();
   return __real_malloc(size);
 }
 void* __wrap_calloc(std::size_t n, std::size_t size) {
-  ++xcv::testing::g_thread_allocations;
+  CountC();
   return __real_calloc(n, size);
 }
 void* __wrap_realloc(void* p, std::size_t size) {
-  ++xcv::testing::g_thread_allocations;
+  CountC();
   return __real_realloc(p, size);
 }
 void* __wrap_aligned_alloc(std::size_t alignment, std::size_t size) {
-  ++xcv::testing::g_thread_allocations;
+  CountC();
   return __real_aligned_alloc(alignment, size);
 }
 int __wrap_posix_memalign(void** p, std::size_t alignment, std::size_t size) {
-  ++xcv::testing::g_thread_allocations;
+  CountC();
   return __real_posix_memalign(p, alignment, size);
 }
 }

@@ -11,6 +11,8 @@
 #include <Eigen/Core>
 #include <gtest/gtest.h>
 
+#include "xcv/dig_task.h"
+
 namespace {
 
 TEST(AllocationGuard, CountsHeapAllocations) {
@@ -31,12 +33,23 @@ TEST(AllocationGuard, CountsEigenDynamicStorage) {
   EXPECT_GT(guard.allocations(), after_matrix);
   EXPECT_DOUBLE_EQ(s, 2500.0 * 50.0 * 0.25);
   const std::size_t after_product = guard.allocations();
-  m.conservativeResize(60, 60);  // realloc
+  m.conservativeResize(50, 60);  // more columns of a column-major matrix: realloc
   EXPECT_GT(guard.allocations(), after_product);
   const std::size_t after_resize = guard.allocations();
   const Eigen::Vector3d y = 2.0 * x;  // fixed size: none
   EXPECT_EQ(guard.allocations(), after_resize);
   EXPECT_EQ(y.z(), 6.0);
+}
+
+// The wrappers reach into the static xcv libraries (the calls the guarded tests make), not only
+// into the test's own code: DigTaskExtractor::Init sizes its Eigen point buffers in the runtime
+// library.
+TEST(AllocationGuard, CountsMallocInsideTheLibraries) {
+  xcv::DigTaskExtractor extractor;
+  xcv::testing::AllocationGuard guard;
+  ASSERT_TRUE(extractor.Init(xcv::DigTaskParams{}, 1000).ok());
+  EXPECT_GE(guard.c_allocations(), 2u);  // two [1000, 3] matrices
+  EXPECT_GE(guard.allocations(), guard.c_allocations());
 }
 
 TEST(AllocationGuard, CountsTheCAllocators) {

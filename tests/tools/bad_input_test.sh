@@ -176,6 +176,10 @@ case $group in
       --report '' --max-iterations 0
     expect 2 "--created: garbage is not a UTC time stamp" xcv-identify "${id[@]}" \
       -o new/d.json --report '' --created garbage
+    expect 2 "--created: 2026-02-29T00:00:00Z is not a UTC time stamp" xcv-identify "${id[@]}" \
+      -o new/d.json --report '' --created 2026-02-29T00:00:00Z
+    expect 2 "--max-iterations: 010 is not a plain decimal number" xcv-identify "${id[@]}" \
+      -o new/d.json --report '' --max-iterations 010
     expect 2 "--created: 2026-13-01T00:00:00Z is not a UTC time stamp" xcv-identify replay \
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o new/f.h5 -q \
       --created 2026-13-01T00:00:00Z
@@ -214,6 +218,7 @@ case $group in
       --cutoff 1e-7
     expect 2 "--seed: 99999999999999999999999 is not a seed" xcv-train "${tr[@]}" \
       "${out[@]}" --seed 99999999999999999999999
+    expect 2 "--seed: 010 is not a seed" xcv-train "${tr[@]}" "${out[@]}" --seed 010  # octal 8
     # A log given twice (its cycles trained on and held out at once) or a copy of one.
     expect 1 "logs/dig_flat_s1.h5: the same file as logs/dig_flat_s1.h5" xcv-train \
       "${tr[@]}" logs/dig_flat_s1.h5 "${out[@]}"

@@ -91,10 +91,10 @@ Status ValidateTrace(const ForceTrace& t, const std::string& ctx) {
     if (!std::isfinite(t.f_xcv[k])) {
       return Invalid(ctx + "f_xcv[" + Str(k) + "]: not finite at an accepted sample");
     }
-    // A force no machine produces (1e9 N, PayloadWeigher::kMaxSampleForce) is a broken trace: one
-    // of 1e300 N fitted a threshold of 4e304 N that every later check passed.
-    if (t.f_xcv[k] * kForceScale > PayloadWeigher::kMaxSampleForce ||
-        !(t.f_ext.row(r).head<2>().cwiseAbs().maxCoeff() <= PayloadWeigher::kMaxSampleForce)) {
+    // A force no machine produces (kMaxPlausibleForce, 1e9 N) is a broken trace: one of 1e300 N
+    // fitted a threshold of 4e304 N that every later check passed.
+    if (t.f_xcv[k] * kForceScale > kMaxPlausibleForce ||
+        !(t.f_ext.row(r).head<2>().cwiseAbs().maxCoeff() <= kMaxPlausibleForce)) {
       return Invalid(ctx + "f_xcv[" + Str(k) + "] / f_ext[" + Str(k) +
                      "]: a force beyond 1e9 N at an accepted sample");
     }

@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <limits>
+#include <map>
 #include <set>
 #include <utility>
 
@@ -554,14 +555,16 @@ Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::
     }
   }
   // A file given twice (a directory and a file in it, two spellings, a link) would count its
-  // cycles twice: a training cycle also held out, a held-out error that means nothing.
-  for (std::size_t i = 0; i < out.size(); ++i) {
-    for (std::size_t j = 0; j < i; ++j) {
-      std::error_code ec;
-      if (fs::equivalent(out[j], out[i], ec) && !ec) {
-        return Invalid(out[i] + ": the same file as " + out[j] +
-                       " (a log given twice: its cycles would be counted twice)");
-      }
+  // cycles twice: a training cycle also held out, a held-out error that means nothing. By
+  // device and inode, one stat per file (a file that cannot be stat'ed fails when it is read).
+  std::map<std::pair<dev_t, ino_t>, std::string> seen;
+  for (const std::string& file : out) {
+    struct stat st {};
+    if (::stat(file.c_str(), &st) != 0) continue;
+    const auto [it, inserted] = seen.emplace(std::make_pair(st.st_dev, st.st_ino), file);
+    if (!inserted) {
+      return Invalid(file + ": the same file as " + it->second +
+                     " (a log given twice: its cycles would be counted twice)");
     }
   }
   *files = std::move(out);

@@ -1,5 +1,6 @@
 #include "temporary_file.h"
 
+#include <atomic>
 #include <csignal>
 #include <cstring>
 
@@ -16,6 +17,7 @@ char g_path[ScopedTemporaryFile::kSlots][4096];
 volatile std::sig_atomic_t g_registered[ScopedTemporaryFile::kSlots] = {};
 
 void RemoveAndDie(int sig) {
+  std::atomic_signal_fence(std::memory_order_acquire);  // the paths before their flags
   for (int i = 0; i < ScopedTemporaryFile::kSlots; ++i) {
     if (g_registered[i] != 0) ::unlink(g_path[i]);  // async-signal-safe
   }
@@ -30,6 +32,7 @@ ScopedTemporaryFile::ScopedTemporaryFile(const std::string& path) noexcept {
   for (int i = 0; i < kSlots; ++i) {
     if (g_registered[i] != 0) continue;
     std::memcpy(g_path[i], path.c_str(), path.size() + 1);
+    std::atomic_signal_fence(std::memory_order_release);  // the path is written before the flag
     g_registered[i] = 1;
     slot_ = i;
     return;

@@ -551,6 +551,7 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
       ++digs;
       Demo d;
       d.name = file_name + ":" + c.id;
+      d.cycle_id = c.id;
       d.log_sha256 = file.sha256;
       d.terrain = c.terrain;
       d.operator_name = c.operator_name;
@@ -732,21 +733,29 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
 Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::string& source,
                          double plateau_fraction, TrainOutcome* o) {
   namespace fs = std::filesystem;
-  std::map<std::string, const ForceTrace*> by_name;
+  // By the log's content and the cycle (two logs of one name in two directories are two logs),
+  // else by "<file name>:<cycle id>" (traces or demos without a hash).
+  std::map<std::string, const ForceTrace*> by_name, by_content;
   for (const ForceTrace& t : traces) {
     by_name[fs::path(t.log).filename().string() + ":" + t.cycle_id] = &t;
+    if (!t.log_sha256.empty()) by_content[t.log_sha256 + ":" + t.cycle_id] = &t;
   }
   std::vector<const Demo*> fit;
-  std::string missing;  // train and validation demos without a trace
+  std::string missing, without_force;  // train and validation demos without a trace / a plateau
+  const auto add = [](std::string* list, const std::string& name) {
+    *list += (list->empty() ? "" : ", ") + name;
+  };
   for (Demo& d : o->demos) {
     d.has_force = false;
-    const auto it = by_name.find(d.name);
     const bool fitted = d.role != DemoRole::kHeldOut;
-    if (it == by_name.end()) {
-      if (fitted) missing += (missing.empty() ? "" : ", ") + d.name;
+    const auto same = d.log_sha256.empty() ? by_content.end()
+                                           : by_content.find(d.log_sha256 + ":" + d.cycle_id);
+    const auto named = by_name.find(d.name);
+    if (same == by_content.end() && named == by_name.end()) {
+      if (fitted) add(&missing, d.name);
       continue;
     }
-    const ForceTrace& t = *it->second;
+    const ForceTrace& t = same != by_content.end() ? *same->second : *named->second;
     if (!d.log_sha256.empty() && t.log_sha256 != d.log_sha256) {
       return Status::Error(StatusCode::kInvalidArgument,
                            source + ": cycle " + d.name + ": log_sha256 " +
@@ -760,9 +769,12 @@ Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::strin
         f.push_back(t.f_xcv[i] * kForceScale);
       }
     }
-    if (f.size() < 10) continue;
-    d.force_peak = *std::max_element(f.begin(), f.end());
-    if (!(d.force_peak > 0.0)) continue;  // no force at all (none of it above 0.7 x peak)
+    d.force_peak = f.empty() ? 0.0 : *std::max_element(f.begin(), f.end());
+    // Fewer than 10 samples in the dig, or no force at all (none of it above 0.7 x peak).
+    if (f.size() < 10 || !(d.force_peak > 0.0)) {
+      if (fitted) add(&without_force, d.name);
+      continue;
+    }
     std::vector<double> top;
     for (double v : f) {
       if (v >= plateau_fraction * d.force_peak) top.push_back(v);
@@ -785,6 +797,13 @@ Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::strin
     return Status::Error(StatusCode::kNotFound,
                          source + ": no force trace of the train / validation demos " + missing +
                              " (traces of other logs: replay these logs)");
+  }
+  if (!without_force.empty()) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         source + ": no force plateau in the dig of the train / validation demos " +
+                             without_force +
+                             " (fewer than 10 trace samples between entry and swing, or no "
+                             "force)");
   }
   ForceThresholdModel& th = o->trajectory.force_threshold;
   double lowest = fit.front()->force_plateau;

@@ -12,6 +12,8 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "xcv/sha256.h"
+
 namespace xcv {
 
 Status ReadTextFile(const std::string& path, std::string* out, std::size_t max_bytes) {
@@ -74,13 +76,17 @@ Status WriteTemporary(const std::string& tmp, const std::string& content) {
 
 std::string TemporaryFileName(const std::string& path) {
   const std::string suffix = ".tmp." + std::to_string(static_cast<long long>(::getpid()));
-  // A file name near the 255-byte limit must not fail for its temporary's: its name is cut.
+  // A file name near the 255-byte limit must not fail for its temporary's: its name is cut,
+  // at a UTF-8 character boundary, and told apart from other cut names by a hash of the whole
+  // path (two long names that share their first 240 bytes shared one temporary).
   constexpr std::size_t kMaxName = 255;
   const std::size_t slash = path.find_last_of('/');
   const std::size_t name = slash == std::string::npos ? 0 : slash + 1;
-  const std::size_t keep = kMaxName > suffix.size() ? kMaxName - suffix.size() : 0;
-  if (path.size() - name <= keep) return path + suffix;
-  return path.substr(0, name + keep) + suffix;
+  if (path.size() - name + suffix.size() <= kMaxName) return path + suffix;
+  const std::string tag = "." + Sha256Hex(path).substr(0, 12);
+  std::size_t end = name + (kMaxName - suffix.size() - tag.size());
+  while (end > name && (static_cast<unsigned char>(path[end]) & 0xC0) == 0x80) --end;
+  return path.substr(0, end) + tag + suffix;
 }
 
 Status CheckReplaceable(const std::string& path) {
@@ -104,7 +110,15 @@ Status WriteFileAtomic(const std::string& path, const std::string& content) {
 }
 
 Status WriteFilesAtomic(const std::vector<FileContent>& files) {
-  for (const FileContent& file : files) XCV_RETURN_IF_ERROR(CheckReplaceable(file.first));
+  std::set<std::string> temporaries;
+  for (const FileContent& file : files) {
+    XCV_RETURN_IF_ERROR(CheckReplaceable(file.first));
+    if (!temporaries.insert(TemporaryFileName(file.first)).second) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           file.first + ": written twice in one run (or its temporary name is "
+                                        "another output's)");
+    }
+  }
   std::vector<std::string> tmps;
   const auto remove_from = [&tmps](std::size_t first) {
     for (std::size_t i = first; i < tmps.size(); ++i) std::remove(tmps[i].c_str());
@@ -246,6 +260,8 @@ Status ParseJson(const std::string& text, const std::string& source, Json* out) 
     Json::sax_parse(text, &locator);
     std::string where = locator.message();
     if (where.empty()) where = "truncated or malformed";
+    constexpr std::size_t kMaxMessage = 240;  // the last token read can be a whole long string
+    if (where.size() > kMaxMessage) where = where.substr(0, kMaxMessage) + "...";
     return Status::Error(StatusCode::kParseError, source + ": not valid JSON: " + where);
   }
   if (finder.too_deep()) {

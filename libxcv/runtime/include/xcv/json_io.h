@@ -35,8 +35,10 @@ Status ReadTextFile(const std::string& path, std::string* out,
 /// a `path` that exists and is not a regular file (CheckReplaceable).
 Status WriteFileAtomic(const std::string& path, const std::string& content);
 
-/// The temporary file the atomic writers fill before the rename: "<path>.tmp.<pid>" (the file
-/// name cut so that the temporary's stays within 255 bytes).
+/// The temporary file the atomic writers fill before the rename: "<path>.tmp.<pid>"; for a file
+/// name too long for that, the name cut (at a UTF-8 character) so that the temporary's stays
+/// within 255 bytes, with 12 hex digits of the path's SHA-256 before ".tmp.<pid>" to keep cut
+/// names apart.
 std::string TemporaryFileName(const std::string& path);
 
 /// kIoError naming `path` if it exists and is not a regular file (a device such as /dev/null, a

@@ -226,9 +226,10 @@ inline double PayloadMass(const ObserverOutput& out) noexcept { return -out.f_ex
 class PayloadWeigher {
  public:
   static constexpr int kMaxWindow = 512;
-  /// 1e9 N (100,000 t): no machine's observer reads that; a sample with |f_ext.x| or |f_ext.y|
-  /// beyond it is refused (kNotFinite), so the window's sums and spread cannot overflow.
-  static constexpr double kMaxSampleForce = 1e9;
+  /// kMaxPlausibleForce (1e9 N, 100,000 t): no machine's observer reads that; a sample with
+  /// |f_ext.x| or |f_ext.y| beyond it is refused (kNotFinite), so the window's sums and spread
+  /// cannot overflow.
+  static constexpr double kMaxSampleForce = kMaxPlausibleForce;
 
   /// `window` samples (clamped to [1, kMaxWindow]); samples with any |theta_d| above
   /// `max_rate` [rad/s] empty the window (a NaN bound: every sample); a window whose mean

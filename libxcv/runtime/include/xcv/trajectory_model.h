@@ -55,10 +55,9 @@ struct ForceThresholdModel {
     const double f = coefficients * Vec3(1.0, t.slope, t.depth);
     return f > min ? f : min;
   }
-  /// Bound on |coefficients| (N, N/rad, N/m) and on min [N]: 1e9, thousands of times any
-  /// excavator's digging force (a trace with one force of 1e300 N fitted coefficients of 4e304
-  /// that every check passed).
-  static constexpr double kMaxCoefficient = 1e9;
+  /// Bound on |coefficients| (N, N/rad, N/m) and on min [N]: kMaxPlausibleForce, 1e9 (a trace
+  /// with one force of 1e300 N fitted coefficients of 4e304 that every check passed).
+  static constexpr double kMaxCoefficient = kMaxPlausibleForce;
   /// True if the coefficients are finite and within kMaxCoefficient, and min is in (0,
   /// kMaxCoefficient]; otherwise `why` (optional) names the field ("min: must be > 0").
   bool IsValid(std::string* why) const;

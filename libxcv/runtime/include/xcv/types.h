@@ -16,6 +16,10 @@ using Mat3 = Eigen::Matrix3d;
 /// pi, the one definition for the library, tools and tests.
 inline constexpr double kPi = 3.14159265358979323846;
 
+/// 1e9 N (100,000 t), thousands of times any excavator's force: a force (an observer sample, a
+/// force trace value, a force-threshold coefficient) beyond it is a broken input, refused.
+inline constexpr double kMaxPlausibleForce = 1e9;
+
 /// Rotation by `angle` [rad] in the x-y plane.
 inline Mat2 Rot2(double angle) noexcept {
   const double c = std::cos(angle), s = std::sin(angle);

@@ -134,6 +134,7 @@ struct TrainOptions {
 /// t = k dt of the normalised time), columns (x, y) in frame O [m].
 struct Demo {
   std::string name;     ///< "<file name>:<cycle id>"
+  std::string cycle_id;    ///< the cycle's id in its log
   std::string log_sha256;  ///< of the log file the cycle was read from
   std::string terrain;  ///< terrain label of the log
   std::string operator_name;
@@ -251,8 +252,10 @@ Status TrainingSetImage(const std::string& path, const TrainOutcome& outcome, st
 /// if fewer than 4 demos have a trace), with the floor at half the smallest plateau. Sets
 /// outcome->trajectory.force_threshold and the demos' force fields. Errors: no demo matches a
 /// trace (kNotFound, naming both sides); a train or validation demo without a trace (kNotFound:
-/// the threshold would be fitted on the others without a word), or with a trace whose
-/// log_sha256 is not its log's (kInvalidArgument: replayed from another version of the log).
+/// the threshold would be fitted on the others without a word), with a trace whose log_sha256
+/// is not its log's (kInvalidArgument: replayed from another version of the log), or without a
+/// plateau (kInvalidArgument). Traces are matched by (log_sha256, cycle id) where both have a
+/// hash, else by "<log file name>:<cycle id>".
 Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::string& source,
                          double plateau_fraction, TrainOutcome* outcome);
 
