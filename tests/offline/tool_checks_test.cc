@@ -132,6 +132,41 @@ TEST_F(ToolChecksTest, OutputsThatAreNotRegularFilesAreRefused) {
   }
 }
 
+// The directories PrepareOutputFile creates for an output are removed at exit if the run wrote
+// nothing into them (a failed run left them standing), and kept with what it wrote. In child
+// processes, since the removal runs at exit.
+TEST_F(ToolChecksTest, DirectoriesOfAFailedRunAreRemovedAtExit) {
+  for (const bool write : {false, true}) {
+    SCOPED_TRACE(write);
+    const std::string out = Path("made/deep/x.json");
+    fs::remove_all(Path("made"));
+    const pid_t child = ::fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      if (!PrepareOutputFile(out).ok()) ::_exit(4);
+      if (!fs::is_directory(Path("made/deep"))) ::_exit(5);
+      if (write && !WriteFileAtomic(out, "{}").ok()) ::_exit(6);
+      std::exit(0);  // atexit handlers run
+    }
+    int status = 0;
+    ASSERT_EQ(::waitpid(child, &status, 0), child);
+    ASSERT_TRUE(WIFEXITED(status));
+    ASSERT_EQ(WEXITSTATUS(status), 0);
+    EXPECT_EQ(fs::exists(Path("made")), write);
+    EXPECT_EQ(fs::exists(out), write);
+  }
+  // A directory that was there before is never removed, empty or not.
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    if (!PrepareOutputFile(Path("sub/y.json")).ok()) ::_exit(4);
+    std::exit(0);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  EXPECT_TRUE(fs::is_directory(Path("sub")));
+}
+
 // A file name near the 255-byte limit is written: its temporary's name is cut to fit (the
 // ".tmp.<pid>" suffix made it 'File name too long').
 TEST_F(ToolChecksTest, AFileNameNearTheLimitIsWritten) {

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # bad_input_test.sh <tools dir> <xcv source dir> <group>: the command-line tools on bad input.
 # Every case must exit with the expected code (1 for the tools' own checks, 2 for a bad command
-# line that CLI11 refuses, 0 for --help), print the expected message, which names the option, and leave every input as it was and no
-# file written. The library functions behind the checks are tested in tests/offline and
+# line that CLI11 refuses, 0 for --help), print the expected message, which names the option, and leave every input as it was, no
+# file written and no directory left. The library functions behind the checks are tested in tests/offline and
 # tests/sim; this is the tools' wiring. Groups: eval rollout model identify train export sim.
 set -u
 tools=$1 src=$2 group=$3
@@ -58,6 +58,7 @@ if [[ $group == sim ]]; then
   cp "$src/data/logs/dig_flat_s1.h5" ds/  # an older data set in the output directory
 fi
 find . -type f | sort | xargs md5sum > "$sums"
+dirs_before=$(find . -type d | sort)
 
 case $group in
   eval)
@@ -291,6 +292,13 @@ fi
 if [[ $(find . -type f | sort | xargs md5sum) != "$(cat "$sums")" ]]; then
   echo "FAIL: files were written:"
   find . -type f | sort
+  failures=$((failures + 1))
+fi
+# Nor directories: a failed run removes the empty ones it created for its outputs (it left
+# new/, new/a ... standing).
+if [[ $(find . -type d | sort) != "$dirs_before" ]]; then
+  echo "FAIL: directories were left:"
+  diff <(echo "$dirs_before") <(find . -type d | sort)
   failures=$((failures + 1))
 fi
 echo "$failures failure(s)"

@@ -3,10 +3,14 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <list>
 #include <system_error>
+#include <vector>
+
+#include <unistd.h>
 
 #include "xcv/json_io.h"
 
@@ -17,11 +21,45 @@ namespace xcv::offline {
 
 namespace fs = std::filesystem;
 
+namespace {
+
+// The directories PrepareOutputFile created, deepest first, and their removal at exit: rmdir
+// removes only an empty directory, so a run that wrote its outputs keeps them and one that
+// failed leaves none behind (a failed run left "out/a/b" standing, empty).
+std::vector<std::string>& CreatedDirectories() {
+  static std::vector<std::string> dirs;
+  return dirs;
+}
+
+void RemoveEmptyCreatedDirectories() {
+  for (const std::string& dir : CreatedDirectories()) ::rmdir(dir.c_str());
+}
+
+// Creates `dir` and its missing ancestors, remembering the ones it created.
+void CreateDirectories(const fs::path& dir, std::error_code* ec) {
+  std::vector<std::string> missing;
+  for (fs::path p = dir; !p.empty() && !fs::exists(p, *ec); p = p.parent_path()) {
+    missing.push_back(p.string());
+    if (p == p.parent_path()) break;
+  }
+  ec->clear();
+  fs::create_directories(dir, *ec);
+  if (*ec || missing.empty()) return;
+  // The list first: statics are destroyed in the reverse order of their construction and of
+  // atexit's registrations, so the handler registered after it runs while it still exists.
+  std::vector<std::string>& dirs = CreatedDirectories();
+  static const bool registered = std::atexit(RemoveEmptyCreatedDirectories) == 0;
+  if (!registered) return;
+  dirs.insert(dirs.begin(), missing.begin(), missing.end());  // deepest first
+}
+
+}  // namespace
+
 Status PrepareOutputFile(const std::string& path) {
   if (path.empty()) return Status::Error(StatusCode::kInvalidArgument, "empty output path");
   const fs::path parent = fs::path(path).parent_path();
   std::error_code ec;
-  if (!parent.empty()) fs::create_directories(parent, ec);
+  if (!parent.empty()) CreateDirectories(parent, &ec);
   if (ec) {
     return Status::Error(
         StatusCode::kIoError,

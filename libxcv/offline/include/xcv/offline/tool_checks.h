@@ -16,8 +16,10 @@ namespace xcv::offline {
 /// Makes sure the file `path` can be written where it is asked for, before the work that
 /// produces it: creates the directories above it, and creates and removes the temporary file
 /// the atomic writers use ("<path>.tmp.<pid>"). An existing `path` is not touched. kIoError
-/// naming `path` if it is a directory or cannot be written there. The tools call it on every
-/// output before they start, so a bad path fails in a second, not after the run.
+/// naming `path` if it is a directory, not a regular file (CheckReplaceable) or cannot be
+/// written there. The tools call it on every output before they start, so a bad path fails in a
+/// second, not after the run. The directories it created are removed at exit if they are still
+/// empty (a failed run leaves none behind; std::atexit, so not after a signal).
 Status PrepareOutputFile(const std::string& path);
 
 /// True if `a` and `b` name the same file: std::filesystem::equivalent when both exist (hard
