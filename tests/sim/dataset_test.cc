@@ -150,8 +150,9 @@ TEST_F(DatasetTest, ShippedSetHasTheCyclesTheIssueAsksFor) {
 }
 
 TEST_F(DatasetTest, GroundTruthAgreesWithItself) {
-  // In free motion the actuation torques are what MuJoCo needs to move the front; in a dig the
-  // soil mass never exceeds the rated capacity and the soil force is zero before contact.
+  // In a dig the soil mass never exceeds the rated capacity (and reaches at least half of it)
+  // and the soil force is zero before contact. (The free-motion torques against MuJoCo's are
+  // checked by the identification's tests, tests/offline/identify_test.cc.)
   const MachineConfig machine = Machine();
   offline::LogFile log;
   ASSERT_TRUE(offline::ReadLog(std::string(XCV_SOURCE_DIR) + "/data/logs/dig_flat_s1.h5", machine,

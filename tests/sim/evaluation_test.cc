@@ -258,8 +258,9 @@ void MetricsMatchTraces([[maybe_unused]] const Model* model, const EvalCompariso
     EXPECT_NEAR(above, r.time_above_true, 1e-9);
     // The hold after the dig: hold_time of samples, the tooth at rest.
     EXPECT_NEAR(t.time.back() - r.cycle_time, EvalOptions{}.hold_time, 0.011);
-    // Observer vs truth: peaks within 40 % (3 Hz low pass), the same order of excess.
-    EXPECT_NEAR(r.peak_observed, r.peak_true, 0.4 * r.peak_true);
+    // Observer vs truth: peaks within 10 % (the observer's low pass; the shipped period-mean
+    // 5 Hz observer read the suite's flat rounds within 1-4 %; 40 % before).
+    EXPECT_NEAR(r.peak_observed, r.peak_true, 0.1 * r.peak_true);
     EXPECT_EQ(r.f_threshold,
               model->trajectory.force_threshold.Predict(TaskParams{r.slope, r.depth}) / 1e5);
     // The true payload at the end is the bucket's soil: rated capacity times density.
