@@ -1010,8 +1010,8 @@ const Model& ScheduledModel() {
 // planner.max_bucket_rate bounds the commanded bucket angle's change per step (rate x dt)
 // wherever a reachable angle exists; without it (0) the bucket schedule (1.8 rad over the 8 s
 // dig) turns faster than the 0.1 rad/s limit, so the bound is what holds it. (The Sec. III-C rule
-// on this pit start wants an angle beyond the bucket's stop from the first step and, unlimited,
-// faults target_unreachable at step 8; limited, it turns toward it at the limit.)
+// on this pit start wants an angle beyond the bucket's stop from the first step: it rides at
+// the stop, UnreachableStartAndTargetFault.)
 TEST_F(PlannerTest, BucketRateLimitBoundsTheCommandedAngle) {
   const auto largest_step = [this](double rate, int* unreachable) {
     Model m = ScheduledModel();
@@ -1044,11 +1044,13 @@ TEST_F(PlannerTest, BucketRateLimitBoundsTheCommandedAngle) {
   EXPECT_LT(unreachable, 100);
 }
 
-// The two geometric faults, each from a set-up that produces it (no test produced either):
-// a start point beyond the front's reach (start_unreachable at Begin, nothing commanded), and
-// the Sec. III-C rule without the bucket-rate limit on this pit start, which wants an angle
-// beyond the bucket's stop from the first step and, with the tooth held at the start, a target
-// no attitude reaches at step 8 (target_unreachable, the last target held, rate zero).
+// The two geometric faults, each from a set-up that produces it (no test produced either): a
+// start point beyond the front's reach (start_unreachable at Begin, nothing commanded), and a
+// goal beyond it, so that the plan's tooth leaves the workspace (target_unreachable, the last
+// target held, rate zero). And the fault that was not one: the Sec. III-C rule without the
+// bucket-rate limit on this pit start wants an angle past the bucket's stop from the first step
+// and, more than the search's 1.6 rad from any reachable one at step 8, faulted
+// target_unreachable with the tooth in reach; it now rides at the angle nearest the last.
 TEST_F(PlannerTest, UnreachableStartAndTargetFault) {
   Model far = ExampleModel();
   far.trajectory.start_model.coefficients(0, 0) = 25.0;  // p0.x about 25 m: beyond the reach
@@ -1059,23 +1061,43 @@ TEST_F(PlannerTest, UnreachableStartAndTargetFault) {
   EXPECT_EQ(planner_.output().theta_target, before);
   EXPECT_GT(planner_.start().x(), 20.0);
 
-  Model unlimited = ExampleModel();
-  unlimited.planner.max_bucket_rate = 0.0;
-  ASSERT_TRUE(planner_.Init(unlimited).ok());
+  Model out_of_reach = ExampleModel();
+  out_of_reach.trajectory.goal = Vec2(25.0, 0.0);
+  ASSERT_TRUE(planner_.Init(out_of_reach).ok());
   ASSERT_EQ(Begin(0), PlannerState::kDigging);
+  const Kinematics& kin = *planner_.kinematics();
   Vec3 last = planner_.output().theta_target;
   int k = 1;
-  for (; k <= 100; ++k) {
+  for (; k <= 800; ++k) {
     const PlannerOutput& out = StepWith(k, Vec3::Zero());
     if (out.state != PlannerState::kDigging) break;
-    EXPECT_EQ(out.bucket, BucketAngleStatus::kNoReachableAngle) << k;  // riding at the stop
     last = out.theta_target;
   }
-  EXPECT_EQ(k, 8);
   EXPECT_EQ(planner_.state(), PlannerState::kFault);
   EXPECT_EQ(planner_.output().reason, PlannerReason::kTargetUnreachable);
   EXPECT_EQ(planner_.output().theta_target, last);
   EXPECT_EQ(planner_.output().theta_d_target, Vec3::Zero());
+  // The tooth had gone out past the reach (about 11.4 m from the boom pivot on the ground).
+  EXPECT_GT(kin.Forward(last).x(), 9.0) << k;
+
+  Model unlimited = ExampleModel();
+  unlimited.planner.max_bucket_rate = 0.0;
+  ASSERT_TRUE(planner_.Init(unlimited).ok());
+  ASSERT_EQ(Begin(0), PlannerState::kDigging);
+  int riding = 0;
+  for (k = 1; k <= 900 && planner_.state() == PlannerState::kDigging; ++k) {
+    const PlannerOutput& out = StepWith(k, Vec3::Zero());
+    riding += out.bucket == BucketAngleStatus::kNoReachableAngle;
+    if (out.state == PlannerState::kDigging || out.state == PlannerState::kDone) {
+      ASSERT_LT((planner_.kinematics()->Forward(out.theta_target).head<2>() - out.tip_target)
+                    .norm(),
+                1e-9)
+          << k;
+    }
+  }
+  EXPECT_EQ(planner_.state(), PlannerState::kDone) << PlannerReasonName(planner_.output().reason)
+                                                  << " at " << planner_.output().step;
+  EXPECT_GT(riding, 8);
 }
 
 // With a schedule the commanded attitude is the schedule's, phi - th2 of the joint targets

@@ -408,9 +408,16 @@ bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept
     phi = out_.phi + std::clamp(phi - out_.phi, -step, step);
   }
   // Outside the joint limits (e.g. the bucket at its stop at the end of a deep drag), ride at
-  // the nearest reachable angle.
+  // the nearest reachable angle; if none is within the search of the wanted one (the rule
+  // without the rate limit can jump more than 1.6 rad from the stop), the nearest to the last
+  // commanded angle, which reached the tooth one step before (the Sec. III-C rule without
+  // max_bucket_rate faulted target_unreachable at step 8 of a pit start, the tooth in reach).
   const double wanted = phi;
-  if (!NearestReachablePhi(*kin_, tip, wanted, ReachablePhiSearch{}, &phi, &theta)) return false;
+  if (!NearestReachablePhi(*kin_, tip, wanted, ReachablePhiSearch{}, &phi, &theta) &&
+      !(out_.phi != wanted &&
+        NearestReachablePhi(*kin_, tip, out_.phi, ReachablePhiSearch{}, &phi, &theta))) {
+    return false;
+  }
   const BucketAngleStatus status =
       phi == wanted ? b.status : BucketAngleStatus::kNoReachableAngle;
   if (carve) {
