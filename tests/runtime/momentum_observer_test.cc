@@ -181,6 +181,28 @@ TEST(MomentumObserverOptions, DefaultsAreValidAndBadGainsRejected) {
   o.max_dt = 0.005;  // below the period
   EXPECT_FALSE(o.IsValid(&why));
   EXPECT_NE(why.find("max_dt"), std::string::npos) << why;
+  // A blind observer (1e-9 Hz: it read 2e-3 N peaks on the shipped digs, so the force limit
+  // could never act) and an absurd one are refused in either discretisation; the bounds pass.
+  for (const ObserverDiscretisation d :
+       {ObserverDiscretisation::kTustin, ObserverDiscretisation::kPeriodMean}) {
+    for (const double g : {2 * kPi * 1e-9, 0.999, 1e300}) {
+      o = MomentumObserverOptions();
+      o.discretisation = d;
+      o.max_dt = 0.01;
+      o.gain(1) = g;
+      EXPECT_FALSE(o.IsValid(&why)) << g;
+      EXPECT_NE(why.find("gain: must be in [1, 1000]"), std::string::npos) << why;
+    }
+    o = MomentumObserverOptions();
+    o.discretisation = d;
+    o.max_dt = 0.01;
+    o.gain = Vec3(MomentumObserverOptions::kMinGain, 50.0, 99.0);
+    EXPECT_TRUE(o.IsValid(&why)) << why;
+  }
+  o = MomentumObserverOptions();
+  o.discretisation = ObserverDiscretisation::kPeriodMean;
+  o.gain.setConstant(MomentumObserverOptions::kMaxGain);
+  EXPECT_TRUE(o.IsValid(&why)) << why;
 
   std::unique_ptr<MomentumObserver> obs;
   o = MomentumObserverOptions();

@@ -88,6 +88,9 @@ case $group in
     done
     expect 2 "--pressure-offset: -1 is not >= 0" xcv-eval --model model.json \
       -o new/r.json --pressure-offset -1 "${run[@]}"
+    expect 1 "-o: empty output path" xcv-eval --model model.json -o '' "${run[@]}"
+    expect 1 "file name too long (300 bytes, 255 at most)" xcv-eval --model model.json \
+      -o "new/$(printf 'b%.0s' {1..295}).json" "${run[@]}"
     # Readable (CLI11's PositiveNumber printed the largest double in 309 digits).
     expect 2 "--pressure-noise: inf is not a finite number" xcv-eval --model model.json \
       -o new/r.json --pressure-noise inf "${run[@]}"
@@ -239,6 +242,9 @@ case $group in
       --trajectory model.json --dynamics bad_dynamics.json -o new/m.json
     expect 1 "/dev/null: not a regular file" xcv-export --trajectory model.json \
       --dynamics /dev/null -o new/m.json
+    # A blind observer (every check passed it, the force limit could never act).
+    expect 1 "payload.observer.gain: must be in [1, 1000]" xcv-export "${ex[@]}" -o new/m.json \
+      --observer-bandwidth 1e-9 --observer-discretisation period_mean
     ;;
   sim)
     sim=(xcv-sim --machine machine.json)

@@ -243,6 +243,7 @@ int main(int argc, char** argv) {
       !st.ok()) {
     return Fail(st.message());
   }
+  if (report_path.empty()) return Fail("-o: empty output path (the report is always written)");
   for (const std::string* out : {&report_path, &traces_path}) {
     if (out->empty()) continue;
     if (xcv::Status st = xcv::offline::PrepareOutputFile(*out); !st.ok()) {

@@ -57,6 +57,14 @@ void CreateDirectories(const fs::path& dir, std::error_code* ec) {
 
 Status PrepareOutputFile(const std::string& path) {
   if (path.empty()) return Status::Error(StatusCode::kInvalidArgument, "empty output path");
+  // Found here, not at the rename after the run (the temporary's name is cut to fit, the
+  // file's own cannot be).
+  const std::size_t name = fs::path(path).filename().string().size();
+  if (name > 255) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         path + ": file name too long (" + std::to_string(name) +
+                             " bytes, 255 at most)");
+  }
   const fs::path parent = fs::path(path).parent_path();
   std::error_code ec;
   if (!parent.empty()) CreateDirectories(parent, &ec);

@@ -67,7 +67,9 @@ bool MomentumObserverOptions::IsValid(std::string* why) const {
     return fail("discretisation: must be tustin or period_mean");
   }
   for (int i = 0; i < 3; ++i) {
-    if (!std::isfinite(gain(i)) || !(gain(i) > 0.0)) return fail("gain: must be finite and > 0");
+    if (!(gain(i) >= kMinGain && gain(i) <= kMaxGain)) {  // NaN fails too
+      return fail("gain: must be in [1, 1000] 1/s (0.16-159 Hz)");
+    }
     if (discretisation == ObserverDiscretisation::kTustin && gain(i) * max_dt > 1.0) {
       return fail("gain: gain * max_dt must be <= 1 (K0 dt well below 2)");
     }

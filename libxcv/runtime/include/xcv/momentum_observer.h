@@ -82,8 +82,15 @@ const char* ObserverDiscretisationName(ObserverDiscretisation d) noexcept;
 bool ParseObserverDiscretisation(const std::string& name, ObserverDiscretisation* out) noexcept;
 
 struct MomentumObserverOptions {
-  /// Observer gain per absolute joint [1/s] (bandwidth K0 / 2 pi [Hz]); default 3 Hz.
+  /// Observer gain per absolute joint [1/s] (bandwidth K0 / 2 pi [Hz]); default 3 Hz, in
+  /// [kMinGain, kMaxGain].
   Vec3 gain = Vec3::Constant(2.0 * kPi * 3.0);
+  /// 1 /s (0.16 Hz, a 1 s time constant): slower, the observer is blind to a dig's force (an
+  /// exported bandwidth of 1e-9 Hz read 2e-3 N peaks on the shipped digs, so the force limit
+  /// could never act, and every check passed it).
+  static constexpr double kMinGain = 1.0;
+  /// 1000 /s (159 Hz): far above the 100 Hz samples' Nyquist rate, no filtering left.
+  static constexpr double kMaxGain = 1000.0;
   /// Nominal sample period [s] (documentation and gain check).
   double period = 0.01;
   /// Largest accepted time step [s]; larger steps (lost samples) are reported as kTimeGap.
