@@ -147,7 +147,9 @@ TEST(EvaluationTest, ModelOverridesFollowTheModelFilesRules) {
        "--x: planner.modulation is not a model number that can be overridden"},
       {{"--x", "dmp.alpha_y", 1.0},
        "--x: dmp.alpha_y is not a model number that can be overridden"},
-      {{"--tau", "dmp.tau", -1.0}, "--tau: -1: dmp.tau: must be > 0"},
+      {{"--tau", "dmp.tau", -1.0}, "--tau: -1: dmp.tau: must be >= 1 s"},
+      // A 1-step dig (reported as a 0.01 s cycle at 100 % fill before).
+      {{"--tau", "dmp.tau", 0.01}, "--tau: 0.01: dmp.tau: must be >= 1 s"},
       {{"--tau", "dmp.tau", 25.0},
        "--tau: 25: dmp.tau: must be at most 20 s (the planner's 2000 steps of dmp.dt)"},
   };

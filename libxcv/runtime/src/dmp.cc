@@ -34,7 +34,9 @@ bool DmpParams::IsValid(std::string* why) const {
   for (double v : all) {
     if (!std::isfinite(v)) return fail("dmp: all parameters must be finite");
   }
-  if (!(tau > 0.0)) return fail("dmp.tau: must be > 0");
+  // A dig of a few steps is no dig (--tau 0.01 exported a 1-step plan that every check passed,
+  // and the evaluation reported a 0.01 s cycle at 100 % fill).
+  if (!(tau >= kMinTau)) return fail("dmp.tau: must be >= 1 s");
   if (!(dt > 0.0) || dt > tau) return fail("dmp.dt: must be > 0 and <= tau");
   if (!(alpha_y > 0.0)) return fail("dmp.alpha_y: must be > 0");
   if (!(beta_y > 0.0)) return fail("dmp.beta_y: must be > 0");

@@ -28,7 +28,9 @@
 namespace xcv {
 
 struct DmpParams {
-  double tau = 8.0;       ///< temporal scale [s]; the nominal dig lasts tau
+  /// Shortest accepted tau [s]: the experts dig in about 8 s.
+  static constexpr double kMinTau = 1.0;
+  double tau = 8.0;       ///< temporal scale [s]; the nominal dig lasts tau, >= kMinTau
   double dt = 0.01;       ///< integration step [s] (100 Hz)
   double alpha_y = 25.0;  ///< damping gain [-]
   double beta_y = 6.25;   ///< stiffness gain [-]; alpha_y / 4 is critically damped
