@@ -256,6 +256,9 @@ case $group in
     expect 1 "--rounds: must be >= 1" "${sim[@]}" dig --rounds 0 -o new/d.h5
     expect 1 "--cycles: must be >= 1" "${sim[@]}" excitation --cycles 0 -o new/e.h5
     expect 2 "--seed: -1 is not a seed" "${sim[@]}" dig --seed -1 -o new/d.h5
+    # A pipe of 100 m radius: MuJoCo's warning in the message, no MUJOCO_LOG.TXT left here.
+    expect 1 "unstable in the control period from t = 0.000000 s (MuJoCo: Nan, Inf or huge value" \
+      "${sim[@]}" dig --pipe 6.5,-1,100 --rounds 1 -o new/d.h5
     # --machine after the subcommand is the tool's option too (it was not expected there).
     expect 1 "--rounds: must be >= 1" xcv-sim dig --machine machine.json --rounds 0 -o new/d.h5
     # Counts that ran for hours before writing anything.

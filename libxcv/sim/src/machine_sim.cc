@@ -1,6 +1,7 @@
 #include "xcv/sim/machine_sim.h"
 
 #include <cmath>
+#include <cstdio>
 
 #include <Eigen/LU>
 
@@ -76,8 +77,29 @@ MachineSim::MachineSim(const MachineConfig& config, const MachineSimOptions& opt
   for (int i = 0; i < 3; ++i) angle_offset_(i) = options_.angle_offset * sim::Gauss(calibration);
 }
 
+namespace {
+
+// MuJoCo's warnings (an unstable step: "Nan, Inf or huge value in QACC ... Time = 0.0030.") go
+// to the run's own error message, not to stdout and a MUJOCO_LOG.TXT left in the working
+// directory by MuJoCo's default handler.
+thread_local char g_last_warning[512] = "";
+
+void KeepMujocoWarning(const char* message) {
+  std::snprintf(g_last_warning, sizeof(g_last_warning), "%s", message);
+}
+
+}  // namespace
+
+std::string MachineSim::last_warning() { return g_last_warning; }
+
 Status MachineSim::Create(const MachineConfig& config, const MachineSimOptions& options,
                           std::unique_ptr<MachineSim>* out) {
+  static const bool routed = [] {
+    mju_user_warning = KeepMujocoWarning;
+    return true;
+  }();
+  (void)routed;
+  g_last_warning[0] = '\0';
   std::string why;
   if (!options.IsValid(&why)) {
     return Status::Error(StatusCode::kInvalidArgument, "MachineSimOptions: " + why);

@@ -124,7 +124,8 @@ Status RunDigCycle(MachineSim& sim, SoilModel& soil, Terrain& terrain, const Lid
     if (!sim.healthy()) {
       sim.SetContactModel(nullptr);
       return Status::Error(StatusCode::kInvalidArgument,
-                           spec.id + ": the physics became unstable at t = " + std::to_string(t));
+                           spec.id + ": the physics became unstable in the control period from t = " +
+                               std::to_string(t) + " s (MuJoCo: " + MachineSim::last_warning() + ")");
     }
     const SoilForces& f = soil.last();
     // The operator feels the resistance of the soil and obstacles, not the payload's weight.
@@ -176,7 +177,8 @@ Status RunExcitationCycle(MachineSim& sim, const ExcitationTrajectory& trajector
     sim.Step(trajectory.At(t));
     if (!sim.healthy()) {
       return Status::Error(StatusCode::kInvalidArgument,
-                           id + ": the physics became unstable at t = " + std::to_string(t));
+                           id + ": the physics became unstable in the control period from t = " +
+                               std::to_string(t) + " s (MuJoCo: " + MachineSim::last_warning() + ")");
     }
     samples.push_back(Record(sim, 0.0));
   }

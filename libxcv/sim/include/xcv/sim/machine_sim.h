@@ -189,6 +189,9 @@ class MachineSim {
   const Vec3& integrator() const noexcept { return integrator_; }
   /// False once MuJoCo has reported bad qpos / qvel / qacc (the run is invalid).
   bool healthy() const noexcept;
+  /// MuJoCo's last warning on this thread ("" if none since the last Create): its text, which
+  /// MuJoCo would otherwise print and append to MUJOCO_LOG.TXT in the working directory.
+  static std::string last_warning();
 
   /// Cylinder forces [N] that hold the current pose at rest against gravity alone, from
   /// MuJoCo's generalized gravity projected onto the constrained motion of the four-bar.
