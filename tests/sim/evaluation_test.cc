@@ -564,6 +564,22 @@ TEST(EvaluationTest, ExpertTerrainsStartEachRoundFromTheExpertsGround) {
   const Status bad = RunEvalCase(model, c, false, options, &run);
   EXPECT_FALSE(bad.ok());
   EXPECT_NE(bad.ToString().find("dig_flat_s1.h5"), std::string::npos) << bad.ToString();
+  // The case's log of other ground or soil is refused, named (a slope20 log under the flat name
+  // ran the flat case on slope20 ground; a clay dig was compared with the loam case).
+  const std::string dir = testing::TestTempDir("other_ground");
+  const std::string copy = dir + "/dig_flat_s1.h5";
+  for (const auto& [attribute, value] : {std::pair{"terrain", "slope20"}, {"soil", "clay"}}) {
+    std::filesystem::copy_file(kSource + "/data/logs/dig_flat_s1.h5", copy,
+                               std::filesystem::copy_options::overwrite_existing);
+    testing::SetStringAttribute(copy, "cycles/flat_s1_r1", attribute, value);
+    options.expert_terrains = dir;
+    const Status other = RunEvalCase(model, c, false, options, &run);
+    EXPECT_EQ(other.code(), StatusCode::kInvalidArgument) << attribute;
+    EXPECT_NE(other.message().find(std::string("cycle flat_s1_r1: ") + attribute + " \"" + value +
+                                   "\", not the case's"),
+              std::string::npos)
+        << other.message();
+  }
 }
 
 // EvalOptions::command_delay: the machine drives toward each target `command_delay` periods

@@ -479,6 +479,12 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
                              "expert_terrains: " + path + ": cycle " + c.id + ": terrain \"" +
                                  c.terrain + "\", not the case's \"" + eval_case.name + "\"");
       }
+      // The expert's peak and fill are compared with the case's: the same soil.
+      if (c.soil.has_value() && *c.soil != eval_case.soil) {
+        return Status::Error(StatusCode::kInvalidArgument,
+                             "expert_terrains: " + path + ": cycle " + c.id + ": soil \"" +
+                                 *c.soil + "\", not the case's \"" + eval_case.soil + "\"");
+      }
     }
   }
   LidarScan scan, kept;
