@@ -133,6 +133,9 @@ case $group in
       --machine machine.json -o draft.json
     expect 2 "--angle-rates excludes --rate-filter" xcv-model shadow model.json logs \
       --angle-rates --rate-filter 5 -o new/s.json -q
+    # A new .h5 in the input log directory (the next run over it failed on it: not a log).
+    expect 1 "--traces: logs/st.h5 is inside the log directory logs (logs)" xcv-model shadow \
+      model.json logs -o new/s.json --traces logs/st.h5 -q
     expect 1 "-o: machine.json is an input (--machine)" xcv-model build --draft draft.json \
       --machine machine.json -o machine.json
     # Not a regular file: refused at once (a FIFO used to block, /dev/zero to fill the memory).
@@ -195,6 +198,8 @@ case $group in
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o logs/dig_flat_s1.h5 -q
     expect 1 "-o: dynamics.json is an input (--dynamics)" xcv-identify replay \
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o dynamics.json -q
+    expect 1 "-o: logs/f.h5 is inside the log directory logs (logs)" xcv-identify replay \
+      --dynamics dynamics.json --machine machine.json logs -o logs/f.h5 -q
     expect 1 "bad_dynamics.json: parameters.boom.j: 1e+300 is not within +-1e+09" xcv-identify \
       replay --dynamics bad_dynamics.json --machine machine.json logs/dig_flat_s1.h5 \
       -o new/f.h5 -q

@@ -238,6 +238,7 @@ int main(int argc, char** argv) {
     }
   }
   for (const std::string& log : expert_logs) inputs.push_back({"--expert-terrains", log});
+  inputs.push_back({"--expert-terrains", options.expert_terrains});  // the directory
   if (xcv::Status st =
           xcv::offline::CheckOutputPaths(inputs, {{"-o", report_path}, {"--traces", traces_path}});
       !st.ok()) {

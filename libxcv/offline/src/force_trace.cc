@@ -597,6 +597,7 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
   std::vector<ToolFile> inputs = {{"--machine", req.machine_path},
                                   {"--dynamics", req.dynamics_path}};
   for (const std::string& log : files) inputs.push_back({"logs", log});
+  for (const std::string& log : req.logs) inputs.push_back({"logs", log});  // directories
   XCV_RETURN_IF_ERROR(CheckOutputPaths(inputs, {{"-o", req.output}}));
   if (!req.output.empty()) XCV_RETURN_IF_ERROR(PrepareOutputFile(req.output));
   MachineConfig machine;

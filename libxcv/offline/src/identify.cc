@@ -1144,6 +1144,7 @@ Status RunIdentify(const IdentifyRequest& req, IdentifyResult* result) {
   XCV_RETURN_IF_ERROR(ExpandLogInputs(req.logs, &logs));
   std::vector<ToolFile> inputs = {{"--machine", req.machine_path}};
   for (const std::string& log : logs) inputs.push_back({"--logs", log});
+  for (const std::string& log : req.logs) inputs.push_back({"--logs", log});  // directories
   XCV_RETURN_IF_ERROR(
       CheckOutputPaths(inputs, {{"-o", req.params_out}, {"--report", req.report_out}}));
   for (const std::string* out : {&req.params_out, &req.report_out}) {

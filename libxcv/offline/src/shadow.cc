@@ -388,6 +388,7 @@ Status RunShadow(const ShadowRequest& req, ShadowResult* result) {
   XCV_RETURN_IF_ERROR(ExpandLogInputs(req.logs, &files));
   std::vector<ToolFile> inputs = {{"model", req.model_path}};
   for (const std::string& log : files) inputs.push_back({"logs", log});
+  for (const std::string& log : req.logs) inputs.push_back({"logs", log});  // directories
   XCV_RETURN_IF_ERROR(CheckOutputPaths(inputs, {{"-o", req.report}, {"--traces", req.traces}}));
   for (const std::string* path : {&req.report, &req.traces}) {
     if (!path->empty()) XCV_RETURN_IF_ERROR(PrepareOutputFile(*path));

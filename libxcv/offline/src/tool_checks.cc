@@ -111,6 +111,15 @@ Status CheckOutputPaths(const std::vector<ToolFile>& inputs, const std::vector<T
       if (SamePath(out.path, in.path)) {
         return Invalid(out.option + ": " + out.path + " is an input (" + in.option + ")");
       }
+      // A new .h5 in an input log directory is read as a log by the next run over it (and,
+      // not being one, fails that run).
+      std::error_code ec;
+      const fs::path parent = fs::path(out.path).parent_path();
+      if (fs::path(out.path).extension() == ".h5" && fs::is_directory(in.path, ec) &&
+          SamePath(parent.empty() ? "." : parent.string(), in.path)) {
+        return Invalid(out.option + ": " + out.path + " is inside the log directory " + in.path +
+                       " (" + in.option + "): the next run over it would read it as a log");
+      }
     }
     for (std::size_t j = 0; j < i; ++j) {
       if (SamePath(out.path, outputs[j].path)) {

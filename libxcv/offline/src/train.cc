@@ -1032,6 +1032,7 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
   XCV_RETURN_IF_ERROR(ExpandLogInputs(req.logs, &logs));
   std::vector<ToolFile> inputs = {{"--machine", req.machine_path}, {"--forces", req.force_traces}};
   for (const std::string& log : logs) inputs.push_back({"logs", log});
+  for (const std::string& log : req.logs) inputs.push_back({"logs", log});  // directories
   XCV_RETURN_IF_ERROR(CheckOutputPaths(inputs, {{"-o", req.model_out},
                                                 {"--report", req.report_out},
                                                 {"--training-set", req.training_set_out}}));

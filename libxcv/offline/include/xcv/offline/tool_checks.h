@@ -37,8 +37,9 @@ struct ToolFile {
 /// Refuses outputs that would destroy an input or another output of the same run, before any
 /// work: kInvalidArgument "-o: m.json is an input (--model)" or "--traces: x.h5 is the same file
 /// as -o". Pass the files the tool actually reads (a log directory expanded with
-/// ExpandLogInputs, so that an output naming a log inside it is refused). Entries with an empty
-/// path are skipped.
+/// ExpandLogInputs, so that an output naming a log inside it is refused) and the log
+/// directories themselves: a new .h5 output inside one is refused too (the next run over the
+/// directory would read it as a log). Entries with an empty path are skipped.
 Status CheckOutputPaths(const std::vector<ToolFile>& inputs, const std::vector<ToolFile>& outputs);
 
 /// kInvalidArgument "<option>: <value> is not a finite number" unless `value` is finite.
