@@ -108,8 +108,7 @@ TEST_F(ToolChecksTest, OutputsThatAreNotRegularFilesAreRefused) {
     EXPECT_EQ(prepared.code(), StatusCode::kIoError);
     EXPECT_EQ(prepared.message().rfind(out + ": ", 0), 0u) << prepared.message();
     const Status single = WriteFileAtomic(out, "x");
-    EXPECT_NE(single.message().find("not a regular file"), std::string::npos)
-        << single.message();
+    EXPECT_NE(single.message().find("not a regular file"), std::string::npos) << single.message();
     const Status both = WriteOutputFiles({{Path("report.json"), "new"}, {out, "x"}});
     EXPECT_EQ(both.code(), StatusCode::kIoError);
     H5Tree tree;

@@ -794,8 +794,8 @@ TEST(ForceThreshold, LogsOfOneNameTakeTheirOwnTraces) {
     d.log_sha256 = std::string(64, i == 0 ? 'a' : 'b');
     d.t_swing = 8.0;
     o.demos.push_back(d);
-    traces.push_back(Trapezoid("dir" + std::to_string(i) + "/dig.h5", "c1", 0.4, 8.0,
-                               i == 0 ? 1e5 : 2e5));
+    traces.push_back(
+        Trapezoid("dir" + std::to_string(i) + "/dig.h5", "c1", 0.4, 8.0, i == 0 ? 1e5 : 2e5));
     traces.back().log_sha256 = d.log_sha256;
   }
   const Status st = FitForceThreshold(traces, "forces.h5", 0.7, &o);

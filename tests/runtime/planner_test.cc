@@ -202,7 +202,7 @@ TEST_F(PlannerTest, NominalPlanVelocityAndPhaseAreConsistent) {
     peak = std::max(peak, plan.velocity[i].norm());
     EXPECT_NEAR(plan.phase[i], std::exp(-dmp.alpha_s * k * dmp.dt / dmp.tau), 1e-12) << k;
   }
-  EXPECT_GT(peak, 0.1);  // it moves [m/s]
+  EXPECT_GT(peak, 0.1);           // it moves [m/s]
   EXPECT_LT(worst, 1e-3 * peak);  // measured 7.7e-5 x peak: second-order differences
 }
 
@@ -694,8 +694,8 @@ TEST_F(PlannerTest, BadOptionsAreRefusedAtInitAndAtBegin) {
 
 // The sensor checks at their bounds, 1 ms / 1 mrad either side: a gap of max_sensor_age
 // passes and one 1 ms longer is stale (max_sensor_age set below the observer's own max_dt, so the
-// planner's check is the one tested); a joint angle angle_margin past its upper limit passes and 1 mrad
-// further is out of range (the tests before used a 0.5 s gap and +3 rad).
+// planner's check is the one tested); a joint angle angle_margin past its upper limit passes and 1
+// mrad further is out of range (the tests before used a 0.5 s gap and +3 rad).
 TEST(PlannerModel, SensorChecksHoldAtTheirBounds) {
   Model m = ExampleModel();
   m.planner.max_sensor_age = m.observer.max_dt - 0.01;  // inside the observer's gap limit
@@ -1089,14 +1089,14 @@ TEST_F(PlannerTest, UnreachableStartAndTargetFault) {
     const PlannerOutput& out = StepWith(k, Vec3::Zero());
     riding += out.bucket == BucketAngleStatus::kNoReachableAngle;
     if (out.state == PlannerState::kDigging || out.state == PlannerState::kDone) {
-      ASSERT_LT((planner_.kinematics()->Forward(out.theta_target).head<2>() - out.tip_target)
-                    .norm(),
-                1e-9)
+      ASSERT_LT(
+          (planner_.kinematics()->Forward(out.theta_target).head<2>() - out.tip_target).norm(),
+          1e-9)
           << k;
     }
   }
-  EXPECT_EQ(planner_.state(), PlannerState::kDone) << PlannerReasonName(planner_.output().reason)
-                                                  << " at " << planner_.output().step;
+  EXPECT_EQ(planner_.state(), PlannerState::kDone)
+      << PlannerReasonName(planner_.output().reason) << " at " << planner_.output().step;
   EXPECT_GT(riding, 8);
 }
 

@@ -199,8 +199,9 @@ int main(int argc, char** argv) {
   replay->add_flag("--angle-rates", replay_angle_rates,
                    "rates from central differences of the logged angles even if the log has "
                    "gyro rates");
-  replay->add_option("--created", rr.provenance.created,
-                     "provenance time stamp (ISO 8601 UTC; default: now)")
+  replay
+      ->add_option("--created", rr.provenance.created,
+                   "provenance time stamp (ISO 8601 UTC; default: now)")
       ->check(xcv::tools::kUtcTimestamp);
   replay->add_flag("-q,--quiet", quiet, "no progress lines");
   app.require_subcommand(0, 1);

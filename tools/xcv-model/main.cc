@@ -127,9 +127,10 @@ int main(int argc, char** argv) {
   shadow->add_option("--traces", shadow_req.traces,
                      "HDF5 file of the planner's output per sample (none if empty)");
   shadow->add_flag("--nominal", nominal, "modulation off (default: on, as the model says)");
-  CLI::Option* angle_rates_flag = shadow->add_flag("--angle-rates", angle_rates,
-                   "rates from central differences of the logged angles even if the log has "
-                   "gyro rates (too noisy for the observer: what a machine without gyros does)");
+  CLI::Option* angle_rates_flag = shadow->add_flag(
+      "--angle-rates", angle_rates,
+      "rates from central differences of the logged angles even if the log has "
+      "gyro rates (too noisy for the observer: what a machine without gyros does)");
   shadow
       ->add_option("--rate-filter", shadow_req.options.rate_filter,
                    "rates from backward differences of the logged angles through a first-order "

@@ -61,9 +61,9 @@ Status PrepareOutputFile(const std::string& path) {
   // file's own cannot be).
   const std::size_t name = fs::path(path).filename().string().size();
   if (name > 255) {
-    return Status::Error(StatusCode::kInvalidArgument,
-                         path + ": file name too long (" + std::to_string(name) +
-                             " bytes, 255 at most)");
+    return Status::Error(
+        StatusCode::kInvalidArgument,
+        path + ": file name too long (" + std::to_string(name) + " bytes, 255 at most)");
   }
   const fs::path parent = fs::path(path).parent_path();
   std::error_code ec;

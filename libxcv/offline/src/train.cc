@@ -748,8 +748,8 @@ Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::strin
   for (Demo& d : o->demos) {
     d.has_force = false;
     const bool fitted = d.role != DemoRole::kHeldOut;
-    const auto same = d.log_sha256.empty() ? by_content.end()
-                                           : by_content.find(d.log_sha256 + ":" + d.cycle_id);
+    const auto same =
+        d.log_sha256.empty() ? by_content.end() : by_content.find(d.log_sha256 + ":" + d.cycle_id);
     const auto named = by_name.find(d.name);
     if (same == by_content.end() && named == by_name.end()) {
       if (fitted) add(&missing, d.name);

@@ -91,7 +91,8 @@ std::string TemporaryFileName(const std::string& path) {
 
 Status CheckReplaceable(const std::string& path) {
   struct stat st {};
-  if (::stat(path.c_str(), &st) != 0) return Status::Ok();  // absent (or unreachable: the write says)
+  // Absent, or unreachable (the write says why).
+  if (::stat(path.c_str(), &st) != 0) return Status::Ok();
   if (S_ISREG(st.st_mode)) return Status::Ok();
   return Status::Error(StatusCode::kIoError,
                        path + ": exists and is not a regular file (" +
@@ -115,8 +116,9 @@ Status WriteFilesAtomic(const std::vector<FileContent>& files) {
     XCV_RETURN_IF_ERROR(CheckReplaceable(file.first));
     if (!temporaries.insert(TemporaryFileName(file.first)).second) {
       return Status::Error(StatusCode::kInvalidArgument,
-                           file.first + ": written twice in one run (or its temporary name is "
-                                        "another output's)");
+                           file.first +
+                               ": written twice in one run (or its temporary name is "
+                               "another output's)");
     }
   }
   std::vector<std::string> tmps;

@@ -337,8 +337,8 @@ double PayloadWeigher::tare_pose_error() const noexcept {
 }
 
 bool PayloadWeigher::tare_matches() const noexcept {
-  return !has_tare_ || (InForceRange(tare_) && Finite(tare_pose_) &&
-                        tare_pose_error() <= max_tare_pose_error_);
+  return !has_tare_ ||
+         (InForceRange(tare_) && Finite(tare_pose_) && tare_pose_error() <= max_tare_pose_error_);
 }
 
 // Written so that a NaN bound counts as contact (never ready).

@@ -579,10 +579,10 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
       sim->Step(commands.front().first, commands.front().second);
       if (!sim->healthy()) {
         sim->SetContactModel(nullptr);
-        return Status::Error(StatusCode::kInvalidArgument,
-                             eval_case.name + " " + mode + " round " + std::to_string(k) +
-                                 ": the physics became unstable (MuJoCo: " +
-                                 MachineSim::last_warning() + ")");
+        return Status::Error(
+            StatusCode::kInvalidArgument,
+            eval_case.name + " " + mode + " round " + std::to_string(k) +
+                ": the physics became unstable (MuJoCo: " + MachineSim::last_warning() + ")");
       }
       const double t = sim->readings().time - t0;
       const Vec2 tooth = sim->tooth();

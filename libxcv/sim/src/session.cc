@@ -123,9 +123,10 @@ Status RunDigCycle(MachineSim& sim, SoilModel& soil, Terrain& terrain, const Lid
     sim.Step(c.theta_target);
     if (!sim.healthy()) {
       sim.SetContactModel(nullptr);
-      return Status::Error(StatusCode::kInvalidArgument,
-                           spec.id + ": the physics became unstable in the control period from t = " +
-                               std::to_string(t) + " s (MuJoCo: " + MachineSim::last_warning() + ")");
+      return Status::Error(
+          StatusCode::kInvalidArgument,
+          spec.id + ": the physics became unstable in the control period from t = " +
+              std::to_string(t) + " s (MuJoCo: " + MachineSim::last_warning() + ")");
     }
     const SoilForces& f = soil.last();
     // The operator feels the resistance of the soil and obstacles, not the payload's weight.
@@ -176,9 +177,10 @@ Status RunExcitationCycle(MachineSim& sim, const ExcitationTrajectory& trajector
   for (double t = dt; t <= duration + 1e-9; t += dt) {
     sim.Step(trajectory.At(t));
     if (!sim.healthy()) {
-      return Status::Error(StatusCode::kInvalidArgument,
-                           id + ": the physics became unstable in the control period from t = " +
-                               std::to_string(t) + " s (MuJoCo: " + MachineSim::last_warning() + ")");
+      return Status::Error(
+          StatusCode::kInvalidArgument,
+          id + ": the physics became unstable in the control period from t = " + std::to_string(t) +
+              " s (MuJoCo: " + MachineSim::last_warning() + ")");
     }
     samples.push_back(Record(sim, 0.0));
   }

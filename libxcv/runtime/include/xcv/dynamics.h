@@ -169,8 +169,7 @@ Status ReadDynamicsParams(const std::string& path, DynamicsParams* out);
 Status WriteDynamicsParams(const std::string& path, const DynamicsParams& params);
 /// The text WriteDynamicsParams writes (validated; `path` names the file in the message), for
 /// a writer of several files at once.
-Status DynamicsParamsText(const std::string& path, const DynamicsParams& params,
-                          std::string* text);
+Status DynamicsParamsText(const std::string& path, const DynamicsParams& params, std::string* text);
 
 /// The dynamics model of one front for one parameter set. A model in the Pinocchio sense:
 /// const after construction, no scratch state, may be shared between threads.
