@@ -9,6 +9,8 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <fstream>
+#include <string>
 #include <vector>
 
 #include <Eigen/LU>
@@ -39,6 +41,24 @@ std::unique_ptr<MachineSim> MakeSim(const MachineSimOptions& options = MachineSi
   const Status s = MachineSim::Create(Config(), options, &sim);
   EXPECT_TRUE(s.ok()) << s.ToString();
   return sim;
+}
+
+// MuJoCo's warnings are kept for the run's error message, not printed and appended to
+// MUJOCO_LOG.TXT in the working directory by MuJoCo's default handler (an unstable step left one
+// wherever xcv-sim ran); Create clears the last one.
+TEST(MachineSim, KeepsMujocosWarningsForTheMessage) {
+  const std::string log = "MUJOCO_LOG.TXT";
+  const bool existed = std::ifstream(log).good();
+  auto sim = MakeSim();
+  ASSERT_NE(sim, nullptr);
+  EXPECT_EQ(MachineSim::last_warning(), "");
+  mju_warning("Nan, Inf or huge value in QACC at DOF 2. Time = 0.0030.");
+  EXPECT_EQ(MachineSim::last_warning(), "Nan, Inf or huge value in QACC at DOF 2. Time = 0.0030.");
+  if (!existed) {
+    EXPECT_FALSE(std::ifstream(log).good());
+  }
+  sim = MakeSim();
+  EXPECT_EQ(MachineSim::last_warning(), "");
 }
 
 Vec2 Site(const mjData& d, int site) {

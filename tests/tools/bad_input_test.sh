@@ -261,9 +261,12 @@ case $group in
     expect 1 "--rounds: must be >= 1" "${sim[@]}" dig --rounds 0 -o new/d.h5
     expect 1 "--cycles: must be >= 1" "${sim[@]}" excitation --cycles 0 -o new/e.h5
     expect 2 "--seed: -1 is not a seed" "${sim[@]}" dig --seed -1 -o new/d.h5
-    # A pipe of 100 m radius: MuJoCo's warning in the message, no MUJOCO_LOG.TXT left here.
-    expect 1 "unstable in the control period from t = 0.000000 s (MuJoCo: Nan, Inf or huge value" \
-      "${sim[@]}" dig --pipe 6.5,-1,100 --rounds 1 -o new/d.h5
+    # Obstacles out of bounds, refused before the simulation (a 100 m pipe made the physics
+    # unstable, a 5 m rock failed its own log's joint-limit check after the round).
+    expect 1 '--pipe: "6.5,-1,100" is not X,Y,RADIUS [m]' "${sim[@]}" dig --pipe 6.5,-1,100 \
+      -o new/d.h5
+    expect 1 '--rock: "1e9,0,0.3" is not X,Y,RADIUS [m]' "${sim[@]}" dig --rock 1e9,0,0.3 \
+      -o new/d.h5
     # --machine after the subcommand is the tool's option too (it was not expected there).
     expect 1 "--rounds: must be >= 1" xcv-sim dig --machine machine.json --rounds 0 -o new/d.h5
     # Counts that ran for hours before writing anything.

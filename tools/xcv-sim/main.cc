@@ -20,6 +20,11 @@ namespace {
 
 constexpr double kDeg = xcv::kPi / 180.0;
 
+// Bounds of --rock / --pipe [m]: the buried obstacles of the suite are 0.15-0.25 m across a
+// trench a few metres from the machine.
+constexpr double kMaxObstacleRadius = 1.0;
+constexpr double kMaxObstacleOffset = 50.0;
+
 int Fail(const xcv::Status& st) {
   std::fprintf(stderr, "xcv-sim: error: %s\n", st.ToString().c_str());
   return 1;
@@ -118,13 +123,19 @@ int main(int argc, char** argv) {
                       slope_deg * kDeg, pit, 8.6 + 0.4 * std::sin(slope_deg * kDeg), {}}};
     for (const auto& [list, kind] : {std::pair{&rocks, xcv::sim::ObstacleKind::kRock},
                                      std::pair{&pipes, xcv::sim::ObstacleKind::kPipe}}) {
+      const char* option = kind == xcv::sim::ObstacleKind::kRock ? "--rock" : "--pipe";
       for (const std::string& text : *list) {
         double x = 0, y = 0, r = 0;
         char tail = 0;
-        if (std::sscanf(text.c_str(), "%lf,%lf,%lf%c", &x, &y, &r, &tail) != 3 || !(r > 0.0)) {
-          return Fail(xcv::Status::Error(xcv::StatusCode::kInvalidArgument,
-                                         "--rock/--pipe: \"" + text +
-                                             "\" is not X,Y,RADIUS with RADIUS > 0"));
+        // Bounds before the simulation: a 5 m rock simulated its round and then failed its own
+        // log's joint-limit check, a 100 m pipe made the physics unstable.
+        if (std::sscanf(text.c_str(), "%lf,%lf,%lf%c", &x, &y, &r, &tail) != 3 ||
+            !(std::abs(x) <= kMaxObstacleOffset && std::abs(y) <= kMaxObstacleOffset) ||
+            !(r > 0.0 && r <= kMaxObstacleRadius)) {
+          return Fail(xcv::Status::Error(
+              xcv::StatusCode::kInvalidArgument,
+              std::string(option) + ": \"" + text +
+                  "\" is not X,Y,RADIUS [m] with |X|, |Y| <= 50 and RADIUS in (0, 1]"));
         }
         xcv::sim::Obstacle o;
         o.kind = kind;
