@@ -60,10 +60,10 @@ Status PrepareOutputFile(const std::string& path) {
   // Found here, not at the rename after the run (the temporary's name is cut to fit, the
   // file's own cannot be).
   const std::size_t name = fs::path(path).filename().string().size();
-  if (name > 255) {
-    return Status::Error(
-        StatusCode::kInvalidArgument,
-        path + ": file name too long (" + std::to_string(name) + " bytes, 255 at most)");
+  if (name > kMaxFileNameBytes) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         path + ": file name too long (" + std::to_string(name) + " bytes, " +
+                             std::to_string(kMaxFileNameBytes) + " at most)");
   }
   const fs::path parent = fs::path(path).parent_path();
   std::error_code ec;

@@ -79,7 +79,7 @@ std::string TemporaryFileName(const std::string& path) {
   // A file name near the 255-byte limit must not fail for its temporary's: its name is cut,
   // at a UTF-8 character boundary, and told apart from other cut names by a hash of the whole
   // path (two long names that share their first 240 bytes shared one temporary).
-  constexpr std::size_t kMaxName = 255;
+  constexpr std::size_t kMaxName = kMaxFileNameBytes;
   const std::size_t slash = path.find_last_of('/');
   const std::size_t name = slash == std::string::npos ? 0 : slash + 1;
   if (path.size() - name + suffix.size() <= kMaxName) return path + suffix;

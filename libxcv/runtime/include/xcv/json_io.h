@@ -41,6 +41,9 @@ Status WriteFileAtomic(const std::string& path, const std::string& content);
 /// names apart.
 std::string TemporaryFileName(const std::string& path);
 
+/// Longest file name (one path component) the file systems take [bytes] (NAME_MAX).
+inline constexpr std::size_t kMaxFileNameBytes = 255;
+
 /// kIoError naming `path` if it exists and is not a regular file (a device such as /dev/null, a
 /// FIFO, a directory, also through a symbolic link): the rename of the atomic writers would
 /// replace it with a regular file. Ok if it is absent or a regular file. The atomic writers
