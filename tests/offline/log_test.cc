@@ -430,6 +430,99 @@ TEST_F(LogTest, WriteLogWithMachineChecksRanges) {
                  {"cycle 000", "cylinder_pressure[30][1]", "boom_rod"});
 }
 
+// ---------------------------------------------------------------------------------------------
+// The machine a log was recorded on (root attribute machine_config).
+
+// Logs were matched to machine configs by name alone: a config with the reference name but a
+// longer bucket produced logs that xcv-identify and xcv-shadow read with the shipped config (the
+// fit ran on the wrong kinematics). A log now records its config and every reader compares it.
+TEST_F(LogTest, ALogRecordsItsMachineConfigAndIsReadOnlyWithThatGeometry) {
+  LogFile log = MakeLog(true);
+  log.machine_config = machine_;
+  ASSERT_FALSE(machine_.sources.empty());
+  ASSERT_TRUE(WriteLog(path_, log, machine_).ok());
+  LogFile back;
+  ASSERT_TRUE(Read(&back).ok());
+  ASSERT_TRUE(back.machine_config.has_value());
+  MachineConfig without_sources = machine_;
+  without_sources.sources.clear();
+  EXPECT_TRUE(*back.machine_config == without_sources);  // bit for bit, documentation dropped
+  LogFileImage image;
+  ASSERT_TRUE(InspectLogFile(path_, machine_, &image).ok());
+  EXPECT_TRUE(image.machine_config_recorded);
+
+  // Mass priors are priors (identification estimates the masses): another prior reads the log.
+  MachineConfig heavier = machine_;
+  heavier.mass_priors.bucket.mass += 550.0;
+  heavier.sources.clear();
+  EXPECT_TRUE(ReadLog(path_, heavier, &back).ok());
+  // A rounding of the printed numbers is the same machine, a millimetre is not.
+  MachineConfig rounded = machine_;
+  rounded.boom_length *= 1.0 + 1e-12;
+  EXPECT_TRUE(ReadLog(path_, rounded, &back).ok());
+
+  struct Case {
+    std::function<void(MachineConfig*)> edit;
+    std::string field, recorded, given;
+  };
+  const Case cases[] = {
+      {[](MachineConfig* m) { m->bucket.length = 1.95; }, "bucket.length", "1.85", "1.95"},
+      {[](MachineConfig* m) { m->boom_length += 1e-3; }, "boom.length", "6.45", "6.451"},
+      {[](MachineConfig* m) { m->boom_foot.y() = 2.15; }, "boom.foot_pivot[1]", "2.05", "2.15"},
+      {[](MachineConfig* m) { m->arm_cylinder.bore = 0.2; }, "arm_cylinder.bore", "0.19", "0.2"},
+  };
+  for (const Case& c : cases) {
+    MachineConfig other = machine_;
+    c.edit(&other);
+    const std::string want = "machine_config: " + c.field + ": the log was recorded with " +
+                             c.recorded + ", the machine config has " + c.given;
+    ExpectRejected(ReadLog(path_, other, &back), StatusCode::kInvalidArgument, {want});
+    LogCycle cycle;
+    ExpectRejected(ReadLogCycle(path_, "000", other, &cycle), StatusCode::kInvalidArgument, {want});
+    ExpectRejected(InspectLogFile(path_, other, &image), StatusCode::kInvalidArgument, {want});
+    ExpectRejected(ReadLog(image, other, &back), StatusCode::kInvalidArgument, {want});
+    // The writer refuses to record a log for one machine as another's.
+    const std::string other_path = (dir_ / "other.h5").string();
+    const Status w = WriteLog(other_path, log, other);
+    EXPECT_NE(w.message().find(want), std::string::npos) << w.ToString();
+    EXPECT_FALSE(fs::exists(other_path));
+  }
+  ASSERT_TRUE(back.machine_config.has_value());  // unchanged by the refusals
+
+  // A log without the attribute (older logs, other writers) is matched by the name alone.
+  ASSERT_TRUE(WriteLog(path_, MakeLog(true)).ok());
+  MachineConfig longer = machine_;
+  longer.bucket.length = 1.95;
+  EXPECT_TRUE(ReadLog(path_, longer, &back).ok());
+  EXPECT_FALSE(back.machine_config.has_value());
+  ASSERT_TRUE(InspectLogFile(path_, longer, &image).ok());
+  EXPECT_FALSE(image.machine_config_recorded);
+}
+
+TEST_F(LogTest, RejectsAMachineConfigAttributeThatIsNotTheLogsMachine) {
+  WriteValid();
+  SetStringAttribute(path_, "/", "machine_config", "{\"name\": ");
+  ExpectRejected(Read(), StatusCode::kParseError, {"machine_config"});
+  Json j = MachineConfigToJson(machine_);
+  j["bucket"]["width"] = -1.0;
+  SetStringAttribute(path_, "/", "machine_config", j.dump());
+  ExpectRejected(Read(), StatusCode::kInvalidArgument, {"machine_config", "bucket.width"});
+  j = MachineConfigToJson(machine_);
+  j["name"] = "another machine";
+  SetStringAttribute(path_, "/", "machine_config", j.dump());
+  ExpectRejected(Read(), StatusCode::kInvalidArgument,
+                 {"machine_config: name \"another machine\" is not the root attribute machine"});
+  LogFileImage image;
+  ExpectRejected(InspectLogFile(path_, machine_, &image), StatusCode::kInvalidArgument,
+                 {"another machine"});
+  LogFile log = MakeLog(false);
+  log.machine_config = machine_;
+  log.machine_config->name = "another machine";
+  const std::string other_path = (dir_ / "other.h5").string();
+  EXPECT_EQ(WriteLog(other_path, log).code(), StatusCode::kInvalidArgument);
+  EXPECT_FALSE(fs::exists(other_path));
+}
+
 TEST_F(LogTest, WriteLogReportsUnwritableDirectoryAndLeavesNothing) {
   const std::string bad = (dir_ / "missing_dir" / "log.h5").string();
   const Status s = WriteLog(bad, MakeLog(false));

@@ -129,6 +129,8 @@ TEST_F(DatasetTest, ShippedSetHasTheCyclesTheIssueAsksFor) {
     offline::LogFile log;
     const Status st = offline::ReadLog(e.path().string(), machine, &log);
     ASSERT_TRUE(st.ok()) << st.ToString();
+    // Each records the machine it was recorded on, which ReadLog compared with the config.
+    EXPECT_TRUE(log.machine_config.has_value()) << e.path();
     for (const auto& c : log.cycles) {
       if (c.kind == "dig") {
         ++digs;

@@ -42,6 +42,10 @@ sed 's/"main_relief_pressure": 34300000.0/"main_relief_pressure": 3.43e15/' mach
   > bad_relief.json
 sed 's/"boom": {"mass": 3750.0/"boom": {"mass": 1e300/' machine.json > bad_mass.json
 sed 's/"boom.j": 201260.1975/"boom.j": 1e300/' dynamics.json > bad_dynamics.json
+# The reference machine's name with a longer bucket: the shipped logs were not recorded on it.
+sed -e 's/"length": 1.85,/"length": 1.95,/' -e 's/"tooth": \[1.85, 0.0\]/"tooth": [1.95, 0.0]/' \
+  machine.json > long_bucket.json
+long_bucket="machine_config: bucket.length: the log was recorded with 1.85, the machine config has 1.95"
 [[ $group == model ]] && mkfifo fifo.json
 # A copy of a log under another name (train), and an output path that is a device behind a link
 # (identify: the rename replaced it with a regular file; as root, --report /dev/null replaced
@@ -203,6 +207,10 @@ case $group in
     expect 1 "bad_dynamics.json: parameters.boom.j: 1e+300 is not within +-1e+09" xcv-identify \
       replay --dynamics bad_dynamics.json --machine machine.json logs/dig_flat_s1.h5 \
       -o new/f.h5 -q
+    expect 1 "logs/excitation.h5: $long_bucket" xcv-identify --logs logs/excitation.h5 \
+      --machine long_bucket.json -q -o new/d.json --report ''
+    expect 1 "logs/dig_flat_s1.h5: $long_bucket" xcv-identify replay --dynamics dynamics.json \
+      --machine long_bucket.json logs/dig_flat_s1.h5 -o new/f.h5 -q
     ;;
   train)
     tr=(logs --machine machine.json -q)
@@ -233,6 +241,8 @@ case $group in
       "${tr[@]}" logs/dig_flat_s1.h5 "${out[@]}"
     expect 1 "copy_of_flat.h5: the same content as logs/dig_flat_s1.h5" xcv-train \
       "${tr[@]}" copy_of_flat.h5 "${out[@]}"
+    expect 1 "logs/dig_flat_s1.h5: $long_bucket" xcv-train logs --machine long_bucket.json -q \
+      "${out[@]}"
     ;;
   export)
     ex=(--trajectory model.json --dynamics dynamics.json)

@@ -615,6 +615,7 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
     LogFileImage file;
     XCV_RETURN_IF_ERROR(InspectLogFile(path, machine, &file));
     XCV_RETURN_IF_ERROR(distinct.Add(file));
+    if (!file.machine_config_recorded) say(path + ": " + kMachineNameOnlyNote);
     const std::string& sha = file.sha256;
     const std::vector<LogCycleInfo>& infos = file.cycles;
     const std::string file_name = fs::path(path).filename().string();

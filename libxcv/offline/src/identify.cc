@@ -403,6 +403,7 @@ Status LoadIdentifyData(const std::vector<std::string>& inputs, const MachineCon
     XCV_RETURN_IF_ERROR(InspectLogFile(path, machine, &log_file));
     XCV_RETURN_IF_ERROR(distinct.Add(log_file));
     f.sha256 = log_file.sha256;
+    f.machine_config_recorded = log_file.machine_config_recorded;
     listing += f.sha256 + "  " + fs::path(path).filename().string() + "\n";
     const std::vector<LogCycleInfo>& infos = log_file.cycles;
     f.cycles = static_cast<int>(infos.size());
@@ -1157,6 +1158,7 @@ Status RunIdentify(const IdentifyRequest& req, IdentifyResult* result) {
   for (const IdentifyInputFile& f : data.files) {
     say(Format("read %s: %d cycles, %d excitation (sha256 %.12s)", f.path.c_str(), f.cycles,
                f.excitation_cycles, f.sha256.c_str()));
+    if (!f.machine_config_recorded) say(f.path + ": " + kMachineNameOnlyNote);
   }
   const double t_load = Seconds() - t0;
   IdentifyProvenance prov = req.provenance;

@@ -19,6 +19,7 @@
 
 #include "xcv/json_io.h"
 #include "xcv/kinematics.h"
+#include "xcv/model_data.h"
 #include "xcv/sha256.h"
 
 #include "h5_util.h"
@@ -154,8 +155,16 @@ Status ReadRing(hid_t group, const std::string& ctx, std::vector<std::uint8_t>* 
 // ---------------------------------------------------------------------------------------------
 // Reading.
 
+// The root attributes besides schema and version.
+struct LogRoot {
+  std::string machine;
+  std::optional<MachineConfig> machine_config;
+};
+
+constexpr const char* kMachineConfig = "machine_config";
+
 // Checks the root attributes and opens /cycles. Messages carry no file prefix.
-Status OpenRoot(hid_t file, std::string* machine, H5Handle* cycles) {
+Status OpenRoot(hid_t file, LogRoot* root, H5Handle* cycles) {
   std::optional<std::string> schema;
   XCV_RETURN_IF_ERROR(ReadStringAttribute(file, "schema", "schema", true, &schema));
   if (*schema != kLogSchema) {
@@ -172,7 +181,22 @@ Status OpenRoot(hid_t file, std::string* machine, H5Handle* cycles) {
   }
   std::optional<std::string> name;
   XCV_RETURN_IF_ERROR(ReadStringAttribute(file, "machine", "machine", true, &name));
-  *machine = std::move(*name);
+  root->machine = std::move(*name);
+  std::optional<std::string> config_text;
+  XCV_RETURN_IF_ERROR(
+      ReadStringAttribute(file, kMachineConfig, kMachineConfig, false, &config_text));
+  root->machine_config.reset();
+  if (config_text) {
+    Json j;
+    XCV_RETURN_IF_ERROR(ParseJson(*config_text, kMachineConfig, &j));
+    MachineConfig config;
+    XCV_RETURN_IF_ERROR(ParseMachineConfig(j, kMachineConfig, &config));
+    if (config.name != root->machine) {
+      return Invalid(std::string(kMachineConfig) + ": name \"" + config.name +
+                     "\" is not the root attribute machine \"" + root->machine + "\"");
+    }
+    root->machine_config = std::move(config);
+  }
 
   const int exists = LinkExists(file, kCycles);
   if (exists < 0) return IoError(std::string(kCycles) + ": cannot query group" + Hdf5Detail());
@@ -436,6 +460,13 @@ Status ValidateRanges(const LogCycle& c, const MachineConfig& machine,
 Status ValidateLog(const LogFile& log, const MachineConfig* machine,
                    const LogReadOptions& options) {
   if (log.machine.empty()) return Invalid("machine: must not be empty");
+  if (log.machine_config && log.machine_config->name != log.machine) {
+    return Invalid(std::string(kMachineConfig) + ": name \"" + log.machine_config->name +
+                   "\" is not the log's machine \"" + log.machine + "\"");
+  }
+  if (machine != nullptr) {
+    XCV_RETURN_IF_ERROR(CheckRecordedMachine(log.machine, log.machine_config, *machine));
+  }
   if (log.cycles.empty())
     return Invalid(std::string(kCycles) + ": no cycles (at least 1 required)");
   std::set<std::string> ids;
@@ -512,6 +543,11 @@ Status WriteContent(hid_t f, const LogFile& log) {
   XCV_RETURN_IF_ERROR(WriteStringAttribute(f, "schema", kLogSchema, "schema"));
   XCV_RETURN_IF_ERROR(WriteIntAttribute(f, "version", kLogVersion, H5T_STD_I32LE, "version"));
   XCV_RETURN_IF_ERROR(WriteStringAttribute(f, "machine", log.machine, "machine"));
+  if (log.machine_config) {
+    Json config = MachineConfigToJson(*log.machine_config);
+    config.erase("sources");  // documentation; keeps the attribute small
+    XCV_RETURN_IF_ERROR(WriteStringAttribute(f, kMachineConfig, DumpJson(config), kMachineConfig));
+  }
   H5Handle cycles;
   XCV_RETURN_IF_ERROR(CreateGroup(f, kCycles, true, kCycles, &cycles));
   for (const LogCycle& c : log.cycles) XCV_RETURN_IF_ERROR(WriteCycle(cycles.get(), c));
@@ -532,6 +568,26 @@ Status WriteLogImpl(const std::string& path, const LogFile& log, const MachineCo
 
 // ---------------------------------------------------------------------------------------------
 // Public API.
+
+Status CheckRecordedMachine(const std::string& recorded_name,
+                            const std::optional<MachineConfig>& recorded,
+                            const MachineConfig& machine) {
+  if (recorded_name != machine.name) {
+    return Invalid("log of machine \"" + recorded_name + "\", but the machine config is \"" +
+                   machine.name + "\"");
+  }
+  if (!recorded) return Status::Ok();
+  const std::vector<std::string> names = MachineNumberNames();
+  const std::vector<double> was = MachineNumbers(*recorded), is = MachineNumbers(machine);
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    if (names[i].rfind("mass_priors.", 0) == 0) continue;  // priors, not the machine
+    if (std::abs(was[i] - is[i]) <= 1e-9 * std::max(std::abs(was[i]), std::abs(is[i]))) continue;
+    return Invalid(std::string(kMachineConfig) + ": " + names[i] + ": the log was recorded with " +
+                   Json(was[i]).dump() + ", the machine config has " + Json(is[i]).dump() +
+                   " (a log belongs to the machine it was recorded on: use that machine's config)");
+  }
+  return Status::Ok();
+}
 
 Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::string>* files) {
   namespace fs = std::filesystem;
@@ -630,9 +686,14 @@ Status ReadLogFrom(const LogSource& src, const MachineConfig& machine, LogFile* 
   SilenceHdf5Errors silence;
   H5Handle file;
   XCV_RETURN_IF_ERROR(Open(src, &file));
-  LogFile log;
+  LogRoot root;
   H5Handle cycles;
-  XCV_RETURN_IF_ERROR(OpenRoot(file.get(), &log.machine, &cycles).WithContext(path));
+  XCV_RETURN_IF_ERROR(OpenRoot(file.get(), &root, &cycles).WithContext(path));
+  XCV_RETURN_IF_ERROR(
+      CheckRecordedMachine(root.machine, root.machine_config, machine).WithContext(path));
+  LogFile log;
+  log.machine = std::move(root.machine);
+  log.machine_config = std::move(root.machine_config);
   std::vector<std::string> ids;
   XCV_RETURN_IF_ERROR(ListMembers(cycles.get(), kCycles, &ids).WithContext(path));
   if (ids.empty()) {
@@ -655,9 +716,11 @@ Status ReadLogCycleFrom(const LogSource& src, const std::string& id, const Machi
   SilenceHdf5Errors silence;
   H5Handle file;
   XCV_RETURN_IF_ERROR(Open(src, &file));
-  std::string machine_name;
+  LogRoot root;
   H5Handle cycles;
-  XCV_RETURN_IF_ERROR(OpenRoot(file.get(), &machine_name, &cycles).WithContext(path));
+  XCV_RETURN_IF_ERROR(OpenRoot(file.get(), &root, &cycles).WithContext(path));
+  XCV_RETURN_IF_ERROR(
+      CheckRecordedMachine(root.machine, root.machine_config, machine).WithContext(path));
   LogCycle cycle;
   XCV_RETURN_IF_ERROR(ReadCycle(cycles.get(), id, machine, options, &cycle).WithContext(path));
   *out = std::move(cycle);
@@ -665,14 +728,14 @@ Status ReadLogCycleFrom(const LogSource& src, const std::string& id, const Machi
 }
 
 Status ListLogCyclesFrom(const LogSource& src, std::vector<LogCycleInfo>* cycles,
-                         std::string* machine) {
+                         LogRoot* root_out) {
   const std::string& path = src.path;
   SilenceHdf5Errors silence;
   H5Handle file;
   XCV_RETURN_IF_ERROR(Open(src, &file));
-  std::string machine_name;
+  LogRoot root;
   H5Handle group;
-  XCV_RETURN_IF_ERROR(OpenRoot(file.get(), &machine_name, &group).WithContext(path));
+  XCV_RETURN_IF_ERROR(OpenRoot(file.get(), &root, &group).WithContext(path));
   std::vector<std::string> ids;
   XCV_RETURN_IF_ERROR(ListMembers(group.get(), kCycles, &ids).WithContext(path));
   std::vector<LogCycleInfo> infos(ids.size());
@@ -700,7 +763,7 @@ Status ListLogCyclesFrom(const LogSource& src, std::vector<LogCycleInfo>* cycles
     }
   }
   *cycles = std::move(infos);
-  if (machine != nullptr) *machine = std::move(machine_name);
+  if (root_out != nullptr) *root_out = std::move(root);
   return Status::Ok();
 }
 
@@ -728,7 +791,10 @@ Status ReadLogCycle(const LogFileImage& file, const std::string& id, const Machi
 
 Status ListLogCycles(const std::string& path, std::vector<LogCycleInfo>* cycles,
                      std::string* machine) {
-  return ListLogCyclesFrom({path, nullptr}, cycles, machine);
+  LogRoot root;
+  XCV_RETURN_IF_ERROR(ListLogCyclesFrom({path, nullptr}, cycles, &root));
+  if (machine != nullptr) *machine = std::move(root.machine);
+  return Status::Ok();
 }
 
 Status InspectLogFile(const std::string& path, const MachineConfig& machine, LogFileImage* out) {
@@ -737,12 +803,11 @@ Status InspectLogFile(const std::string& path, const MachineConfig& machine, Log
   // Logs are read whole, whatever their size (kMaxTextFileBytes is for JSON inputs).
   XCV_RETURN_IF_ERROR(ReadTextFile(path, &s.bytes, std::numeric_limits<std::size_t>::max()));
   s.sha256 = Sha256Hex(s.bytes);
-  std::string machine_name;
-  XCV_RETURN_IF_ERROR(ListLogCyclesFrom({path, &s.bytes}, &s.cycles, &machine_name));
-  if (machine_name != machine.name) {
-    return Invalid(path + ": log of machine \"" + machine_name +
-                   "\", but the machine config is \"" + machine.name + "\"");
-  }
+  LogRoot root;
+  XCV_RETURN_IF_ERROR(ListLogCyclesFrom({path, &s.bytes}, &s.cycles, &root));
+  XCV_RETURN_IF_ERROR(
+      CheckRecordedMachine(root.machine, root.machine_config, machine).WithContext(path));
+  s.machine_config_recorded = root.machine_config.has_value();
   *out = std::move(s);
   return Status::Ok();
 }

@@ -407,6 +407,7 @@ Status RunShadow(const ShadowRequest& req, ShadowResult* result) {
     LogFileImage file;
     XCV_RETURN_IF_ERROR(InspectLogFile(path, model.machine, &file));
     XCV_RETURN_IF_ERROR(distinct.Add(file));
+    if (!file.machine_config_recorded) say(path + ": " + kMachineNameOnlyNote);
     const std::string file_name = fs::path(path).filename().string();
     for (const LogCycleInfo& info : file.cycles) {
       const std::string name = file_name + ":" + info.id;

@@ -566,6 +566,7 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
       out.demos.push_back(std::move(d));
     }
     say(Format("read %s: %d dig cycles, %d used", path.c_str(), digs, used));
+    if (!file.machine_config_recorded) say(path + ": " + kMachineNameOnlyNote);
   }
   out.data_digest = Sha256Hex(listing);
   out.load_seconds = Seconds() - t_start;

@@ -145,6 +145,7 @@ Status GenerateDigSession(const MachineConfig& machine, const DatasetSpec& spec,
 
   offline::LogFile log;
   log.machine = machine.name;
+  log.machine_config = machine;
   for (int round = 1; round <= spec.rounds; ++round) {
     DigCycleSpec cs;
     cs.id = tc.label + "_s" + std::to_string(session) + "_r" + std::to_string(round);
@@ -180,6 +181,7 @@ Status GenerateExcitation(const MachineConfig& machine, const DatasetSpec& spec,
   XCV_RETURN_IF_ERROR(MachineSim::Create(machine, mo, &sim));
   offline::LogFile log;
   log.machine = machine.name;
+  log.machine_config = machine;
   for (int k = 1; k <= spec.excitation_cycles; ++k) {
     ExcitationSpec es;
     es.duration = spec.excitation_duration;

@@ -109,6 +109,7 @@ struct IdentifyInputFile {
   std::string sha256;
   int cycles = 0;             ///< cycles in the file
   int excitation_cycles = 0;  ///< of which kind "excitation" (the ones used)
+  bool machine_config_recorded = false;  ///< LogFileImage::machine_config_recorded
 };
 
 /// Excitation cycles gathered from log files.

@@ -99,7 +99,21 @@ struct LogCycle {
 struct LogFile {
   std::string machine;           ///< root attribute `machine` (MachineConfig::name), non-empty
   std::vector<LogCycle> cycles;  ///< at least one; unique ids; written and read in this order
+  /// Root attribute `machine_config` (optional): the config of the machine the log was recorded
+  /// on, written as MachineConfigToJson without `sources`; its name must equal `machine`.
+  /// Readers check it against the config they read with (CheckRecordedMachine).
+  std::optional<MachineConfig> machine_config;
 };
+
+/// Checks that a log recorded on `recorded_name` (with config `recorded`, if the log carries one)
+/// belongs to `machine`: the names are equal and every field of `recorded` except `mass_priors`
+/// (priors, which identification estimates) and `sources` equals `machine`'s, numbers to a
+/// relative 1e-9. Otherwise kInvalidArgument naming the first field that differs and both
+/// values, e.g. "machine_config: bucket.length: the log was recorded with 1.95, the machine
+/// config has 1.75". Without a recorded config only the names are compared.
+Status CheckRecordedMachine(const std::string& recorded_name,
+                            const std::optional<MachineConfig>& recorded,
+                            const MachineConfig& machine);
 
 /// Summary of one cycle, read without loading its datasets (see ListLogCycles).
 struct LogCycleInfo {
@@ -141,7 +155,8 @@ Status ValidateCycle(const LogCycle& cycle, const MachineConfig& machine,
                      const LogReadOptions& options = {});
 
 /// Reads and validates the whole log at `path` into `*out` (replaced; unchanged on error).
-/// `machine` must have passed ParseMachineConfig. Errors name the file, cycle and field; codes:
+/// `machine` must have passed ParseMachineConfig, and the log must have been recorded on it
+/// (CheckRecordedMachine). Errors name the file, cycle and field; codes:
 /// kNotFound (no such file, missing attribute, group or dataset), kParseError (not an HDF5
 /// file), kUnsupported (wrong schema or version), kInvalidArgument (wrong type, rank, shape or
 /// value), kIoError (HDF5 read failure).
@@ -174,11 +189,17 @@ struct LogFileImage {
   std::string sha256;
   std::vector<LogCycleInfo> cycles;
   std::string bytes;
+  bool machine_config_recorded = false;  ///< the log carries `machine_config` (checked)
 };
 
+/// What the tools say of a log whose machine_config_recorded is false, after its path.
+inline constexpr const char* kMachineNameOnlyNote =
+    "records no machine_config: matched to the machine config by name alone, its geometry "
+    "not checked";
+
 /// Reads the log at `path` into memory, hashes and lists it and checks that it was written for
-/// `machine` (root attribute `machine` equal to MachineConfig::name; otherwise kInvalidArgument
-/// naming both). Errors as ListLogCycles.
+/// `machine` (CheckRecordedMachine; `machine_config_recorded` says whether more than the name
+/// could be compared). Errors as ListLogCycles.
 Status InspectLogFile(const std::string& path, const MachineConfig& machine, LogFileImage* out);
 
 /// The logs a tool has taken so far, by content: Add refuses (kInvalidArgument naming both
