@@ -4,10 +4,12 @@
 #include "xcv/sim/dataset.h"
 
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <functional>
 #include <iterator>
+#include <set>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -87,6 +89,12 @@ TEST_F(DatasetTest, ABadSpecIsRefusedBeforeAnythingIsWritten) {
       {[](DatasetSpec* s) { s->terrains.clear(); }, "terrains: "},
       {[](DatasetSpec* s) { s->imperfections.drop_probability = 1.0; },
        "imperfections.drop_probability"},
+      {[](DatasetSpec* s) { s->sessions = 100; }, "sessions: must be <= 99"},
+      {[](DatasetSpec* s) { s->rounds = 10; }, "rounds: must be <= 9"},
+      {[](DatasetSpec* s) { s->excitation_cycles = 100; }, "excitation_cycles: must be <= 99"},
+      {[](DatasetSpec* s) { s->seed = kMaxDatasetSeed + 1; }, "seed: must be <= "},
+      {[](DatasetSpec* s) { s->terrains.resize(kMaxTerrains + 1, s->terrains[0]); },
+       "terrains: at most 10"},
   };
   for (const Bad& b : bad) {
     DatasetSpec spec = DatasetSpec::Default();
@@ -167,6 +175,41 @@ TEST_F(DatasetTest, GroundTruthAgreesWithItself) {
     EXPECT_GT(max_mass, 0.5 * capacity_mass) << c.id;
     EXPECT_LT(c.truth.soil_force.row(0).norm(), 1e-9) << "the bucket starts clear of the soil";
   }
+}
+
+// Every cycle draws its own noise: within the spec's bounds each derived seed decodes back to
+// its arguments (so none wraps and no two are equal), over neighbouring master seeds and the
+// largest too.
+TEST(DatasetSeeds, AreDistinctWithinTheBounds) {
+  std::set<std::uint64_t> cycles, excitations;
+  std::size_t count = 0;
+  for (const std::uint64_t seed : {std::uint64_t{0}, std::uint64_t{1}, std::uint64_t{2026},
+                                   kMaxDatasetSeed - 1, kMaxDatasetSeed}) {
+    for (std::size_t t = 0; t < kMaxTerrains; ++t) {
+      for (int s = 1; s <= kMaxSessions; ++s) {
+        const std::uint64_t base = DigSessionSeed(seed, t, s);
+        ASSERT_EQ(base / 1000, seed);
+        ASSERT_EQ(base % 1000, t * 100 + static_cast<std::uint64_t>(s));
+        for (int r = 1; r <= kMaxSessionRounds; ++r) {
+          const std::uint64_t c = DigCycleSeed(base, r);
+          ASSERT_EQ(c / 10, base);
+          ASSERT_EQ(c % 10, static_cast<std::uint64_t>(r));
+          cycles.insert(c);
+          ++count;
+        }
+      }
+    }
+    for (int k = 1; k <= kMaxExcitationCycles; ++k) {
+      const std::uint64_t e = ExcitationCycleSeed(seed, k);
+      ASSERT_EQ(e / 100, seed);
+      excitations.insert(e);
+    }
+  }
+  EXPECT_EQ(cycles.size(), count);
+  EXPECT_EQ(excitations.size(), 5u * kMaxExcitationCycles);
+  // What the old bounds (100 rounds) allowed: operator 1's round 11 is operator 2's round 1.
+  EXPECT_EQ(DigCycleSeed(DigSessionSeed(2026, 0, 1), 11),
+            DigCycleSeed(DigSessionSeed(2026, 0, 2), 1));
 }
 
 }  // namespace

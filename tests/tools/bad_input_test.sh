@@ -280,11 +280,18 @@ case $group in
     # --machine after the subcommand is the tool's option too (it was not expected there).
     expect 1 "--rounds: must be >= 1" xcv-sim dig --machine machine.json --rounds 0 -o new/d.h5
     # Counts that ran for hours before writing anything.
-    expect 1 "--sessions: must be <= 1000" "${sim[@]}" dataset -o ds --sessions 1001
-    expect 1 "--rounds: must be <= 100" "${sim[@]}" dig --rounds 2147483647 -o new/d.h5
-    expect 1 "--excitation-cycles: must be <= 1000" "${sim[@]}" dataset -o ds \
-      --excitation-cycles 1001
-    expect 1 "--cycles: must be <= 1000" "${sim[@]}" excitation --cycles 1001 -o new/e.h5
+    # ... and counts and seeds whose cycles would share their noise (the derived seeds aliased:
+    # operator 1's round 11 was operator 2's round 1; seeds from 1.8e15 wrapped).
+    expect 1 "--sessions: must be <= 99" "${sim[@]}" dataset -o ds --sessions 100
+    expect 1 "--rounds: must be <= 9" "${sim[@]}" dig --rounds 10 -o new/d.h5
+    expect 1 "--rounds: must be <= 9" "${sim[@]}" dig --rounds 2147483647 -o new/d.h5
+    expect 1 "--excitation-cycles: must be <= 99" "${sim[@]}" dataset -o ds \
+      --excitation-cycles 100
+    expect 1 "--cycles: must be <= 99" "${sim[@]}" excitation --cycles 100 -o new/e.h5
+    expect 1 "--seed: must be <= 999999999999999" "${sim[@]}" dig --seed 1000000000000000 \
+      -o new/d.h5
+    expect 2 "--operator: Value 0 not in range" "${sim[@]}" dig --operator 0 -o new/d.h5
+    expect 2 "--operator: Value -1 not in range" "${sim[@]}" dig --operator -1 -o new/d.h5
     expect 1 "-o: machine.json is an input (--machine)" "${sim[@]}" dig -o machine.json
     expect 1 "bad_mass.json: mass_priors.boom.mass: must be < 1e+06 kg" xcv-sim \
       --machine bad_mass.json dig -o new/d.h5

@@ -90,7 +90,9 @@ int main(int argc, char** argv) {
   dig->add_option("--pit", pit, "pit depth [m]")->capture_default_str();
   dig->add_option("--rounds", spec.rounds, "consecutive rounds")->capture_default_str();
   dig->add_option("--soil", spec.soil, "sand, loam or clay")->capture_default_str();
-  dig->add_option("--operator", session, "operator (expert seed)")->capture_default_str();
+  dig->add_option("--operator", session, "operator (expert seed)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, xcv::sim::kMaxSessions));
   dig->add_option("--seed", spec.seed, "master seed")
       ->capture_default_str()
       ->check(xcv::tools::kSeed);
@@ -154,14 +156,18 @@ int main(int argc, char** argv) {
                  {"rounds", "--rounds"},
                  {"soil", "--soil"},
                  {"excitation_cycles", "--excitation-cycles"},
-                 {"excitation_duration", "--excitation-duration"}};
+                 {"excitation_duration", "--excitation-duration"},
+                 {"seed", "--seed"}};
     } else if (*dig) {
       options = {{"rounds", "--rounds"},
                  {"soil", "--soil"},
                  {"terrain.slope", "--slope"},
-                 {"terrain.pit_depth", "--pit"}};
+                 {"terrain.pit_depth", "--pit"},
+                 {"seed", "--seed"}};
     } else {
-      options = {{"excitation_cycles", "--cycles"}, {"excitation_duration", "--duration"}};
+      options = {{"excitation_cycles", "--cycles"},
+                 {"excitation_duration", "--duration"},
+                 {"seed", "--seed"}};
     }
     return Fail(xcv::Status::Error(xcv::StatusCode::kInvalidArgument, Blame(why, options)));
   }

@@ -46,6 +46,9 @@ bool DatasetSpec::IsValid(std::string* why) const {
     return false;
   };
   if (terrains.empty()) return fail("terrains: none given");
+  if (terrains.size() > kMaxTerrains) {
+    return fail("terrains: at most " + std::to_string(kMaxTerrains));
+  }
   for (std::size_t i = 0; i < terrains.size(); ++i) {
     std::string sub;
     if (!TerrainSpecOf(terrains[i], TerrainSpec{}.cut_width, 0).IsValid(&sub)) {
@@ -55,7 +58,9 @@ bool DatasetSpec::IsValid(std::string* why) const {
   if (sessions < 1) return fail("sessions: must be >= 1");
   if (sessions > kMaxSessions) return fail("sessions: must be <= " + std::to_string(kMaxSessions));
   if (rounds < 1) return fail("rounds: must be >= 1");
-  if (rounds > kMaxRounds) return fail("rounds: must be <= " + std::to_string(kMaxRounds));
+  if (rounds > kMaxSessionRounds) {
+    return fail("rounds: must be <= " + std::to_string(kMaxSessionRounds));
+  }
   SoilParams soil_params;
   if (const Status st = SoilByName(soil, &soil_params); !st.ok()) return fail(st.message());
   if (excitation_cycles < 1) return fail("excitation_cycles: must be >= 1");
@@ -70,6 +75,7 @@ bool DatasetSpec::IsValid(std::string* why) const {
                   2.0 * excitation.fade, kMaxExcitationDuration);
     return fail(msg);
   }
+  if (seed > kMaxDatasetSeed) return fail("seed: must be <= " + std::to_string(kMaxDatasetSeed));
   if (!(imperfections.timestamp_jitter >= 0.0 && std::isfinite(imperfections.timestamp_jitter))) {
     return fail("imperfections.timestamp_jitter: must be finite and >= 0");
   }
@@ -104,6 +110,18 @@ Status SoilByName(const std::string& name, SoilParams* out) {
   return Status::Ok();
 }
 
+std::uint64_t DigSessionSeed(std::uint64_t seed, std::size_t terrain, int session) {
+  return seed * 1000u + terrain * 100u + static_cast<std::uint64_t>(session);
+}
+
+std::uint64_t DigCycleSeed(std::uint64_t session_seed, int round) {
+  return session_seed * 10u + static_cast<std::uint64_t>(round);
+}
+
+std::uint64_t ExcitationCycleSeed(std::uint64_t seed, int cycle) {
+  return seed * 100u + static_cast<std::uint64_t>(cycle);
+}
+
 std::string DigFileName(const TerrainCase& terrain, int session) {
   return "dig_" + terrain.label + "_s" + std::to_string(session) + ".h5";
 }
@@ -116,9 +134,12 @@ Status GenerateDigSession(const MachineConfig& machine, const DatasetSpec& spec,
                          "dataset: no terrain " + std::to_string(terrain_index));
   }
   XCV_RETURN_IF_ERROR(CheckSpec(spec));
+  if (session < 1 || session > kMaxSessions) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "session: must be in [1, " + std::to_string(kMaxSessions) + "]");
+  }
   const TerrainCase& tc = spec.terrains[terrain_index];
-  const std::uint64_t base =
-      spec.seed * 1000u + terrain_index * 100u + static_cast<std::uint64_t>(session);
+  const std::uint64_t base = DigSessionSeed(spec.seed, terrain_index, session);
 
   Terrain terrain;
   XCV_RETURN_IF_ERROR(Terrain::Make(TerrainSpecOf(tc, machine.bucket.width, base), &terrain));
@@ -153,7 +174,7 @@ Status GenerateDigSession(const MachineConfig& machine, const DatasetSpec& spec,
     cs.operator_name = "expert" + std::to_string(session);
     cs.soil_label = spec.soil;
     cs.round = round;
-    cs.seed = base * 10u + static_cast<std::uint64_t>(round);
+    cs.seed = DigCycleSeed(base, round);
     cs.slope = tc.slope;
     cs.pit_depth = tc.pit_depth;
     cs.contact = contact.get();
@@ -185,7 +206,7 @@ Status GenerateExcitation(const MachineConfig& machine, const DatasetSpec& spec,
   for (int k = 1; k <= spec.excitation_cycles; ++k) {
     ExcitationSpec es;
     es.duration = spec.excitation_duration;
-    es.seed = spec.seed * 100u + static_cast<std::uint64_t>(k);
+    es.seed = ExcitationCycleSeed(spec.seed, k);
     ExcitationTrajectory traj;
     XCV_RETURN_IF_ERROR(ExcitationTrajectory::Make(es, kin, &traj));
     offline::LogCycle cycle;

@@ -178,12 +178,12 @@ Json RunToJson(const EvalRun& run) {
 
 std::vector<EvalCase> DefaultSuite() {
   std::vector<EvalCase> suite;
-  // The training terrains with the seeds of the shipped data set's session 1 (dataset.cc).
+  // The training terrains with the seeds of the shipped data set's session 1.
   const DatasetSpec ds = DatasetSpec::Default();
   for (std::size_t i = 0; i < ds.terrains.size(); ++i) {
     const TerrainCase& tc = ds.terrains[i];
     EvalCase c = Case(tc.label, "training terrain (data set session 1)", tc.slope / kDeg,
-                      tc.pit_depth, tc.pit_center, ds.seed * 1000u + i * 100u + 1u);
+                      tc.pit_depth, tc.pit_center, DigSessionSeed(ds.seed, i, 1));
     c.soil = ds.soil;
     c.training_like = true;
     suite.push_back(c);

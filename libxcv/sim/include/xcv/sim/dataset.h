@@ -36,8 +36,9 @@ struct DatasetSpec {
   /// The default set described above.
   static DatasetSpec Default();
 
-  /// True if every terrain is a valid TerrainSpec, sessions, rounds and excitation_cycles are
-  /// >= 1 and at most kMaxSessions, kMaxRounds, kMaxExcitationCycles, the soil is known
+  /// True if there are 1 to kMaxTerrains terrains, each a valid TerrainSpec, sessions, rounds
+  /// and excitation_cycles are >= 1 and at most kMaxSessions, kMaxSessionRounds,
+  /// kMaxExcitationCycles, seed is at most kMaxDatasetSeed, the soil is known
   /// (SoilByName), excitation_duration is finite, longer than the excitation's fades and at most
   /// kMaxExcitationDuration, and the imperfections are in range; otherwise `why` (optional) names
   /// the field ("rounds: must be >= 1").
@@ -46,9 +47,21 @@ struct DatasetSpec {
 
 /// Longest excitation cycle the generators accept [s] (an hour: 360 000 samples).
 inline constexpr double kMaxExcitationDuration = 3600.0;
-/// Most sessions (operators) and excitation cycles of a data set.
-inline constexpr int kMaxSessions = 1000;
-inline constexpr int kMaxExcitationCycles = 1000;
+/// Bounds of a data set that keep every cycle's seed its own (DigSessionSeed, DigCycleSeed,
+/// ExcitationCycleSeed are injective within them, across master seeds too, and do not wrap): with
+/// 1000 sessions and 100 rounds, operator 1's round 11 drew the noise of operator 2's round 1.
+inline constexpr std::size_t kMaxTerrains = 10;
+inline constexpr int kMaxSessions = 99;
+inline constexpr int kMaxSessionRounds = 9;
+inline constexpr int kMaxExcitationCycles = 99;
+inline constexpr std::uint64_t kMaxDatasetSeed = 999'999'999'999'999;  // 10^15 - 1
+
+/// The seed of one terrain's session (terrain, LiDAR, machine noise): seed x 1000 + terrain x
+/// 100 + session; the session's round `round` draws DigCycleSeed = session seed x 10 + round;
+/// excitation cycle k ExcitationCycleSeed = seed x 100 + k. Arguments within the bounds above.
+std::uint64_t DigSessionSeed(std::uint64_t seed, std::size_t terrain, int session);
+std::uint64_t DigCycleSeed(std::uint64_t session_seed, int round);
+std::uint64_t ExcitationCycleSeed(std::uint64_t seed, int cycle);
 
 /// Progress of a long run: (what was done, e.g. "slope20 session 1 round 2: ...").
 using ProgressFn = std::function<void(const std::string&)>;
