@@ -2,7 +2,10 @@
 #pragma once
 
 #include <cmath>
+#include <cstdio>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -20,13 +23,19 @@ inline bool PlainDecimal(const std::string& value) {
   return !(value.size() > d + 1 && value[d] == '0' && value[d + 1] >= '0' && value[d + 1] <= '9');
 }
 
+/// Reads `value` as a finite plain decimal number into `*v`; the refusal's text otherwise.
+inline std::string ReadFinite(const std::string& value, double* v) {
+  if (!PlainDecimal(value)) return value + " is not a plain decimal number";
+  if (!CLI::detail::lexical_cast(value, *v)) return value + " is not a number";
+  if (!std::isfinite(*v)) return value + " is not a finite number";
+  return std::string();
+}
+
 inline CLI::Validator FiniteAtLeastZero(bool strict) {
   return CLI::Validator(
       [strict](std::string& value) -> std::string {
         double v = 0.0;
-        if (!PlainDecimal(value)) return value + " is not a plain decimal number";
-        if (!CLI::detail::lexical_cast(value, v)) return value + " is not a number";
-        if (!std::isfinite(v)) return value + " is not a finite number";
+        if (std::string why = ReadFinite(value, &v); !why.empty()) return why;
         if (strict ? !(v > 0.0) : !(v >= 0.0)) {
           return value + (strict ? " is not > 0" : " is not >= 0");
         }
@@ -34,6 +43,33 @@ inline CLI::Validator FiniteAtLeastZero(bool strict) {
       },
       strict ? "> 0" : ">= 0", strict ? "POSITIVE" : "NONNEGATIVE");
 }
+
+/// A finite number in [lo, hi] ("--valve-lag: 2 is not in [0, 1]"). CLI::Range let NaN through
+/// (its comparisons are false): "--valve-lag nan" reached the simulator, which named its field
+/// valve_time_constant, after the run had begun.
+inline CLI::Validator InRange(double lo, double hi) {
+  const auto num = [](double x) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%g", x);
+    return std::string(buf);
+  };
+  const std::string range = "[" + num(lo) + ", " + num(hi) + "]";
+  return CLI::Validator(
+      [lo, hi, range](std::string& value) -> std::string {
+        double v = 0.0;
+        if (std::string why = ReadFinite(value, &v); !why.empty()) return why;
+        if (!(v >= lo && v <= hi)) return value + " is not in " + range;
+        return std::string();
+      },
+      range, "NUMBER");
+}
+/// Any finite number (CLI11 took "nan" and "inf" for a double).
+inline const CLI::Validator kFinite = CLI::Validator(
+    [](std::string& value) -> std::string {
+      double v = 0.0;
+      return ReadFinite(value, &v);
+    },
+    "finite", "NUMBER");
 inline const CLI::Validator kPositive = FiniteAtLeastZero(true);
 inline const CLI::Validator kNonNegative = FiniteAtLeastZero(false);
 
@@ -73,11 +109,33 @@ inline const CLI::Validator kSeed = CLI::Validator(
     },
     "< 10^18", "SEED");
 
-/// Exit code of a bad command line as CLI11 sees it (unknown option, missing value, not a
-/// number, a value its validators refuse, extra argument), whatever CLI11's own code for it.
-/// The tools' own checks of option values (after parsing: NaN, unknown names, ranges that the
-/// library checks) exit 1 with the option named, as errors of the run do.
+/// `why` of a library's options check (IsValid: "trainer.adam.learning_rate: must be finite and
+/// > 0") with the option that sets the field it names in front, in place of the field if the
+/// message starts with it ("--lr: must be finite and > 0"). `options` pairs field and option; a
+/// message that names none of the fields is returned as it is.
+inline std::string NameOption(const std::string& why,
+                              const std::vector<std::pair<const char*, const char*>>& options) {
+  for (const auto& [field, option] : options) {
+    const std::string key = std::string(field) + ":";
+    if (why.rfind(key, 0) == 0) return option + why.substr(key.size() - 1);
+    if (why.find(key) != std::string::npos) return option + (": " + why);
+  }
+  return why;
+}
+
+/// Exit code of a bad command line: what CLI11 refuses (unknown option, missing value, not a
+/// number, a value its validators refuse, extra argument), whatever CLI11's own code for it, and
+/// an option value the tool's or the library's own checks refuse after parsing (OptionError).
+/// Errors of the run (files, their content, the computation) exit 1.
 inline constexpr int kUsageError = 2;
+
+/// A refused option value found after parsing: "<tool>: error: <message>" on stderr, returns
+/// kUsageError (the same option refused by CLI11 for one value and by a range check for
+/// another exited 2 and 1).
+inline int OptionError(const char* tool, const std::string& message) {
+  std::fprintf(stderr, "%s: error: %s\n", tool, message.c_str());
+  return kUsageError;
+}
 
 /// Parses the command line. Returns -1 when the tool should run, otherwise the code main
 /// returns after CLI11 printed what it had to: 0 after --help or --version, kUsageError (the

@@ -167,6 +167,12 @@ TEST(TrainOptions, ValidationNamesTheField) {
   }
   o.bucket_knots = 0;  // no schedule: the planner uses the Sec. III-C rule
   EXPECT_TRUE(o.IsValid(&why)) << why;
+  for (const double height : {-1.01, 1.01, 1e300, std::nan("")}) {
+    o = TrainOptions{};
+    o.entry_height = height;
+    EXPECT_FALSE(o.IsValid(&why)) << height;
+    EXPECT_EQ(why, "entry_height: must be in [-1, 1] m");
+  }
   for (const double area : {0.05, 11.0, std::nan("")}) {
     o = TrainOptions{};
     o.min_cut_area = area;
@@ -181,7 +187,7 @@ TEST(TrainOptions, ValidationNamesTheField) {
   o = TrainOptions{};
   o.dmp.c1 = -60.0;
   EXPECT_FALSE(o.IsValid(&why));
-  EXPECT_EQ(why, "dmp.c1: must be >= 0");
+  EXPECT_EQ(why, "dmp.c1: must be in [0, 1000]");
   // A grid that does not fit the memory (xcv-identify --rate 1e9 aborted with bad_alloc).
   for (const double rate : {1e9, kMaxResampleRate * 1.01, std::nan("")}) {
     o = TrainOptions{};

@@ -284,15 +284,22 @@ TEST(Dmp, RejectsBadInputWithoutChangingState) {
   std::string why;
   EXPECT_FALSE(bad.IsValid(&why));
   EXPECT_NE(why.find("dmp.dt"), std::string::npos) << why;
-  // Negative coupling gains would push the tooth deeper into the excess force (eq. 10-11).
+  // Negative coupling gains would push the tooth deeper into the excess force (eq. 10-11);
+  // absurd ones (1e300) passed every check.
   for (double DmpParams::*gain : {&DmpParams::c1, &DmpParams::c2}) {
-    DmpParams p;
-    p.*gain = -1e-3;
-    EXPECT_FALSE(p.IsValid(&why));
-    EXPECT_EQ(why, gain == &DmpParams::c1 ? "dmp.c1: must be >= 0" : "dmp.c2: must be >= 0");
-    EXPECT_EQ(d.Reset(p, Vec2(8.0, 0.0), Vec2(5.0, 2.0)), DmpStatus::kInvalidParams);
-    p.*gain = 0.0;
-    EXPECT_TRUE(p.IsValid(&why)) << why;
+    for (const double bad_gain : {-1e-3, 1000.001, 1e300}) {
+      DmpParams p;
+      p.*gain = bad_gain;
+      EXPECT_FALSE(p.IsValid(&why));
+      EXPECT_EQ(why, gain == &DmpParams::c1 ? "dmp.c1: must be in [0, 1000]"
+                                            : "dmp.c2: must be in [0, 1000]");
+      EXPECT_EQ(d.Reset(p, Vec2(8.0, 0.0), Vec2(5.0, 2.0)), DmpStatus::kInvalidParams);
+    }
+    for (const double good_gain : {0.0, 1000.0}) {
+      DmpParams p;
+      p.*gain = good_gain;
+      EXPECT_TRUE(p.IsValid(&why)) << why;
+    }
   }
 
   ASSERT_EQ(d.Reset(DmpParams{}, Vec2(8.0, 0.0), Vec2(5.0, 2.0)), DmpStatus::kOk);

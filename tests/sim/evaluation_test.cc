@@ -122,9 +122,10 @@ TEST(EvaluationTest, ModelOverridesFollowTheModelFilesRules) {
     std::string message;
   };
   const Bad bad[] = {
-      {{"--c1", "dmp.c1", -60.0}, "--c1: -60: dmp.c1: must be >= 0"},
+      {{"--c1", "dmp.c1", -60.0}, "--c1: -60: dmp.c1: must be in [0, 1000]"},
+      {{"--c1", "dmp.c1", 1e300}, "--c1: 1e+300: dmp.c1: must be in [0, 1000]"},
       {{"--c1", "dmp.c1", inf}, "--c1: inf is not a finite number"},
-      {{"--c2", "dmp.c2", -1.0}, "--c2: -1: dmp.c2: must be >= 0"},
+      {{"--c2", "dmp.c2", -1.0}, "--c2: -1: dmp.c2: must be in [0, 1000]"},
       {{"--c2", "dmp.c2", nan}, "--c2: nan is not a finite number"},
       {{"--force-lead", "planner.force_lead", -1.0},
        "--force-lead: -1: planner.force_lead: must be in [0, 1] s"},

@@ -849,6 +849,18 @@ TEST(MachineSim, SensorOffsetsAreConstantPerMachineWithTheConfiguredSigma) {
   o.pressure_offset = -1.0;
   EXPECT_FALSE(o.IsValid(&why));
   EXPECT_NE(why.find("pressure_offset"), std::string::npos) << why;
+  // 1e300 Pa: every round faulted before it began (xcv-eval --pressure-offset 1e300).
+  for (const double bad : {1.0e7 * (1 + 1e-12), 1e300}) {
+    o.pressure_offset = bad;
+    EXPECT_FALSE(o.IsValid(&why));
+    EXPECT_EQ(why, "pressure_offset: must be in [0, 1e7] Pa");
+    o.pressure_offset = 0.0;
+    o.pressure_noise = bad;
+    EXPECT_FALSE(o.IsValid(&why));
+    EXPECT_EQ(why, "pressure_noise: must be in [0, 1e7] Pa");
+    o.pressure_noise = 1.0e7;
+    EXPECT_TRUE(o.IsValid(&why)) << why;
+  }
   o.pressure_offset = 0.0;
   o.angle_offset = 0.2;
   EXPECT_FALSE(o.IsValid(&why));

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # bad_input_test.sh <tools dir> <xcv source dir> <group>: the command-line tools on bad input.
-# Every case must exit with the expected code (1 for the tools' own checks, 2 for a bad command
-# line that CLI11 refuses, 0 for --help), print the expected message, which names the option, and leave every input as it was, no
+# Every case must exit with the expected code (2 for a bad command line or option value, whoever
+# refuses it; 1 for an error of the run, files included; 0 for --help), print the expected
+# message, which names the option, and leave every input as it was, no
 # file written and no directory left. The library functions behind the checks are tested in tests/offline and
 # tests/sim; this is the tools' wiring. Groups: eval rollout model identify train export sim.
 set -u
@@ -76,59 +77,71 @@ case $group in
       --model model.json --expert-terrains logs -o new/r.json --traces logs/dig_flat_s1.h5 "${run[@]}"
     expect 1 'wrong/dig_flat_s1.h5: cycle slope20_s1_r1: terrain "slope20", not the case'"'"'s "flat"' \
       xcv-eval --model model.json --expert-terrains wrong -o new/r.json "${run[@]}"
-    # Each message starts with the option and the value: "--c1: -60: dmp.c1: must be >= 0",
+    # Each message starts with the option and the value: "--c1: -60: dmp.c1: must be in [0, 1000]",
     # "--c1: nan is not a finite number".
     for bad in "--c1 -60" "--c1 nan" "--c1 inf" "--c2 nan" "--c2 -1" "--force-lead nan" \
       "--force-lead -1" "--force-lead-filter nan" "--force-lead-filter -1" "--force-blend nan" \
       "--modulation-onset nan" "--recovery-time -1" "--recovery-time nan" "--recovery-band nan" \
       "--min-cut-area nan" "--min-cut-area -1" "--bucket-rate -1" "--bucket-rate nan"; do
       read -r option value <<< "$bad"
-      expect 1 "xcv-eval: error: $option: $value" xcv-eval --model model.json -o new/r.json \
+      expect 2 "xcv-eval: error: $option: $value" xcv-eval --model model.json -o new/r.json \
         "$option" "$value" "${run[@]}"
     done
     for bad in 0.015 -0.01 0.21 nan x; do
       expect 2 "--command-delay: " xcv-eval --model model.json -o new/r.json \
         --command-delay "$bad" "${run[@]}"
     done
-    expect 2 "--pressure-offset: -1 is not >= 0" xcv-eval --model model.json \
+    expect 2 "--pressure-offset: -1 is not in [0, 1e+07]" xcv-eval --model model.json \
       -o new/r.json --pressure-offset -1 "${run[@]}"
-    expect 1 "-o: empty output path" xcv-eval --model model.json -o '' "${run[@]}"
+    expect 2 "-o: empty output path" xcv-eval --model model.json -o '' "${run[@]}"
     expect 1 "file name too long (300 bytes, 255 at most)" xcv-eval --model model.json \
       -o "new/$(printf 'b%.0s' {1..295}).json" "${run[@]}"
     # Readable (CLI11's PositiveNumber printed the largest double in 309 digits).
     expect 2 "--pressure-noise: inf is not a finite number" xcv-eval --model model.json \
       -o new/r.json --pressure-noise inf "${run[@]}"
-    expect 2 "--angle-offset: Value 0.5 not in range" xcv-eval --model model.json \
+    expect 2 "--pressure-noise: 1e300 is not in [0, 1e+07]" xcv-eval --model model.json \
+      -o new/r.json --pressure-noise 1e300 "${run[@]}"
+    expect 2 "--angle-offset: 0.5 is not in [0, 0.1]" xcv-eval --model model.json \
       -o new/r.json --angle-offset 0.5 "${run[@]}"
-    expect 2 "--valve-lag: Value 1.5 not in range" xcv-eval --model model.json -o new/r.json \
+    expect 2 "--valve-lag: 1.5 is not in [0, 1]" xcv-eval --model model.json -o new/r.json \
       --valve-lag 1.5 "${run[@]}"
     for bad in -1 61; do
-      expect 2 "--hold: Value $bad not in range" xcv-eval --model model.json -o new/r.json \
+      expect 2 "--hold: $bad is not in [0, 60]" xcv-eval --model model.json -o new/r.json \
         --hold "$bad" "${run[@]}"
     done
-    expect 1 "--hold: nan is not a finite number" xcv-eval --model model.json -o new/r.json \
-      --hold nan "${run[@]}"
-    expect 2 "--rate-filter: Value 60 not in range" xcv-eval --model model.json -o new/r.json \
+    # NaN passed CLI::Range (--valve-lag nan was refused after the run began, as
+    # "valve_time_constant"): every bounded option refuses it while parsing.
+    for option in --hold --valve-lag --angle-offset --rate-filter --min-cut-depth-factor; do
+      expect 2 "$option: nan is not a finite number" xcv-eval --model model.json -o new/r.json \
+        "$option" nan "${run[@]}"
+    done
+    expect 2 "--rate-filter: 60 is not in [0, 50]" xcv-eval --model model.json -o new/r.json \
       --rate-filter 60 "${run[@]}"
-    expect 2 "--min-cut-depth-factor: Value 0.5 not in range" xcv-eval --model model.json \
+    expect 2 "--min-cut-depth-factor: 0.5 is not in [1, 100]" xcv-eval --model model.json \
       -o new/r.json --min-cut-depth-factor 0.5 "${run[@]}"
     expect 2 "--tare-return-error requires --tare" xcv-eval --model model.json -o new/r.json \
       --tare-return-error 0.01 "${run[@]}"
-    expect 2 "--tare-return-error: Value 0.3 not in range" xcv-eval --model model.json \
+    expect 2 "--tare-return-error: 0.3 is not in [-0.2, 0.2]" xcv-eval --model model.json \
       -o new/r.json --tare --tare-return-error 0.3 "${run[@]}"
-    expect 1 "--cases: empty case name" xcv-eval --model model.json -o new/r.json --cases , -q
-    expect 1 "--cases: slope20 given twice" xcv-eval --model model.json -o new/r.json \
+    expect 2 "--cases: empty case name" xcv-eval --model model.json -o new/r.json --cases , -q
+    expect 2 "--cases: slope20 given twice" xcv-eval --model model.json -o new/r.json \
       --cases slope20,slope20 -q
     ;;
   rollout)
     expect 1 "-o: model.json is an input (-m)" xcv-rollout -m model.json -o model.json
-    expect 1 "--phi-start: nan is not a finite number" xcv-rollout -m model.json -o new/r.csv \
+    expect 2 "--phi-start: nan is not a finite number" xcv-rollout -m model.json -o new/r.csv \
       --phi-start nan
-    expect 2 "--phi-end: Value inf not in range" xcv-rollout -m model.json -o new/r.csv \
+    expect 2 "--slope: nan is not a finite number" xcv-rollout -m model.json -o new/r.csv \
+      --slope nan
+    expect 2 "--depth: inf is not a finite number" xcv-rollout -m model.json -o new/r.csv \
+      --depth inf
+    expect 2 "--slope: 1e300 is not in [-89, 89]" xcv-rollout -m model.json -o new/r.csv \
+      --slope 1e300
+    expect 2 "--phi-end: inf is not a finite number" xcv-rollout -m model.json -o new/r.csv \
       --phi-end inf
-    expect 2 "--phi-start: Value 1e300 not in range" xcv-rollout -m model.json -o new/r.csv \
+    expect 2 "--phi-start: 1e300 is not in [-720, 720]" xcv-rollout -m model.json -o new/r.csv \
       --phi-start 1e300
-    expect 2 "--start: Value 1e300 not in range" xcv-rollout -m model.json -o new/r.csv \
+    expect 2 "--start: 1e300 is not in [-1000, 1000]" xcv-rollout -m model.json -o new/r.csv \
       --start 1e300,0
     expect 0 "model file (xcv-model v3; v2 files are read)" xcv-rollout --help
     ;;
@@ -160,11 +173,11 @@ case $group in
       logs -o new/r.json --traces logs/dig_flat_s1.h5
     expect 1 "machine.json" xcv-model shadow model.json machine.json -o new/r.json
     expect 1 "draft.json" xcv-model shadow draft.json logs -o new/r.json
-    expect 1 "--rounds: must be in [0, 100]" xcv-eval --model model.json -o new/r.json \
+    expect 2 "--rounds: must be in [0, 100]" xcv-eval --model model.json -o new/r.json \
       --suite quick --cases flat -q --rounds 2147483647
-    expect 2 "--entry-height: Value 2 not in range" xcv-model shadow model.json logs \
+    expect 2 "--entry-height: 2 is not in [-1, 1]" xcv-model shadow model.json logs \
       -o new/r.json --entry-height 2
-    expect 2 "--rate-filter: Value -1 not in range" xcv-model shadow model.json logs \
+    expect 2 "--rate-filter: -1 is not in [0, 50]" xcv-model shadow model.json logs \
       -o new/r.json --rate-filter -1
     ;;
   identify)
@@ -194,9 +207,18 @@ case $group in
     expect 2 "--created: 2026-13-01T00:00:00Z is not a UTC time stamp" xcv-identify replay \
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o new/f.h5 -q \
       --created 2026-13-01T00:00:00Z
-    expect 2 "--rate: Value 1e9 not in range" xcv-identify "${id[@]}" -o new/d.json \
+    expect 2 "--rate: 1e9 is not in [0, 1000]" xcv-identify "${id[@]}" -o new/d.json \
       --report '' --rate 1e9
-    expect 1 "cutoff: 1e-07 Hz must be in [0.01, sample_rate / 2 = 50 Hz)" xcv-identify \
+    expect 2 "xcv-identify: error: --max-condition: must be > 1" xcv-identify "${id[@]}" \
+      -o new/d.json --report '' --max-condition 0
+    expect 2 "--max-saturated: nan is not a finite number" xcv-identify "${id[@]}" \
+      -o new/d.json --report '' --max-saturated nan
+    expect 2 "--trim: 1e300 is not in [0, 3600]" xcv-identify "${id[@]}" -o new/d.json \
+      --report '' --trim 1e300
+    expect 2 "--bandwidth: 1e300 is not in [0.159155, 159.155]" xcv-identify replay \
+      --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o new/f.h5 -q \
+      --bandwidth 1e300
+    expect 2 "--cutoff: 1e-07 Hz must be in [0.01, sample_rate / 2 = 50 Hz)" xcv-identify \
       "${id[@]}" -o new/d.json --report '' --cutoff 1e-7
     expect 1 "-o: logs/dig_flat_s1.h5 is an input (logs)" xcv-identify replay \
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o logs/dig_flat_s1.h5 -q
@@ -223,7 +245,7 @@ case $group in
     expect 1 "-o: machine.json is an input (--machine)" xcv-train "${tr[@]}" -o machine.json
     expect 1 "--report: new/x is the same file as -o" xcv-train "${tr[@]}" -o new/x \
       --report new/x
-    expect 1 "--no-holdout: conflicts with --holdout" xcv-train "${tr[@]}" -o new/t.json \
+    expect 2 "--no-holdout: conflicts with --holdout" xcv-train "${tr[@]}" -o new/t.json \
       --holdout flat_s1_r1 --no-holdout
     out=(-o new/t.json --report '' --training-set '')
     expect 1 '--holdout: no dig cycle "nosuch"' xcv-train "${tr[@]}" "${out[@]}" --holdout nosuch
@@ -231,11 +253,21 @@ case $group in
       --validation nosuch
     expect 1 "--validation: dig_flat_s1.h5:flat_s1_r1 is held out (--holdout)" xcv-train \
       "${tr[@]}" "${out[@]}" --validation flat_s1_r1 --holdout flat_s1_r1
-    expect 1 "cutoff: must be in [0.01, sample_rate / 2) Hz" xcv-train "${tr[@]}" "${out[@]}" \
+    expect 2 "--cutoff: must be in [0.01, sample_rate / 2) Hz" xcv-train "${tr[@]}" "${out[@]}" \
       --cutoff 1e-7
     expect 2 "--seed: 99999999999999999999999 is not a seed" xcv-train "${tr[@]}" \
       "${out[@]}" --seed 99999999999999999999999
     expect 2 "--seed: 010 is not a seed" xcv-train "${tr[@]}" "${out[@]}" --seed 010  # octal 8
+    # The options' own checks name the option, not the field ("options:
+    # trainer.adam.learning_rate: ..."), and exit 2 like CLI11's refusals.
+    expect 2 "xcv-train: error: --lr: must be finite and > 0" xcv-train "${tr[@]}" "${out[@]}" \
+      --lr 0
+    expect 2 "--lr: nan is not a finite number" xcv-train "${tr[@]}" "${out[@]}" --lr nan
+    expect 2 "xcv-train: error: --epochs: 0 < 1" xcv-train "${tr[@]}" "${out[@]}" --epochs 0
+    expect 2 "xcv-train: error: --tau: must be >= 1 s" xcv-train "${tr[@]}" "${out[@]}" --tau 0.5
+    expect 2 "xcv-train: error: --c1: must be in [0, 1000]" xcv-train "${tr[@]}" "${out[@]}" \
+      --c1 1e300
+    expect 2 "--c2: nan is not a finite number" xcv-train "${tr[@]}" "${out[@]}" --c2 nan
     # A log given twice (its cycles trained on and held out at once) or a copy of one.
     expect 1 "logs/dig_flat_s1.h5: the same file as logs/dig_flat_s1.h5" xcv-train \
       "${tr[@]}" logs/dig_flat_s1.h5 "${out[@]}"
@@ -260,38 +292,44 @@ case $group in
     # A blind observer (every check passed it, the force limit could never act).
     expect 1 "payload.observer.gain: must be in [1, 1000]" xcv-export "${ex[@]}" -o new/m.json \
       --observer-bandwidth 1e-9 --observer-discretisation period_mean
+    expect 2 "--observer-bandwidth: 1e300 is not in [0, 159.155]" xcv-export "${ex[@]}" \
+      -o new/m.json --observer-bandwidth 1e300
+    expect 2 "--namespace requires --header" xcv-export "${ex[@]}" -o new/m.json --namespace x
     ;;
   sim)
     sim=(xcv-sim --machine machine.json)
-    expect 1 "--sessions: must be >= 1" "${sim[@]}" dataset -o ds --sessions 0
-    expect 1 "--sessions: must be >= 1" "${sim[@]}" dataset -o ds --sessions -1
-    expect 1 "--excitation-duration: must be in" "${sim[@]}" dataset -o ds \
+    expect 2 "--sessions: must be >= 1" "${sim[@]}" dataset -o ds --sessions 0
+    expect 2 "--sessions: must be >= 1" "${sim[@]}" dataset -o ds --sessions -1
+    expect 2 "--excitation-duration: must be in" "${sim[@]}" dataset -o ds \
       --excitation-duration nan
-    expect 1 "--excitation-cycles: must be >= 1" "${sim[@]}" dataset -o ds --excitation-cycles 0
-    expect 1 "--rounds: must be >= 1" "${sim[@]}" dig --rounds 0 -o new/d.h5
-    expect 1 "--cycles: must be >= 1" "${sim[@]}" excitation --cycles 0 -o new/e.h5
+    expect 2 "--excitation-cycles: must be >= 1" "${sim[@]}" dataset -o ds --excitation-cycles 0
+    expect 2 "--rounds: must be >= 1" "${sim[@]}" dig --rounds 0 -o new/d.h5
+    expect 2 "--cycles: must be >= 1" "${sim[@]}" excitation --cycles 0 -o new/e.h5
     expect 2 "--seed: -1 is not a seed" "${sim[@]}" dig --seed -1 -o new/d.h5
     # Obstacles out of bounds, refused before the simulation (a 100 m pipe made the physics
     # unstable, a 5 m rock failed its own log's joint-limit check after the round).
-    expect 1 '--pipe: "6.5,-1,100" is not X,Y,RADIUS [m]' "${sim[@]}" dig --pipe 6.5,-1,100 \
+    expect 2 '--pipe: "6.5,-1,100" is not X,Y,RADIUS [m]' "${sim[@]}" dig --pipe 6.5,-1,100 \
       -o new/d.h5
-    expect 1 '--rock: "1e9,0,0.3" is not X,Y,RADIUS [m]' "${sim[@]}" dig --rock 1e9,0,0.3 \
+    expect 2 '--rock: "1e9,0,0.3" is not X,Y,RADIUS [m]' "${sim[@]}" dig --rock 1e9,0,0.3 \
       -o new/d.h5
     # --machine after the subcommand is the tool's option too (it was not expected there).
-    expect 1 "--rounds: must be >= 1" xcv-sim dig --machine machine.json --rounds 0 -o new/d.h5
+    expect 2 "--rounds: must be >= 1" xcv-sim dig --machine machine.json --rounds 0 -o new/d.h5
     # Counts that ran for hours before writing anything.
     # ... and counts and seeds whose cycles would share their noise (the derived seeds aliased:
     # operator 1's round 11 was operator 2's round 1; seeds from 1.8e15 wrapped).
-    expect 1 "--sessions: must be <= 99" "${sim[@]}" dataset -o ds --sessions 100
-    expect 1 "--rounds: must be <= 9" "${sim[@]}" dig --rounds 10 -o new/d.h5
-    expect 1 "--rounds: must be <= 9" "${sim[@]}" dig --rounds 2147483647 -o new/d.h5
-    expect 1 "--excitation-cycles: must be <= 99" "${sim[@]}" dataset -o ds \
+    expect 2 "--sessions: must be <= 99" "${sim[@]}" dataset -o ds --sessions 100
+    expect 2 "--rounds: must be <= 9" "${sim[@]}" dig --rounds 10 -o new/d.h5
+    expect 2 "--rounds: must be <= 9" "${sim[@]}" dig --rounds 2147483647 -o new/d.h5
+    expect 2 "--excitation-cycles: must be <= 99" "${sim[@]}" dataset -o ds \
       --excitation-cycles 100
-    expect 1 "--cycles: must be <= 99" "${sim[@]}" excitation --cycles 100 -o new/e.h5
-    expect 1 "--seed: must be <= 999999999999999" "${sim[@]}" dig --seed 1000000000000000 \
+    expect 2 "--cycles: must be <= 99" "${sim[@]}" excitation --cycles 100 -o new/e.h5
+    expect 2 "--seed: must be <= 999999999999999" "${sim[@]}" dig --seed 1000000000000000 \
       -o new/d.h5
-    expect 2 "--operator: Value 0 not in range" "${sim[@]}" dig --operator 0 -o new/d.h5
-    expect 2 "--operator: Value -1 not in range" "${sim[@]}" dig --operator -1 -o new/d.h5
+    expect 2 "--operator: 0 is not in [1, 99]" "${sim[@]}" dig --operator 0 -o new/d.h5
+    expect 2 "--operator: -1 is not in [1, 99]" "${sim[@]}" dig --operator -1 -o new/d.h5
+    # Degrees (--slope 89 was refused as "must be within +-1.2 rad"), and a bounded pit.
+    expect 2 "--slope: 89 is not in [-68, 68]" "${sim[@]}" dig --slope 89 -o new/d.h5
+    expect 2 "--pit: 1e300 is not in [0, 5]" "${sim[@]}" dig --pit 1e300 -o new/d.h5
     expect 1 "-o: machine.json is an input (--machine)" "${sim[@]}" dig -o machine.json
     expect 1 "bad_mass.json: mass_priors.boom.mass: must be < 1e+06 kg" xcv-sim \
       --machine bad_mass.json dig -o new/d.h5

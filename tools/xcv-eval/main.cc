@@ -99,7 +99,7 @@ int main(int argc, char** argv) {
   app.add_option("--traces", traces_path, "HDF5 file of traces to write (none if empty)");
   app.add_option("--hold", options.hold_time, "hold after the dig for weighing [s]")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, xcv::sim::EvalOptions::kMaxHoldTime));
+      ->check(xcv::tools::InRange(0.0, xcv::sim::EvalOptions::kMaxHoldTime));
   app.add_flag("--bucket-rule", options.planner.bucket_rule,
                "bucket angle by the Sec. III-C rule even when the model carries the experts' "
                "bucket schedule (default: the schedule if the model has one)");
@@ -108,7 +108,7 @@ int main(int argc, char** argv) {
                  "its depth below the scan (PlannerOptions::min_cut_depth_factor; 1: at most "
                  "twice as deep)")
       ->capture_default_str()
-      ->check(CLI::Range(1.0, xcv::PlannerOptions::kMaxMinCutDepthFactor));
+      ->check(xcv::tools::InRange(1.0, xcv::PlannerOptions::kMaxMinCutDepthFactor));
   bool start_as_predicted = false;
   app.add_flag("--start-as-predicted", start_as_predicted,
                "start at p0(T) as the start model predicts it, above or below the scanned surface "
@@ -129,17 +129,17 @@ int main(int argc, char** argv) {
                  "sigma of the simulated cylinder-pressure sensors' noise [Pa] (robustness of "
                  "the observer and the force lead)")
       ->capture_default_str()
-      ->check(xcv::tools::kNonNegative);
+      ->check(xcv::tools::InRange(0.0, xcv::sim::MachineSimOptions::kMaxPressureNoise));
   app.add_option("--pressure-offset", options.machine.pressure_offset,
                  "sigma of a constant offset on each simulated pressure sensor [Pa], the same "
                  "six offsets for every round of a case (robustness to sensor calibration)")
       ->capture_default_str()
-      ->check(xcv::tools::kNonNegative);
+      ->check(xcv::tools::InRange(0.0, xcv::sim::MachineSimOptions::kMaxPressureNoise));
   app.add_option("--angle-offset", options.machine.angle_offset,
                  "sigma of a constant offset on each simulated IMU angle [rad], the same three "
                  "offsets for every round of a case (robustness to IMU calibration)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 0.1));
+      ->check(xcv::tools::InRange(0.0, 0.1));
   double command_delay = 0.0;
   app.add_option("--command-delay", command_delay,
                  "the joint targets reach the simulated machine's controller this much later "
@@ -168,13 +168,13 @@ int main(int argc, char** argv) {
                  "time constant of the simulated valve spools behind the machine's joint "
                  "controller [s] (0: none; robustness to a slower hydraulic response)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(xcv::tools::InRange(0.0, 1.0));
   app.add_option("--rate-filter", options.rate_filter,
                  "feed the planner rates from the simulated IMU angles through a first-order "
                  "low pass at this cut-off [Hz] instead of the gyros (a machine without gyros; "
                  "0: the gyros)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, xcv::AngleRateFilter::kMaxCutoff));
+      ->check(xcv::tools::InRange(0.0, xcv::AngleRateFilter::kMaxCutoff));
   CLI::Option* tare = app.add_flag(
       "--tare", options.tare,
       "weigh the payload against the empty bucket: after the loaded hold the bucket is "
@@ -184,20 +184,26 @@ int main(int argc, char** argv) {
                  "every absolute joint angle (a machine that dumps elsewhere and comes back); "
                  "beyond the weigher's 0.02 rad the round is not weighed")
       ->capture_default_str()
-      ->check(CLI::Range(-xcv::sim::EvalOptions::kMaxTareReturnError,
-                         xcv::sim::EvalOptions::kMaxTareReturnError))
+      ->check(xcv::tools::InRange(-xcv::sim::EvalOptions::kMaxTareReturnError,
+                                  xcv::sim::EvalOptions::kMaxTareReturnError))
       ->needs(tare);
   app.add_flag("--list", list, "list the suite's cases and exit");
   app.add_flag("-q,--quiet", quiet, "no progress lines");
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
-  // CLI::Range lets NaN through (its comparisons are false).
-  if (const xcv::Status st = xcv::offline::CheckFiniteOption("--hold", options.hold_time);
-      !st.ok()) {
-    return Fail(st.message());
-  }
   options.planner.start_on_surface = !start_as_predicted;
   options.command_delay =
       static_cast<int>(std::lround(command_delay / options.machine.control_period));
+  if (std::string why; !options.IsValid(&why)) {  // named by option, before the first round
+    return xcv::tools::OptionError(
+        "xcv-eval", xcv::tools::NameOption(why, {{"hold_time", "--hold"},
+                                                 {"command_delay", "--command-delay"},
+                                                 {"tare_return_error", "--tare-return-error"},
+                                                 {"rate_filter", "--rate-filter"},
+                                                 {"pressure_noise", "--pressure-noise"},
+                                                 {"pressure_offset", "--pressure-offset"},
+                                                 {"angle_offset", "--angle-offset"},
+                                                 {"valve_time_constant", "--valve-lag"}}));
+  }
 
   std::vector<xcv::sim::EvalCase> suite;
   if (suite_name == "default") {
@@ -205,7 +211,8 @@ int main(int argc, char** argv) {
   } else if (suite_name == "quick") {
     suite = xcv::sim::QuickSuite();
   } else {
-    return Fail("--suite: unknown \"" + suite_name + "\" (default, quick)");
+    return xcv::tools::OptionError("xcv-eval",
+                                   "--suite: unknown \"" + suite_name + "\" (default, quick)");
   }
   if (list) {
     for (const auto& c : suite) {
@@ -217,12 +224,13 @@ int main(int argc, char** argv) {
   if (cases_option->count() > 0) {
     std::vector<xcv::sim::EvalCase> picked;
     if (xcv::Status st = xcv::sim::SelectCases(suite, suite_name, cases_arg, &picked); !st.ok()) {
-      return Fail(st.message());
+      return xcv::tools::OptionError("xcv-eval", st.message());
     }
     suite = std::move(picked);
   }
   if (rounds < 0 || rounds > xcv::sim::kMaxRounds) {
-    return Fail("--rounds: must be in [0, " + std::to_string(xcv::sim::kMaxRounds) + "]");
+    return xcv::tools::OptionError(
+        "xcv-eval", "--rounds: must be in [0, " + std::to_string(xcv::sim::kMaxRounds) + "]");
   }
   if (rounds > 0) {
     for (auto& c : suite) c.rounds = rounds;
@@ -244,7 +252,10 @@ int main(int argc, char** argv) {
       !st.ok()) {
     return Fail(st.message());
   }
-  if (report_path.empty()) return Fail("-o: empty output path (the report is always written)");
+  if (report_path.empty()) {
+    return xcv::tools::OptionError("xcv-eval",
+                                   "-o: empty output path (the report is always written)");
+  }
   for (const std::string* out : {&report_path, &traces_path}) {
     if (out->empty()) continue;
     if (xcv::Status st = xcv::offline::PrepareOutputFile(*out); !st.ok()) {
@@ -259,7 +270,7 @@ int main(int argc, char** argv) {
     if (o.given()) given.push_back({o.flag, o.field, o.value});
   }
   if (xcv::Status st = xcv::sim::ApplyModelOverrides(given, &model); !st.ok()) {
-    return Fail(st.message());
+    return xcv::tools::OptionError("xcv-eval", st.message());
   }
   const bool coupling_overridden = overridden({"dmp.c1", "dmp.c2"});
   const bool planner_overridden =

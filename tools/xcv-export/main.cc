@@ -32,9 +32,11 @@ int main(int argc, char** argv) {
                  "data/machine_dx380lc.json); checked when given");
   app.add_option("-o,--out", o.output_path, "model file to write, e.g. models/<name>.json")
       ->required();
-  app.add_option("--header", o.header_path, "C++ header to write, e.g. models/<name>.h");
+  CLI::Option* header =
+      app.add_option("--header", o.header_path, "C++ header to write, e.g. models/<name>.h");
   app.add_option("--namespace", o.header_namespace, "C++ namespace of the header's data")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->needs(header);  // it was ignored without a word
   app.add_option("--observer-discretisation", o.observer_discretisation,
                  "observer discretisation: tustin or period_mean (default: the trajectory "
                  "model's: tustin from xcv-model build and xcv-train, xcv-train --forces the force "
@@ -43,12 +45,14 @@ int main(int argc, char** argv) {
                  "observer bandwidth K0 / 2 pi [Hz] for every joint (default 0: the trajectory "
                  "model's gains: 3 Hz from xcv-model build and xcv-train, xcv-train --forces the "
                  "force traces'); tustin allows at most "
-                 "1 / (2 pi max_dt)");
+                 "1 / (2 pi max_dt)")
+      ->check(xcv::tools::InRange(0.0, xcv::MomentumObserverOptions::kMaxGain / (2.0 * xcv::kPi)));
   app.add_option("--tau", o.tau,
                  "duration of the dig [s] (0: the trajectory model's, the experts' pace): the "
                  "same path slower, e.g. 12 for a machine with more delay than the simulator's "
                  "(docs/evaluation.md, \"A slower dig\")")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kFinite);
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 
   xcv::Model model;

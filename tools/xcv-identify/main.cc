@@ -113,10 +113,10 @@ int main(int argc, char** argv) {
       ->check(xcv::tools::kPositive);
   app.add_option("--rate", o.sample_rate, "resampling rate [Hz]")
       ->capture_default_str()
-      ->check(xcv::tools::kPositive & CLI::Range(0.0, xcv::offline::kMaxResampleRate));
+      ->check(xcv::tools::kPositive & xcv::tools::InRange(0.0, xcv::offline::kMaxResampleRate));
   app.add_option("--trim", o.trim, "seconds dropped at each end of a cycle")
       ->capture_default_str()
-      ->check(xcv::tools::kNonNegative);
+      ->check(xcv::tools::InRange(0.0, 3600.0));
   app.add_option("--loss", loss, "robust loss of the Ceres refinement")
       ->capture_default_str()
       ->check(CLI::IsMember({"huber", "cauchy", "none"}));
@@ -129,11 +129,13 @@ int main(int argc, char** argv) {
       ->check(xcv::tools::kPositive);
   app.add_option("--max-condition", o.max_condition,
                  "largest accepted condition number of the scaled regressor")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kFinite);
   app.add_option("--max-saturated", o.max_saturated_fraction,
                  "largest fraction of training samples that may be excluded for saturated "
                  "pressures")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::InRange(0.0, 1.0));
   bool angle_rates = false, base_parameters = false;
   app.add_flag("--angle-rates", angle_rates,
                "differentiate the filtered angles for the rates even if the log has gyro rates");
@@ -173,7 +175,8 @@ int main(int argc, char** argv) {
       ->add_option("--bandwidth", bandwidth,
                    "observer bandwidth K0 / 2 pi [Hz], the same for every joint")
       ->capture_default_str()
-      ->check(xcv::tools::kPositive);
+      ->check(xcv::tools::InRange(xcv::MomentumObserverOptions::kMinGain / (2.0 * xcv::kPi),
+                                  xcv::MomentumObserverOptions::kMaxGain / (2.0 * xcv::kPi)));
   std::string discretisation = xcv::ObserverDiscretisationName(ro.observer.discretisation);
   replay
       ->add_option("--discretisation", discretisation,
@@ -185,12 +188,12 @@ int main(int argc, char** argv) {
       ->add_option("--max-dt", ro.observer.max_dt,
                    "largest accepted time step [s]; longer gaps restart the observer")
       ->capture_default_str()
-      ->check(xcv::tools::kPositive);
+      ->check(xcv::tools::kPositive & xcv::tools::InRange(0.0, 1.0));
   replay
       ->add_option("--payload-window", ro.payload_window,
                    "samples averaged for the payload at the final held pose")
       ->capture_default_str()
-      ->check(CLI::Range(1, 512));
+      ->check(xcv::tools::InRange(1, 512));
   replay
       ->add_option("--payload-settle", ro.payload_settle,
                    "wait after the last moving sample before weighing [s]")
@@ -210,7 +213,14 @@ int main(int argc, char** argv) {
   if (*replay) {
     ro.observer.gain.setConstant(2.0 * xcv::kPi * bandwidth);
     if (!xcv::ParseObserverDiscretisation(discretisation, &ro.observer.discretisation)) {
-      return Fail("--discretisation: unknown " + discretisation);
+      return xcv::tools::OptionError("xcv-identify", "--discretisation: unknown " + discretisation);
+    }
+    if (std::string why; !ro.IsValid(&why)) {
+      return xcv::tools::OptionError(
+          "xcv-identify", xcv::tools::NameOption(why, {{"observer.gain", "--bandwidth"},
+                                                       {"observer.max_dt", "--max-dt"},
+                                                       {"payload_window", "--payload-window"},
+                                                       {"payload_settle", "--payload-settle"}}));
     }
     ro.use_logged_rates = !replay_angle_rates;
     rr.provenance.tool = "xcv-identify replay";
@@ -227,7 +237,20 @@ int main(int argc, char** argv) {
     return 0;
   }
 
-  if (!xcv::offline::ParseRobustLoss(loss, &o.loss)) return Fail("--loss: unknown " + loss);
+  if (!xcv::offline::ParseRobustLoss(loss, &o.loss)) {
+    return xcv::tools::OptionError("xcv-identify", "--loss: unknown " + loss);
+  }
+  if (std::string why; !o.IsValid(&why)) {
+    return xcv::tools::OptionError(
+        "xcv-identify", xcv::tools::NameOption(why, {{"sample_rate", "--rate"},
+                                                     {"cutoff", "--cutoff"},
+                                                     {"trim", "--trim"},
+                                                     {"holdout", "--holdout"},
+                                                     {"max_saturated_fraction", "--max-saturated"},
+                                                     {"max_condition", "--max-condition"},
+                                                     {"loss_scale", "--loss-scale"},
+                                                     {"max_iterations", "--max-iterations"}}));
+  }
   o.use_measured_rates = !angle_rates;
   o.physical_consistency = !base_parameters;
   req.provenance.tool = "xcv-identify";

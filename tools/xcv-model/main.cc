@@ -137,13 +137,13 @@ int main(int argc, char** argv) {
                    "low pass at this cut-off [Hz] instead (causal: what a machine without gyros "
                    "can compute; 0: off)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, xcv::AngleRateFilter::kMaxCutoff))
+      ->check(xcv::tools::InRange(0.0, xcv::AngleRateFilter::kMaxCutoff))
       ->excludes(angle_rates_flag);  // one source of rates (both were taken without a word)
   shadow
       ->add_option("--entry-height", shadow_req.options.entry_height,
                    "Begin where the tooth is first at most this far above the scanned ground [m]")
       ->capture_default_str()
-      ->check(CLI::Range(-1.0, 1.0));
+      ->check(xcv::tools::InRange(-1.0, 1.0));
   shadow->add_flag("-q,--quiet", quiet, "no progress lines");
 
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;

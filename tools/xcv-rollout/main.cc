@@ -49,20 +49,24 @@ int main(int argc, char** argv) {
          "-m,--model", model_path,
          "model file (xcv-model v" + std::to_string(xcv::kModelVersion) + "; v2 files are read)")
       ->capture_default_str();
-  app.add_option("--slope", slope_deg, "terrain slope angle [deg]")->capture_default_str();
-  app.add_option("--depth", depth, "pit depth [m]")->capture_default_str();
+  app.add_option("--slope", slope_deg, "terrain slope angle [deg]")
+      ->capture_default_str()
+      ->check(xcv::tools::InRange(-89.0, 89.0));
+  app.add_option("--depth", depth, "pit depth [m]")
+      ->capture_default_str()
+      ->check(xcv::tools::InRange(0.0, 10.0));
   // Bounds far outside any excavator's, so that absurd values are named here (--phi-start 1e300
   // wrote a CSV of NaNs over the previous one; --start 1e300 said only "rollout failed").
   app.add_option("--start", start, "start point x,y in frame O [m] (default: the model's p0(T))")
       ->expected(2)
       ->delimiter(',')
-      ->check(CLI::Range(-1000.0, 1000.0));
+      ->check(xcv::tools::InRange(-1000.0, 1000.0));
   app.add_option("--phi-start", phi_start_deg, "bucket angle at the start [deg]")
       ->capture_default_str()
-      ->check(CLI::Range(-720.0, 720.0));
+      ->check(xcv::tools::InRange(-720.0, 720.0));
   app.add_option("--phi-end", phi_end_deg, "bucket angle at the goal [deg]")
       ->capture_default_str()
-      ->check(CLI::Range(-720.0, 720.0));
+      ->check(xcv::tools::InRange(-720.0, 720.0));
   app.add_option("--every", every, "print every N-th step")
       ->capture_default_str()
       ->check(xcv::tools::kPositive);
@@ -71,16 +75,6 @@ int main(int argc, char** argv) {
   app.add_flag("--allow-extrapolation", allow_extrapolation,
                "plan even if T lies outside the model's trained task range");
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
-  std::vector<std::pair<const char*, double>> numbers = {{"--slope", slope_deg},
-                                                         {"--depth", depth},
-                                                         {"--phi-start", phi_start_deg},
-                                                         {"--phi-end", phi_end_deg}};
-  for (const double v : start) numbers.emplace_back("--start", v);
-  for (const auto& [option, value] : numbers) {
-    if (const xcv::Status st = xcv::offline::CheckFiniteOption(option, value); !st.ok()) {
-      return Fail(st.message());
-    }
-  }
   if (const xcv::Status st =
           xcv::offline::CheckOutputPaths({{"-m", model_path}}, {{"-o", csv_path}});
       !st.ok()) {

@@ -30,19 +30,6 @@ int Fail(const xcv::Status& st) {
   return 1;
 }
 
-// `why` of DatasetSpec::IsValid with the option of the subcommand that sets the field it names
-// (fields: e.g. "rounds", "terrain.slope"; options: "--rounds", "--slope") in front, in place
-// of the field if the message starts with it.
-std::string Blame(const std::string& why,
-                  const std::vector<std::pair<const char*, const char*>>& options) {
-  for (const auto& [field, option] : options) {
-    const std::string key = std::string(field) + ":";
-    if (why.rfind(key, 0) == 0) return option + why.substr(key.size() - 1);
-    if (why.find(key) != std::string::npos) return option + (": " + why);
-  }
-  return why;
-}
-
 void Progress(const std::string& line) {
   std::printf("xcv-sim: %s\n", line.c_str());
   std::fflush(stdout);
@@ -86,13 +73,18 @@ int main(int argc, char** argv) {
   std::string dig_out = "out/dig.h5";
   std::vector<std::string> rocks, pipes;
   CLI::App* dig = app.add_subcommand("dig", "Expert dig cycles on one terrain.");
-  dig->add_option("--slope", slope_deg, "slope angle [deg]")->capture_default_str();
-  dig->add_option("--pit", pit, "pit depth [m]")->capture_default_str();
+  // Degrees within the terrain's +-1.2 rad (--slope 89 was refused in radians).
+  dig->add_option("--slope", slope_deg, "slope angle [deg]")
+      ->capture_default_str()
+      ->check(xcv::tools::InRange(-68.0, 68.0));
+  dig->add_option("--pit", pit, "pit depth [m]")
+      ->capture_default_str()
+      ->check(xcv::tools::InRange(0.0, 5.0));
   dig->add_option("--rounds", spec.rounds, "consecutive rounds")->capture_default_str();
   dig->add_option("--soil", spec.soil, "sand, loam or clay")->capture_default_str();
   dig->add_option("--operator", session, "operator (expert seed)")
       ->capture_default_str()
-      ->check(CLI::Range(1, xcv::sim::kMaxSessions));
+      ->check(xcv::tools::InRange(1, xcv::sim::kMaxSessions));
   dig->add_option("--seed", spec.seed, "master seed")
       ->capture_default_str()
       ->check(xcv::tools::kSeed);
@@ -134,10 +126,9 @@ int main(int argc, char** argv) {
         if (std::sscanf(text.c_str(), "%lf,%lf,%lf%c", &x, &y, &r, &tail) != 3 ||
             !(std::abs(x) <= kMaxObstacleOffset && std::abs(y) <= kMaxObstacleOffset) ||
             !(r > 0.0 && r <= kMaxObstacleRadius)) {
-          return Fail(xcv::Status::Error(
-              xcv::StatusCode::kInvalidArgument,
-              std::string(option) + ": \"" + text +
-                  "\" is not X,Y,RADIUS [m] with |X|, |Y| <= 50 and RADIUS in (0, 1]"));
+          return xcv::tools::OptionError(
+              "xcv-sim", std::string(option) + ": \"" + text +
+                             "\" is not X,Y,RADIUS [m] with |X|, |Y| <= 50 and RADIUS in (0, 1]");
         }
         xcv::sim::Obstacle o;
         o.kind = kind;
@@ -169,7 +160,7 @@ int main(int argc, char** argv) {
                  {"excitation_duration", "--duration"},
                  {"seed", "--seed"}};
     }
-    return Fail(xcv::Status::Error(xcv::StatusCode::kInvalidArgument, Blame(why, options)));
+    return xcv::tools::OptionError("xcv-sim", xcv::tools::NameOption(why, options));
   }
 
   if (*dataset) {

@@ -87,23 +87,31 @@ int main(int argc, char** argv) {
                  "box of eq. 9: x_lo x_hi y_lo y_hi [m]; default: the demos' end points +- "
                  "--goal-margin")
       ->expected(4);
-  app.add_option("--goal-margin", o.goal_margin, "[m]")->capture_default_str();
+  app.add_option("--goal-margin", o.goal_margin, "[m]")
+      ->capture_default_str()
+      ->check(xcv::tools::kFinite);
   app.add_option("--rest-start", o.rest_start_time,
                  "blend each demo's first seconds to start at rest like the DMP [s]; 0: off")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kFinite);
   app.add_option("--cutoff", o.cutoff, "low-pass cut-off of the angles [Hz]")
       ->capture_default_str()
       ->check(xcv::tools::kPositive);
   app.add_option("--entry-height", o.entry_height,
                  "the dig starts when the tooth is this far above the scanned surface [m]")
-      ->capture_default_str();
-  app.add_option("--tau", o.dmp.tau, "duration of the normalised dig [s]")->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::InRange(-1.0, 1.0));
+  app.add_option("--tau", o.dmp.tau, "duration of the normalised dig [s]")
+      ->capture_default_str()
+      ->check(xcv::tools::kFinite);
   app.add_option("--c1", o.dmp.c1,
                  "coupling gain of the modulation at the velocity level, eq. (11) [m per unit "
                  "C]; default the paper's (see docs/evaluation.md for what it does here)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kFinite);
   app.add_option("--c2", o.dmp.c2, "coupling gain at the acceleration level, eq. (10)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kFinite);
   app.add_option("--bucket-knots", o.bucket_knots,
                  "knots of the experts' bucket schedule the planner follows (0: none, the "
                  "planner uses the Sec. III-C rule; docs/bucket_angle.md)")
@@ -111,17 +119,20 @@ int main(int argc, char** argv) {
   app.add_option("--min-cut-area", o.min_cut_area,
                  "the model's planner.min_cut_area [m^2]: the planner deepens a plan that cuts "
                  "less of the scanned ground; < 0: the experts' median cut, 0: off")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kFinite);
   app.add_option("--epochs", o.trainer.max_epochs, "maximum epochs")->capture_default_str();
   app.add_option("--patience", o.trainer.patience, "early-stopping patience [epochs]")
       ->capture_default_str();
   app.add_option("--batch", o.trainer.batch_size, "mini-batch size")->capture_default_str();
-  app.add_option("--lr", o.trainer.adam.learning_rate, "Adam learning rate")->capture_default_str();
+  app.add_option("--lr", o.trainer.adam.learning_rate, "Adam learning rate")
+      ->capture_default_str()
+      ->check(xcv::tools::kFinite);
   app.add_option("--weight-average", o.trainer.weight_average_decay,
                  "decay of the moving average of the weights that validation, early stopping "
                  "and the model use (per Adam step); 0: the live weights")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 0.999999));
+      ->check(xcv::tools::InRange(0.0, 0.999999));
   app.add_option("--seed", o.trainer.seed, "seed of the initial weights and shuffles")
       ->capture_default_str()
       ->check(xcv::tools::kSeed);
@@ -131,11 +142,36 @@ int main(int argc, char** argv) {
   if (goal_box.size() == 4) {
     o.goal_bounds = {goal_box[0], goal_box[1], goal_box[2], goal_box[3]};
     std::string why;
-    if (!o.goal_bounds.IsValid(&why)) return Fail("--goal-box: " + why);
+    if (!o.goal_bounds.IsValid(&why)) {
+      return xcv::tools::OptionError("xcv-train", "--goal-box: " + why);
+    }
   }
   if (no_holdout) {
-    if (!o.held_out.empty()) return Fail("--no-holdout: conflicts with --holdout");
+    if (!o.held_out.empty()) {
+      return xcv::tools::OptionError("xcv-train", "--no-holdout: conflicts with --holdout");
+    }
     o.default_holdout = false;
+  }
+  // The options' own checks, named by the option that sets each field ("--lr: must be finite and
+  // > 0", not "options: trainer.adam.learning_rate: ...").
+  if (std::string why; !o.IsValid(&why)) {
+    return xcv::tools::OptionError(
+        "xcv-train",
+        xcv::tools::NameOption(why, {{"goal_margin", "--goal-margin"},
+                                     {"rest_start_time", "--rest-start"},
+                                     {"cutoff", "--cutoff"},
+                                     {"entry_height", "--entry-height"},
+                                     {"dmp.tau", "--tau"},
+                                     {"dmp.c1", "--c1"},
+                                     {"dmp.c2", "--c2"},
+                                     {"bucket_knots", "--bucket-knots"},
+                                     {"min_cut_area", "--min-cut-area"},
+                                     {"trainer.max_epochs", "--epochs"},
+                                     {"trainer.patience", "--patience"},
+                                     {"trainer.batch_size", "--batch"},
+                                     {"trainer.adam.learning_rate", "--lr"},
+                                     {"trainer.weight_average_decay", "--weight-average"}}) +
+            " (nothing written)");
   }
   const bool tty = isatty(fileno(stdout)) != 0;
   if (!quiet) {

@@ -380,7 +380,8 @@ bool TrainOptions::IsValid(std::string* why) const {
     return fail(Format("cutoff: must be in [%g, sample_rate / 2) Hz", kMinFilterCutoff));
   }
   if (!(max_gap > 0.0 && std::isfinite(max_gap))) return fail("max_gap: must be > 0");
-  if (!std::isfinite(entry_height)) return fail("entry_height: must be finite");
+  // As shadow mode's: 1e300 m trained (the dig "started" at the first sample).
+  if (!(std::abs(entry_height) <= 1.0)) return fail("entry_height: must be in [-1, 1] m");
   if (!(swing_threshold > 0.0 && std::isfinite(swing_threshold))) {
     return fail("swing_threshold: must be > 0");
   }

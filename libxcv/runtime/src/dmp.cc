@@ -42,8 +42,9 @@ bool DmpParams::IsValid(std::string* why) const {
   if (!(beta_y > 0.0)) return fail("dmp.beta_y: must be > 0");
   if (!(alpha_s > 0.0)) return fail("dmp.alpha_s: must be > 0");
   // Negative gains would turn the modulation around: deeper into the force that exceeds F_th.
-  if (!(c1 >= 0.0)) return fail("dmp.c1: must be >= 0");
-  if (!(c2 >= 0.0)) return fail("dmp.c2: must be >= 0");
+  static_assert(kMaxCoupling == 1000.0, "the messages name the bound");
+  if (!(c1 >= 0.0 && c1 <= kMaxCoupling)) return fail("dmp.c1: must be in [0, 1000]");
+  if (!(c2 >= 0.0 && c2 <= kMaxCoupling)) return fail("dmp.c2: must be in [0, 1000]");
   if (!(coupling_rate_filter >= 0.0)) return fail("dmp.coupling_rate_filter: must be >= 0");
   return true;
 }

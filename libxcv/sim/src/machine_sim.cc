@@ -53,11 +53,12 @@ bool MachineSimOptions::IsValid(std::string* why) const {
   }
   if (!Finite(angle_noise) || angle_noise < 0.0) return fail("angle_noise: must be >= 0");
   if (!Finite(rate_noise) || rate_noise < 0.0) return fail("rate_noise: must be >= 0");
-  if (!Finite(pressure_noise) || pressure_noise < 0.0) {
-    return fail("pressure_noise: must be >= 0");
+  static_assert(kMaxPressureNoise == 1.0e7, "the messages name the bound");
+  if (!(pressure_noise >= 0.0 && pressure_noise <= kMaxPressureNoise)) {
+    return fail("pressure_noise: must be in [0, 1e7] Pa");
   }
-  if (!Finite(pressure_offset) || pressure_offset < 0.0) {
-    return fail("pressure_offset: must be >= 0");
+  if (!(pressure_offset >= 0.0 && pressure_offset <= kMaxPressureNoise)) {
+    return fail("pressure_offset: must be in [0, 1e7] Pa");
   }
   if (!(angle_offset >= 0.0 && angle_offset <= 0.1)) {
     return fail("angle_offset: must be in [0, 0.1] rad");

@@ -30,6 +30,9 @@ namespace xcv {
 struct DmpParams {
   /// Shortest accepted tau [s]: the experts dig in about 8 s.
   static constexpr double kMinTau = 1.0;
+  /// Largest coupling gain c1, c2 accepted, far above any tuned value (the shipped model's c1 is
+  /// 60; c1 = 1e300 passed every check and faulted target_unreachable in closed loop).
+  static constexpr double kMaxCoupling = 1000.0;
   double tau = 8.0;       ///< temporal scale [s]; the nominal dig lasts tau, >= kMinTau
   double dt = 0.01;       ///< integration step [s] (100 Hz)
   double alpha_y = 25.0;  ///< damping gain [-]

@@ -83,6 +83,9 @@ struct MachineSimOptions {
   bool preload_integrators = true;
   double angle_noise = 1.0e-3;    ///< IMU angle noise sigma [rad]
   double rate_noise = 5.0e-3;     ///< IMU rate noise sigma [rad/s]
+  /// Largest pressure_noise and pressure_offset accepted [Pa], 10 MPa (a third of the relief
+  /// pressure; at 1e300 every round faulted pressure_out_of_range before it began).
+  static constexpr double kMaxPressureNoise = 1.0e7;
   double pressure_noise = 1.0e5;  ///< pressure sensor noise sigma [Pa]
   /// Sigma of a constant offset on each of the six pressure sensors [Pa] (a calibration error):
   /// drawn once from `seed` when the machine is built, the same after every Reset. 0: none
