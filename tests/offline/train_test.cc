@@ -167,6 +167,12 @@ TEST(TrainOptions, ValidationNamesTheField) {
   }
   o.bucket_knots = 0;  // no schedule: the planner uses the Sec. III-C rule
   EXPECT_TRUE(o.IsValid(&why)) << why;
+  for (const double margin : {-0.01, 10.01, 1e300, std::nan("")}) {
+    o = TrainOptions{};
+    o.goal_margin = margin;
+    EXPECT_FALSE(o.IsValid(&why)) << margin;
+    EXPECT_EQ(why, "goal_margin: must be in [0, 10] m");
+  }
   for (const double height : {-1.01, 1.01, 1e300, std::nan("")}) {
     o = TrainOptions{};
     o.entry_height = height;

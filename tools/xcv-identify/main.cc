@@ -198,7 +198,7 @@ int main(int argc, char** argv) {
       ->add_option("--payload-settle", ro.payload_settle,
                    "wait after the last moving sample before weighing [s]")
       ->capture_default_str()
-      ->check(xcv::tools::kNonNegative);
+      ->check(xcv::tools::InRange(0.0, 60.0));  // 1e300: no cycle weighed, without a word
   replay->add_flag("--angle-rates", replay_angle_rates,
                    "rates from central differences of the logged angles even if the log has "
                    "gyro rates");

@@ -89,7 +89,7 @@ int main(int argc, char** argv) {
       ->expected(4);
   app.add_option("--goal-margin", o.goal_margin, "[m]")
       ->capture_default_str()
-      ->check(xcv::tools::kFinite);
+      ->check(xcv::tools::InRange(0.0, 10.0));
   app.add_option("--rest-start", o.rest_start_time,
                  "blend each demo's first seconds to start at rest like the DMP [s]; 0: off")
       ->capture_default_str()

@@ -398,7 +398,9 @@ bool TrainOptions::IsValid(std::string* why) const {
   if (dmp.NominalSteps() < 10 || dmp.NominalSteps() > kMaxPlanSteps) {
     return fail("dmp: tau / dt must give 10 to " + std::to_string(kMaxPlanSteps) + " steps");
   }
-  if (!(goal_margin >= 0.0 && std::isfinite(goal_margin))) return fail("goal_margin: must be >= 0");
+  // A box of 1e300 m "diverged at epoch 1", which blamed the learning rate.
+  if (!(goal_margin >= 0.0 && goal_margin <= 10.0))
+    return fail("goal_margin: must be in [0, 10] m");
   if (!(rest_start_time >= 0.0 && rest_start_time < 0.5 * dmp.tau)) {
     return fail("rest_start_time: must be in [0, tau / 2)");
   }
