@@ -190,7 +190,7 @@ TEST(DatasetSeeds, AreDistinctWithinTheBounds) {
         const std::uint64_t base = DigSessionSeed(seed, t, s);
         ASSERT_EQ(base / 1000, seed);
         ASSERT_EQ(base % 1000, t * 100 + static_cast<std::uint64_t>(s));
-        for (int r = 1; r <= kMaxSessionRounds; ++r) {
+        for (int r = 1; r <= kMaxRounds; ++r) {
           const std::uint64_t c = DigCycleSeed(base, r);
           ASSERT_EQ(c / 10, base);
           ASSERT_EQ(c % 10, static_cast<std::uint64_t>(r));

@@ -173,7 +173,7 @@ case $group in
       logs -o new/r.json --traces logs/dig_flat_s1.h5
     expect 1 "machine.json" xcv-model shadow model.json machine.json -o new/r.json
     expect 1 "draft.json" xcv-model shadow draft.json logs -o new/r.json
-    expect 2 "--rounds: must be in [0, 100]" xcv-eval --model model.json -o new/r.json \
+    expect 2 "--rounds: must be in [0, 9]" xcv-eval --model model.json -o new/r.json \
       --suite quick --cases flat -q --rounds 2147483647
     expect 2 "--entry-height: 2 is not in [-1, 1]" xcv-model shadow model.json logs \
       -o new/r.json --entry-height 2

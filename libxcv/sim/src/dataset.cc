@@ -58,8 +58,8 @@ bool DatasetSpec::IsValid(std::string* why) const {
   if (sessions < 1) return fail("sessions: must be >= 1");
   if (sessions > kMaxSessions) return fail("sessions: must be <= " + std::to_string(kMaxSessions));
   if (rounds < 1) return fail("rounds: must be >= 1");
-  if (rounds > kMaxSessionRounds) {
-    return fail("rounds: must be <= " + std::to_string(kMaxSessionRounds));
+  if (rounds > kMaxRounds) {
+    return fail("rounds: must be <= " + std::to_string(kMaxRounds));
   }
   SoilParams soil_params;
   if (const Status st = SoilByName(soil, &soil_params); !st.ok()) return fail(st.message());

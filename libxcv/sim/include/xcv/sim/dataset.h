@@ -37,7 +37,7 @@ struct DatasetSpec {
   static DatasetSpec Default();
 
   /// True if there are 1 to kMaxTerrains terrains, each a valid TerrainSpec, sessions, rounds
-  /// and excitation_cycles are >= 1 and at most kMaxSessions, kMaxSessionRounds,
+  /// and excitation_cycles are >= 1 and at most kMaxSessions, kMaxRounds,
   /// kMaxExcitationCycles, seed is at most kMaxDatasetSeed, the soil is known
   /// (SoilByName), excitation_duration is finite, longer than the excitation's fades and at most
   /// kMaxExcitationDuration, and the imperfections are in range; otherwise `why` (optional) names
@@ -50,9 +50,9 @@ inline constexpr double kMaxExcitationDuration = 3600.0;
 /// Bounds of a data set that keep every cycle's seed its own (DigSessionSeed, DigCycleSeed,
 /// ExcitationCycleSeed are injective within them, across master seeds too, and do not wrap): with
 /// 1000 sessions and 100 rounds, operator 1's round 11 drew the noise of operator 2's round 1.
+/// Rounds: kMaxRounds (terrain.h).
 inline constexpr std::size_t kMaxTerrains = 10;
 inline constexpr int kMaxSessions = 99;
-inline constexpr int kMaxSessionRounds = 9;
 inline constexpr int kMaxExcitationCycles = 99;
 inline constexpr std::uint64_t kMaxDatasetSeed = 999'999'999'999'999;  // 10^15 - 1
 

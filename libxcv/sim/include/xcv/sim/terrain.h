@@ -15,9 +15,10 @@
 namespace xcv::sim {
 
 /// Most consecutive rounds the generators and the evaluation dig on one terrain
-/// (DatasetSpec::rounds, EvalCase::rounds): the rounds of a terrain are run and kept in memory
-/// before anything is written.
-inline constexpr int kMaxRounds = 100;
+/// (DatasetSpec::rounds, EvalCase::rounds): a round's seed is its session's or case's seed x 10 +
+/// round (DigCycleSeed, the evaluation's round seed), so with 10 or more a round drew another
+/// session's or case's noise (100 were allowed: slope10's round 11 was slope24's round 1).
+inline constexpr int kMaxRounds = 9;
 
 struct TerrainSpec {
   double ground_level = 0.0;  ///< height of the flat ground in front of the toe [m]
