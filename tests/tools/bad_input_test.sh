@@ -173,6 +173,12 @@ case $group in
       logs -o new/r.json --traces logs/dig_flat_s1.h5
     expect 1 "machine.json" xcv-model shadow model.json machine.json -o new/r.json
     expect 1 "draft.json" xcv-model shadow draft.json logs -o new/r.json
+    # --list shows the cases --cases picks, with --rounds (it listed the whole suite).
+    listed=$(timeout 60 "$tools/xcv-eval" --list --cases rock --rounds 2)
+    if [[ $listed != "rock       2 rounds, loam soil: "* || $(wc -l <<< "$listed") -ne 1 ]]; then
+      printf 'FAIL: xcv-eval --list --cases rock --rounds 2 printed:\n%s\n' "$listed"
+      failures=$((failures + 1))
+    fi
     expect 2 "--rounds: must be in [0, 9]" xcv-eval --model model.json -o new/r.json \
       --suite quick --cases flat -q --rounds 2147483647
     expect 2 "--entry-height: 2 is not in [-1, 1]" xcv-model shadow model.json logs \

@@ -214,13 +214,6 @@ int main(int argc, char** argv) {
     return xcv::tools::OptionError("xcv-eval",
                                    "--suite: unknown \"" + suite_name + "\" (default, quick)");
   }
-  if (list) {
-    for (const auto& c : suite) {
-      std::printf("%-10s %d rounds, %s soil: %s\n", c.name.c_str(), c.rounds, c.soil.c_str(),
-                  c.description.c_str());
-    }
-    return 0;
-  }
   if (cases_option->count() > 0) {
     std::vector<xcv::sim::EvalCase> picked;
     if (xcv::Status st = xcv::sim::SelectCases(suite, suite_name, cases_arg, &picked); !st.ok()) {
@@ -234,6 +227,14 @@ int main(int argc, char** argv) {
   }
   if (rounds > 0) {
     for (auto& c : suite) c.rounds = rounds;
+  }
+  if (list) {  // the cases --cases picked and --rounds set (it listed the
+               // whole suite)
+    for (const auto& c : suite) {
+      std::printf("%-10s %d rounds, %s soil: %s\n", c.name.c_str(), c.rounds, c.soil.c_str(),
+                  c.description.c_str());
+    }
+    return 0;
   }
   options.traces = !traces_path.empty();
   // The outputs are checked before the run: a bad path fails now, not after the suite.
