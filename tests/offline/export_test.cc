@@ -278,6 +278,30 @@ TEST_F(ExportTest, DynamicsOfAnotherMachineAreRejectedWithNothingWritten) {
   EXPECT_EQ(CountFiles(dir_ / "out"), 0);
 }
 
+// The link lengths let a swapped bucket through: a dynamics file that records its machine is
+// compared with the trajectory model's field by field (the mass priors aside).
+TEST_F(ExportTest, DynamicsIdentifiedOnAnotherBucketAreRejectedWithNothingWritten) {
+  MachineConfig swapped = machine_;
+  swapped.bucket.length = 1.95;
+  swapped.bucket.tooth.x() = 1.95;
+  ASSERT_TRUE(WriteDynamicsParams(dynamics_path_, dynamics_, &swapped).ok());
+  const Status st = ExportModel(options_, nullptr);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(st.message().find(dynamics_path_ +
+                              " (nothing written): machine: bucket.length: "
+                              "identified on 1.95, machine \"" +
+                              machine_.name + "\" has 1.85"),
+            std::string::npos)
+      << st.message();
+  EXPECT_EQ(CountFiles(dir_ / "out"), 0);
+  // Identified on this machine with other priors: exported.
+  MachineConfig heavier = machine_;
+  heavier.mass_priors.bucket.mass += 550.0;
+  ASSERT_TRUE(WriteDynamicsParams(dynamics_path_, dynamics_, &heavier).ok());
+  const Status ok = ExportModel(options_, nullptr);
+  EXPECT_TRUE(ok.ok()) << ok.ToString();
+}
+
 TEST_F(ExportTest, AFailedRunLeavesThePreviousModelInPlace) {
   ASSERT_TRUE(ExportModel(options_, nullptr).ok());
   const std::string json = Slurp(options_.output_path);

@@ -643,8 +643,13 @@ TEST(IdentifyShipped, IdentifiesTheShippedExcitationLogs) {
   const DynamicsParams& truth = TrueParams();
   // Files: a valid parameter file with provenance, a report.
   DynamicsParams read;
-  ASSERT_TRUE(ReadDynamicsParams(s.params_path, &read).ok());
+  std::optional<MachineConfig> identified_on;
+  ASSERT_TRUE(ReadDynamicsParams(s.params_path, &read, &identified_on).ok());
   EXPECT_EQ(read.p, r.params.p);
+  ASSERT_TRUE(identified_on.has_value());  // the machine config it was identified with
+  MachineConfig machine = Machine();
+  machine.sources.clear();
+  EXPECT_TRUE(*identified_on == machine);
   EXPECT_EQ(read.provenance.tool, "xcv-identify");
   EXPECT_EQ(read.provenance.created, "2026-01-01T00:00:00Z");
   std::string bytes;

@@ -506,6 +506,50 @@ TEST(DynamicsParams, WriteAndReadAFile) {
   EXPECT_NE(missing.message().find(path), std::string::npos);
 }
 
+// A file may record the machine its parameters were identified on (xcv-identify writes it):
+// read back bit for bit (sources dropped), compared with a config field by field.
+TEST(DynamicsParams, AFileRecordsTheMachineItWasIdentifiedOn) {
+  const std::string path = "/tmp/xcv_dynamics_machine_" + std::to_string(::getpid()) + ".json";
+  const MachineConfig config = Config();
+  const DynamicsParams p = DynamicsParamsFromPriors(config, Vec3(1, 2, 3), Vec3(4, 5, 6));
+  ASSERT_TRUE(WriteDynamicsParams(path, p, &config).ok());
+  DynamicsParams q;
+  std::optional<MachineConfig> on;
+  ASSERT_TRUE(ReadDynamicsParams(path, &q, &on).ok());
+  ASSERT_TRUE(on.has_value());
+  MachineConfig without_sources = config;
+  without_sources.sources.clear();
+  EXPECT_TRUE(*on == without_sources);
+  EXPECT_EQ(q.p, p.p);
+  EXPECT_TRUE(CheckDynamicsMachine(on, config).ok());
+  MachineConfig heavier = config;  // priors are not the machine
+  heavier.mass_priors.arm.mass *= 2.0;
+  EXPECT_TRUE(CheckDynamicsMachine(on, heavier).ok());
+  MachineConfig swapped = config;
+  swapped.bucket_cylinder.bore += 0.01;
+  const Status s = CheckDynamicsMachine(on, swapped);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(s.message().rfind("machine: bucket_cylinder.bore: identified on ", 0), 0u)
+      << s.message();
+  EXPECT_TRUE(CheckDynamicsMachine(std::nullopt, swapped).ok());  // nothing recorded
+  // A record that is not the parameters' own machine is refused by writer and reader.
+  MachineConfig longer = config;
+  longer.arm_length = 3.3;
+  EXPECT_FALSE(WriteDynamicsParams(path, p, &longer).ok());
+  Json j = DynamicsParamsToJson(p);
+  j["machine"] = MachineConfigToJson(longer);
+  const Status parsed = ParseDynamicsParams(j, "d.json", &q, &on);
+  EXPECT_NE(parsed.message().find("arm_length"), std::string::npos) << parsed.message();
+  j["machine"] = Json::object();
+  EXPECT_NE(ParseDynamicsParams(j, "d.json", &q, &on).message().find("d.json: machine"),
+            std::string::npos);
+  // Without a record: nothing.
+  ASSERT_TRUE(WriteDynamicsParams(path, p).ok());
+  ASSERT_TRUE(ReadDynamicsParams(path, &q, &on).ok());
+  EXPECT_FALSE(on.has_value());
+  std::remove(path.c_str());
+}
+
 // --- the observer in the simulator
 // ----------------------------------------------------------------
 

@@ -58,6 +58,11 @@ if [[ $group == eval ]]; then
   cp "$src/data/logs/dig_slope20_s1.h5" wrong/dig_flat_s1.h5
 fi
 [[ $group == identify ]] && ln -s /dev/null null.json
+# Dynamics identified on the shipped machine (the file records it).
+if [[ $group == identify ]]; then
+  "$tools/xcv-identify" --logs logs/excitation.h5 --machine machine.json -q -o identified.json \
+    --report '' || echo "FAIL: identification of the set-up"
+fi
 if [[ $group == sim ]]; then
   mkdir ds
   cp "$src/data/logs/dig_flat_s1.h5" ds/  # an older data set in the output directory
@@ -239,6 +244,9 @@ case $group in
       --machine long_bucket.json -q -o new/d.json --report ''
     expect 1 "logs/dig_flat_s1.h5: $long_bucket" xcv-identify replay --dynamics dynamics.json \
       --machine long_bucket.json logs/dig_flat_s1.h5 -o new/f.h5 -q
+    expect 1 "identified.json: machine: bucket.length: identified on 1.85, machine" xcv-identify \
+      replay --dynamics identified.json --machine long_bucket.json logs/dig_flat_s1.h5 \
+      -o new/f.h5 -q
     ;;
   train)
     tr=(logs --machine machine.json -q)

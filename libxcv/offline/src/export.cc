@@ -405,12 +405,8 @@ std::string MachineDifference(const MachineConfig& a, const std::string& a_name,
   if (a.name != b.name) {
     return "name: \"" + a.name + "\" in " + a_name + ", \"" + b.name + "\" in " + b_name;
   }
-  const std::vector<std::string> names = MachineNumberNames();
-  const std::vector<double> va = MachineNumbers(a), vb = MachineNumbers(b);
-  for (std::size_t i = 0; i < names.size(); ++i) {
-    if (va[i] != vb[i]) {
-      return names[i] + ": " + Num(va[i]) + " in " + a_name + ", " + Num(vb[i]) + " in " + b_name;
-    }
+  if (MachineNumberDifference d; FirstMachineNumberDifference(a, b, true, 0.0, &d)) {
+    return d.field + ": " + Num(d.a) + " in " + a_name + ", " + Num(d.b) + " in " + b_name;
   }
   return "sources: the field sources differ between " + a_name + " and " + b_name;
 }
@@ -484,7 +480,10 @@ Status ExportModel(const ExportOptions& o, Model* exported) {
     }
   }
   DynamicsParams dynamics;
-  XCV_RETURN_IF_ERROR(ReadDynamicsParams(o.dynamics_path, &dynamics));
+  std::optional<MachineConfig> identified_on;
+  XCV_RETURN_IF_ERROR(ReadDynamicsParams(o.dynamics_path, &dynamics, &identified_on));
+  XCV_RETURN_IF_ERROR(CheckDynamicsMachine(identified_on, traj.machine)
+                          .WithContext(o.dynamics_path + " (nothing written)"));
   Model model;
   XCV_RETURN_IF_ERROR(
       CombineModel(traj, dynamics, o.dynamics_path, &model).WithContext("nothing written"));

@@ -603,7 +603,9 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
   MachineConfig machine;
   XCV_RETURN_IF_ERROR(LoadMachineConfig(req.machine_path, &machine));
   DynamicsParams params;
-  XCV_RETURN_IF_ERROR(ReadDynamicsParams(req.dynamics_path, &params));
+  std::optional<MachineConfig> identified_on;
+  XCV_RETURN_IF_ERROR(ReadDynamicsParams(req.dynamics_path, &params, &identified_on));
+  XCV_RETURN_IF_ERROR(CheckDynamicsMachine(identified_on, machine).WithContext(req.dynamics_path));
   XCV_RETURN_IF_ERROR(CheckDynamicsParams(params, machine).WithContext(req.dynamics_path));
   std::string dyn_bytes;
   XCV_RETURN_IF_ERROR(ReadTextFile(req.dynamics_path, &dyn_bytes));

@@ -1200,7 +1200,8 @@ Status RunIdentify(const IdentifyRequest& req, IdentifyResult* result) {
   std::vector<FileContent> files;
   if (!req.params_out.empty()) {
     files.emplace_back(req.params_out, "");
-    XCV_RETURN_IF_ERROR(DynamicsParamsText(req.params_out, res.params, &files.back().second));
+    XCV_RETURN_IF_ERROR(
+        DynamicsParamsText(req.params_out, res.params, &files.back().second, &machine));
   }
   if (!req.report_out.empty()) {
     files.emplace_back(req.report_out, DumpJson(IdentifyReportToJson(res), 2) + "\n");

@@ -576,17 +576,13 @@ Status CheckRecordedMachine(const std::string& recorded_name,
     return Invalid("log of machine \"" + recorded_name + "\", but the machine config is \"" +
                    machine.name + "\"");
   }
-  if (!recorded) return Status::Ok();
-  const std::vector<std::string> names = MachineNumberNames();
-  const std::vector<double> was = MachineNumbers(*recorded), is = MachineNumbers(machine);
-  for (std::size_t i = 0; i < names.size(); ++i) {
-    if (names[i].rfind("mass_priors.", 0) == 0) continue;  // priors, not the machine
-    if (std::abs(was[i] - is[i]) <= 1e-9 * std::max(std::abs(was[i]), std::abs(is[i]))) continue;
-    return Invalid(std::string(kMachineConfig) + ": " + names[i] + ": the log was recorded with " +
-                   Json(was[i]).dump() + ", the machine config has " + Json(is[i]).dump() +
-                   " (a log belongs to the machine it was recorded on: use that machine's config)");
+  MachineNumberDifference d;
+  if (!recorded || !FirstMachineNumberDifference(*recorded, machine, false, 1e-9, &d)) {
+    return Status::Ok();
   }
-  return Status::Ok();
+  return Invalid(std::string(kMachineConfig) + ": " + d.field + ": the log was recorded with " +
+                 Json(d.a).dump() + ", the machine config has " + Json(d.b).dump() +
+                 " (a log belongs to the machine it was recorded on: use that machine's config)");
 }
 
 Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::string>* files) {

@@ -6,6 +6,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 
+#include "xcv/model_data.h"
 #include "xcv/types.h"
 
 namespace xcv {
@@ -173,13 +174,21 @@ Json DynamicsParamsToJson(const DynamicsParams& params) {
               {"provenance", ProvenanceToJson(params.provenance)}};
 }
 
-Status ParseDynamicsParams(const Json& j, const std::string& source, DynamicsParams* out) {
+Status ParseDynamicsParams(const Json& j, const std::string& source, DynamicsParams* out,
+                           std::optional<MachineConfig>* machine) {
   const Status st = [&]() -> Status {
     if (!j.is_object()) return Status::Error(StatusCode::kParseError, "expected an object");
     XCV_RETURN_IF_ERROR(CheckFormatVersion(j, kDynamicsFormat, kDynamicsVersion));
-    XCV_RETURN_IF_ERROR(CheckKnownKeys(j, "",
-                                       {"format", "version", "boom_length", "arm_length",
-                                        "coulomb_velocity", "parameters", "provenance"}));
+    XCV_RETURN_IF_ERROR(
+        CheckKnownKeys(j, "",
+                       {"format", "version", "boom_length", "arm_length", "coulomb_velocity",
+                        "parameters", "provenance", "machine"}));
+    std::optional<MachineConfig> identified_on;
+    if (j.contains("machine")) {
+      MachineConfig m;
+      XCV_RETURN_IF_ERROR(ParseMachineConfig(j.at("machine"), "machine", &m));
+      identified_on = std::move(m);
+    }
     DynamicsParams d;
     XCV_RETURN_IF_ERROR(GetNumber(j, "", "boom_length", &d.boom_length));
     XCV_RETURN_IF_ERROR(GetNumber(j, "", "arm_length", &d.arm_length));
@@ -202,33 +211,55 @@ Status ParseDynamicsParams(const Json& j, const std::string& source, DynamicsPar
     XCV_RETURN_IF_ERROR(ParseProvenance(*prov, "provenance", &d.provenance));
     std::string why;
     if (!d.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, why);
+    if (identified_on) XCV_RETURN_IF_ERROR(CheckDynamicsParams(d, *identified_on));
     *out = std::move(d);
+    if (machine != nullptr) *machine = std::move(identified_on);
     return Status::Ok();
   }();
   return st.WithContext(source);
 }
 
-Status ReadDynamicsParams(const std::string& path, DynamicsParams* out) {
+Status ReadDynamicsParams(const std::string& path, DynamicsParams* out,
+                          std::optional<MachineConfig>* machine) {
   std::string text;
   XCV_RETURN_IF_ERROR(ReadTextFile(path, &text));
   Json j;
   XCV_RETURN_IF_ERROR(ParseJson(text, path, &j));
-  return ParseDynamicsParams(j, path, out);
+  return ParseDynamicsParams(j, path, out, machine);
 }
 
-Status DynamicsParamsText(const std::string& path, const DynamicsParams& params,
-                          std::string* text) {
+Status CheckDynamicsMachine(const std::optional<MachineConfig>& identified_on,
+                            const MachineConfig& config) {
+  MachineNumberDifference d;
+  if (!identified_on || !FirstMachineNumberDifference(*identified_on, config, false, 1e-9, &d)) {
+    return Status::Ok();
+  }
+  return Status::Error(StatusCode::kInvalidArgument,
+                       "machine: " + d.field + ": identified on " + Json(d.a).dump() +
+                           ", machine \"" + config.name + "\" has " + Json(d.b).dump() +
+                           " (dynamics belong to the machine they were identified on)");
+}
+
+Status DynamicsParamsText(const std::string& path, const DynamicsParams& params, std::string* text,
+                          const MachineConfig* machine) {
   std::string why;
   if (!params.IsValid(&why)) {
     return Status::Error(StatusCode::kInvalidArgument, path + " (not written): " + why);
   }
-  *text = DumpJson(DynamicsParamsToJson(params), 1) + "\n";
+  Json j = DynamicsParamsToJson(params);
+  if (machine != nullptr) {
+    XCV_RETURN_IF_ERROR(CheckDynamicsParams(params, *machine).WithContext(path + " (not written)"));
+    j["machine"] = MachineConfigToJson(*machine);
+    j["machine"].erase("sources");  // documentation, in the machine config file
+  }
+  *text = DumpJson(j, 1) + "\n";
   return Status::Ok();
 }
 
-Status WriteDynamicsParams(const std::string& path, const DynamicsParams& params) {
+Status WriteDynamicsParams(const std::string& path, const DynamicsParams& params,
+                           const MachineConfig* machine) {
   std::string text;
-  XCV_RETURN_IF_ERROR(DynamicsParamsText(path, params, &text));
+  XCV_RETURN_IF_ERROR(DynamicsParamsText(path, params, &text, machine));
   return WriteFileAtomic(path, text);
 }
 

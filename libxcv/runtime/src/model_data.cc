@@ -1,5 +1,6 @@
 #include "xcv/model_data.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <utility>
@@ -359,6 +360,23 @@ std::vector<double> MachineNumbers(const MachineConfig& c) {
   XCV_MACHINE_NUMBERS(XCV_VALUE, XCV_VALUE)
 #undef XCV_VALUE
   return v;
+}
+
+bool FirstMachineNumberDifference(const MachineConfig& a, const MachineConfig& b,
+                                  bool with_mass_priors, double relative_tolerance,
+                                  MachineNumberDifference* out) {
+  const std::vector<std::string> names = MachineNumberNames();
+  const std::vector<double> va = MachineNumbers(a), vb = MachineNumbers(b);
+  for (std::size_t i = 0; i < names.size(); ++i) {
+    if (!with_mass_priors && names[i].rfind("mass_priors.", 0) == 0) continue;
+    if (std::abs(va[i] - vb[i]) <=
+        relative_tolerance * std::max(std::abs(va[i]), std::abs(vb[i]))) {
+      continue;
+    }
+    *out = {names[i], va[i], vb[i]};
+    return true;
+  }
+  return false;
 }
 
 }  // namespace xcv

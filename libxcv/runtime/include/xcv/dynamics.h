@@ -47,13 +47,19 @@
 //    "boom_length": l1, "arm_length": l2,          // geometry the parameters were folded with
 //    "coulomb_velocity": v_eps,                    // [rad/s]
 //    "parameters": {"boom.mx": ..., ... all 15},
-//    "provenance": {"tool", "tool_version", "created", "method", "data_digest", "description"}}
+//    "provenance": {"tool", "tool_version", "created", "method", "data_digest", "description"},
+//    "machine": {...}}                             // optional: the machine config identified on
+// "machine" (a file's, not a model's dynamics section) is the machine config the parameters were
+// identified on (MachineConfigToJson without sources; xcv-identify writes it): xcv-export and
+// replay compare it with the machine they combine the parameters with (CheckDynamicsMachine),
+// where the link lengths alone let a swapped bucket through.
 //
 // Every 100 Hz query of Dynamics is const, noexcept, allocation-free and uses fixed-size Eigen
 // types. Set-up functions (parsing, validation) return Status and may allocate.
 #pragma once
 
 #include <array>
+#include <optional>
 #include <string>
 
 #include <Eigen/Core>
@@ -159,17 +165,32 @@ Status CheckDynamicsParams(const DynamicsParams& params, const MachineConfig& co
 Json DynamicsParamsToJson(const DynamicsParams& params);
 
 /// Reads and validates the "xcv-dynamics" v1 object `j`; `source` prefixes every message,
-/// which names the field ("dyn.json: parameters.arm.j: missing"). Never throws.
-Status ParseDynamicsParams(const Json& j, const std::string& source, DynamicsParams* out);
+/// which names the field ("dyn.json: parameters.arm.j: missing"). `machine` (optional) receives
+/// the file's "machine" section, validated (ParseMachineConfig), or nothing if it has none.
+/// Never throws.
+Status ParseDynamicsParams(const Json& j, const std::string& source, DynamicsParams* out,
+                           std::optional<MachineConfig>* machine = nullptr);
 
 /// Reads a file written by WriteDynamicsParams. Errors name the file.
-Status ReadDynamicsParams(const std::string& path, DynamicsParams* out);
+Status ReadDynamicsParams(const std::string& path, DynamicsParams* out,
+                          std::optional<MachineConfig>* machine = nullptr);
 
-/// Validates `params` and writes it atomically (temporary file, then rename).
-Status WriteDynamicsParams(const std::string& path, const DynamicsParams& params);
+/// Checks that parameters identified on `identified_on` (a dynamics file's "machine", if it has
+/// one) belong to `config`: every geometry field equal (FirstMachineNumberDifference, relative
+/// 1e-9; not the mass priors); otherwise kInvalidArgument naming the field and both values
+/// ("machine: bucket.length: identified on 1.95, machine \"X\" has 1.85"). Nothing to compare
+/// without a record (older files): CheckDynamicsParams' link lengths are all there is.
+Status CheckDynamicsMachine(const std::optional<MachineConfig>& identified_on,
+                            const MachineConfig& config);
+
+/// Validates `params` and writes it atomically (temporary file, then rename), with `machine`
+/// (optional) as the file's "machine" section.
+Status WriteDynamicsParams(const std::string& path, const DynamicsParams& params,
+                           const MachineConfig* machine = nullptr);
 /// The text WriteDynamicsParams writes (validated; `path` names the file in the message), for
 /// a writer of several files at once.
-Status DynamicsParamsText(const std::string& path, const DynamicsParams& params, std::string* text);
+Status DynamicsParamsText(const std::string& path, const DynamicsParams& params, std::string* text,
+                          const MachineConfig* machine = nullptr);
 
 /// The dynamics model of one front for one parameter set. A model in the Pinocchio sense:
 /// const after construction, no scratch state, may be shared between threads.

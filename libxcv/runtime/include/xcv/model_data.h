@@ -122,4 +122,17 @@ std::vector<std::string> MachineNumberNames();
 /// The values of those fields for `config` (integers as exact doubles).
 std::vector<double> MachineNumbers(const MachineConfig& config);
 
+/// A numeric field in which two machine configs differ, with both values.
+struct MachineNumberDifference {
+  std::string field;  ///< as MachineNumberNames ("bucket.length")
+  double a = 0.0, b = 0.0;
+};
+/// The first field (MachineNumberNames order) in which `a` and `b` differ by more than
+/// `relative_tolerance` x the larger magnitude, skipping the mass_priors fields unless
+/// `with_mass_priors` (they are priors, which identification estimates, not the machine's
+/// geometry); false if none. The one comparison of logs, dynamics files and models with a config.
+bool FirstMachineNumberDifference(const MachineConfig& a, const MachineConfig& b,
+                                  bool with_mass_priors, double relative_tolerance,
+                                  MachineNumberDifference* out);
+
 }  // namespace xcv
