@@ -19,7 +19,8 @@ namespace xcv::tools {
 /// another digit, and hex.
 inline bool PlainDecimal(const std::string& value) {
   const std::size_t d = !value.empty() && (value[0] == '+' || value[0] == '-') ? 1 : 0;
-  if (value.find_first_of("xX") != std::string::npos) return false;
+  // Hex, and white space (" 010" read as 10 by one parser and as octal 8 by another).
+  if (value.find_first_of("xX \t\n\r\f\v") != std::string::npos) return false;
   return !(value.size() > d + 1 && value[d] == '0' && value[d + 1] >= '0' && value[d + 1] <= '9');
 }
 
@@ -63,6 +64,20 @@ inline CLI::Validator InRange(double lo, double hi) {
       },
       range, "NUMBER");
 }
+/// An observer bandwidth K0 / 2 pi [Hz] inside the gains MomentumObserverOptions accepts
+/// ([1, 1000] 1/s = [0.159, 159.2] Hz), with bounds that print as they are; `zero_keeps`: 0
+/// too (keep the model's).
+inline CLI::Validator ObserverBandwidth(bool zero_keeps) {
+  return CLI::Validator(
+      [zero_keeps](std::string& value) -> std::string {
+        double v = 0.0;
+        if (std::string why = ReadFinite(value, &v); !why.empty()) return why;
+        if ((zero_keeps && v == 0.0) || (v >= 0.16 && v <= 159.0)) return std::string();
+        return value + " is not in [0.16, 159]" + (zero_keeps ? " or 0" : "");
+      },
+      zero_keeps ? "0 or [0.16, 159]" : "[0.16, 159]", "HZ");
+}
+
 /// Any finite number (CLI11 took "nan" and "inf" for a double).
 inline const CLI::Validator kFinite = CLI::Validator(
     [](std::string& value) -> std::string {

@@ -471,6 +471,7 @@ TEST_F(LogTest, ALogRecordsItsMachineConfigAndIsReadOnlyWithThatGeometry) {
       {[](MachineConfig* m) { m->boom_foot.y() = 2.15; }, "boom.foot_pivot[1]", "2.05", "2.15"},
       {[](MachineConfig* m) { m->arm_cylinder.bore = 0.2; }, "arm_cylinder.bore", "0.19", "0.2"},
   };
+  back.machine = "kept";  // a refused read leaves its output as it was
   for (const Case& c : cases) {
     MachineConfig other = machine_;
     c.edit(&other);
@@ -487,7 +488,7 @@ TEST_F(LogTest, ALogRecordsItsMachineConfigAndIsReadOnlyWithThatGeometry) {
     EXPECT_NE(w.message().find(want), std::string::npos) << w.ToString();
     EXPECT_FALSE(fs::exists(other_path));
   }
-  ASSERT_TRUE(back.machine_config.has_value());  // unchanged by the refusals
+  EXPECT_EQ(back.machine, "kept");
 
   // A log without the attribute (older logs, other writers) is matched by the name alone.
   ASSERT_TRUE(WriteLog(path_, MakeLog(true)).ok());
@@ -520,6 +521,12 @@ TEST_F(LogTest, RejectsAMachineConfigAttributeThatIsNotTheLogsMachine) {
   log.machine_config->name = "another machine";
   const std::string other_path = (dir_ / "other.h5").string();
   EXPECT_EQ(WriteLog(other_path, log).code(), StatusCode::kInvalidArgument);
+  EXPECT_FALSE(fs::exists(other_path));
+  // A config the readers would refuse is not written.
+  log.machine_config = machine_;
+  log.machine_config->bucket.width = -1.0;
+  const Status w = WriteLog(other_path, log);
+  EXPECT_NE(w.message().find("machine_config: bucket.width"), std::string::npos) << w.ToString();
   EXPECT_FALSE(fs::exists(other_path));
 }
 

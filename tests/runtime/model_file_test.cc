@@ -611,6 +611,15 @@ TEST_F(ModelFileTest, BadMachineConfigIsNamed) {
   EXPECT_NE(st.message().find("payload.machine"), std::string::npos) << st.ToString();
 }
 
+// A dynamics file's record of its machine is no part of a model (whose machine is
+// payload.machine): refused, not silently dropped.
+TEST_F(ModelFileTest, ADynamicsMachineRecordIsRefused) {
+  Json j = AsJson(text_);
+  j["payload"]["dynamics"]["machine"] = j["payload"]["machine"];
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.dynamics.machine: not part of a model");
+}
+
 TEST_F(ModelFileTest, UnknownFieldsAreRejected) {
   Json j = AsJson(text_);
   j["payload"]["trajectory"]["dmp"]["alpha_z"] = 1.0;

@@ -532,6 +532,11 @@ TEST(DynamicsParams, AFileRecordsTheMachineItWasIdentifiedOn) {
   EXPECT_EQ(s.message().rfind("machine: bucket_cylinder.bore: identified on ", 0), 0u)
       << s.message();
   EXPECT_TRUE(CheckDynamicsMachine(std::nullopt, swapped).ok());  // nothing recorded
+  MachineConfig renamed = config;
+  renamed.name = "another machine";
+  EXPECT_EQ(
+      CheckDynamicsMachine(on, renamed).message(),
+      "machine: identified on \"" + config.name + "\", not on the machine \"another machine\"");
   // A record that is not the parameters' own machine is refused by writer and reader.
   MachineConfig longer = config;
   longer.arm_length = 3.3;

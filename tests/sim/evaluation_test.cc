@@ -581,6 +581,17 @@ TEST(EvaluationTest, ExpertTerrainsStartEachRoundFromTheExpertsGround) {
               std::string::npos)
         << other.message();
   }
+  // Round 1 of the case digs the expert's round 1 ground: a cycle of another round refused.
+  std::filesystem::copy_file(kSource + "/data/logs/dig_flat_s1.h5", copy,
+                             std::filesystem::copy_options::overwrite_existing);
+  const long long round = 2;
+  testing::SetAttribute(copy, "cycles/flat_s1_r1", "round", H5T_STD_I64LE, H5T_NATIVE_LLONG,
+                        &round);
+  const Status reordered = RunEvalCase(model, c, false, options, &run);
+  EXPECT_EQ(reordered.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(reordered.message().find("cycle flat_s1_r1 is round 2, not the case's round 1"),
+            std::string::npos)
+      << reordered.message();
 }
 
 // EvalOptions::command_delay: the machine drives toward each target `command_delay` periods

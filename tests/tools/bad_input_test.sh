@@ -218,7 +218,7 @@ case $group in
     expect 2 "--created: 2026-13-01T00:00:00Z is not a UTC time stamp" xcv-identify replay \
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o new/f.h5 -q \
       --created 2026-13-01T00:00:00Z
-    expect 2 "--rate: 1e9 is not in [0, 1000]" xcv-identify "${id[@]}" -o new/d.json \
+    expect 2 "--rate: 1e9 is not in [1, 1000]" xcv-identify "${id[@]}" -o new/d.json \
       --report '' --rate 1e9
     expect 2 "xcv-identify: error: --max-condition: must be > 1" xcv-identify "${id[@]}" \
       -o new/d.json --report '' --max-condition 0
@@ -226,7 +226,7 @@ case $group in
       -o new/d.json --report '' --max-saturated nan
     expect 2 "--trim: 1e300 is not in [0, 3600]" xcv-identify "${id[@]}" -o new/d.json \
       --report '' --trim 1e300
-    expect 2 "--bandwidth: 1e300 is not in [0.159155, 159.155]" xcv-identify replay \
+    expect 2 "--bandwidth: 1e300 is not in [0.16, 159]" xcv-identify replay \
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o new/f.h5 -q \
       --bandwidth 1e300
     expect 2 "--cutoff: 1e-07 Hz must be in [0.01, sample_rate / 2 = 50 Hz)" xcv-identify \
@@ -297,18 +297,22 @@ case $group in
       -o new/m.json --header dynamics.json
     expect 1 "--header: new/m.json is the same file as -o" xcv-export "${ex[@]}" -o new/m.json \
       --header new/m.json
-    expect 1 '--namespace: "int" is not a C++ namespace' xcv-export "${ex[@]}" -o new/m.json \
+    expect 2 '--namespace: "int" is not a C++ namespace' xcv-export "${ex[@]}" -o new/m.json \
       --header new/m.h --namespace int
     expect 1 "bad_dynamics.json: parameters.boom.j: 1e+300 is not within +-1e+09" xcv-export \
       --trajectory model.json --dynamics bad_dynamics.json -o new/m.json
     expect 1 "/dev/null: not a regular file" xcv-export --trajectory model.json \
       --dynamics /dev/null -o new/m.json
     # A blind observer (every check passed it, the force limit could never act).
-    expect 1 "payload.observer.gain: must be in [1, 1000]" xcv-export "${ex[@]}" -o new/m.json \
-      --observer-bandwidth 1e-9 --observer-discretisation period_mean
-    expect 2 "--observer-bandwidth: 1e300 is not in [0, 159.155]" xcv-export "${ex[@]}" \
+    expect 2 "--observer-bandwidth: 1e-9 is not in [0.16, 159] or 0" xcv-export "${ex[@]}" \
+      -o new/m.json --observer-bandwidth 1e-9 --observer-discretisation period_mean
+    expect 2 "--observer-bandwidth: 1e300 is not in [0.16, 159] or 0" xcv-export "${ex[@]}" \
       -o new/m.json --observer-bandwidth 1e300
     expect 2 "--namespace requires --header" xcv-export "${ex[@]}" -o new/m.json --namespace x
+    expect 2 "--observer-discretisation: bogus not in {tustin,period_mean}" xcv-export \
+      "${ex[@]}" -o new/m.json --observer-discretisation bogus
+    expect 2 "--tau: 0.5 is not 0 (the model's) or >= 1 s" xcv-export "${ex[@]}" -o new/m.json \
+      --tau 0.5
     ;;
   sim)
     sim=(xcv-sim --machine machine.json)

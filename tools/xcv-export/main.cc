@@ -5,6 +5,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "xcv/dmp.h"
 #include "xcv/offline/export.h"
 #include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
@@ -36,23 +37,42 @@ int main(int argc, char** argv) {
       app.add_option("--header", o.header_path, "C++ header to write, e.g. models/<name>.h");
   app.add_option("--namespace", o.header_namespace, "C++ namespace of the header's data")
       ->capture_default_str()
+      ->check(CLI::Validator(
+          [](std::string& ns) -> std::string {
+            return xcv::offline::IsNamespace(ns)
+                       ? std::string()
+                       : "\"" + ns +
+                             "\" is not a C++ namespace (identifiers separated by ::, "
+                             "none a C++ keyword)";
+          },
+          "NAMESPACE"))
       ->needs(header);  // it was ignored without a word
   app.add_option("--observer-discretisation", o.observer_discretisation,
                  "observer discretisation: tustin or period_mean (default: the trajectory "
                  "model's: tustin from xcv-model build and xcv-train, xcv-train --forces the force "
-                 "traces' observer)");
+                 "traces' observer)")
+      ->check(CLI::IsMember({"tustin", "period_mean"}));
   app.add_option("--observer-bandwidth", o.observer_bandwidth,
                  "observer bandwidth K0 / 2 pi [Hz] for every joint (default 0: the trajectory "
                  "model's gains: 3 Hz from xcv-model build and xcv-train, xcv-train --forces the "
                  "force traces'); tustin allows at most "
                  "1 / (2 pi max_dt)")
-      ->check(xcv::tools::InRange(0.0, xcv::MomentumObserverOptions::kMaxGain / (2.0 * xcv::kPi)));
+      ->check(xcv::tools::ObserverBandwidth(true));
   app.add_option("--tau", o.tau,
                  "duration of the dig [s] (0: the trajectory model's, the experts' pace): the "
                  "same path slower, e.g. 12 for a machine with more delay than the simulator's "
                  "(docs/evaluation.md, \"A slower dig\")")
       ->capture_default_str()
-      ->check(xcv::tools::kFinite);
+      // 0 (the model's) or at least DmpParams::kMinTau; the most depends on the model's dt and
+      // is checked once the model is read.
+      ->check(CLI::Validator(
+          [](std::string& text) -> std::string {
+            double v = 0.0;
+            if (std::string why = xcv::tools::ReadFinite(text, &v); !why.empty()) return why;
+            if (v == 0.0 || v >= xcv::DmpParams::kMinTau) return std::string();
+            return text + " is not 0 (the model's) or >= 1 s";
+          },
+          "0 or >= 1"));
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 
   xcv::Model model;

@@ -113,7 +113,7 @@ int main(int argc, char** argv) {
       ->check(xcv::tools::kPositive);
   app.add_option("--rate", o.sample_rate, "resampling rate [Hz]")
       ->capture_default_str()
-      ->check(xcv::tools::kPositive & xcv::tools::InRange(0.0, xcv::offline::kMaxResampleRate));
+      ->check(xcv::tools::InRange(1.0, xcv::offline::kMaxResampleRate));
   app.add_option("--trim", o.trim, "seconds dropped at each end of a cycle")
       ->capture_default_str()
       ->check(xcv::tools::InRange(0.0, 3600.0));
@@ -175,8 +175,7 @@ int main(int argc, char** argv) {
       ->add_option("--bandwidth", bandwidth,
                    "observer bandwidth K0 / 2 pi [Hz], the same for every joint")
       ->capture_default_str()
-      ->check(xcv::tools::InRange(xcv::MomentumObserverOptions::kMinGain / (2.0 * xcv::kPi),
-                                  xcv::MomentumObserverOptions::kMaxGain / (2.0 * xcv::kPi)));
+      ->check(xcv::tools::ObserverBandwidth(false));
   std::string discretisation = xcv::ObserverDiscretisationName(ro.observer.discretisation);
   replay
       ->add_option("--discretisation", discretisation,
@@ -188,7 +187,7 @@ int main(int argc, char** argv) {
       ->add_option("--max-dt", ro.observer.max_dt,
                    "largest accepted time step [s]; longer gaps restart the observer")
       ->capture_default_str()
-      ->check(xcv::tools::kPositive & xcv::tools::InRange(0.0, 1.0));
+      ->check(xcv::tools::InRange(0.01, 1.0));  // at least the 100 Hz period
   replay
       ->add_option("--payload-window", ro.payload_window,
                    "samples averaged for the payload at the final held pose")
@@ -217,7 +216,7 @@ int main(int argc, char** argv) {
     }
     if (std::string why; !ro.IsValid(&why)) {
       return xcv::tools::OptionError(
-          "xcv-identify", xcv::tools::NameOption(why, {{"observer.gain", "--bandwidth"},
+          "xcv-identify", xcv::tools::NameOption(why, {{"observer.gain", "--bandwidth, --max-dt"},
                                                        {"observer.max_dt", "--max-dt"},
                                                        {"payload_window", "--payload-window"},
                                                        {"payload_settle", "--payload-settle"}}));

@@ -86,7 +86,8 @@ int main(int argc, char** argv) {
   app.add_option("--goal-box", goal_box,
                  "box of eq. 9: x_lo x_hi y_lo y_hi [m]; default: the demos' end points +- "
                  "--goal-margin")
-      ->expected(4);
+      ->expected(4)
+      ->check(xcv::tools::InRange(-100.0, 100.0));
   app.add_option("--goal-margin", o.goal_margin, "[m]")
       ->capture_default_str()
       ->check(xcv::tools::InRange(0.0, 10.0));

@@ -48,18 +48,6 @@ bool IsIdentifier(const std::string& s) {
   return !IsKeyword(s);
 }
 
-bool IsNamespace(const std::string& ns) {
-  std::size_t start = 0;
-  while (true) {
-    const std::size_t end = ns.find("::", start);
-    if (!IsIdentifier(ns.substr(start, end == std::string::npos ? end : end - start))) {
-      return false;
-    }
-    if (end == std::string::npos) return true;
-    start = end + 2;
-  }
-}
-
 // A C++ string literal for UTF-8 text (octal escapes: at most 3 digits, never greedy).
 std::string Quote(const std::string& s) {
   std::string out = "\"";
@@ -349,6 +337,18 @@ std::string HeaderText(const HeaderArrays& a, const Model& m, const std::string&
 }
 
 }  // namespace
+
+bool IsNamespace(const std::string& ns) {
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t end = ns.find("::", start);
+    if (!IsIdentifier(ns.substr(start, end == std::string::npos ? end : end - start))) {
+      return false;
+    }
+    if (end == std::string::npos) return true;
+    start = end + 2;
+  }
+}
 
 bool ExportOptions::IsValid(std::string* why) const {
   auto fail = [why](const std::string& msg) {

@@ -460,9 +460,15 @@ Status ValidateRanges(const LogCycle& c, const MachineConfig& machine,
 Status ValidateLog(const LogFile& log, const MachineConfig* machine,
                    const LogReadOptions& options) {
   if (log.machine.empty()) return Invalid("machine: must not be empty");
-  if (log.machine_config && log.machine_config->name != log.machine) {
-    return Invalid(std::string(kMachineConfig) + ": name \"" + log.machine_config->name +
-                   "\" is not the log's machine \"" + log.machine + "\"");
+  if (log.machine_config) {
+    if (log.machine_config->name != log.machine) {
+      return Invalid(std::string(kMachineConfig) + ": name \"" + log.machine_config->name +
+                     "\" is not the log's machine \"" + log.machine + "\"");
+    }
+    // What the readers will parse: a config they refuse is not written.
+    MachineConfig parsed;
+    XCV_RETURN_IF_ERROR(
+        ParseMachineConfig(MachineConfigToJson(*log.machine_config), kMachineConfig, &parsed));
   }
   if (machine != nullptr) {
     XCV_RETURN_IF_ERROR(CheckRecordedMachine(log.machine, log.machine_config, *machine));

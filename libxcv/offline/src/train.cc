@@ -396,7 +396,8 @@ bool TrainOptions::IsValid(std::string* why) const {
   if (!task.IsValid(&sub)) return fail("task: " + sub);
   if (!dmp.IsValid(&sub)) return fail(sub);  // "dmp.tau: ..."
   if (dmp.NominalSteps() < 10 || dmp.NominalSteps() > kMaxPlanSteps) {
-    return fail("dmp: tau / dt must give 10 to " + std::to_string(kMaxPlanSteps) + " steps");
+    return fail("dmp.tau: must give 10 to " + std::to_string(kMaxPlanSteps) +
+                " steps of dmp.dt (the planner's plan length)");
   }
   // A box of 1e300 m "diverged at epoch 1", which blamed the learning rate.
   if (!(goal_margin >= 0.0 && goal_margin <= 10.0))

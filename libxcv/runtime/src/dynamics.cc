@@ -230,8 +230,14 @@ Status ReadDynamicsParams(const std::string& path, DynamicsParams* out,
 
 Status CheckDynamicsMachine(const std::optional<MachineConfig>& identified_on,
                             const MachineConfig& config) {
+  if (!identified_on) return Status::Ok();
+  if (identified_on->name != config.name) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "machine: identified on \"" + identified_on->name +
+                             "\", not on the machine \"" + config.name + "\"");
+  }
   MachineNumberDifference d;
-  if (!identified_on || !FirstMachineNumberDifference(*identified_on, config, false, 1e-9, &d)) {
+  if (!FirstMachineNumberDifference(*identified_on, config, false, 1e-9, &d)) {
     return Status::Ok();
   }
   return Status::Error(StatusCode::kInvalidArgument,

@@ -277,6 +277,11 @@ Status ParseImpl(const Json& j, MachineConfig* c) {
        "bucket_cylinder", "bucket_linkage", "hydraulics", "mass_priors", "sources"}));
   XCV_RETURN_IF_ERROR(GetString(j, "", "name", &c->name));
   if (c->name.empty()) return Invalid("name", "must not be empty");
+  // A name goes into every log's root attributes (HDF5 compact attributes hold 64 KiB) and the
+  // firmware header.
+  if (c->name.size() > kMaxMachineNameBytes) {
+    return Invalid("name", "longer than " + std::to_string(kMaxMachineNameBytes) + " bytes");
+  }
 
   const Json* o = nullptr;
   XCV_RETURN_IF_ERROR(GetObject(j, "", "boom", &o));

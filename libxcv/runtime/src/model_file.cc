@@ -501,7 +501,14 @@ Status ParseModel(const std::string& text, const std::string& source, Model* out
     XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "trajectory", &section));
     XCV_RETURN_IF_ERROR(ParseTrajectoryModel(*section, "payload.trajectory", &m.trajectory));
     XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "dynamics", &section));
-    XCV_RETURN_IF_ERROR(ParseDynamicsParams(*section, "payload.dynamics", &m.dynamics));
+    std::optional<MachineConfig> identified_on;  // a dynamics file's record, not a model's
+    XCV_RETURN_IF_ERROR(
+        ParseDynamicsParams(*section, "payload.dynamics", &m.dynamics, &identified_on));
+    if (identified_on) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           "payload.dynamics.machine: not part of a model (its machine is "
+                           "payload.machine)");
+    }
     XCV_RETURN_IF_ERROR(GetObject(*payload, pp, "observer", &section));
     XCV_RETURN_IF_ERROR(ParseMomentumObserverOptions(
         *section, "payload.observer", &m.observer,

@@ -479,6 +479,14 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
                              "expert_terrains: " + path + ": cycle " + c.id + ": terrain \"" +
                                  c.terrain + "\", not the case's \"" + eval_case.name + "\"");
       }
+      // Round k digs the ground the expert's round k had (a file with its rounds reordered
+      // gave round 1 the trench of round 2).
+      if (c.round != k + 1) {
+        return Status::Error(StatusCode::kInvalidArgument,
+                             "expert_terrains: " + path + ": cycle " + c.id + " is round " +
+                                 std::to_string(c.round) + ", not the case's round " +
+                                 std::to_string(k + 1));
+      }
       // The expert's peak and fill are compared with the case's: the same soil.
       if (c.soil.has_value() && *c.soil != eval_case.soil) {
         return Status::Error(StatusCode::kInvalidArgument,
@@ -508,7 +516,7 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
     }
     lidar.Scan(terrain, static_cast<std::uint64_t>(k), &scan);
     XCV_RETURN_IF_ERROR(DecimateScan(scan, options.scan_decimation, &kept));
-    const std::uint64_t round_seed = eval_case.seed * 10u + static_cast<std::uint64_t>(k);
+    const std::uint64_t round_seed = DigCycleSeed(eval_case.seed, k);
 
     // The planner's inputs: the readings, with EvalOptions::rate_filter's rates if it is on.
     AngleRateFilter rates(options.rate_filter > 0.0 ? options.rate_filter

@@ -42,6 +42,9 @@ struct ExportOptions {
   bool IsValid(std::string* why) const;
 };
 
+/// True if `ns` is a C++ namespace: identifiers separated by ::, none a C++20 keyword.
+bool IsNamespace(const std::string& ns);
+
 /// "" if `a` and `b` are the same machine (every field, sources included), otherwise the first
 /// difference, e.g. "bucket.width: 1.55 in the trajectory model, 1.6 in data/m.json" (`a_name`,
 /// `b_name` describe the two).
