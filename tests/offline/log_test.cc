@@ -895,6 +895,19 @@ TEST_F(LogTest, ALogGivenTwiceIsRefused) {
   ASSERT_TRUE(WriteLog(copy, other).ok());
   ASSERT_TRUE(InspectLogFile(copy, machine_, &b).ok());
   EXPECT_TRUE(distinct.Add(b).ok());  // different bytes
+  // Another log of the same file name in another directory: its cycles would share their names
+  // ("log.h5:000") with the first's in the reports and in --holdout.
+  const fs::path elsewhere = dir / "elsewhere";
+  fs::create_directories(elsewhere);
+  const std::string same_name = (elsewhere / file.filename()).string();
+  other.cycles[0].round = 8;
+  ASSERT_TRUE(WriteLog(same_name, other).ok());
+  LogFileImage c;
+  ASSERT_TRUE(InspectLogFile(same_name, machine_, &c).ok());
+  const Status named = distinct.Add(c);
+  EXPECT_EQ(named.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(named.message().rfind(same_name + ": the same file name as " + path_, 0), 0u)
+      << named.message();
   fs::remove(copy);
 }
 

@@ -221,34 +221,42 @@ TEST_F(ToolChecksTest, AnInterruptedHdf5WriteLeavesNoTemporaryFile) {
   for (const auto& [sig, cleanup] :
        {std::pair{SIGINT, true}, std::pair{SIGINT, false}, std::pair{SIGPIPE, true}}) {
     SCOPED_TRACE(::testing::Message() << "signal " << sig << ", cleanup " << cleanup);
-    std::ofstream(out) << "previous";
-    std::ofstream(Path("report.json")) << "previous";
-    const pid_t child = ::fork();
-    ASSERT_GE(child, 0);
-    if (child == 0) {
-      if (cleanup) RemoveTemporaryFilesOnSignal();
-      H5Tree tree;
-      for (int i = 0; i < 8; ++i) {
-        tree.AddVector("d" + std::to_string(i), std::vector<double>(1 << 20, 1.0 + i));
-      }
-      const std::string tmp = out + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
-      std::thread interrupt([&tmp, sig = sig] {
-        const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-        while (!fs::exists(tmp) && std::chrono::steady_clock::now() < give_up) {
-          std::this_thread::yield();
-        }
-        ::kill(::getpid(), sig);
-      });
-      interrupt.detach();
-      // The tools' outputs written together (a report and traces): the temporaries of both.
-      std::string image;
-      if (!tree.Image(out, &image).ok()) ::_exit(4);
-      (void)WriteOutputFiles({{Path("report.json"), std::string(64 << 20, 'r')}, {out, image}});
-      std::this_thread::sleep_for(std::chrono::seconds(5));  // the signal comes before this ends
-      ::_exit(3);  // the write finished before the signal: the test cannot tell
-    }
+    // A run whose write finished before the signal came (the waiting thread was not scheduled
+    // while the temporaries existed: the machine busy with other tests) shows nothing: run
+    // again, up to 8 times (the test failed on a loaded machine).
+    pid_t child = -1;
     int status = 0;
-    ASSERT_EQ(::waitpid(child, &status, 0), child);
+    for (int attempt = 0; attempt < 8; ++attempt) {
+      std::ofstream(out) << "previous";
+      std::ofstream(Path("report.json")) << "previous";
+      child = ::fork();
+      ASSERT_GE(child, 0);
+      if (child == 0) {
+        if (cleanup) RemoveTemporaryFilesOnSignal();
+        H5Tree tree;
+        for (int i = 0; i < 8; ++i) {
+          tree.AddVector("d" + std::to_string(i), std::vector<double>(1 << 20, 1.0 + i));
+        }
+        const std::string tmp = out + ".tmp." + std::to_string(static_cast<long long>(::getpid()));
+        std::thread interrupt([&tmp, sig = sig] {
+          const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+          while (!fs::exists(tmp) && std::chrono::steady_clock::now() < give_up) {
+            std::this_thread::yield();
+          }
+          ::kill(::getpid(), sig);
+        });
+        interrupt.detach();
+        // The tools' outputs written together (a report and traces): the temporaries of both.
+        std::string image;
+        if (!tree.Image(out, &image).ok()) ::_exit(4);
+        (void)WriteOutputFiles({{Path("report.json"), std::string(64 << 20, 'r')}, {out, image}});
+        std::this_thread::sleep_for(std::chrono::seconds(5));  // the signal comes before this ends
+        ::_exit(3);  // the write finished before the signal: the test cannot tell
+      }
+      ASSERT_EQ(::waitpid(child, &status, 0), child);
+      if (!(WIFEXITED(status) && WEXITSTATUS(status) == 3)) break;
+      for (const std::string& f : {out, Path("report.json")}) fs::remove(f);
+    }
     ASSERT_TRUE(WIFSIGNALED(status)) << "child exited with " << WEXITSTATUS(status);
     EXPECT_EQ(WTERMSIG(status), sig);
     const std::string suffix = ".tmp." + std::to_string(static_cast<long long>(child));

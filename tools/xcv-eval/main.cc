@@ -94,7 +94,9 @@ int main(int argc, char** argv) {
   app.add_option("--suite", suite_name, "default or quick")->capture_default_str();
   CLI::Option* cases_option =
       app.add_option("--cases", cases_arg, "only these cases of the suite (comma-separated)");
-  app.add_option("--rounds", rounds, "override the rounds per case (0: the suite's)");
+  app.add_option("--rounds", rounds,
+                 "override the rounds per case (0: the suite's; at most " +
+                     std::to_string(xcv::sim::kMaxRounds) + ")");
   app.add_option("-o,--output", report_path, "JSON report to write")->capture_default_str();
   app.add_option("--traces", traces_path, "HDF5 file of traces to write (none if empty)");
   app.add_option("--hold", options.hold_time, "hold after the dig for weighing [s]")

@@ -104,7 +104,11 @@ int main(int argc, char** argv) {
   exc->add_option("-o,--out", exc_out, "log file")->capture_default_str();
   // --machine is the tool's: accepted after the subcommand too ("xcv-sim dig --machine m.json"
   // was "arguments were not expected").
-  for (CLI::App* sub : {dataset, dig, exc}) sub->fallthrough();
+  for (CLI::App* sub : {dataset, dig, exc}) {
+    sub->fallthrough();
+    sub->footer("Also --machine FILE, the machine config (JSON, default " + machine_path +
+                "), before or after the subcommand.");
+  }
 
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 

@@ -630,11 +630,20 @@ Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::
 }
 
 Status DistinctLogs::Add(const LogFileImage& file) {
-  const auto [it, inserted] = by_sha256_.emplace(file.sha256, file.path);
-  if (inserted) return Status::Ok();
-  return Invalid(file.path + ": the same content as " + it->second + " (sha256 " +
-                 file.sha256.substr(0, 12) +
-                 "...; a copy of a log given twice: its cycles would be counted twice)");
+  if (const auto it = by_sha256_.find(file.sha256); it != by_sha256_.end()) {
+    return Invalid(file.path + ": the same content as " + it->second + " (sha256 " +
+                   file.sha256.substr(0, 12) +
+                   "...; a copy of a log given twice: its cycles would be counted twice)");
+  }
+  const std::string name = std::filesystem::path(file.path).filename().string();
+  if (const auto it = by_name_.find(name); it != by_name_.end()) {
+    return Invalid(file.path + ": the same file name as " + it->second +
+                   " (cycles are named <file name>:<cycle> in the reports and in --holdout / "
+                   "--validation: rename one)");
+  }
+  by_sha256_.emplace(file.sha256, file.path);
+  by_name_.emplace(name, file.path);
+  return Status::Ok();
 }
 
 bool LogTruth::empty() const noexcept {

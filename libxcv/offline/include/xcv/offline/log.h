@@ -202,15 +202,17 @@ inline constexpr const char* kMachineNameOnlyNote =
 /// could be compared). Errors as ListLogCycles.
 Status InspectLogFile(const std::string& path, const MachineConfig& machine, LogFileImage* out);
 
-/// The logs a tool has taken so far, by content: Add refuses (kInvalidArgument naming both
-/// files) a log whose bytes equal an earlier one's (a copy under another name, which
-/// ExpandLogInputs cannot see).
+/// The logs a tool has taken so far, by content and by file name: Add refuses (kInvalidArgument
+/// naming both files) a log whose bytes equal an earlier one's (a copy under another name, which
+/// ExpandLogInputs cannot see) and one with an earlier one's file name in another directory
+/// (their cycles, named "<file name>:<cycle>", would share names in the reports and --holdout).
 class DistinctLogs {
  public:
   Status Add(const LogFileImage& file);
 
  private:
   std::map<std::string, std::string> by_sha256_;  // sha256 -> path
+  std::map<std::string, std::string> by_name_;    // file name -> path
 };
 
 /// ReadLog and ReadLogCycle on the bytes of `file` (errors name file.path).
