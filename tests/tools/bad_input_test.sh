@@ -201,7 +201,7 @@ case $group in
       --report ''
     expect 1 "--report: new/x is the same file as -o" xcv-identify "${id[@]}" -o new/x \
       --report new/x
-    expect 1 "no output path given" xcv-identify "${id[@]}" -o '' --report ''
+    expect 2 "no output path given" xcv-identify "${id[@]}" -o '' --report ''
     expect 1 "null.json: exists and is not a regular file (a character device)" xcv-identify \
       "${id[@]}" -o new/d.json --report null.json
     expect 1 "logs/excitation.h5: the same file as logs/excitation.h5" xcv-identify \

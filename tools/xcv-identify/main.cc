@@ -236,6 +236,10 @@ int main(int argc, char** argv) {
     return 0;
   }
 
+  if (req.params_out.empty() && req.report_out.empty()) {  // as xcv-eval -o '': a bad command line
+    return xcv::tools::OptionError("xcv-identify",
+                                   "no output path given (-o and --report are both empty)");
+  }
   if (!xcv::offline::ParseRobustLoss(loss, &o.loss)) {
     return xcv::tools::OptionError("xcv-identify", "--loss: unknown " + loss);
   }
