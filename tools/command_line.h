@@ -78,6 +78,27 @@ inline CLI::Validator ObserverBandwidth(bool zero_keeps) {
       zero_keeps ? "0 or [0.16, 159]" : "[0.16, 159]", "HZ");
 }
 
+/// A whole number in plain decimal (CLI11 read "010" as 8, "0x10" as 16, " 5" as 5 and "" as 0
+/// for an int option); its range is the option's own check.
+inline const CLI::Validator kInteger = CLI::Validator(
+    [](std::string& value) -> std::string {
+      const std::size_t d = !value.empty() && (value[0] == '+' || value[0] == '-') ? 1 : 0;
+      if (value.size() <= d || !PlainDecimal(value) ||
+          value.find_first_not_of("0123456789", d) != std::string::npos) {
+        return "\"" + value + "\" is not a whole number in plain decimal";
+      }
+      return std::string();
+    },
+    "", "INT");
+
+/// An output that is always written: not empty (-o '' failed later, with exit 1 or 2 by tool).
+inline const CLI::Validator kOutputPath = CLI::Validator(
+    [](std::string& value) -> std::string {
+      return value.empty() ? std::string("empty output path (this output is always written)")
+                           : std::string();
+    },
+    "", "PATH");
+
 /// Any finite number (CLI11 took "nan" and "inf" for a double).
 inline const CLI::Validator kFinite = CLI::Validator(
     [](std::string& value) -> std::string {

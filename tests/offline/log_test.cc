@@ -476,7 +476,7 @@ TEST_F(LogTest, ALogRecordsItsMachineConfigAndIsReadOnlyWithThatGeometry) {
     MachineConfig other = machine_;
     c.edit(&other);
     const std::string want = "machine_config: " + c.field + ": the log was recorded with " +
-                             c.recorded + ", the machine config has " + c.given;
+                             c.recorded + ", the machine config it is read with has " + c.given;
     ExpectRejected(ReadLog(path_, other, &back), StatusCode::kInvalidArgument, {want});
     LogCycle cycle;
     ExpectRejected(ReadLogCycle(path_, "000", other, &cycle), StatusCode::kInvalidArgument, {want});

@@ -46,7 +46,7 @@ sed 's/"boom.j": 201260.1975/"boom.j": 1e300/' dynamics.json > bad_dynamics.json
 # The reference machine's name with a longer bucket: the shipped logs were not recorded on it.
 sed -e 's/"length": 1.85,/"length": 1.95,/' -e 's/"tooth": \[1.85, 0.0\]/"tooth": [1.95, 0.0]/' \
   machine.json > long_bucket.json
-long_bucket="machine_config: bucket.length: the log was recorded with 1.85, the machine config has 1.95"
+long_bucket="machine_config: bucket.length: the log was recorded with 1.85, the machine config it is read with has 1.95"
 [[ $group == model ]] && mkfifo fifo.json
 # A copy of a log under another name (train), and an output path that is a device behind a link
 # (identify: the rename replaced it with a regular file; as root, --report /dev/null replaced
@@ -89,7 +89,7 @@ case $group in
       "--modulation-onset nan" "--recovery-time -1" "--recovery-time nan" "--recovery-band nan" \
       "--min-cut-area nan" "--min-cut-area -1" "--bucket-rate -1" "--bucket-rate nan"; do
       read -r option value <<< "$bad"
-      expect 2 "xcv-eval: error: $option: $value" xcv-eval --model model.json -o new/r.json \
+      expect 2 "$option: $value" xcv-eval --model model.json -o new/r.json \
         "$option" "$value" "${run[@]}"
     done
     for bad in 0.015 -0.01 0.21 nan x; do
@@ -98,7 +98,12 @@ case $group in
     done
     expect 2 "--pressure-offset: -1 is not in [0, 1e+07]" xcv-eval --model model.json \
       -o new/r.json --pressure-offset -1 "${run[@]}"
-    expect 2 "-o: empty output path" xcv-eval --model model.json -o '' "${run[@]}"
+    expect 2 "--output: empty output path" xcv-eval --model model.json -o '' "${run[@]}"
+    # Plain decimal only (CLI11 read "010" as 8, "" as 0: --c1 "" switched the modulation off).
+    expect 2 '--rounds: "010" is not a whole number' xcv-eval --model model.json -o new/r.json \
+      --suite quick --cases flat --rounds 010 -q
+    expect 2 "--c1:  is not a number" xcv-eval --model model.json -o new/r.json --c1 '' \
+      "${run[@]}"
     expect 1 "file name too long (300 bytes, 255 at most)" xcv-eval --model model.json \
       -o "new/$(printf 'b%.0s' {1..295}).json" "${run[@]}"
     # Readable (CLI11's PositiveNumber printed the largest double in 309 digits).
@@ -282,6 +287,10 @@ case $group in
     expect 2 "xcv-train: error: --c1: must be in [0, 1000]" xcv-train "${tr[@]}" "${out[@]}" \
       --c1 1e300
     expect 2 "--c2: nan is not a finite number" xcv-train "${tr[@]}" "${out[@]}" --c2 nan
+    expect 2 '--epochs: "0x10" is not a whole number' xcv-train "${tr[@]}" "${out[@]}" \
+      --epochs 0x10
+    expect 2 "--lr: 10 is not in [0, 1]" xcv-train "${tr[@]}" "${out[@]}" --lr 10
+    expect 2 "--output: empty output path" xcv-train "${tr[@]}" -o ''
     # A log given twice (its cycles trained on and held out at once) or a copy of one.
     expect 1 "logs/dig_flat_s1.h5: the same file as logs/dig_flat_s1.h5" xcv-train \
       "${tr[@]}" logs/dig_flat_s1.h5 "${out[@]}"
@@ -318,8 +327,14 @@ case $group in
     sim=(xcv-sim --machine machine.json)
     expect 2 "--sessions: must be >= 1" "${sim[@]}" dataset -o ds --sessions 0
     expect 2 "--sessions: must be >= 1" "${sim[@]}" dataset -o ds --sessions -1
-    expect 2 "--excitation-duration: must be in" "${sim[@]}" dataset -o ds \
+    expect 2 "--excitation-duration: nan is not a finite number" "${sim[@]}" dataset -o ds \
       --excitation-duration nan
+    expect 2 "--excitation-duration: must be in" "${sim[@]}" dataset -o ds \
+      --excitation-duration 1
+    expect 2 '--cycles: "0x10" is not a whole number' "${sim[@]}" excitation --cycles 0x10 \
+      -o new/e.h5
+    expect 2 '--rock: "7, -1,0.3" is not X,Y,RADIUS' "${sim[@]}" dig --rock "7, -1,0.3" \
+      -o new/d.h5
     expect 2 "--excitation-cycles: must be >= 1" "${sim[@]}" dataset -o ds --excitation-cycles 0
     expect 2 "--rounds: must be >= 1" "${sim[@]}" dig --rounds 0 -o new/d.h5
     expect 2 "--cycles: must be >= 1" "${sim[@]}" excitation --cycles 0 -o new/e.h5

@@ -96,8 +96,11 @@ int main(int argc, char** argv) {
       app.add_option("--cases", cases_arg, "only these cases of the suite (comma-separated)");
   app.add_option("--rounds", rounds,
                  "override the rounds per case (0: the suite's; at most " +
-                     std::to_string(xcv::sim::kMaxRounds) + ")");
-  app.add_option("-o,--output", report_path, "JSON report to write")->capture_default_str();
+                     std::to_string(xcv::sim::kMaxRounds) + ")")
+      ->check(xcv::tools::kInteger);
+  app.add_option("-o,--output", report_path, "JSON report to write")
+      ->capture_default_str()
+      ->check(xcv::tools::kOutputPath);
   app.add_option("--traces", traces_path, "HDF5 file of traces to write (none if empty)");
   app.add_option("--hold", options.hold_time, "hold after the dig for weighing [s]")
       ->capture_default_str()
@@ -125,7 +128,8 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingDirectory);
   for (Override& o : overrides) {
     o.option = app.add_option(o.flag, o.value,
-                              std::string("override the model's ") + o.field + ": " + o.help);
+                              std::string("override the model's ") + o.field + ": " + o.help)
+                   ->check(xcv::tools::kFinite);  // "" was 0: the modulation off
   }
   app.add_option("--pressure-noise", options.machine.pressure_noise,
                  "sigma of the simulated cylinder-pressure sensors' noise [Pa] (robustness of "
@@ -254,10 +258,6 @@ int main(int argc, char** argv) {
           xcv::offline::CheckOutputPaths(inputs, {{"-o", report_path}, {"--traces", traces_path}});
       !st.ok()) {
     return Fail(st.message());
-  }
-  if (report_path.empty()) {
-    return xcv::tools::OptionError("xcv-eval",
-                                   "-o: empty output path (the report is always written)");
   }
   for (const std::string* out : {&report_path, &traces_path}) {
     if (out->empty()) continue;

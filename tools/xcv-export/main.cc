@@ -32,7 +32,8 @@ int main(int argc, char** argv) {
                  "machine config that must equal the trajectory model's (e.g. "
                  "data/machine_dx380lc.json); checked when given");
   app.add_option("-o,--out", o.output_path, "model file to write, e.g. models/<name>.json")
-      ->required();
+      ->required()
+      ->check(xcv::tools::kOutputPath);
   CLI::Option* header =
       app.add_option("--header", o.header_path, "C++ header to write, e.g. models/<name>.h");
   app.add_option("--namespace", o.header_namespace, "C++ namespace of the header's data")

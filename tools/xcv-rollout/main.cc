@@ -71,7 +71,8 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(xcv::tools::kPositive);
   app.add_option("-o,--csv", csv_path, "CSV output (one row per 10 ms step)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kOutputPath);
   app.add_flag("--allow-extrapolation", allow_extrapolation,
                "plan even if T lies outside the model's trained task range");
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;

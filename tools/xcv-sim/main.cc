@@ -55,15 +55,22 @@ int main(int argc, char** argv) {
       "dataset", "Generate the shipped data set: dig cycles on flat ground and two slopes "
                  "(20.4 and 28.3 deg), consecutive rounds, sessions of different operators, and "
                  "excitation cycles for identification.");
-  dataset->add_option("-o,--out", out_dir, "output directory")->capture_default_str();
-  dataset->add_option("--sessions", spec.sessions, "operators (sessions)")->capture_default_str();
+  dataset->add_option("-o,--out", out_dir, "output directory")
+      ->capture_default_str()
+      ->check(xcv::tools::kOutputPath);
+  dataset->add_option("--sessions", spec.sessions, "operators (sessions)")
+      ->capture_default_str()
+      ->check(xcv::tools::kInteger);
   dataset->add_option("--rounds", spec.rounds, "consecutive rounds per terrain")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kInteger);
   dataset->add_option("--soil", spec.soil, "sand, loam or clay")->capture_default_str();
   dataset->add_option("--excitation-cycles", spec.excitation_cycles, "free-motion cycles")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kInteger);
   dataset->add_option("--excitation-duration", spec.excitation_duration, "[s] each")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kFinite);
   dataset->add_option("--seed", spec.seed, "master seed")
       ->capture_default_str()
       ->check(xcv::tools::kSeed);
@@ -80,7 +87,9 @@ int main(int argc, char** argv) {
   dig->add_option("--pit", pit, "pit depth [m]")
       ->capture_default_str()
       ->check(xcv::tools::InRange(0.0, 5.0));
-  dig->add_option("--rounds", spec.rounds, "consecutive rounds")->capture_default_str();
+  dig->add_option("--rounds", spec.rounds, "consecutive rounds")
+      ->capture_default_str()
+      ->check(xcv::tools::kInteger);
   dig->add_option("--soil", spec.soil, "sand, loam or clay")->capture_default_str();
   dig->add_option("--operator", session, "operator (expert seed)")
       ->capture_default_str()
@@ -92,16 +101,24 @@ int main(int argc, char** argv) {
       ->take_all();
   dig->add_option("--pipe", pipes, "buried pipe across the trench X,Y,RADIUS [m] (repeatable)")
       ->take_all();
-  dig->add_option("-o,--out", dig_out, "log file")->capture_default_str();
+  dig->add_option("-o,--out", dig_out, "log file")
+      ->capture_default_str()
+      ->check(xcv::tools::kOutputPath);
 
   std::string exc_out = "out/excitation.h5";
   CLI::App* exc = app.add_subcommand("excitation", "Free-motion excitation cycles.");
-  exc->add_option("--cycles", spec.excitation_cycles, "cycles")->capture_default_str();
-  exc->add_option("--duration", spec.excitation_duration, "[s] each")->capture_default_str();
+  exc->add_option("--cycles", spec.excitation_cycles, "cycles")
+      ->capture_default_str()
+      ->check(xcv::tools::kInteger);
+  exc->add_option("--duration", spec.excitation_duration, "[s] each")
+      ->capture_default_str()
+      ->check(xcv::tools::kFinite);
   exc->add_option("--seed", spec.seed, "master seed")
       ->capture_default_str()
       ->check(xcv::tools::kSeed);
-  exc->add_option("-o,--out", exc_out, "log file")->capture_default_str();
+  exc->add_option("-o,--out", exc_out, "log file")
+      ->capture_default_str()
+      ->check(xcv::tools::kOutputPath);
   // --machine is the tool's: accepted after the subcommand too ("xcv-sim dig --machine m.json"
   // was "arguments were not expected").
   for (CLI::App* sub : {dataset, dig, exc}) {
@@ -123,12 +140,20 @@ int main(int argc, char** argv) {
                                      std::pair{&pipes, xcv::sim::ObstacleKind::kPipe}}) {
       const char* option = kind == xcv::sim::ObstacleKind::kRock ? "--rock" : "--pipe";
       for (const std::string& text : *list) {
-        double x = 0, y = 0, r = 0;
-        char tail = 0;
+        double v[3] = {0, 0, 0};
+        bool plain = true;  // three plain decimal numbers (sscanf took "0x10" and " 7")
+        for (std::size_t i = 0, start = 0; i < 3 && plain; ++i) {
+          const std::size_t comma = text.find(',', start);
+          plain =
+              (i < 2) == (comma != std::string::npos) &&
+              xcv::tools::ReadFinite(text.substr(start, i < 2 ? comma - start : text.npos), &v[i])
+                  .empty();
+          start = comma + 1;
+        }
+        const double x = v[0], y = v[1], r = v[2];
         // Bounds before the simulation: a 5 m rock simulated its round and then failed its own
         // log's joint-limit check, a 100 m pipe made the physics unstable.
-        if (std::sscanf(text.c_str(), "%lf,%lf,%lf%c", &x, &y, &r, &tail) != 3 ||
-            !(std::abs(x) <= kMaxObstacleOffset && std::abs(y) <= kMaxObstacleOffset) ||
+        if (!plain || !(std::abs(x) <= kMaxObstacleOffset && std::abs(y) <= kMaxObstacleOffset) ||
             !(r > 0.0 && r <= kMaxObstacleRadius)) {
           return xcv::tools::OptionError(
               "xcv-sim", std::string(option) + ": \"" + text +

@@ -67,7 +67,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--machine", req.machine_path, "machine config (JSON)")->capture_default_str();
   app.add_option("-o,--output", req.model_out, "model file to write (xcv-model)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kOutputPath);
   app.add_option("--report", req.report_out, "JSON report to write (\"\" for none)")
       ->capture_default_str();
   app.add_option("--training-set", req.training_set_out,
@@ -116,19 +117,25 @@ int main(int argc, char** argv) {
   app.add_option("--bucket-knots", o.bucket_knots,
                  "knots of the experts' bucket schedule the planner follows (0: none, the "
                  "planner uses the Sec. III-C rule; docs/bucket_angle.md)")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kInteger);
   app.add_option("--min-cut-area", o.min_cut_area,
                  "the model's planner.min_cut_area [m^2]: the planner deepens a plan that cuts "
                  "less of the scanned ground; < 0: the experts' median cut, 0: off")
       ->capture_default_str()
       ->check(xcv::tools::kFinite);
-  app.add_option("--epochs", o.trainer.max_epochs, "maximum epochs")->capture_default_str();
+  app.add_option("--epochs", o.trainer.max_epochs, "maximum epochs")
+      ->capture_default_str()
+      ->check(xcv::tools::kInteger);
   app.add_option("--patience", o.trainer.patience, "early-stopping patience [epochs]")
-      ->capture_default_str();
-  app.add_option("--batch", o.trainer.batch_size, "mini-batch size")->capture_default_str();
+      ->capture_default_str()
+      ->check(xcv::tools::kInteger);
+  app.add_option("--batch", o.trainer.batch_size, "mini-batch size")
+      ->capture_default_str()
+      ->check(xcv::tools::kInteger);
   app.add_option("--lr", o.trainer.adam.learning_rate, "Adam learning rate")
       ->capture_default_str()
-      ->check(xcv::tools::kFinite);
+      ->check(xcv::tools::InRange(0.0, 1.0));  // 10 trained a 0.63 m model, 1e300 "diverged"
   app.add_option("--weight-average", o.trainer.weight_average_decay,
                  "decay of the moving average of the weights that validation, early stopping "
                  "and the model use (per Adam step); 0: the live weights")

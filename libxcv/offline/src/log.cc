@@ -587,7 +587,7 @@ Status CheckRecordedMachine(const std::string& recorded_name,
     return Status::Ok();
   }
   return Invalid(std::string(kMachineConfig) + ": " + d.field + ": the log was recorded with " +
-                 Json(d.a).dump() + ", the machine config has " + Json(d.b).dump() +
+                 Json(d.a).dump() + ", the machine config it is read with has " + Json(d.b).dump() +
                  " (a log belongs to the machine it was recorded on: use that machine's config)");
 }
 
@@ -638,8 +638,7 @@ Status DistinctLogs::Add(const LogFileImage& file) {
   const std::string name = std::filesystem::path(file.path).filename().string();
   if (const auto it = by_name_.find(name); it != by_name_.end()) {
     return Invalid(file.path + ": the same file name as " + it->second +
-                   " (cycles are named <file name>:<cycle> in the reports and in --holdout / "
-                   "--validation: rename one)");
+                   " (cycles are named <file name>:<cycle> in the reports: rename one)");
   }
   by_sha256_.emplace(file.sha256, file.path);
   by_name_.emplace(name, file.path);

@@ -110,7 +110,7 @@ struct LogFile {
 /// (priors, which identification estimates) and `sources` equals `machine`'s, numbers to a
 /// relative 1e-9. Otherwise kInvalidArgument naming the first field that differs and both
 /// values, e.g. "machine_config: bucket.length: the log was recorded with 1.95, the machine
-/// config has 1.75". Without a recorded config only the names are compared.
+/// config it is read with has 1.75". Without a recorded config only the names are compared.
 Status CheckRecordedMachine(const std::string& recorded_name,
                             const std::optional<MachineConfig>& recorded,
                             const MachineConfig& machine);
