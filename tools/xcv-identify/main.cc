@@ -108,7 +108,8 @@ int main(int argc, char** argv) {
                  "prediction-error report")
       ->capture_default_str()
       ->check(xcv::tools::kNonNegative);
-  app.add_option("--cutoff", o.cutoff, "low-pass cut-off [Hz] (zero-phase Butterworth, order 2)")
+  app.add_option("--cutoff", o.cutoff,
+                 "low-pass cut-off [Hz] (zero-phase Butterworth, order 2), in [0.01, --rate / 2)")
       ->capture_default_str()
       ->check(xcv::tools::kPositive);
   app.add_option("--rate", o.sample_rate, "resampling rate [Hz]")
@@ -128,7 +129,7 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(xcv::tools::kPositive);
   app.add_option("--max-condition", o.max_condition,
-                 "largest accepted condition number of the scaled regressor")
+                 "largest accepted condition number of the scaled regressor, > 1")
       ->capture_default_str()
       ->check(xcv::tools::kFinite);
   app.add_option("--max-saturated", o.max_saturated_fraction,
@@ -173,7 +174,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   replay
       ->add_option("--bandwidth", bandwidth,
-                   "observer bandwidth K0 / 2 pi [Hz], the same for every joint")
+                   "observer bandwidth K0 / 2 pi [Hz], the same for every joint; with tustin at "
+                   "most 1 / (2 pi --max-dt)")
       ->capture_default_str()
       ->check(xcv::tools::ObserverBandwidth(false));
   std::string discretisation = xcv::ObserverDiscretisationName(ro.observer.discretisation);

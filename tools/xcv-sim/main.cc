@@ -58,17 +58,17 @@ int main(int argc, char** argv) {
   dataset->add_option("-o,--out", out_dir, "output directory")
       ->capture_default_str()
       ->check(xcv::tools::kOutputPath);
-  dataset->add_option("--sessions", spec.sessions, "operators (sessions)")
+  dataset->add_option("--sessions", spec.sessions, "operators (sessions), 1 to 99")
       ->capture_default_str()
       ->check(xcv::tools::kInteger);
-  dataset->add_option("--rounds", spec.rounds, "consecutive rounds per terrain")
+  dataset->add_option("--rounds", spec.rounds, "consecutive rounds per terrain, 1 to 9")
       ->capture_default_str()
       ->check(xcv::tools::kInteger);
   dataset->add_option("--soil", spec.soil, "sand, loam or clay")->capture_default_str();
-  dataset->add_option("--excitation-cycles", spec.excitation_cycles, "free-motion cycles")
+  dataset->add_option("--excitation-cycles", spec.excitation_cycles, "free-motion cycles, 1 to 99")
       ->capture_default_str()
       ->check(xcv::tools::kInteger);
-  dataset->add_option("--excitation-duration", spec.excitation_duration, "[s] each")
+  dataset->add_option("--excitation-duration", spec.excitation_duration, "[s] each, in (6, 3600]")
       ->capture_default_str()
       ->check(xcv::tools::kFinite);
   dataset->add_option("--seed", spec.seed, "master seed")
@@ -87,7 +87,7 @@ int main(int argc, char** argv) {
   dig->add_option("--pit", pit, "pit depth [m]")
       ->capture_default_str()
       ->check(xcv::tools::InRange(0.0, 5.0));
-  dig->add_option("--rounds", spec.rounds, "consecutive rounds")
+  dig->add_option("--rounds", spec.rounds, "consecutive rounds, 1 to 9")
       ->capture_default_str()
       ->check(xcv::tools::kInteger);
   dig->add_option("--soil", spec.soil, "sand, loam or clay")->capture_default_str();
@@ -97,9 +97,12 @@ int main(int argc, char** argv) {
   dig->add_option("--seed", spec.seed, "master seed")
       ->capture_default_str()
       ->check(xcv::tools::kSeed);
-  dig->add_option("--rock", rocks, "buried rock X,Y,RADIUS in frame O [m] (repeatable)")
+  dig->add_option(
+         "--rock", rocks,
+         "buried rock X,Y,RADIUS in frame O [m], |X|, |Y| <= 50, RADIUS in (0, 1] (repeatable)")
       ->take_all();
-  dig->add_option("--pipe", pipes, "buried pipe across the trench X,Y,RADIUS [m] (repeatable)")
+  dig->add_option("--pipe", pipes,
+                  "buried pipe across the trench X,Y,RADIUS [m], bounds as --rock (repeatable)")
       ->take_all();
   dig->add_option("-o,--out", dig_out, "log file")
       ->capture_default_str()
@@ -107,10 +110,10 @@ int main(int argc, char** argv) {
 
   std::string exc_out = "out/excitation.h5";
   CLI::App* exc = app.add_subcommand("excitation", "Free-motion excitation cycles.");
-  exc->add_option("--cycles", spec.excitation_cycles, "cycles")
+  exc->add_option("--cycles", spec.excitation_cycles, "cycles, 1 to 99")
       ->capture_default_str()
       ->check(xcv::tools::kInteger);
-  exc->add_option("--duration", spec.excitation_duration, "[s] each")
+  exc->add_option("--duration", spec.excitation_duration, "[s] each, in (6, 3600]")
       ->capture_default_str()
       ->check(xcv::tools::kFinite);
   exc->add_option("--seed", spec.seed, "master seed")

@@ -92,45 +92,51 @@ int main(int argc, char** argv) {
   app.add_option("--goal-margin", o.goal_margin, "[m]")
       ->capture_default_str()
       ->check(xcv::tools::InRange(0.0, 10.0));
-  app.add_option("--rest-start", o.rest_start_time,
-                 "blend each demo's first seconds to start at rest like the DMP [s]; 0: off")
+  app.add_option(
+         "--rest-start", o.rest_start_time,
+         "blend each demo's first seconds to start at rest like the DMP [s], below tau / 2; 0: off")
       ->capture_default_str()
       ->check(xcv::tools::kFinite);
-  app.add_option("--cutoff", o.cutoff, "low-pass cut-off of the angles [Hz]")
+  app.add_option("--cutoff", o.cutoff,
+                 "low-pass cut-off of the angles [Hz], in [0.01, half the 100 Hz grid)")
       ->capture_default_str()
       ->check(xcv::tools::kPositive);
   app.add_option("--entry-height", o.entry_height,
                  "the dig starts when the tooth is this far above the scanned surface [m]")
       ->capture_default_str()
       ->check(xcv::tools::InRange(-1.0, 1.0));
-  app.add_option("--tau", o.dmp.tau, "duration of the normalised dig [s]")
+  app.add_option("--tau", o.dmp.tau,
+                 "duration of the normalised dig [s], >= 1 and at most 2000 steps of dmp.dt")
       ->capture_default_str()
       ->check(xcv::tools::kFinite);
-  app.add_option("--c1", o.dmp.c1,
-                 "coupling gain of the modulation at the velocity level, eq. (11) [m per unit "
-                 "C]; default the paper's (see docs/evaluation.md for what it does here)")
+  app.add_option(
+         "--c1", o.dmp.c1,
+         "coupling gain of the modulation at the velocity level, eq. (11) [m per unit "
+         "C], in [0, 1000]; default the paper's (see docs/evaluation.md for what it does here)")
       ->capture_default_str()
       ->check(xcv::tools::kFinite);
-  app.add_option("--c2", o.dmp.c2, "coupling gain at the acceleration level, eq. (10)")
+  app.add_option("--c2", o.dmp.c2,
+                 "coupling gain at the acceleration level, eq. (10), in [0, 1000]")
       ->capture_default_str()
       ->check(xcv::tools::kFinite);
   app.add_option("--bucket-knots", o.bucket_knots,
                  "knots of the experts' bucket schedule the planner follows (0: none, the "
-                 "planner uses the Sec. III-C rule; docs/bucket_angle.md)")
+                 "planner uses the Sec. III-C rule; docs/bucket_angle.md), 0 or 2 to 64")
       ->capture_default_str()
       ->check(xcv::tools::kInteger);
-  app.add_option("--min-cut-area", o.min_cut_area,
-                 "the model's planner.min_cut_area [m^2]: the planner deepens a plan that cuts "
-                 "less of the scanned ground; < 0: the experts' median cut, 0: off")
+  app.add_option(
+         "--min-cut-area", o.min_cut_area,
+         "the model's planner.min_cut_area [m^2]: the planner deepens a plan that cuts "
+         "less of the scanned ground; < 0: the experts' median cut, 0: off, else in [0.1, 10]")
       ->capture_default_str()
       ->check(xcv::tools::kFinite);
-  app.add_option("--epochs", o.trainer.max_epochs, "maximum epochs")
+  app.add_option("--epochs", o.trainer.max_epochs, "maximum epochs, >= 1")
       ->capture_default_str()
       ->check(xcv::tools::kInteger);
-  app.add_option("--patience", o.trainer.patience, "early-stopping patience [epochs]")
+  app.add_option("--patience", o.trainer.patience, "early-stopping patience [epochs], >= 0")
       ->capture_default_str()
       ->check(xcv::tools::kInteger);
-  app.add_option("--batch", o.trainer.batch_size, "mini-batch size")
+  app.add_option("--batch", o.trainer.batch_size, "mini-batch size, 1 to 1048576")
       ->capture_default_str()
       ->check(xcv::tools::kInteger);
   app.add_option("--lr", o.trainer.adam.learning_rate, "Adam learning rate")
