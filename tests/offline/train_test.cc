@@ -655,6 +655,27 @@ TEST(TrainBadInput, HoldoutAndValidationMustNameUsableCycles) {
   EXPECT_EQ(out.demos[2].role, DemoRole::kValidation);
 }
 
+// A goal box out of the front's reach (40-60 m) trained a model whose plans ended there, and
+// xcv-model check passed it; the goal must be reachable at some bucket angle (Kinematics).
+TEST(TrainBadInput, AGoalOutOfReachIsRefused) {
+  TrainOptions o;
+  o.trainer.max_epochs = 5;
+  o.goal_bounds = {40.0, 60.0, 40.0, 60.0};
+  TrainOutcome out;
+  const Status st =
+      TrainTrajectoryModel({std::string(kLogs) + "/dig_flat_s1.h5"}, Machine(), o, {}, &out);
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << st.ToString();
+  for (const char* part : {"common goal (",
+                           " m: the front reaches it at no bucket angle within "
+                           "its joint limits (goal box x [40, 60], y [40, 60] m)"}) {
+    EXPECT_NE(st.message().find(part), std::string::npos) << st.message();
+  }
+  // The goal box of the experts' end points (the default) is reached.
+  o.goal_bounds = CommonGoalBounds{};
+  EXPECT_TRUE(
+      TrainTrajectoryModel({std::string(kLogs) + "/dig_flat_s1.h5"}, Machine(), o, {}, &out).ok());
+}
+
 TEST(TrainBadInput, WrongFilesAndMachinesAreNamed) {
   const fs::path dir = TempDir("wrong");
   const std::string json = (dir / "not_a_log.h5").string();

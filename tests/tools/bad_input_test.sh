@@ -82,6 +82,8 @@ case $group in
       --model model.json --expert-terrains logs -o new/r.json --traces logs/dig_flat_s1.h5 "${run[@]}"
     expect 1 'wrong/dig_flat_s1.h5: cycle slope20_s1_r1: terrain "slope20", not the case'"'"'s "flat"' \
       xcv-eval --model model.json --expert-terrains wrong -o new/r.json "${run[@]}"
+    expect 1 "--expert-terrains: not_found: nosuch: no such file or directory" xcv-eval \
+      --model model.json --expert-terrains nosuch -o new/r.json "${run[@]}"  # an input: 1
     # Each message starts with the option and the value: "--c1: -60: dmp.c1: must be in [0, 1000]",
     # "--c1: nan is not a finite number".
     for bad in "--c1 -60" "--c1 nan" "--c1 inf" "--c2 nan" "--c2 -1" "--force-lead nan" \

@@ -124,8 +124,7 @@ int main(int argc, char** argv) {
   app.add_option("--expert-terrains", options.expert_terrains,
                  "directory of the data set's dig logs (e.g. data/logs): each round of a "
                  "training terrain starts from the terrain its expert had that round (session "
-                 "1), so planner and expert dig the same ground")
-      ->check(CLI::ExistingDirectory);
+                 "1), so planner and expert dig the same ground");  // a missing one: exit 1
   for (Override& o : overrides) {
     o.option = app.add_option(o.flag, o.value,
                               std::string("override the model's ") + o.field + ": " + o.help)

@@ -609,6 +609,21 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
       SolveCommonGoal(starts, out.goal_bounds, &out.goal).WithContext("common goal (eq. 9)"));
   say(Format("common goal (%.3f, %.3f) m, radius %.3f m, objective %.4f m", out.goal.goal.x(),
              out.goal.goal.y(), out.goal.radius, out.goal.objective));
+  // Every dig ends at the goal: the front must reach it (a --goal-box of 40-60 m trained a model
+  // whose plans ended out of reach, and xcv-model check passed it). Any bucket angle, 5 deg steps.
+  bool reachable = false;
+  for (int k = 0; k < 72 && !reachable; ++k) {
+    Vec3 theta;
+    reachable = kin.Inverse(Vec3(out.goal.goal.x(), out.goal.goal.y(), k * kPi / 36.0), &theta) ==
+                IkStatus::kOk;
+  }
+  if (!reachable) {
+    return Invalid(
+        Format("common goal (%.3f, %.3f) m: the front reaches it at no bucket angle "
+               "within its joint limits (goal box x [%g, %g], y [%g, %g] m)",
+               out.goal.goal.x(), out.goal.goal.y(), out.goal_bounds.x_lo, out.goal_bounds.x_hi,
+               out.goal_bounds.y_lo, out.goal_bounds.y_hi));
+  }
 
   // Warping and shaping targets for every demo (held-out ones too, for inspection).
   for (std::size_t i = 0; i < out.demos.size(); ++i) {
