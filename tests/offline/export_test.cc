@@ -438,6 +438,9 @@ TEST_F(ExportTest, MachineDifferenceNamesTheField) {
   EXPECT_EQ(MachineDifference(machine_, "a", other, "b"),
             "bucket_linkage.branch: 1.0 in a, -1.0 in b");
   other = machine_;
+  other.bucket.length = 1.95;  // read as written (it said 1.8500000000000001)
+  EXPECT_EQ(MachineDifference(machine_, "a", other, "b"), "bucket.length: 1.85 in a, 1.95 in b");
+  other = machine_;
   other.sources["boom.length"] = "changed";
   EXPECT_NE(MachineDifference(machine_, "a", other, "b").find("sources"), std::string::npos);
 }

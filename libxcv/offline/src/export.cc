@@ -406,7 +406,9 @@ std::string MachineDifference(const MachineConfig& a, const std::string& a_name,
     return "name: \"" + a.name + "\" in " + a_name + ", \"" + b.name + "\" in " + b_name;
   }
   if (MachineNumberDifference d; FirstMachineNumberDifference(a, b, true, 0.0, &d)) {
-    return d.field + ": " + Num(d.a) + " in " + a_name + ", " + Num(d.b) + " in " + b_name;
+    // Shortest round trip ("1.85", not the header literals' "1.8500000000000001").
+    return d.field + ": " + Json(d.a).dump() + " in " + a_name + ", " + Json(d.b).dump() + " in " +
+           b_name;
   }
   return "sources: the field sources differ between " + a_name + " and " + b_name;
 }

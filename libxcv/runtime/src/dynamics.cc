@@ -147,15 +147,15 @@ Status CheckDynamicsParams(const DynamicsParams& params, const MachineConfig& co
   if (!params.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, why);
   if (std::abs(params.boom_length - config.boom_length) > 1e-9) {
     return Status::Error(StatusCode::kInvalidArgument,
-                         "boom_length: parameters folded with " + Num(params.boom_length) +
-                             " m, machine \"" + config.name + "\" has " + Num(config.boom_length) +
-                             " m");
+                         "boom_length: parameters folded with " + Json(params.boom_length).dump() +
+                             " m, machine \"" + config.name + "\" has " +
+                             Json(config.boom_length).dump() + " m");
   }
   if (std::abs(params.arm_length - config.arm_length) > 1e-9) {
     return Status::Error(StatusCode::kInvalidArgument,
-                         "arm_length: parameters folded with " + Num(params.arm_length) +
-                             " m, machine \"" + config.name + "\" has " + Num(config.arm_length) +
-                             " m");
+                         "arm_length: parameters folded with " + Json(params.arm_length).dump() +
+                             " m, machine \"" + config.name + "\" has " +
+                             Json(config.arm_length).dump() + " m");
   }
   return Status::Ok();
 }
