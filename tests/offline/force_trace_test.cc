@@ -829,8 +829,10 @@ TEST(ForceTraceFile, ReadErrorsNameFileCycleAndField) {
   ExpectContains(ReadForceTraces(attr, &out), {attr, "cycle " + id, "terrain", "missing"});
 
   ExpectContains(ReadForceTraces(TempDir() + "/nope.h5", &out), {"nope.h5"});
-  ExpectContains(ReadForceTraces(ShippedLog("dig_flat_s1.h5"), &out),
-                 {"dig_flat_s1.h5", "format", "missing attribute"});
+  // A dig log given as the traces: named as not a force-trace file (was not_found).
+  const Status log_as_traces = ReadForceTraces(ShippedLog("dig_flat_s1.h5"), &out);
+  ExpectContains(log_as_traces, {"dig_flat_s1.h5", "format: missing: not an xcv-force-trace file"});
+  EXPECT_EQ(log_as_traces.code(), StatusCode::kUnsupported);
   ASSERT_EQ(out.size(), 1u);  // unchanged by every failure
   EXPECT_EQ(out[0].cycle_id, "sentinel");
 }

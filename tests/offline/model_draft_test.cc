@@ -42,6 +42,23 @@ TEST_F(ModelDraftTest, ShippedDraftBuilds) {
   EXPECT_TRUE(st.ok()) << st.ToString();
 }
 
+// The format is checked first: a machine config given as the draft was refused for its first
+// field ("arm: unknown field"), a draft of another format names both formats.
+TEST_F(ModelDraftTest, AnotherFileIsNamedByItsFormat) {
+  std::string text;
+  ASSERT_TRUE(ReadTextFile(std::string(XCV_SOURCE_DIR) + "/data/machine_dx380lc.json", &text).ok());
+  Model m;
+  Status st = ModelFromDraft(text, "machine.json", machine_, &m);
+  EXPECT_EQ(st.code(), StatusCode::kUnsupported);
+  EXPECT_EQ(st.message(), "machine.json: format: missing: not an xcv-model-draft file");
+  Json d = draft_;
+  d["format"] = "xcv-model";
+  d["unknown"] = 1;
+  st = Build(d);
+  EXPECT_EQ(st.code(), StatusCode::kUnsupported);
+  EXPECT_EQ(st.message(), "draft.json: format: \"xcv-model\" is not xcv-model-draft");
+}
+
 // dmp.steps is optional; present, it must be tau / dt whatever its sign.
 TEST_F(ModelDraftTest, StepsMustEqualTheNominalSteps) {
   ASSERT_EQ(draft_["dmp"]["steps"], 800);

@@ -310,6 +310,11 @@ TEST_F(ModelFileTest, WrongFormatOrVersion) {
   j = AsJson(text_);
   j.erase("version");
   ExpectRejected(DumpJson(j), StatusCode::kNotFound, "version: missing");
+  // Another file without a format (a machine config given as the model): named as not a model
+  // file (was not_found: "format: missing").
+  j = AsJson(text_);
+  j.erase("format");
+  ExpectRejected(DumpJson(j), StatusCode::kUnsupported, "format: missing: not an xcv-model file");
 }
 
 TEST_F(ModelFileTest, ChangedByteFailsTheDigest) {

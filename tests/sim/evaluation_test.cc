@@ -143,7 +143,10 @@ TEST(EvaluationTest, ModelOverridesFollowTheModelFilesRules) {
       {{"--min-cut-area", "planner.min_cut_area", -1.0},
        "--min-cut-area: -1: planner.min_cut_area: must be 0 (off) or in [0.1, 10] m^2"},
       {{"--bucket-rate", "planner.max_bucket_rate", -1.0},
-       "--bucket-rate: -1: planner.max_bucket_rate: must be finite and >= 0"},
+       "--bucket-rate: -1: planner.max_bucket_rate: must be in [0, 10] rad/s (0: no limit)"},
+      // 1e300 was taken: no limit, where 0 says so.
+      {{"--bucket-rate", "planner.max_bucket_rate", 1e300},
+       "--bucket-rate: 1e+300: planner.max_bucket_rate: must be in [0, 10] rad/s (0: no limit)"},
       {{"--x", "planner.modulation", 1.0},
        "--x: planner.modulation is not a model number that can be overridden"},
       {{"--x", "dmp.alpha_y", 1.0},
@@ -168,7 +171,8 @@ TEST(EvaluationTest, ModelOverridesFollowTheModelFilesRules) {
   Model m = model;
   Status st = ApplyModelOverrides({{"--modulation-onset", "planner.modulation_onset", 0.5}}, &m);
   EXPECT_EQ(st.message(),
-            "--modulation-onset 0.5: planner.recovery_band: must be in [0, modulation_onset]");
+            "--modulation-onset 0.5: planner.recovery_band: must be in [0, modulation_onset = "
+            "0.5]");
   st = ApplyModelOverrides({{"--modulation-onset", "planner.modulation_onset", 0.5},
                             {"--recovery-band", "planner.recovery_band", 0.4},
                             {"--c1", "dmp.c1", 0.0},

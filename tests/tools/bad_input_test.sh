@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # bad_input_test.sh <tools dir> <xcv source dir> <group>: the command-line tools on bad input.
 # Every case must exit with the expected code (2 for a bad command line or option value, whoever
-# refuses it; 1 for an error of the run, files included; 0 for --help), print the expected
+# refuses it; 1 for an error of the run, files included; 0 for --help; 3 for a shadow run in
+# which no cycle began), print the expected
 # message, which names the option, and leave every input as it was, no
 # file written and no directory left. The library functions behind the checks are tested in tests/offline and
 # tests/sim; this is the tools' wiring. Groups: eval rollout model identify train export sim.
@@ -94,6 +95,8 @@ case $group in
       expect 2 "$option: $value" xcv-eval --model model.json -o new/r.json \
         "$option" "$value" "${run[@]}"
     done
+    expect 2 "--bucket-rate: 1e+300: planner.max_bucket_rate: must be in [0, 10] rad/s" xcv-eval \
+      --model model.json -o new/r.json --bucket-rate 1e300 "${run[@]}"
     for bad in 0.015 -0.01 0.21 nan x; do
       expect 2 "--command-delay: " xcv-eval --model model.json -o new/r.json \
         --command-delay "$bad" "${run[@]}"
@@ -197,6 +200,8 @@ case $group in
       -o new/r.json --entry-height 2
     expect 2 "--rate-filter: -1 is not in [0, 50]" xcv-model shadow model.json logs \
       -o new/r.json --rate-filter -1
+    # No cycle begins (the tooth is never 1 m below the scan): nothing shadowed, exit 3 (was 0).
+    expect 3 "no dig cycle began" xcv-model shadow model.json logs -o '' --entry-height -1 -q
     ;;
   identify)
     id=(--logs logs/excitation.h5 --machine machine.json -q)
@@ -227,8 +232,12 @@ case $group in
       --created 2026-13-01T00:00:00Z
     expect 2 "--rate: 1e9 is not in [1, 1000]" xcv-identify "${id[@]}" -o new/d.json \
       --report '' --rate 1e9
-    expect 2 "xcv-identify: error: --max-condition: must be > 1" xcv-identify "${id[@]}" \
-      -o new/d.json --report '' --max-condition 0
+    expect 2 "xcv-identify: error: --max-condition: must be in (1, 1e8]" xcv-identify \
+      "${id[@]}" -o new/d.json --report '' --max-condition 0
+    expect 2 "xcv-identify: error: --max-condition: must be in (1, 1e8]" xcv-identify \
+      "${id[@]}" -o new/d.json --report '' --max-condition 1e300
+    expect 2 "xcv-identify: error: --loss-scale: must be in (0, 1000]" xcv-identify \
+      "${id[@]}" -o new/d.json --report '' --loss-scale 1e300
     expect 2 "--max-saturated: nan is not a finite number" xcv-identify "${id[@]}" \
       -o new/d.json --report '' --max-saturated nan
     expect 2 "--trim: 1e300 is not in [0, 3600]" xcv-identify "${id[@]}" -o new/d.json \

@@ -59,7 +59,7 @@ int main(int argc, char** argv) {
        "duration of the dig [s]: the model's path, slower or faster than the experts' pace that "
        "the model holds"},
       {"--bucket-rate", "planner.max_bucket_rate",
-       "largest commanded bucket-angle rate [rad/s] (0: unlimited)"},
+       "largest commanded bucket-angle rate [rad/s], in [0, 10] (0: unlimited)"},
       {"--force-lead", "planner.force_lead",
        "the modulation acts on F_xcv + lead * its rising rate [s] (0: the paper's F_xcv; "
        "xcv/force_lead.h)"},

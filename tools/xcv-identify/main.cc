@@ -122,14 +122,15 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::IsMember({"huber", "cauchy", "none"}));
   app.add_option("--loss-scale", o.loss_scale,
-                 "robust-loss scale in units of the robust sigma of the least-squares residuals")
+                 "robust-loss scale in units of the robust sigma of the least-squares residuals, "
+                 "in (0, 1000]")
       ->capture_default_str()
       ->check(xcv::tools::kPositive);
   app.add_option("--max-iterations", o.max_iterations, "Ceres iterations")
       ->capture_default_str()
       ->check(xcv::tools::kPositive);
   app.add_option("--max-condition", o.max_condition,
-                 "largest accepted condition number of the scaled regressor, > 1")
+                 "largest accepted condition number of the scaled regressor, in (1, 1e8]")
       ->capture_default_str()
       ->check(xcv::tools::kFinite);
   app.add_option("--max-saturated", o.max_saturated_fraction,

@@ -118,7 +118,8 @@ int main(int argc, char** argv) {
       "with its reason and the sample's values), the observer's force against F_th and the\n"
       "step time on this computer. The planner is not in control: its modulated targets leave\n"
       "the expert's path (docs/shadow_mode.md). Faults are findings, not errors: exit 0 if every "
-      "cycle ran.");
+      "cycle ran and at least one began, 3 if none began (the report says why for each: nothing\n"
+      "was shadowed), 1 on errors, 2 on a bad command line.");
   shadow->add_option("model", shadow_req.model_path, "model file")->required();
   shadow->add_option("logs", shadow_req.logs, "dig log files (xcv-log v1) or directories of logs")
       ->required();
@@ -165,6 +166,12 @@ int main(int argc, char** argv) {
         "digging at the log's end\n",
         result.cycles.size(), result.begun, result.done, result.faults, result.retreats,
         result.unfinished);
+    if (result.begun == 0) {  // a report of skips only: not a shadow run (exit 0 before)
+      std::fprintf(stderr,
+                   "xcv-model shadow: no dig cycle began (the reasons above and in the report): "
+                   "nothing was shadowed\n");
+      return 3;
+    }
     return 0;
   }
 

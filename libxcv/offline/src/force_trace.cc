@@ -549,8 +549,14 @@ Status ReadForceTraces(const std::string& path, std::vector<ForceTrace>* out,
   h5::H5Handle file;
   XCV_RETURN_IF_ERROR(h5::OpenFileForReading(path, &file));
   const hid_t f = file.get();
-  std::string format;
-  XCV_RETURN_IF_ERROR(ReqString(f, "", "format", &format).WithContext(path));
+  std::optional<std::string> found;
+  XCV_RETURN_IF_ERROR(
+      h5::ReadStringAttribute(f, "format", "format", false, &found).WithContext(path));
+  if (!found) {  // a dig log given as the traces said "not_found: format: missing attribute"
+    return Status::Error(StatusCode::kUnsupported,
+                         path + ": format: missing: not an " + kForceTraceFormat + " file");
+  }
+  const std::string& format = *found;
   if (format != kForceTraceFormat) {
     return Status::Error(StatusCode::kUnsupported,
                          path + ": format: '" + format + "' is not '" + kForceTraceFormat + "'");

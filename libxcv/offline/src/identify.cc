@@ -280,8 +280,16 @@ bool IdentifyOptions::IsValid(std::string* why) const {
       max_saturated_fraction > 1.0) {
     return fail("max_saturated_fraction: must be in [0, 1]");
   }
-  if (!Finite(max_condition) || max_condition <= 1.0) return fail("max_condition: must be > 1");
-  if (!Finite(loss_scale) || loss_scale <= 0.0) return fail("loss_scale: must be > 0");
+  if (!Finite(max_condition) || max_condition <= 1.0 || max_condition > kMaxConditionBound) {
+    return fail(
+        "max_condition: must be in (1, 1e8] (the refinement's normal equations square "
+        "it: beyond 1e8 they keep no digit)");
+  }
+  if (!Finite(loss_scale) || loss_scale <= 0.0 || loss_scale > kMaxLossScale) {
+    return fail(
+        "loss_scale: must be in (0, 1000] robust sigmas (beyond, the loss is least "
+        "squares: --loss none)");
+  }
   if (max_iterations < 1) return fail("max_iterations: must be >= 1");
   if (!Finite(coulomb_velocity) || coulomb_velocity < 0.0) {
     return fail("coulomb_velocity: must be >= 0");

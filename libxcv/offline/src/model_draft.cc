@@ -35,16 +35,13 @@ Status ModelFromDraft(const std::string& draft_text, const std::string& source,
   Json draft;
   XCV_RETURN_IF_ERROR(ParseJson(draft_text, source, &draft));
   Status st = [&]() -> Status {
+    // The format first: a machine config given as the draft failed on "arm: unknown field".
+    XCV_RETURN_IF_ERROR(CheckFormat(draft, "xcv-model-draft"));
     XCV_RETURN_IF_ERROR(CheckKnownKeys(
         draft, "",
         {"format", "description", "dmp", "goal", "task_range", "start_model", "force_threshold",
          "mlp", "planner", "dig_task", "fit_report", "generator"}));
-    std::string format, description;
-    XCV_RETURN_IF_ERROR(GetString(draft, "", "format", &format));
-    if (format != "xcv-model-draft") {
-      return Status::Error(StatusCode::kUnsupported,
-                           "format: \"" + format + "\" is not xcv-model-draft");
-    }
+    std::string description;
     XCV_RETURN_IF_ERROR(GetString(draft, "", "description", &description));
     const Json* dmp_in = nullptr;
     XCV_RETURN_IF_ERROR(GetObject(draft, "", "dmp", &dmp_in));

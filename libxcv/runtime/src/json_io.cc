@@ -410,12 +410,22 @@ Status GetVec3(const Json& obj, const std::string& path, const char* key, Vec3* 
   return GetNumbers(obj, path, key, 3, out->data());
 }
 
-Status CheckFormatVersion(const Json& root, const char* format, long long version) {
+Status CheckFormat(const Json& root, const char* format) {
+  if (!root.is_object()) return Status::Error(StatusCode::kParseError, "expected an object");
+  if (!root.contains("format")) {
+    return Status::Error(StatusCode::kUnsupported,
+                         std::string("format: missing: not an ") + format + " file");
+  }
   std::string found;
   XCV_RETURN_IF_ERROR(GetString(root, "", "format", &found));
   if (found != format) {
     return Status::Error(StatusCode::kUnsupported, "format: \"" + found + "\" is not " + format);
   }
+  return Status::Ok();
+}
+
+Status CheckFormatVersion(const Json& root, const char* format, long long version) {
+  XCV_RETURN_IF_ERROR(CheckFormat(root, format));
   long long v = 0;
   XCV_RETURN_IF_ERROR(GetInt(root, "", "version", &v));
   if (v != version) {

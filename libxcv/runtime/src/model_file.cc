@@ -456,8 +456,7 @@ Status ParseModel(const std::string& text, const std::string& source, Model* out
                                std::to_string(kModelVersion) +
                                ": re-export the model with xcv-export");
     }
-    XCV_RETURN_IF_ERROR(GetString(file, "", "format", &format));
-    if (format != kModelFormat) return CheckFormatVersion(file, kModelFormat, kModelVersion);
+    XCV_RETURN_IF_ERROR(CheckFormat(file, kModelFormat));
     XCV_RETURN_IF_ERROR(GetInt(file, "", "version", &version));
     if (version < kOldestModelVersion || version > kModelVersion) {
       return Status::Error(

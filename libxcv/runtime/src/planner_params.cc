@@ -5,7 +5,7 @@
 namespace xcv {
 
 bool PlannerParams::IsValid(std::string* why) const {
-  auto fail = [why](const char* msg) {
+  auto fail = [why](const std::string& msg) {
     if (why != nullptr) *why = msg;
     return false;
   };
@@ -15,8 +15,9 @@ bool PlannerParams::IsValid(std::string* why) const {
   if (!std::isfinite(max_sensor_age) || !(max_sensor_age > 0.0) || max_sensor_age > 1.0) {
     return fail("max_sensor_age: must be in (0, 1] s");
   }
-  if (!std::isfinite(max_bucket_rate) || max_bucket_rate < 0.0) {
-    return fail("max_bucket_rate: must be finite and >= 0");
+  if (!std::isfinite(max_bucket_rate) || max_bucket_rate < 0.0 ||
+      max_bucket_rate > kMaxBucketRate) {
+    return fail("max_bucket_rate: must be in [0, 10] rad/s (0: no limit)");
   }
   if (!std::isfinite(force_lead) || force_lead < 0.0 || force_lead > 1.0) {
     return fail("force_lead: must be in [0, 1] s");
@@ -36,7 +37,8 @@ bool PlannerParams::IsValid(std::string* why) const {
   }
   if (!std::isfinite(recovery_band) || recovery_band < 0.0 ||
       recovery_band > modulation_onset) {
-    return fail("recovery_band: must be in [0, modulation_onset]");
+    return fail(
+        "recovery_band: must be in [0, modulation_onset = " + Json(modulation_onset).dump() + "]");
   }
   if (!std::isfinite(min_cut_area) || min_cut_area < 0.0 || min_cut_area > 10.0 ||
       (min_cut_area > 0.0 && min_cut_area < 0.1)) {

@@ -92,8 +92,13 @@ Status GetVec3(const Json& obj, const std::string& path, const char* key, Vec3* 
 /// Reads `value` (not a member) as an array of exactly `n` finite numbers; `path` names it.
 Status ReadNumbers(const Json& value, const std::string& path, std::size_t n, double* out);
 
-/// Checks the root members "format" (== `format`) and "version" (== `version`) of a versioned
-/// file; kUnsupported names the value found and the one this build reads.
+/// Checks the root member "format" == `format`; kUnsupported names the value found, or says
+/// the file is not a `format` file when it has none (another of the project's files, a
+/// machine config given as a model: "not_found: format: missing" before).
+Status CheckFormat(const Json& root, const char* format);
+
+/// CheckFormat, then the root member "version" == `version` (kUnsupported names the value
+/// found and the one this build reads).
 Status CheckFormatVersion(const Json& root, const char* format, long long version);
 
 /// Rejects members of `obj` that are not in `allowed` (catches misspelt fields).

@@ -41,8 +41,11 @@ struct PlannerParams {
   /// Largest change of the commanded bucket angle [rad/s]; 0: unlimited. At the turn from drag
   /// to lift the Sec. III-C angle follows the path heading, which turns at up to 200 deg/s; the
   /// bucket cylinder cannot follow and the lagging bucket ploughs into the soil
-  /// (docs/evaluation.md). >= 0.
+  /// (docs/evaluation.md). In [0, kMaxBucketRate].
   double max_bucket_rate = 0.7;
+  /// Largest max_bucket_rate [rad/s]: twice PlannerOptions::max_joint_rate, the rate above
+  /// which a measured joint faults the planner; a larger limit is no limit.
+  static constexpr double kMaxBucketRate = 10.0;
   /// Lead of the modulation's force [s] (xcv/force_lead.h): eq. (12) compares F_xcv + force_lead
   /// * max(0, dF_xcv/dt) with F_th, so the modulation acts while the force climbs; 0: the
   /// paper's F_xcv. The default is the calibration of docs/evaluation.md. In [0, 1].

@@ -57,6 +57,12 @@ const char* RobustLossName(RobustLoss loss) noexcept;
 bool ParseRobustLoss(const std::string& name, RobustLoss* out) noexcept;
 
 struct IdentifyOptions {
+  /// Largest max_condition accepted: the refinement solves normal equations (condition
+  /// squared), which beyond 1e8 keep no significant digit in double precision.
+  static constexpr double kMaxConditionBound = 1.0e8;
+  /// Largest loss_scale accepted [robust sigmas]: no residual is that far out, the loss is plain
+  /// least squares there (which is --loss none).
+  static constexpr double kMaxLossScale = 1.0e3;
   double sample_rate = 100.0;  ///< uniform resampling grid [Hz], <= kMaxResampleRate
   double cutoff = 2.0;         ///< low-pass cut-off [Hz], < sample_rate / 2
   double trim = 1.0;           ///< dropped at each end of a cycle after filtering [s]
@@ -78,9 +84,11 @@ struct IdentifyOptions {
   double max_saturated_fraction = 0.2;
   /// Largest accepted condition number of the column-scaled, joint-weighted regressor; above
   /// it the problem is rank deficient (the parameters of the weak directions are named).
+  /// At most kMaxConditionBound: the Ceres refinement's normal equations square it.
   double max_condition = 1.0e3;
   RobustLoss loss = RobustLoss::kHuber;
-  /// Robust-loss scale in units of the robust sigma (1.4826 MAD) of the weighted OLS residuals.
+  /// Robust-loss scale in units of the robust sigma (1.4826 MAD) of the weighted OLS residuals,
+  /// in (0, kMaxLossScale].
   double loss_scale = 1.345;
   int max_iterations = 100;        ///< Ceres iterations, >= 1
   double coulomb_velocity = 0.02;  ///< smoothing of sgn in the friction model [rad/s], >= 0
