@@ -790,7 +790,7 @@ Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::strin
       }
     }
     d.force_peak = f.empty() ? 0.0 : *std::max_element(f.begin(), f.end());
-    // Fewer than 10 samples in the dig, or no force at all (none of it above 0.7 x peak).
+    // Fewer than 10 samples in the dig, or no force at all (a peak of 0 or less).
     if (f.size() < 10 || !(d.force_peak > 0.0)) {
       if (fitted) add(&without_force, d.name);
       continue;

@@ -2,9 +2,10 @@
 // kinematics and cylinder lengths, with every point that the machine cannot reach reported.
 //
 // The bucket angle here comes from a fixed schedule (phi moves smoothly from phi_start to
-// phi_end over the plan). It stands in for the bucket-angle algorithm of Sec. III-C, which
-// needs the terrain and is planned with the online planner; until then this keeps the
-// rollout demo honest about reachability without pretending to choose phi from the soil.
+// phi_end over the plan), for the offline rollout (xcv-rollout): the bucket angle of Sec.
+// III-C needs the terrain and the travelled path and is chosen online by the planner
+// (xcv/bucket_angle.h, xcv/planner.h); this keeps the rollout honest about reachability
+// without pretending to choose phi from the soil.
 #pragma once
 
 #include <array>

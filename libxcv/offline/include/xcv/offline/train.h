@@ -27,7 +27,9 @@
 //  7. Shaping targets in each demo's start->goal frame (xcv/dmp.h): with local position y,
 //     velocity v and acceleration a of the warped demo (central differences on the normalised
 //     grid), f = tau^2 a - alpha_y (beta_y (g_l - y) - tau v), h = f / (D s), sample weight
-//     (D s)^2 (the loss is the f-space error, DESIGN.md section 4), s = exp(-alpha_s t / tau).
+//     (D s)^2, s = exp(-alpha_s t / tau). DESIGN.md section 4 calls the loss the f-space error;
+//     it is that error in the network's normalised outputs (mlp_trainer.h): output k weighs
+//     1 / output_std_k^2 more, about 3x more along the start->goal axis on the shipped data.
 //  8. The MLP (s, slope, depth) -> h trained with mlp_trainer.h; validation cycles for early
 //     stopping; held-out cycles take no part in any fit (goal, start model, network, range).
 //  9. Start-point model p0(T): least squares, affine in (1, slope, depth).
@@ -247,7 +249,7 @@ Status TrainingSetImage(const std::string& path, const TrainOutcome& outcome, st
 /// Sec. IV-A: the expert's force rises, holds a plateau while the operator eases off, and
 /// falls (a trapezoid). Per demo with a trace (matched by "<log file name>:<cycle id>"), over
 /// its dig phase [t_entry, t_swing]: the peak P of the observed force and the plateau level,
-/// the median of the samples above plateau_fraction * P. F_th(T) is then the least-squares
+/// the median of the samples at or above plateau_fraction * P. F_th(T) is then the least-squares
 /// affine fit of the plateaus of the train and validation demos in (1, slope, depth) (constant
 /// if fewer than 4 demos have a trace), with the floor at half the smallest plateau. Sets
 /// outcome->trajectory.force_threshold and the demos' force fields. Errors: no demo matches a
