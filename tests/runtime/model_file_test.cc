@@ -341,6 +341,27 @@ TEST_F(ModelFileTest, WrongShapes) {
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument, "payload.trajectory.goal.position");
 }
 
+// A common goal the front cannot reach (every plan ends there) is refused before the test
+// vectors (which a model written that way would carry consistently).
+TEST_F(ModelFileTest, CommonGoalOutOfReach) {
+  const Kinematics kin(model_.machine);
+  // Reached: the tooth of a pose in the middle of every joint range (forward kinematics).
+  const JointLimits& lim = model_.machine.joint_limits;
+  const Vec3 mid((lim.boom.min + lim.boom.max) / 2, (lim.arm.min + lim.arm.max) / 2,
+                 (lim.bucket.min + lim.bucket.max) / 2);
+  EXPECT_TRUE(kin.ReachesAtSomeBucketAngle(kin.Forward(kin.Absolute(mid)).head<2>()));
+  EXPECT_TRUE(kin.ReachesAtSomeBucketAngle(model_.trajectory.goal));
+  // Not reached: 72 m from the boom foot, six times the front's length.
+  const Vec2 far(40.0, 60.0);
+  ASSERT_GT(far.norm(), 5.0 * (model_.machine.boom_length + model_.machine.arm_length));
+  EXPECT_FALSE(kin.ReachesAtSomeBucketAngle(far));
+  Json j = AsJson(text_);
+  j["payload"]["trajectory"]["goal"]["position"] = {far.x(), far.y()};
+  ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                 "payload.trajectory.goal: (40, 60) m: payload.machine reaches it at no bucket "
+                 "angle within its joint limits");
+}
+
 TEST_F(ModelFileTest, NanWeight) {
   // JSON has no NaN: a writer that emits one produces null (nlohmann) or a bare NaN token.
   Json j = AsJson(text_);

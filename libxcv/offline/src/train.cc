@@ -610,14 +610,8 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   say(Format("common goal (%.3f, %.3f) m, radius %.3f m, objective %.4f m", out.goal.goal.x(),
              out.goal.goal.y(), out.goal.radius, out.goal.objective));
   // Every dig ends at the goal: the front must reach it (a --goal-box of 40-60 m trained a model
-  // whose plans ended out of reach, and xcv-model check passed it). Any bucket angle, 5 deg steps.
-  bool reachable = false;
-  for (int k = 0; k < 72 && !reachable; ++k) {
-    Vec3 theta;
-    reachable = kin.Inverse(Vec3(out.goal.goal.x(), out.goal.goal.y(), k * kPi / 36.0), &theta) ==
-                IkStatus::kOk;
-  }
-  if (!reachable) {
+  // whose plans ended out of reach; the model loader refuses such a model too).
+  if (!kin.ReachesAtSomeBucketAngle(out.goal.goal)) {
     return Invalid(
         Format("common goal (%.3f, %.3f) m: the front reaches it at no bucket angle "
                "within its joint limits (goal box x [%g, %g], y [%g, %g] m)",

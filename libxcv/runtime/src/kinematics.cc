@@ -135,6 +135,17 @@ FrontPoints Kinematics::Pivots(const Vec3& theta) const noexcept {
   return p;
 }
 
+bool Kinematics::ReachesAtSomeBucketAngle(const Vec2& tip) const noexcept {
+  const int n = static_cast<int>(std::lround(2.0 * kPi / kReachPhiStep));
+  for (int k = 0; k < n; ++k) {
+    Vec3 theta;
+    if (Inverse(Vec3(tip.x(), tip.y(), -kPi + k * kReachPhiStep), &theta) == IkStatus::kOk) {
+      return true;
+    }
+  }
+  return false;
+}
+
 IkStatus Kinematics::Inverse(const Vec3& q, Vec3* theta) const noexcept {
   if (!AllFinite(q)) return IkStatus::kNotFinite;
   const double l1 = config_.boom_length, l2 = config_.arm_length;

@@ -246,6 +246,14 @@ Status CheckTestVectors(const Model& m) {
 // (ParseMachineConfig), then the test vectors.
 Status CheckContents(const Model& m) {
   XCV_RETURN_IF_ERROR(ValidateTrajectoryModel(m.trajectory, "payload.trajectory"));
+  // Every dig ends at the common goal (a model with the goal out of reach passed every check,
+  // and each plan's end faulted target_unreachable).
+  if (!Kinematics(m.machine).ReachesAtSomeBucketAngle(m.trajectory.goal)) {
+    return Invalid("payload.trajectory.goal",
+                   "(" + Num(m.trajectory.goal.x()) + ", " + Num(m.trajectory.goal.y()) +
+                       ") m: payload.machine reaches it at no bucket angle within its joint "
+                       "limits");
+  }
   XCV_RETURN_IF_ERROR(CheckDynamicsParams(m.dynamics, m.machine).WithContext("payload.dynamics"));
   std::string why;
   if (!m.observer.IsValid(&why)) {

@@ -67,6 +67,12 @@ class Kinematics {
   /// commanded; nothing is clamped. On kUnreachable and kNotFinite `*theta` is not written.
   IkStatus Inverse(const Vec3& q, Vec3* theta) const noexcept;
 
+  /// True if the tooth reaches `tip` (frame O [m]) within the joint limits at some bucket angle,
+  /// tried every kReachPhiStep over the full turn (Inverse kOk at one of them). A plausibility
+  /// check for set-up (xcv-train's common goal, the model loader's), not for the 100 Hz path.
+  bool ReachesAtSomeBucketAngle(const Vec2& tip) const noexcept;
+  static constexpr double kReachPhiStep = kPi / 180.0;  ///< [rad]
+
   /// Analytic Jacobian dq/dtheta (3x3) of Forward at absolute angles `theta` [rad]; rows
   /// (px [m], py [m], phi [rad]), columns (th1, th2, th3) [rad].
   Mat3 Jacobian(const Vec3& theta) const noexcept;
