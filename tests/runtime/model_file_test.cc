@@ -921,6 +921,30 @@ TEST(ModelFile, ShippedExampleModelLoads) {
   EXPECT_EQ(AsJson(text)["version"], kModelVersion);  // regenerated with the v3 writer
 }
 
+// The shipped model was trained and identified on the shipped logs: its provenance digests are
+// those of `sha256sum` listings of data/logs (all logs for training, excitation.h5 for the
+// dynamics). Regenerated logs without a re-shipped model fail here (session 19 added an
+// attribute to every log and left the model naming the older files).
+TEST(ModelFile, ShippedModelNamesTheShippedLogs) {
+  const std::string logs = std::string(XCV_SOURCE_DIR) + "/data/logs/";
+  const auto listing = [&logs](std::initializer_list<const char*> names) {
+    std::string out;
+    for (const char* name : names) {
+      std::string bytes;
+      EXPECT_TRUE(ReadTextFile(logs + name, &bytes).ok()) << name;
+      out += Sha256Hex(bytes) + "  " + name + "\n";
+    }
+    return Sha256Hex(out);
+  };
+  Model m;
+  const Status st = ReadModel(std::string(XCV_SOURCE_DIR) + "/models/dx380lc.json", &m);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EXPECT_EQ(m.provenance.training_data_digest,
+            listing({"dig_flat_s1.h5", "dig_flat_s2.h5", "dig_slope20_s1.h5", "dig_slope20_s2.h5",
+                     "dig_slope28_s1.h5", "dig_slope28_s2.h5", "excitation.h5"}));
+  EXPECT_EQ(m.dynamics.provenance.data_digest, listing({"excitation.h5"}));
+}
+
 // A model that loads gives a planner whose outputs stay finite: Init, Begin on a synthetic scan
 // of flat ground with a 0.5 m pit (x = 3-11 m, z = +-1.5 m), 30 steps at the start pose.
 // Returns whether the dig began.
