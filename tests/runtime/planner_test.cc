@@ -652,6 +652,35 @@ TEST_F(PlannerTest, AnUnreachableRetreatHoldsTheMeasuredPose) {
   EXPECT_EQ(StepWith(k + 1, Vec3::Zero()).theta_target, held);
 }
 
+// Options changed through options() during a dig take effect at the next Begin, which checks
+// them: Step reads Begin's copy. Before, Step read them live: a NaN angle_margin set mid-dig
+// switched the angle check off, and a 50 m retreat_lift set mid-dig held the pose here instead
+// of retreating.
+TEST_F(PlannerTest, OptionsChangedDuringADigTakeEffectAtTheNextBegin) {
+  const double lift = planner_.options().retreat_lift;
+  ASSERT_EQ(Begin(1), PlannerState::kDigging);
+  planner_.options().retreat_lift = 50.0;  // unreachable: see AnUnreachableRetreatHolds...
+  planner_.options().angle_margin = std::nan("");
+  const double fth = planner_.output().f_threshold * kForceScale;
+  const Vec2 dir(0.0, 1.0);
+  int k = 1;
+  while (k < 300 &&
+         StepWith(k, 3.0 * fth * Vec3(dir.x(), dir.y(), 0.0)).state == PlannerState::kDigging) {
+    ++k;
+  }
+  ASSERT_EQ(planner_.state(), PlannerState::kRetreat);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kForceLimit);
+  const Vec2 tooth = planner_.kinematics()->Forward(pose_).head<2>();
+  EXPECT_LT((planner_.output().tip_target - (tooth + lift * dir)).norm(),
+            lift * std::sin(5.0 * kPi / 180.0))
+      << planner_.output().tip_target.transpose();
+  EXPECT_NE(planner_.output().bucket, BucketAngleStatus::kNoReachableAngle);
+  // The next Begin checks them: NaN refused.
+  planner_.Reset();
+  EXPECT_EQ(Begin(1), PlannerState::kFault);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kInvalidOptions);
+}
+
 // Options that would switch a check off (NaN compares false) or make no sense are refused by
 // Init, and by Begin once changed through options() after Init.
 TEST_F(PlannerTest, BadOptionsAreRefusedAtInitAndAtBegin) {

@@ -151,6 +151,7 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
   model_ = model;
   params_ = model.planner;
   options_.modulation = params_.modulation;
+  dig_options_ = options_;  // checked above; what Step reads until the first Begin
   kin_ = std::make_unique<Kinematics>(model_.machine);
   XCV_RETURN_IF_ERROR(
       MomentumObserver::Create(model_.machine, model_.dynamics, model_.observer, &observer_));
@@ -194,18 +195,20 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   if (out_.state == PlannerState::kDigging) {
     return Fail(PlannerState::kFault, PlannerReason::kAlreadyDigging);
   }
-  // options() may have changed since Init: Step relies on them.
+  // options() may have changed since Init: checked, then copied for this dig (Step reads the
+  // copy; a change during the dig takes effect at the next Begin).
   if (options_.Error() != nullptr || !options_.bucket.Valid()) {
     return Fail(PlannerState::kFault, PlannerReason::kInvalidOptions);
   }
-  modulation_ = modulation < 0 ? options_.modulation : modulation > 0;
+  dig_options_ = options_;
+  modulation_ = modulation < 0 ? dig_options_.modulation : modulation > 0;
   if (!std::isfinite(now.time) || !Finite(now.theta) || !Finite(now.theta_d)) {
     return Fail(PlannerState::kFault, PlannerReason::kNotFinite);
   }
   for (double p : now.pressure) {  // before the scan's extraction and the plan (milliseconds)
     if (!std::isfinite(p)) return Fail(PlannerState::kFault, PlannerReason::kNotFinite);
   }
-  if (now.theta_d.cwiseAbs().maxCoeff() > options_.max_joint_rate) {
+  if (now.theta_d.cwiseAbs().maxCoeff() > dig_options_.max_joint_rate) {
     return Fail(PlannerState::kFault, PlannerReason::kRateOutOfRange);
   }
   if (extractor_->Extract(scan, &task_) != TerrainFeatureStatus::kOk) {
@@ -238,7 +241,7 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   // surface (xcv-train's segmentation), neither in the air nor inside the ground.
   start_ = tm.start_model.Predict(task_.task);
   const double surface = profile_->Height(start_.x());  // NaN off the profile: kept
-  if (options_.start_on_surface && std::isfinite(surface)) start_.y() = surface;
+  if (dig_options_.start_on_surface && std::isfinite(surface)) start_.y() = surface;
   if (tm.Rollout(task_.task, start_, plan_.get()) != DmpStatus::kOk) {
     return Fail(PlannerState::kFault, PlannerReason::kPlanFailed);
   }
@@ -270,7 +273,7 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   }
   // First bucket angle: the schedule's at u = 0, or the rule's for the plan's early heading;
   // the start pose must be reachable.
-  scheduled_ = !tm.bucket_schedule.empty() && !options_.bucket_rule;
+  scheduled_ = !tm.bucket_schedule.empty() && !dig_options_.bucket_rule;
   steps_ = 0;
   const int hk = std::min(kHeadingStep, plan_->steps);
   // The previous angle: the rule unwraps its answer near it, the schedule starts its search
@@ -322,12 +325,12 @@ PlannerReason Planner::CheckInput(const PlannerInput& in) const noexcept {
   const JointLimits& lim = model_.machine.joint_limits;
   const JointRange ranges[3] = {lim.boom, lim.arm, lim.bucket};
   for (int j = 0; j < 3; ++j) {
-    if (rel(j) < ranges[j].min - options_.angle_margin ||
-        rel(j) > ranges[j].max + options_.angle_margin) {
+    if (rel(j) < ranges[j].min - dig_options_.angle_margin ||
+        rel(j) > ranges[j].max + dig_options_.angle_margin) {
       return PlannerReason::kAngleOutOfRange;
     }
   }
-  if (in.theta_d.cwiseAbs().maxCoeff() > options_.max_joint_rate) {
+  if (in.theta_d.cwiseAbs().maxCoeff() > dig_options_.max_joint_rate) {
     return PlannerReason::kRateOutOfRange;
   }
   return PlannerReason::kNone;
@@ -336,7 +339,7 @@ PlannerReason Planner::CheckInput(const PlannerInput& in) const noexcept {
 BucketAngleResult Planner::WantedPhi(const Vec2& tip, const Vec2& velocity,
                                      double last_phi) noexcept {
   if (!scheduled_) {
-    return BucketAngle(tip, velocity, last_phi, *profile_, triangle_, options_.bucket,
+    return BucketAngle(tip, velocity, last_phi, *profile_, triangle_, dig_options_.bucket,
                        kin_.get());
   }
   const double u = static_cast<double>(steps_) / model_.trajectory.dmp.NominalSteps();
@@ -393,7 +396,8 @@ Vec2 Planner::Deepened(const Vec2& p, int step) const noexcept {
   const double ramp = std::clamp((u - kDeepenStart) / (kDeepenFull - kDeepenStart), 0.0, 1.0);
   const double h = ground_->Height(p.x());
   if (!(h > p.y())) return p;  // above the ground or off the profile (NaN)
-  return Vec2(p.x(), p.y() - ramp * std::min(deepen_, options_.min_cut_depth_factor * (h - p.y())));
+  return Vec2(p.x(),
+              p.y() - ramp * std::min(deepen_, dig_options_.min_cut_depth_factor * (h - p.y())));
 }
 
 bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept {
@@ -457,7 +461,7 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
     const double dt = model_.trajectory.dmp.dt;
     const double gap = in.time - last_time_;
     plan_lead_ = std::max(plan_lead_ + dt - (1.0 + PlannerOptions::kPlanClockTolerance) * gap, -dt);
-    if (plan_lead_ > options_.max_plan_lead * dt) {
+    if (plan_lead_ > dig_options_.max_plan_lead * dt) {
       Fail(PlannerState::kFault, PlannerReason::kStepsTooFast);
       return out_;
     }
@@ -484,7 +488,7 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
     // Back off from where the tooth is (the target may be far from a stalled tooth) along the
     // observed force (blend 1; the normal without a force): away from a buried obstacle above
     // or in front of the bucket, where a lift along the normal would pull the bucket against it.
-    if (!Target(tooth() + options_.retreat_lift * ModulationDirection(normal, f_ext, 1.0),
+    if (!Target(tooth() + dig_options_.retreat_lift * ModulationDirection(normal, f_ext, 1.0),
                 Vec2::Zero(), false)) {
       HoldPose(in.theta);  // out of reach: not the digging target ahead of the stalled tooth
     }

@@ -166,9 +166,10 @@ struct PlannerOptions {
   BucketAngleOptions bucket;
 
   /// What is wrong with the numbers above ("max_plan_lead must be >= 1 DMP step"), nullptr if
-  /// nothing. Init refuses such options and Begin faults with kInvalidOptions; Step reads them
-  /// live and does not check them again: change options() between digs. noexcept, no
-  /// allocation.
+  /// nothing. Init refuses such options and Begin faults with kInvalidOptions; Begin takes a
+  /// copy that Step reads, so options() changed during a dig take effect at the next Begin
+  /// (Step read them live before session 20: a NaN angle_margin set mid-dig switched the angle
+  /// check off). noexcept, no allocation.
   const char* Error() const noexcept;
 };
 
@@ -260,6 +261,7 @@ class Planner {
   Model model_;
   PlannerParams params_;
   PlannerOptions options_;
+  PlannerOptions dig_options_;  // options_ as Init / the last Begin checked them: Step reads these
   std::unique_ptr<Kinematics> kin_;
   std::unique_ptr<MomentumObserver> observer_;
   std::unique_ptr<DigTaskExtractor> extractor_;
