@@ -8,7 +8,12 @@ set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build=${XCV_BUILD_ROOT:-$root/build}/release
+if [[ ${1:-} == -h || ${1:-} == --help ]]; then
+  sed -n '2,6p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
+  exit 0
+fi
 rounds=${1:-3}
+[[ $rounds =~ ^[1-9][0-9]*$ ]] || { echo "$(basename "$0"): rounds must be a positive integer, got '$rounds' (--help)" >&2; exit 2; }
 cmake --build "$build" --target xcv_runtime_bench > /dev/null
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT

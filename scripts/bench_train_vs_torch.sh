@@ -12,8 +12,15 @@ set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build=${XCV_BUILD_DIR:-${XCV_BUILD_ROOT:-$root/build}/release}
+if [[ ${1:-} == -h || ${1:-} == --help ]]; then
+  sed -n '2,10p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
+  exit 0
+fi
 rounds=${1:-3}
 epochs=${2:-20}
+for n in "$rounds" "$epochs"; do
+  [[ $n =~ ^[1-9][0-9]*$ ]] || { echo "$(basename "$0"): rounds and epochs must be positive integers, got '$n' (--help)" >&2; exit 2; }
+done
 threads_all=$(nproc)
 cmake --build "$build" --target xcv_mlp_train_bench > /dev/null
 tmp=$(mktemp -d)

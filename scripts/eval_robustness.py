@@ -37,8 +37,8 @@ def parse_sweep(text):
     option, sep, values = text.partition("=")
     if not sep or not option or not values:
         sys.exit(f"eval_robustness.py: --sweep: expected OPTION=V1,V2,..., got {text!r}")
-    try:
-        vals = [float(v) for v in values.split(",") if v]
+    try:  # (as written, for xcv-eval: "--rounds 1", not "1.0"; as a number, for the summary)
+        vals = [(v.strip(), float(v)) for v in values.split(",") if v.strip()]
     except ValueError:
         sys.exit(f"eval_robustness.py: --sweep {option}: not a list of numbers: {values!r}")
     if not vals:
@@ -47,14 +47,14 @@ def parse_sweep(text):
 
 
 def evaluate(tools, model, out_dir, option, value, extra):
-    """Runs the suite with --option value (none for the baseline) and the `extra` arguments;
-    returns the report."""
-    d = os.path.join(out_dir, "baseline" if option is None else f"{option}_{value:g}")
+    """Runs the suite with --option value (none for the baseline; value = (text, number)) and
+    the `extra` arguments; returns the report."""
+    d = os.path.join(out_dir, "baseline" if option is None else f"{option}_{value[1]:g}")
     os.makedirs(d, exist_ok=True)
     report = os.path.join(d, "eval_report.json")
     cmd = [os.path.join(tools, "xcv-eval"), "--model", model, "-q", "-o", report] + extra
     if option is not None:
-        cmd += [f"--{option}", repr(value)]
+        cmd += [f"--{option}", value[0]]
     log = os.path.join(d, "eval.log")
     with open(log, "w") as f:
         p = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT)
@@ -131,9 +131,9 @@ def main():
           f"{'fill (training)':18s} payload: weighed / refused / median, worst err [kg]")
     for (option, value), report in zip(runs, reports):
         s = summarise(report)
-        s.update({"option": option, "value": value})
+        s.update({"option": option, "value": None if value is None else value[1]})
         summary["runs"].append(s)
-        name = "baseline" if option is None else f"{option} {value:g}"
+        name = "baseline" if option is None else f"{option} {value[1]:g}"
         over = [f"{n} {p:.2f}" for n, p in s["clean_peaks"].items() if p > 1.15]
         top = max(s["clean_peaks"].items(), key=lambda kv: kv[1], default=None)
         peaks = ", ".join(over) if over else "none"

@@ -9,13 +9,17 @@ For every seed it trains the trajectory model on data/logs with the main job's f
 (out/dynamics.json) and runs the default suite (xcv-eval). Run `bash scripts/run.sh` first: it
 builds the tools (build/release) and writes those two inputs. It then prints, per case, the
 modulated peak / F_th, the excess ratio and the mean fill as median [min, max] over the seeds,
-and the missed targets per seed; <out>/summary.json holds the same numbers for a plot script.
+and the missed targets per seed; <out>/summary.json holds the same numbers for a plot script
+(an infinite excess ratio, no modulated excess, is inf in the table and null in the file, as in
+the eval reports; a median over seeds counts it). Every output goes to <out>/seed<S>/ (--out
+from the current directory); the tools run from the repository's root.
 The single-seed suite moves by 0.1-0.9 F_th per case with the seed (docs/evaluation.md): compare
 planner changes on these medians, not on one network.
 """
 
 import argparse
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -25,9 +29,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _xcv_py import atomic_write_text, repo_root  # noqa: E402
 
 
-def run(cmd, log):
+def run(cmd, log, cwd):
     with open(log, "w") as f:
-        p = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT)
+        p = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, cwd=cwd)
     if p.returncode != 0:
         sys.exit(f"eval_seeds.py: {' '.join(cmd)} failed (exit {p.returncode}); see {log}")
 
@@ -57,6 +61,9 @@ def main():
         sys.exit(f"eval_seeds.py: --seeds: not a list of integers: {args.seeds!r}")
     if not seeds:
         sys.exit("eval_seeds.py: --seeds: empty")
+    # --out from the caller's directory; the tools run from the root, where their defaults
+    # (the machine config, data/logs) are.
+    args.out = os.path.abspath(args.out)
     os.makedirs(args.out, exist_ok=True)
 
     reports = {}
@@ -66,13 +73,17 @@ def main():
         print(f"== seed {seed}: train, export, evaluate ({d})", flush=True)
         traj, model, report = (os.path.join(d, n) for n in
                                ("trajectory.json", "model.json", "eval_report.json"))
+        # Every output in the seed's directory (the training set went to out/training_set.h5,
+        # replacing the main job's).
         run([os.path.join(tools, "xcv-train"), os.path.join(root, "data", "logs"), "--forces",
              forces, "--c1", args.c1, "--seed", str(seed), "-o", traj, "--report",
-             os.path.join(d, "train_report.json")] + args.train_arg, os.path.join(d, "train.log"))
+             os.path.join(d, "train_report.json"), "--training-set",
+             os.path.join(d, "training_set.h5")] + args.train_arg,
+            os.path.join(d, "train.log"), root)
         run([os.path.join(tools, "xcv-export"), "--trajectory", traj, "--dynamics", dynamics,
-             "-o", model], os.path.join(d, "export.log"))
+             "-o", model], os.path.join(d, "export.log"), root)
         run([os.path.join(tools, "xcv-eval"), "--model", model, "-q", "-o", report]
-            + args.eval_arg, os.path.join(d, "eval.log"))
+            + args.eval_arg, os.path.join(d, "eval.log"), root)
         with open(report) as f:
             reports[seed] = json.load(f)
 
@@ -80,7 +91,10 @@ def main():
         out = {}
         for c in reports[seed]["cases"]:
             m = c["modulated"]
-            out[c["name"]] = {"peak_ratio": m["peak_ratio"], "excess_ratio": c["excess_ratio"],
+            # The report writes an infinite ratio (no modulated excess) as null.
+            ratio = c["excess_ratio"]
+            out[c["name"]] = {"peak_ratio": m["peak_ratio"],
+                              "excess_ratio": math.inf if ratio is None else ratio,
                               "fill": m["mean_fill"]}
         return out
 
@@ -90,18 +104,22 @@ def main():
                "train_args": args.train_arg, "eval_args": args.eval_arg, "cases": {},
                "missed": {}}
 
-    def stat(vals):
-        vals = [v for v in vals if v is not None]
+    def stat(vals):  # inf counts (no modulated excess: the best seeds), as in the reports
         if not vals:
             return None
         return {"median": statistics.median(vals), "min": min(vals), "max": max(vals)}
+
+    def as_json(row):  # inf as null, the eval report's convention (JSON has no inf)
+        return {k: (None if v is None else
+                    {q: (None if math.isinf(x) else x) for q, x in v.items()})
+                for k, v in row.items()}
 
     print(f"\nmodulated, median [min, max] over seeds {args.seeds}")
     print(f"{'case':9s} {'peak / F_th':>22s} {'excess ratio':>22s} {'fill [%]':>20s}")
     for name in names:
         row = {k: stat([cases[s][name][k] for s in seeds if name in cases[s]])
                for k in ("peak_ratio", "excess_ratio", "fill")}
-        summary["cases"][name] = row
+        summary["cases"][name] = as_json(row)
 
         def fmt(r, scale=1.0, digits=2):
             if r is None:

@@ -124,9 +124,11 @@ def main():
     with open_traces(args.traces, "xcv-eval-traces", "plot_eval.py") as f:
         cases = f["cases"]
         wanted = [c for c in args.cases.split(",") if c] or list(cases.keys())
+        missing = [c for c in wanted if c not in cases]  # before any plot is written
+        if missing:
+            sys.exit(f"plot_eval.py: {args.traces}: no case {missing[0]!r} (cases: "
+                     f"{', '.join(cases.keys())})")
         for name in wanted:
-            if name not in cases:
-                sys.exit(f"plot_eval.py: {args.traces}: no case {name!r}")
             plot_rounds(name, cases[name], f"{args.out}_{name}_rounds.png")
             plot_force(name, cases[name], f"{args.out}_{name}_force.png")
 

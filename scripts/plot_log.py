@@ -4,7 +4,9 @@ the digging plane over the LiDAR scan (points with |z| < 0.8 m) and the true ter
 joint angles, cylinder pressures, and the soil force (ground truth, if present).
 
 The tooth path is computed from the logged joint angles with the machine config's link lengths
-(forward kinematics, as in libxcv).
+(forward kinematics, as in libxcv): the config the log records (root attribute machine_config),
+or --machine for a log without one; a --machine whose geometry differs from the recorded one is
+refused, as the C++ log reader refuses it.
 
 Usage: plot_log.py LOG.h5 [--cycle ID] [-o out.png] [--machine data/machine_dx380lc.json]
 """
@@ -33,22 +35,53 @@ def tooth_path(theta, machine):
     return x, y
 
 
+GEOMETRY = [("boom", "foot_pivot"), ("boom", "length"), ("arm", "length"), ("bucket", "length")]
+
+
+def geometry(machine, source):
+    try:
+        return {"%s.%s" % k: machine[k[0]][k[1]] for k in GEOMETRY}
+    except (KeyError, TypeError) as e:
+        sys.exit("plot_log: %s: not a machine config (no %s)" % (source, e))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("log")
     ap.add_argument("--cycle", help="cycle id (default: the first)")
     ap.add_argument("-o", "--out", help="PNG to write (default: LOG_<cycle>.png)")
-    ap.add_argument("--machine", default=os.path.join(ROOT, "data", "machine_dx380lc.json"))
+    ap.add_argument("--machine", help="machine config (JSON) for a log that records none "
+                    "(default then: data/machine_dx380lc.json)")
     args = ap.parse_args()
     try:
-        machine = json.load(open(args.machine))
         f = h5py.File(args.log, "r")
-    except (OSError, ValueError) as e:
-        sys.exit("plot_log: %s" % e)
+    except OSError as e:
+        sys.exit("plot_log: %s: %s" % (args.log, e))
     with f:
         if f.attrs.get("schema") not in ("xcv-log", b"xcv-log"):
             sys.exit("plot_log: %s: not an xcv-log file" % args.log)
+        recorded = f.attrs.get("machine_config")
+        if isinstance(recorded, bytes):
+            recorded = recorded.decode()
+        recorded = json.loads(recorded) if recorded is not None else None
+        machine_path = args.machine or (None if recorded is not None else
+                                        os.path.join(ROOT, "data", "machine_dx380lc.json"))
+        machine = recorded
+        if machine_path is not None:
+            try:
+                with open(machine_path) as m:
+                    machine = json.load(m)
+            except (OSError, ValueError) as e:
+                sys.exit("plot_log: %s: %s" % (machine_path, e))
+            if recorded is not None:
+                a = geometry(recorded, args.log + ": machine_config")
+                b = geometry(machine, machine_path)
+                for k in a:
+                    if a[k] != b[k]:
+                        sys.exit("plot_log: %s: machine_config: %s: the log was recorded with "
+                                 "%s, %s has %s" % (args.log, k, a[k], machine_path, b[k]))
+        geometry(machine, machine_path or args.log + ": machine_config")
         ids = list(f["cycles"].keys())
         cid = args.cycle or ids[0]
         if cid not in f["cycles"]:
@@ -105,6 +138,8 @@ def main():
     ax4.legend(fontsize=8)
     ax4.grid(alpha=0.3)
     out = args.out or os.path.splitext(args.log)[0] + "_" + cid + ".png"
+    if os.path.dirname(out):
+        os.makedirs(os.path.dirname(out), exist_ok=True)
     tmp = out + ".tmp.png"
     fig.tight_layout()
     fig.savefig(tmp, dpi=90)

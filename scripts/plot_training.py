@@ -16,12 +16,10 @@ import math
 import os
 import sys
 
-import h5py
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _xcv_py as xp  # noqa: E402
@@ -33,9 +31,7 @@ def attr(obj, name):
 
 
 def load(path):
-    with h5py.File(path, "r") as f:
-        if attr(f, "format") != "xcv-training-set":
-            sys.exit(f"{path}: not an xcv-training-set file (format {attr(f, 'format')!r})")
+    with xp.open_traces(path, "xcv-training-set", "plot_training.py") as f:
         goal = f["goal"][()].reshape(-1)
         demos = []
         for key in f["demos"]:

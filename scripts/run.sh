@@ -40,6 +40,12 @@ cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release > "$build/confi
   { cat "$build/configure.log"; exit 1; }
 cmake --build "$build" --target xcv-identify xcv-train xcv-export xcv-eval xcv-model -j "$(nproc)"
 t="$build/tools"
+# The xcv-eval arguments are checked before anything in $out is replaced (a bad one failed at
+# step 6, after the model and the reports of steps 1-5 had been rewritten).
+if ! "$t/xcv-eval" --list "$@" > /dev/null; then
+  echo "run.sh: xcv-eval refused the arguments '$*' (nothing run; --ship goes first)" >&2
+  exit 2
+fi
 mkdir -p "$out"
 
 echo "== 1/7 identify the dynamics (data/logs/excitation.h5)"

@@ -9,6 +9,8 @@ RMS residual against a 9-period moving average (force and direction), and for th
 also the RMS period-to-period change of the boom and arm cylinder forces (the machine's own
 oscillation) and of the penetration term.
 """
+import argparse
+import os
 import sys
 
 import numpy as np
@@ -58,11 +60,25 @@ def substeps(paths):
                   "of substeps")
 
 
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 epilog=__doc__.split("\n\n", 1)[1],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("csv", nargs="*", help="per-substep CSV files of bench/soil_chatter_diag")
+    ap.add_argument("--logs", nargs="+", metavar="LOG", help="xcv-log files (truth/soil_force)")
+    args = ap.parse_args()
+    if not args.logs and not args.csv:
+        ap.error("give --logs LOG ... or CSV files")
+    for p in (args.logs or []) + args.csv:
+        if not os.path.isfile(p):
+            sys.exit(f"soil_chatter.py: {p}: no such file")
+    try:
+        if args.logs:
+            logs(args.logs)
+        substeps(args.csv)
+    except (OSError, ValueError, KeyError) as e:
+        sys.exit(f"soil_chatter.py: {e}")
+
+
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    if args and args[0] == "--logs":
-        logs(args[1:])
-    elif args:
-        substeps(args)
-    else:
-        print(__doc__)
+    main()

@@ -19,17 +19,20 @@ Usage: scripts/start_surface_check.py [out/training_set.h5]
 """
 
 import argparse
+import os
 import sys
 
-import h5py
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _xcv_py import open_traces  # noqa: E402
 
 RIDGE = 1e-6
 
 
 def load(path):
     demos = []
-    with h5py.File(path, "r") as f:
+    with open_traces(path, "xcv-training-set", "start_surface_check.py") as f:
         for key in sorted(f["demos"].keys(), key=int):
             g = f["demos"][key]
             role = g.attrs["role"]
@@ -69,6 +72,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("training_set", nargs="?", default="out/training_set.h5")
     args = ap.parse_args()
+    if not os.path.isfile(args.training_set):
+        sys.exit(f"start_surface_check.py: {args.training_set}: no such file (run xcv-train "
+                 "first)")
     demos = load(args.training_set)
     fitted = [d for d in demos if d["role"] != "held_out"]
     c = fit(fitted, [d["p"] for d in fitted])
