@@ -31,8 +31,11 @@ def rot(a):
 
 
 def load(path):
-    with open(path) as f:
-        return json.load(f)
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError) as e:
+        sys.exit(f"design_geometry.py: {path}: {e}")
 
 
 class Front:
@@ -106,6 +109,8 @@ def main():
     ap.add_argument("config", nargs="?", default=os.path.join(root, "data", "machine_dx380lc.json"))
     ap.add_argument("--plot", help="write a sketch of the front at a few poses (PNG)")
     args = ap.parse_args()
+    if args.plot and not os.path.isdir(os.path.dirname(os.path.abspath(args.plot))):
+        ap.error(f"--plot: {args.plot}: no such directory")  # before the rules, not after
     cfg = load(args.config)
     f = Front(cfg)
     ok = True

@@ -215,6 +215,8 @@ def main():
     ap.add_argument("--threads", type=int, default=1,
                     help="torch threads (1 keeps the result bit-reproducible)")
     args = ap.parse_args()
+    if args.iterations < 1:
+        ap.error("--iterations: must be >= 1")
     if args.skip_fit:
         if not args.xcv_model:
             ap.error("--skip-fit needs --xcv-model")
