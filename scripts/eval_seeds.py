@@ -105,6 +105,7 @@ def main():
                "missed": {}}
 
     def stat(vals):  # inf counts (no modulated excess: the best seeds), as in the reports
+        vals = [v for v in vals if v is not None]  # a non-finite peak or fill (none so far)
         if not vals:
             return None
         return {"median": statistics.median(vals), "min": min(vals), "max": max(vals)}

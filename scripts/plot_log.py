@@ -5,8 +5,9 @@ joint angles, cylinder pressures, and the soil force (ground truth, if present).
 
 The tooth path is computed from the logged joint angles with the machine config's link lengths
 (forward kinematics, as in libxcv): the config the log records (root attribute machine_config),
-or --machine for a log without one; a --machine whose geometry differs from the recorded one is
-refused, as the C++ log reader refuses it.
+or --machine for a log without one; a --machine that differs from the recorded one (its name,
+or a number but the mass priors, beyond 1e-9 relative) is refused, as the C++ log reader
+refuses it. -o's directory is created if missing.
 
 Usage: plot_log.py LOG.h5 [--cycle ID] [-o out.png] [--machine data/machine_dx380lc.json]
 """
@@ -39,10 +40,39 @@ GEOMETRY = [("boom", "foot_pivot"), ("boom", "length"), ("arm", "length"), ("buc
 
 
 def geometry(machine, source):
+    """The fields the tooth path uses; exits naming `source` if it is not a machine config."""
     try:
         return {"%s.%s" % k: machine[k[0]][k[1]] for k in GEOMETRY}
     except (KeyError, TypeError) as e:
         sys.exit("plot_log: %s: not a machine config (no %s)" % (source, e))
+
+
+def numbers(value, path=""):
+    """Every number of a machine config by field path, without mass_priors and sources (what
+    the C++ log reader compares, CheckRecordedMachine)."""
+    if isinstance(value, dict):
+        out = {}
+        for k, v in value.items():
+            if k not in ("mass_priors", "sources"):
+                out.update(numbers(v, path + "." + k if path else k))
+        return out
+    if isinstance(value, list):
+        out = {}
+        for i, v in enumerate(value):
+            out.update(numbers(v, "%s[%d]" % (path, i)))
+        return out
+    return {path: value} if isinstance(value, (int, float)) else {}
+
+
+def first_difference(recorded, machine):
+    """As CheckRecordedMachine: the name, then each number within 1e-9 relative."""
+    if recorded.get("name") != machine.get("name"):
+        return "name", recorded.get("name"), machine.get("name")
+    a, b = numbers(recorded), numbers(machine)
+    for k in a:
+        if k not in b or abs(a[k] - b[k]) > 1e-9 * max(abs(a[k]), abs(b[k])):
+            return k, a[k], b.get(k)
+    return None
 
 
 def main():
@@ -64,7 +94,10 @@ def main():
         recorded = f.attrs.get("machine_config")
         if isinstance(recorded, bytes):
             recorded = recorded.decode()
-        recorded = json.loads(recorded) if recorded is not None else None
+        try:
+            recorded = json.loads(recorded) if recorded is not None else None
+        except ValueError as e:
+            sys.exit("plot_log: %s: machine_config: %s" % (args.log, e))
         machine_path = args.machine or (None if recorded is not None else
                                         os.path.join(ROOT, "data", "machine_dx380lc.json"))
         machine = recorded
@@ -75,12 +108,11 @@ def main():
             except (OSError, ValueError) as e:
                 sys.exit("plot_log: %s: %s" % (machine_path, e))
             if recorded is not None:
-                a = geometry(recorded, args.log + ": machine_config")
-                b = geometry(machine, machine_path)
-                for k in a:
-                    if a[k] != b[k]:
-                        sys.exit("plot_log: %s: machine_config: %s: the log was recorded with "
-                                 "%s, %s has %s" % (args.log, k, a[k], machine_path, b[k]))
+                geometry(machine, machine_path)
+                d = first_difference(recorded, machine)
+                if d is not None:
+                    sys.exit("plot_log: %s: machine_config: %s: the log was recorded with "
+                             "%s, %s has %s" % (args.log, d[0], d[1], machine_path, d[2]))
         geometry(machine, machine_path or args.log + ": machine_config")
         ids = list(f["cycles"].keys())
         cid = args.cycle or ids[0]

@@ -19,6 +19,16 @@ root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 build=${XCV_BUILD_ROOT:-$root/build}/release
 out=${XCV_OUT:-out}  # where the reports, the model and the plots go
 cd "$root"
+for a in "$@"; do
+  if [[ $a == -h || $a == --help ]]; then  # the pipeline ran with the help thrown away
+    sed -n '2,15p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
+    echo
+    echo "xcv-eval's options (they go to step 6; the job sets --model, -o and --traces):"
+    "${XCV_BUILD_ROOT:-$root/build}/release/tools/xcv-eval" --help 2> /dev/null ||
+      echo "(build the tools first: bash scripts/run.sh)"
+    exit 0
+  fi
+done
 ship=0
 if [[ "${1:-}" == "--ship" ]]; then
   ship=1
@@ -40,9 +50,11 @@ cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release > "$build/confi
   { cat "$build/configure.log"; exit 1; }
 cmake --build "$build" --target xcv-identify xcv-train xcv-export xcv-eval xcv-model -j "$(nproc)"
 t="$build/tools"
-# The xcv-eval arguments are checked before anything in $out is replaced (a bad one failed at
-# step 6, after the model and the reports of steps 1-5 had been rewritten).
-if ! "$t/xcv-eval" --list "$@" > /dev/null; then
+# The xcv-eval arguments are parsed with the job's own before anything in $out is replaced (a
+# bad one failed at step 6, after the model and the reports of steps 1-5 had been rewritten).
+# What needs the model (the overrides' bounds, e.g. --c1 -5) is still checked at step 6.
+if ! "$t/xcv-eval" --model "$out"/model.json -o "$out"/eval_report.json \
+  --traces "$out"/eval_traces.h5 --list "$@" > /dev/null; then
   echo "run.sh: xcv-eval refused the arguments '$*' (nothing run; --ship goes first)" >&2
   exit 2
 fi

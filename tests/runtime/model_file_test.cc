@@ -351,15 +351,34 @@ TEST_F(ModelFileTest, CommonGoalOutOfReach) {
                  (lim.bucket.min + lim.bucket.max) / 2);
   EXPECT_TRUE(kin.ReachesAtSomeBucketAngle(kin.Forward(kin.Absolute(mid)).head<2>()));
   EXPECT_TRUE(kin.ReachesAtSomeBucketAngle(model_.trajectory.goal));
-  // Not reached: 72 m from the boom foot, six times the front's length.
+  // Not reached: 72 m from the machine's origin, more than five times the front's length.
   const Vec2 far(40.0, 60.0);
   ASSERT_GT(far.norm(), 5.0 * (model_.machine.boom_length + model_.machine.arm_length));
   EXPECT_FALSE(kin.ReachesAtSomeBucketAngle(far));
+  // Not reached within the joint limits, though the links reach it: a point the IK solves
+  // only outside the limits (kOutsideJointLimits at some angle, kOk at none of 3600).
+  bool found = false;
+  for (double x = -12.0; x <= 12.0 && !found; x += 0.5) {
+    for (double y = -8.0; y <= 12.0 && !found; y += 0.5) {
+      bool outside = false, ok = false;
+      for (int k = 0; k < 3600 && !ok; ++k) {
+        Vec3 theta;
+        const IkStatus st = kin.Inverse(Vec3(x, y, k * kPi / 1800.0), &theta);
+        outside = outside || st == IkStatus::kOutsideJointLimits;
+        ok = st == IkStatus::kOk;
+      }
+      if (outside && !ok) {
+        found = true;
+        EXPECT_FALSE(kin.ReachesAtSomeBucketAngle(Vec2(x, y))) << x << ", " << y;
+      }
+    }
+  }
+  EXPECT_TRUE(found);
   Json j = AsJson(text_);
   j["payload"]["trajectory"]["goal"]["position"] = {far.x(), far.y()};
   ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
-                 "payload.trajectory.goal: (40, 60) m: payload.machine reaches it at no bucket "
-                 "angle within its joint limits");
+                 "payload.trajectory.goal.position: (40, 60) m: payload.machine reaches it at "
+                 "no bucket angle within its joint limits");
 }
 
 TEST_F(ModelFileTest, NanWeight) {

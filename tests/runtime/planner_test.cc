@@ -653,10 +653,23 @@ TEST_F(PlannerTest, AnUnreachableRetreatHoldsTheMeasuredPose) {
 }
 
 // Options changed through options() during a dig take effect at the next Begin, which checks
-// them: Step reads Begin's copy. Before, Step read them live: a NaN angle_margin set mid-dig
-// switched the angle check off, and a 50 m retreat_lift set mid-dig held the pose here instead
-// of retreating.
+// them: Step reads Begin's copy. Before, Step read them live: a 50 m retreat_lift set mid-dig
+// held the pose here instead of retreating, and a NaN angle_margin set mid-dig let a joint
+// angle past its limit through (NaN compares false).
 TEST_F(PlannerTest, OptionsChangedDuringADigTakeEffectAtTheNextBegin) {
+  // A joint angle past its limit by 1 mrad more than the margin, during a dig with the margin
+  // set to NaN after Begin: still angle_out_of_range.
+  ASSERT_EQ(Begin(1), PlannerState::kDigging);
+  const double margin = planner_.options().angle_margin;
+  planner_.options().angle_margin = std::nan("");
+  Vec3 rel = planner_.kinematics()->Relative(planner_.start_pose());
+  rel(1) = planner_.model().machine.joint_limits.arm.max + margin + 1e-3;
+  const Vec3 past = planner_.kinematics()->Absolute(rel);
+  EXPECT_EQ(planner_.Step(Sensors(ExampleModel(), 0.01, past, Vec3::Zero())).reason,
+            PlannerReason::kAngleOutOfRange);
+  planner_.Reset();
+  planner_.options().angle_margin = margin;
+
   const double lift = planner_.options().retreat_lift;
   ASSERT_EQ(Begin(1), PlannerState::kDigging);
   planner_.options().retreat_lift = 50.0;  // unreachable: see AnUnreachableRetreatHolds...

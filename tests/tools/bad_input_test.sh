@@ -2,7 +2,7 @@
 # bad_input_test.sh <tools dir> <xcv source dir> <group>: the command-line tools on bad input.
 # Every case must exit with the expected code (2 for a bad command line or option value, whoever
 # refuses it; 1 for an error of the run, files included; 0 for --help; 3 for a shadow run in
-# which no cycle began), print the expected
+# which no cycle reached Begin), print the expected
 # message, which names the option, and leave every input as it was, no
 # file written and no directory left. The library functions behind the checks are tested in tests/offline and
 # tests/sim; this is the tools' wiring. Groups: eval rollout model identify train export sim.
@@ -201,7 +201,7 @@ case $group in
     expect 2 "--rate-filter: -1 is not in [0, 50]" xcv-model shadow model.json logs \
       -o new/r.json --rate-filter -1
     # No cycle begins (the tooth is never 1 m below the scan): nothing shadowed, exit 3 (was 0).
-    expect 3 "no dig cycle began" xcv-model shadow model.json logs -o '' --entry-height -1 -q
+    expect 3 "no dig cycle reached Begin" xcv-model shadow model.json logs -o '' --entry-height -1 -q
     ;;
   identify)
     id=(--logs logs/excitation.h5 --machine machine.json -q)

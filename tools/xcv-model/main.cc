@@ -1,5 +1,6 @@
 // xcv-model: check a model file, build one from a draft and a machine config, or run its
 // planner in shadow mode over recorded dig logs.
+#include <algorithm>
 #include <cstdio>
 #include <string>
 
@@ -118,8 +119,8 @@ int main(int argc, char** argv) {
       "with its reason and the sample's values), the observer's force against F_th and the\n"
       "step time on this computer. The planner is not in control: its modulated targets leave\n"
       "the expert's path (docs/shadow_mode.md). Faults are findings, not errors: exit 0 if every "
-      "cycle ran and at least one began, 3 if none began (the report says why for each: nothing\n"
-      "was shadowed), 1 on errors, 2 on a bad command line.");
+      "cycle ran and at least one reached Begin, 3 if none did (the report says why for each:\n"
+      "nothing was shadowed), 1 on errors, 2 on a bad command line.");
   shadow->add_option("model", shadow_req.model_path, "model file")->required();
   shadow->add_option("logs", shadow_req.logs, "dig log files (xcv-log v1) or directories of logs")
       ->required();
@@ -166,10 +167,14 @@ int main(int argc, char** argv) {
         "digging at the log's end\n",
         result.cycles.size(), result.begun, result.done, result.faults, result.retreats,
         result.unfinished);
-    if (result.begun == 0) {  // a report of skips only: not a shadow run (exit 0 before)
+    // Every cycle skipped before Begin (a Begin that faults is a finding): nothing was
+    // shadowed (exit 0 before).
+    const bool any_begin = std::any_of(result.cycles.begin(), result.cycles.end(),
+                                       [](const auto& c) { return c.begin_index >= 0; });
+    if (!any_begin) {
       std::fprintf(stderr,
-                   "xcv-model shadow: no dig cycle began (the reasons above and in the report): "
-                   "nothing was shadowed\n");
+                   "xcv-model shadow: no dig cycle reached Begin (each cycle's reason is in the "
+                   "report, and above without -q): nothing was shadowed\n");
       return 3;
     }
     return 0;

@@ -249,7 +249,7 @@ Status CheckContents(const Model& m) {
   // Every dig ends at the common goal (a model with the goal out of reach passed every check,
   // and each plan's end faulted target_unreachable).
   if (!Kinematics(m.machine).ReachesAtSomeBucketAngle(m.trajectory.goal)) {
-    return Invalid("payload.trajectory.goal",
+    return Invalid("payload.trajectory.goal.position",
                    "(" + Num(m.trajectory.goal.x()) + ", " + Num(m.trajectory.goal.y()) +
                        ") m: payload.machine reaches it at no bucket angle within its joint "
                        "limits");

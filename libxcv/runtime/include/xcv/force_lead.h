@@ -22,8 +22,8 @@ class ForceLead {
   /// Adds the sample `f` (one dt after the previous) and returns f_mod. The first sample after
   /// Reset has no rate (r = 0). The planner calls it once per Step with dt = dmp.dt, as it
   /// advances the plan, whatever the sensor clock did: on samples 3.7-30 ms apart (the shipped
-  /// logs' jitter) one raw difference quotient is off by 10 ms / the gap, which the low-pass
-  /// (the shipped 0.05 s: five samples) spreads out but does not correct.
+  /// logs' jitter) one raw difference quotient is the gap / 10 ms times the rate, which the
+  /// low-pass (the shipped 0.05 s: five samples) spreads out but does not correct.
   double Update(double f) noexcept;
 
   /// r: the filtered rate of f [1/s] after the last Update (backward-Euler low-pass of the
