@@ -37,7 +37,7 @@ def rounds_of(group):
 
 
 def plot_rounds(name, case, path):
-    fig, axes = plt.subplots(1, 2, figsize=(13, 5), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(15.5, 5), sharey=True)
     for ax, mode in zip(axes, MODES):
         if mode not in case:
             continue
@@ -67,14 +67,15 @@ def plot_rounds(name, case, path):
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("y [m]")
-    axes[0].legend(fontsize=7, loc="upper left")
+    # Beside the panels: inside, it hid the tooth's descent at the start.
+    axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     fig.tight_layout()
     save_figure(fig, path)
 
 
 def plot_force(name, case, path):
     nrounds = max(len(rounds_of(case[m])) for m in MODES if m in case)
-    fig, axes = plt.subplots(nrounds, 1, figsize=(10, 2.8 * nrounds), squeeze=False)
+    fig, axes = plt.subplots(nrounds, 1, figsize=(13.5, 2.8 * nrounds), squeeze=False)
     colors = {"nominal": "tab:red", "modulated": "tab:blue"}
     for k in range(nrounds):
         ax = axes[k][0]
@@ -109,9 +110,11 @@ def plot_force(name, case, path):
         ax_phi.set_ylabel("bucket angle phi [deg] (thin)")
         ax.set_title(f"{name} round {k + 1}")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
+        # Beside the plot, right of the bucket angle's axis: inside, it hid the plunge's peaks.
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.09, 1.0), borderaxespad=0.0)
     axes[-1][0].set_xlabel("t since Begin [s]")
     fig.tight_layout()
+    fig.subplots_adjust(right=0.70)
     save_figure(fig, path)
 
 
