@@ -781,6 +781,68 @@ TEST(PlannerModel, TheObserversTimeGapIsStaleInput) {
   EXPECT_EQ(p.Step(Sensors(m, 0.04, start, Vec3::Zero())).reason, PlannerReason::kStaleInput);
 }
 
+// The minimum cut's deepening acts on the DMP's output; where its depth term binds, it moves
+// the target 1 + ramp times as far as the DMP vertically. Four planners in lockstep on the same
+// samples, with and without a minimum cut, with and without a force of 1.5 F_th for 40 steps
+// from the first step of the ramp where the depth term binds: the modulation lifts the
+// deepened target as it lifts the plain one (1 + ramp times as far before the coupling was
+// divided by it).
+// The recovery and the tracking relief are off (they act on the targets, which differ).
+TEST(PlannerModel, TheMinimumCutDoesNotScaleTheModulation) {
+  Model plain = ExampleModel();
+  plain.trajectory.dmp.c1 = 3.0;
+  plain.trajectory.dmp.c2 = 0.0;
+  plain.planner.recovery_time = 0.0;
+  plain.planner.tracking_relief = 0.0;
+  plain.planner.min_cut_area = 0.0;
+  Model deep = plain;
+  deep.planner.min_cut_area = 5.0;  // more than the plan cuts: the largest offset
+  Planner p[4];                     // plain / deep, without / with the force
+  for (int i = 0; i < 4; ++i) ASSERT_TRUE(p[i].Init(i < 2 ? plain : deep).ok());
+  const PlannerInput now = Sensors(plain, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+  static const TerrainPoints shallow = [] {  // flat ground: the plan runs 6-8 cm below it
+    sim::TerrainSpec ts;
+    ts.pit_depth = 0.0;
+    sim::Terrain terrain;
+    EXPECT_TRUE(sim::Terrain::Make(ts, &terrain).ok());
+    return ScanOf(terrain);
+  }();
+  for (Planner& q : p) ASSERT_EQ(q.Begin(shallow, now, 1), PlannerState::kDigging);
+  const double d = p[2].plan_deepening();
+  ASSERT_GT(d, 0.0);
+  const Vec3 pose = p[0].start_pose();
+  const double f = 1.5 * p[0].output().f_threshold * kForceScale;
+  // The DMP's position is the plain planners' target, the deepened one lies ramp * min(d, its
+  // depth below the ground) below it: the depth term binds where that is less than ramp * d.
+  const auto ramp = [](int k) { return std::clamp((k / 800.0 - 0.2) / 0.15, 0.0, 1.0); };
+  const auto binds = [&](int k) {
+    const double offset = p[0].output().tip_target.y() - p[2].output().tip_target.y();
+    return ramp(k) > 0.1 && offset > 0.01 && offset < ramp(k) * d - 0.01;
+  };
+  int k = 1, start = 0;
+  for (; k < 800 && (start == 0 || k < start + 41); ++k) {
+    const bool force = start > 0;
+    const PlannerInput none = Sensors(plain, 0.01 * k, pose, Vec3::Zero());
+    const PlannerInput pushed = Sensors(plain, 0.01 * k, pose, Vec3(0.0, f, 0.0));
+    for (int i = 0; i < 4; ++i) {
+      ASSERT_EQ(p[i].Step(i % 2 == 1 && force ? pushed : none).state, PlannerState::kDigging) << k;
+    }
+    if (start == 0 && binds(k)) start = k;
+  }
+  ASSERT_GT(start, 0) << "no step of the ramp where the depth term binds";
+  ASSERT_TRUE(binds(k - 1));  // still at the end
+  const Vec2 moved_plain = p[1].output().tip_target - p[0].output().tip_target;
+  const Vec2 moved_deep = p[3].output().tip_target - p[2].output().tip_target;
+  ASSERT_GT(moved_plain.y(), 0.01);  // the modulation lifted the target
+  // Not exactly 1: the coupling is divided by the gain of its step, and the ramp (so the gain)
+  // grows over the window, which lifts the earlier steps' part of the DMP's move a little more
+  // (1.10 with the ramp from 0.22 to 0.48; 1 + ramp = 1.48 without the division).
+  EXPECT_NEAR(moved_deep.y() / moved_plain.y(), 1.0, 0.25 * ramp(k - 1))
+      << "ramp " << ramp(k - 1) << ", plain " << moved_plain.transpose() << ", deep "
+      << moved_deep.transpose();
+  EXPECT_NEAR(moved_deep.x(), moved_plain.x(), 0.1 * std::abs(moved_plain.x()) + 1e-3);
+}
+
 // A force threshold the model's fit makes infinite for this scan's T would switch the retreat
 // and the modulation off (f > inf never holds): Begin refuses the dig.
 TEST(PlannerModel, AnInfiniteThresholdFailsTheBegin) {

@@ -390,14 +390,26 @@ void Planner::HoldPose(const Vec3& theta) noexcept {
   last_tip_ = out_.tip_target;
 }
 
+double Planner::DeepenRamp(int step) const noexcept {
+  const double u = static_cast<double>(step) / model_.trajectory.dmp.NominalSteps();
+  return std::clamp((u - kDeepenStart) / (kDeepenFull - kDeepenStart), 0.0, 1.0);
+}
+
 Vec2 Planner::Deepened(const Vec2& p, int step) const noexcept {
   if (!(deepen_ > 0.0)) return p;
-  const double u = static_cast<double>(step) / model_.trajectory.dmp.NominalSteps();
-  const double ramp = std::clamp((u - kDeepenStart) / (kDeepenFull - kDeepenStart), 0.0, 1.0);
+  const double ramp = DeepenRamp(step);
   const double h = ground_->Height(p.x());
   if (!(h > p.y())) return p;  // above the ground or off the profile (NaN)
   return Vec2(p.x(),
               p.y() - ramp * std::min(deepen_, dig_options_.min_cut_depth_factor * (h - p.y())));
+}
+
+double Planner::DeepenedGain(const Vec2& p, int step) const noexcept {
+  if (!(deepen_ > 0.0)) return 1.0;
+  const double h = ground_->Height(p.x());
+  if (!(h > p.y())) return 1.0;
+  const double k = dig_options_.min_cut_depth_factor;
+  return k * (h - p.y()) < deepen_ ? 1.0 + DeepenRamp(step) * k : 1.0;
 }
 
 bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept {
@@ -515,6 +527,19 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
       out_.coupling +=
           TrackingReliefTerm(Deepened(dmp_.position(), steps_), tooth(), f_ext, dmp_.frame(),
                              model_.trajectory.dmp, params_.tracking_relief);
+    }
+  }
+  // The minimum cut's deepening acts on the DMP's output: where its depth term binds it moves
+  // the target g = 1 + ramp * min_cut_depth_factor times as far as the DMP vertically, so the
+  // coupling's vertical part (frame O) is divided by g, and the lift, recovery and tracking
+  // relief move the target as on an undeepened plan (up to twice as far and fast before
+  // session 20: the rock's worst network seed peaked at 8.6 instead of 3.3 F_th).
+  if (out_.coupling.y() != 0.0 || out_.coupling.x() != 0.0) {
+    const double g = DeepenedGain(dmp_.position(), steps_);
+    if (g > 1.0) {
+      Vec2 w = dmp_.frame() * out_.coupling;
+      w.y() /= g;
+      out_.coupling = dmp_.frame().transpose() * w;
     }
   }
   const Vec2 h = model_.trajectory.Shaping(dmp_.NextMidPhase(), t);

@@ -255,7 +255,11 @@ class Planner {
   // schedule's (kOk; kNoReachableAngle with last_phi if it has no solution) or the rule's.
   BucketAngleResult WantedPhi(const Vec2& tip, const Vec2& velocity, double last_phi) noexcept;
   // `p` of step `step` deepened below the scanned ground for planner.min_cut_area.
+  double DeepenRamp(int step) const noexcept;  // the offset's ramp-in, 0 to 1 over u = 0.2-0.35
   Vec2 Deepened(const Vec2& p, int step) const noexcept;
+  // d(Deepened(p).y) / d(p.y) at p and step: 1 + ramp * min_cut_depth_factor where the depth
+  // term of the offset binds, else 1.
+  double DeepenedGain(const Vec2& p, int step) const noexcept;
 
   bool ready_ = false;
   Model model_;
