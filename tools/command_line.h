@@ -32,6 +32,21 @@ inline std::string ReadFinite(const std::string& value, double* v) {
   return std::string();
 }
 
+/// `n` plain decimal finite numbers separated by commas into out[0..n) (nothing else: no
+/// spaces, no fewer or more); false otherwise (out may be partly written).
+inline bool ReadFiniteList(const std::string& text, std::size_t n, double* out) {
+  std::size_t start = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t comma = text.find(',', start);
+    const bool last = i + 1 == n;
+    if (last != (comma == std::string::npos)) return false;
+    const std::string item = text.substr(start, last ? std::string::npos : comma - start);
+    if (!ReadFinite(item, &out[i]).empty()) return false;
+    start = comma + 1;
+  }
+  return true;
+}
+
 inline CLI::Validator FiniteAtLeastZero(bool strict) {
   return CLI::Validator(
       [strict](std::string& value) -> std::string {

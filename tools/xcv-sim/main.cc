@@ -143,16 +143,8 @@ int main(int argc, char** argv) {
                                      std::pair{&pipes, xcv::sim::ObstacleKind::kPipe}}) {
       const char* option = kind == xcv::sim::ObstacleKind::kRock ? "--rock" : "--pipe";
       for (const std::string& text : *list) {
-        double v[3] = {0, 0, 0};
-        bool plain = true;  // three plain decimal numbers (sscanf took "0x10" and " 7")
-        for (std::size_t i = 0, start = 0; i < 3 && plain; ++i) {
-          const std::size_t comma = text.find(',', start);
-          plain =
-              (i < 2) == (comma != std::string::npos) &&
-              xcv::tools::ReadFinite(text.substr(start, i < 2 ? comma - start : text.npos), &v[i])
-                  .empty();
-          start = comma + 1;
-        }
+        double v[3] = {0, 0, 0};  // plain decimal numbers (sscanf took "0x10" and " 7")
+        const bool plain = xcv::tools::ReadFiniteList(text, 3, v);
         const double x = v[0], y = v[1], r = v[2];
         // Bounds before the simulation: a 5 m rock simulated its round and then failed its own
         // log's joint-limit check, a 100 m pipe made the physics unstable.

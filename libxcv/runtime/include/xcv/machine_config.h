@@ -117,11 +117,11 @@ struct MassPriors {
   LinkMass bucket;  ///< bucket including its linkage
 };
 
-/// The machine model. Build it with ParseMachineConfig / LoadMachineConfig, which validate it;
-/// Kinematics assumes a validated config.
 /// Longest MachineConfig::name accepted [bytes].
 inline constexpr std::size_t kMaxMachineNameBytes = 256;
 
+/// The machine model. Build it with ParseMachineConfig / LoadMachineConfig, which validate it;
+/// Kinematics assumes a validated config.
 struct MachineConfig {
   std::string name;
   Vec2 boom_foot = Vec2::Zero();  ///< boom foot pivot P1 in frame O [m]
