@@ -24,7 +24,7 @@ for a in "$@"; do
     sed -n '2,15p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'
     echo
     echo "xcv-eval's options (they go to step 6; the job sets --model, -o and --traces):"
-    "${XCV_BUILD_ROOT:-$root/build}/release/tools/xcv-eval" --help 2> /dev/null ||
+    "$build/tools/xcv-eval" --help 2> /dev/null ||
       echo "(build the tools first: bash scripts/run.sh)"
     exit 0
   fi
