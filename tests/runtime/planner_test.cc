@@ -781,18 +781,21 @@ TEST(PlannerModel, TheObserversTimeGapIsStaleInput) {
   EXPECT_EQ(p.Step(Sensors(m, 0.04, start, Vec3::Zero())).reason, PlannerReason::kStaleInput);
 }
 
-// The minimum cut's deepening acts on the DMP's output; where its depth term binds, it moves
-// the target 1 + ramp times as far as the DMP vertically. Four planners in lockstep on the same
-// samples, with and without a minimum cut, with and without a force of 1.5 F_th for 40 steps
-// from the first step of the ramp where the depth term binds: the modulation lifts the
-// deepened target as it lifts the plain one (1 + ramp times as far before the coupling was
-// divided by it).
-// The recovery and the tracking relief are off (they act on the targets, which differ).
+// The minimum cut deepens the nominal plan; the target is the DMP's position plus that plan's
+// deepening at the step, so the coupling of eq. (10)-(11) moves it as on the network's plan.
+// Four planners in lockstep on the same samples, with and without a minimum cut, with and
+// without a force of 1.5 F_th for 40 steps from the first step of the ramp where the deepening's
+// depth term binds (where the deepening is smaller than ramp * offset), then 20 steps without:
+// the deepened target moves as the plain one to rounding. Until session 20 the deepening was
+// applied to the DMP's position and, where its depth term binds, moved the target 1 + ramp
+// times as far as the DMP vertically (1.48 here); session 20 divided the coupling by that gain
+// at each step, which left 1.10 as the ramp grew. The recovery is on (it compares the target
+// with the plan, both deepened alike); the tracking relief is off (it compares the target with
+// the measured tooth, the same pose for all four).
 TEST(PlannerModel, TheMinimumCutDoesNotScaleTheModulation) {
   Model plain = ExampleModel();
   plain.trajectory.dmp.c1 = 3.0;
   plain.trajectory.dmp.c2 = 0.0;
-  plain.planner.recovery_time = 0.0;
   plain.planner.tracking_relief = 0.0;
   plain.planner.min_cut_area = 0.0;
   Model deep = plain;
@@ -812,35 +815,64 @@ TEST(PlannerModel, TheMinimumCutDoesNotScaleTheModulation) {
   ASSERT_GT(d, 0.0);
   const Vec3 pose = p[0].start_pose();
   const double f = 1.5 * p[0].output().f_threshold * kForceScale;
-  // The DMP's position is the plain planners' target, the deepened one lies ramp * min(d, its
-  // depth below the ground) below it: the depth term binds where that is less than ramp * d.
+  // Unforced, the plain planner's target is its plan and the deepened one's lies ramp * min(d,
+  // its depth below the ground) below it: the depth term binds where that is less than ramp * d.
   const auto ramp = [](int k) { return std::clamp((k / 800.0 - 0.2) / 0.15, 0.0, 1.0); };
   const auto binds = [&](int k) {
     const double offset = p[0].output().tip_target.y() - p[2].output().tip_target.y();
     return ramp(k) > 0.1 && offset > 0.01 && offset < ramp(k) * d - 0.01;
   };
   int k = 1, start = 0;
-  for (; k < 800 && (start == 0 || k < start + 41); ++k) {
-    const bool force = start > 0;
+  double largest = 0.0;  // of the lift
+  for (; k < 800 && (start == 0 || k < start + 61); ++k) {
+    const bool force = start > 0 && k <= start + 40;
     const PlannerInput none = Sensors(plain, 0.01 * k, pose, Vec3::Zero());
     const PlannerInput pushed = Sensors(plain, 0.01 * k, pose, Vec3(0.0, f, 0.0));
     for (int i = 0; i < 4; ++i) {
       ASSERT_EQ(p[i].Step(i % 2 == 1 && force ? pushed : none).state, PlannerState::kDigging) << k;
     }
     if (start == 0 && binds(k)) start = k;
+    const Vec2 moved_plain = p[1].output().tip_target - p[0].output().tip_target;
+    const Vec2 moved_deep = p[3].output().tip_target - p[2].output().tip_target;
+    largest = std::max(largest, moved_plain.y());
+    ASSERT_NEAR(moved_deep.x(), moved_plain.x(), 1e-9) << "step " << k;
+    ASSERT_NEAR(moved_deep.y(), moved_plain.y(), 1e-9)
+        << "step " << k << ", ramp " << ramp(k) << ", plain " << moved_plain.transpose()
+        << ", deep " << moved_deep.transpose();
   }
   ASSERT_GT(start, 0) << "no step of the ramp where the depth term binds";
   ASSERT_TRUE(binds(k - 1));  // still at the end
-  const Vec2 moved_plain = p[1].output().tip_target - p[0].output().tip_target;
-  const Vec2 moved_deep = p[3].output().tip_target - p[2].output().tip_target;
-  ASSERT_GT(moved_plain.y(), 0.01);  // the modulation lifted the target
-  // Not exactly 1: the coupling is divided by the gain of its step, and the ramp (so the gain)
-  // grows over the window, which lifts the earlier steps' part of the DMP's move a little more
-  // (1.10 with the ramp from 0.22 to 0.48; 1 + ramp = 1.48 without the division).
-  EXPECT_NEAR(moved_deep.y() / moved_plain.y(), 1.0, 0.25 * ramp(k - 1))
-      << "ramp " << ramp(k - 1) << ", plain " << moved_plain.transpose() << ", deep "
-      << moved_deep.transpose();
-  EXPECT_NEAR(moved_deep.x(), moved_plain.x(), 0.1 * std::abs(moved_plain.x()) + 1e-3);
+  EXPECT_GT(largest, 0.01);   // the modulation lifted the target
+}
+
+// Until a Begin succeeds there is no target to command: the default theta_target (zero) is
+// outside the arm's joint limits. has_target says so, through failed Begins, Reset and a
+// second Init, and stays set once a Begin has commanded the start pose.
+TEST(PlannerModel, NoTargetToCommandUntilABeginSucceeds) {
+  const Model m = ExampleModel();
+  Planner p;
+  ASSERT_TRUE(p.Init(m).ok());
+  const Kinematics kin(m.machine);
+  EXPECT_FALSE(p.output().has_target);
+  EXPECT_FALSE(kin.WithinJointLimits(p.output().theta_target));  // why it must not be sent
+  const PlannerInput now = Sensors(m, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+  const TerrainPoints few = FlatScan().topRows(3);
+  EXPECT_EQ(p.Begin(few, now, 1), PlannerState::kFault);
+  EXPECT_EQ(p.output().reason, PlannerReason::kScanUnusable);
+  EXPECT_FALSE(p.output().has_target);
+  p.Reset();
+  ASSERT_TRUE(p.Init(m).ok());
+  EXPECT_FALSE(p.output().has_target);
+  ASSERT_EQ(p.Begin(FlatScan(), now, 1), PlannerState::kDigging);
+  EXPECT_TRUE(p.output().has_target);
+  EXPECT_TRUE(kin.WithinJointLimits(p.output().theta_target));
+  EXPECT_EQ(p.output().theta_target, p.start_pose());
+  EXPECT_EQ(p.Begin(few, now, 1), PlannerState::kFault);  // already digging: held
+  p.Reset();
+  EXPECT_EQ(p.Begin(few, now, 1), PlannerState::kFault);  // the scan: held
+  ASSERT_TRUE(p.Init(m).ok());
+  EXPECT_TRUE(p.output().has_target);
+  EXPECT_EQ(p.output().theta_target, p.start_pose());
 }
 
 // A force threshold the model's fit makes infinite for this scan's T would switch the retreat
@@ -1443,7 +1475,7 @@ TEST(PlannerRobustness, RandomisedInputsKeepEveryOutputDefined) {
           if (u < 0.005) {
             planner.Reset();
           } else if (u < 0.01) {
-            planner.Begin(scan, in, 1);
+            targets_set = planner.Begin(scan, in, 1) == PlannerState::kDigging || targets_set;
           } else {
             planner.Step(in);
           }
@@ -1475,6 +1507,7 @@ TEST(PlannerRobustness, RandomisedInputsKeepEveryOutputDefined) {
         if (s != PlannerState::kDigging) {
           ASSERT_EQ(out.theta_d_target, Vec3::Zero());
         }
+        ASSERT_EQ(out.has_target, targets_set) << "dig " << dig << " step " << k;
         if (targets_set) {
           const Vec3 rel = kin.Relative(out.theta_target);
           for (int j = 0; j < 3; ++j) {

@@ -159,7 +159,7 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
   // The settings T was extracted with in training (xcv-train), so the machine's T is the same.
   XCV_RETURN_IF_ERROR(extractor_->Init(model_.dig_task, max_scan_points).WithContext("dig_task"));
   plan_ = std::make_unique<NominalPlan>();
-  deepened_ = std::make_unique<NominalPlan>();
+  plain_ = std::make_unique<NominalPlan>();
   profile_ = std::make_unique<TerrainProfile>();
   ground_ = std::make_unique<TerrainProfile>();
   profile_x_.assign(kMaxProfileBins, 0.0);
@@ -170,6 +170,7 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
   out_ = PlannerOutput{};
   out_.reason = PlannerReason::kNone;
   out_.theta_target = held.theta_target;
+  out_.has_target = held.has_target;
   out_.tip_target = held.tip_target;
   out_.phi = held.phi;
   ready_ = true;
@@ -251,10 +252,13 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   cut_area_ = CutArea(*ground_, plan_->position.data(), points);
   deepen_ = 0.0;
   if (params_.min_cut_area > 0.0 && cut_area_ > 0.0 && cut_area_ < params_.min_cut_area) {
-    // The network's plan deepened by deepen_ into `out` (each point reads only its own).
-    const auto deepen_into = [this, points](NominalPlan* out) {
+    // The network's plan deepened by deepen_ into `scratch` (each point reads only its own),
+    // which becomes the plan; plain_ then keeps the network's.
+    NominalPlan& scratch = *plain_;
+    scratch = *plan_;  // steps, velocities and phases; the positions are rewritten below
+    const auto deepen = [this, points, &scratch] {
       for (std::size_t k = 0; k < points; ++k) {
-        out->position[k] = Deepened(plan_->position[k], static_cast<int>(k));
+        scratch.position[k] = Deepened(plan_->position[k], static_cast<int>(k));
       }
     };
     // The cut grows with the offset: bisect for the one that cuts min_cut_area (kDeepenMax if
@@ -263,13 +267,14 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
     double hi = kDeepenMax;
     for (int i = 0; i < kDeepenIterations; ++i) {
       deepen_ = 0.5 * (lo + hi);
-      deepen_into(deepened_.get());
+      deepen();
       const bool short_of_it =
-          CutArea(*ground_, deepened_->position.data(), points) < params_.min_cut_area;
+          CutArea(*ground_, scratch.position.data(), points) < params_.min_cut_area;
       (short_of_it ? lo : hi) = deepen_;
     }
     deepen_ = hi;
-    deepen_into(plan_.get());
+    deepen();
+    plan_.swap(plain_);
   }
   // First bucket angle: the schedule's at u = 0, or the rule's for the plan's early heading;
   // the start pose must be reachable.
@@ -302,6 +307,7 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   out_.state = PlannerState::kDigging;
   out_.reason = PlannerReason::kNone;
   out_.theta_target = pose;
+  out_.has_target = true;
   out_.tip_target = start_;
   out_.phi = phi0;
   out_.bucket = phi0 == b.phi ? b.status : BucketAngleStatus::kNoReachableAngle;
@@ -404,12 +410,10 @@ Vec2 Planner::Deepened(const Vec2& p, int step) const noexcept {
               p.y() - ramp * std::min(deepen_, dig_options_.min_cut_depth_factor * (h - p.y())));
 }
 
-double Planner::DeepenedGain(const Vec2& p, int step) const noexcept {
-  if (!(deepen_ > 0.0)) return 1.0;
-  const double h = ground_->Height(p.x());
-  if (!(h > p.y())) return 1.0;
-  const double k = dig_options_.min_cut_depth_factor;
-  return k * (h - p.y()) < deepen_ ? 1.0 + DeepenRamp(step) * k : 1.0;
+Vec2 Planner::PlanOffset(int step) const noexcept {
+  if (!(deepen_ > 0.0)) return Vec2::Zero();
+  const auto k = static_cast<std::size_t>(std::clamp(step, 0, plan_->steps));
+  return plan_->position[k] - plain_->position[k];
 }
 
 bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept {
@@ -513,7 +517,7 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
     // recovery_band <= modulation_onset, so eq. 12 gives zero here), back toward the nominal
     // plan at the same step (eq. 11 integrates C into the position for good otherwise).
     const Vec2& planned = plan_->position[static_cast<std::size_t>(std::min(steps_, plan_->steps))];
-    out_.coupling = RecoveryTerm(Deepened(dmp_.position(), steps_) - planned, dmp_.frame(),
+    out_.coupling = RecoveryTerm(dmp_.position() + PlanOffset(steps_) - planned, dmp_.frame(),
                                  model_.trajectory.dmp, params_.recovery_time);
   } else {
     // Eq. (12)-(13) from planner.modulation_onset x F_th, along the normal turned toward the
@@ -525,21 +529,8 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
     // the soil either.
     if (params_.tracking_relief > 0.0 && out_.f_modulation >= onset) {
       out_.coupling +=
-          TrackingReliefTerm(Deepened(dmp_.position(), steps_), tooth(), f_ext, dmp_.frame(),
+          TrackingReliefTerm(dmp_.position() + PlanOffset(steps_), tooth(), f_ext, dmp_.frame(),
                              model_.trajectory.dmp, params_.tracking_relief);
-    }
-  }
-  // The minimum cut's deepening acts on the DMP's output: where its depth term binds it moves
-  // the target g = 1 + ramp * min_cut_depth_factor times as far as the DMP vertically, so the
-  // coupling's vertical part (frame O) is divided by g, and the lift, recovery and tracking
-  // relief move the target as on an undeepened plan (up to twice as far and fast before
-  // session 20: the rock's worst network seed peaked at 8.6 instead of 3.3 F_th).
-  if (out_.coupling.y() != 0.0 || out_.coupling.x() != 0.0) {
-    const double g = DeepenedGain(dmp_.position(), steps_);
-    if (g > 1.0) {
-      Vec2 w = dmp_.frame() * out_.coupling;
-      w.y() /= g;
-      out_.coupling = dmp_.frame().transpose() * w;
     }
   }
   const Vec2 h = model_.trajectory.Shaping(dmp_.NextMidPhase(), t);
@@ -550,7 +541,12 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
   ++steps_;
   out_.step = steps_;
   out_.phase = dmp_.phase();
-  if (!Target(Deepened(dmp_.position(), steps_), dmp_.velocity(), true)) {
+  // planner.min_cut_area: the target is the DMP's plus the deepening of the nominal plan at
+  // this step, so eq. (10)-(11)'s coupling moves it as on the network's plan.
+  const double inv_dt = 1.0 / model_.trajectory.dmp.dt;
+  const Vec2 offset = PlanOffset(steps_);
+  const Vec2 offset_rate = (offset - PlanOffset(steps_ - 1)) * inv_dt;
+  if (!Target(dmp_.position() + offset, dmp_.velocity() + offset_rate, true)) {
     Fail(PlannerState::kFault, PlannerReason::kTargetUnreachable);
     return out_;
   }

@@ -33,9 +33,18 @@
 // defined (the last finite joint target) in every state.
 //
 // Runtime contract: Begin and Step are noexcept and allocation-free after Init; every size is
-// fixed (NominalPlan, TerrainProfile). The start pose (Begin's p0 with the first bucket angle)
-// must be reached by the machine before Begin (StartPose gives it; the planner does not
-// approach).
+// fixed (NominalPlan, TerrainProfile). The start pose (Begin's p0 with the first bucket angle,
+// start_pose()) must be reached by the machine before the dig: Begin neither checks the
+// machine's pose against it nor approaches it, so a first target far from the machine is the
+// caller's to avoid (Begin, read start_pose(), Reset, move there, Begin again on the same
+// scan). max_sensor_age bounds the time between consecutive samples (sample time stamps, not
+// the loop's clock: a frozen sensor with fresh stamps is not seen, and one stamp covers all
+// channels), so the first Step must come within it of Begin's sample.
+// Not thread-safe: one thread calls Init, Begin, Step and Reset. Init replaces the planner's
+// parts: pointers from nominal(), profile(), observer() and kinematics() are invalid after it.
+// Keep the Planner (15.6 kB) and the Model (14.3 kB; sizes of this build, x86-64) as members
+// or statics, not on a small task stack; Init takes about 4.3 MB of heap with the shipped
+// model at the default max_scan_points (measured with mallinfo2, session 21).
 #pragma once
 
 #include <array>
@@ -96,17 +105,33 @@ struct PlannerInput {
   /// for the observer (every shipped dig retreats with them); without gyros, an
   /// AngleRateFilter at its default 0.5 Hz (xcv/angle_rates.h, docs/shadow_mode.md).
   Vec3 theta_d = Vec3::Zero();
-  std::array<double, 6> pressure{};  ///< cylinder pressures [Pa], kLogPressureChannels order
+  /// Gauge cylinder pressures [Pa] (absolute transducers read about 0.1 MPa high, which the
+  /// payload weighing feels): boom head, boom rod, arm head, arm rod, bucket head, bucket rod.
+  std::array<double, 6> pressure{};
 };
 
 /// What the planner commands and reports each step.
 struct PlannerOutput {
   PlannerState state = PlannerState::kIdle;
   PlannerReason reason = PlannerReason::kNotInitialised;
-  Vec3 theta_target = Vec3::Zero();  ///< absolute joint-angle targets [rad] (held when not kOk)
+  /// Absolute joint-angle targets [rad] (held when not digging), in Kinematics::Inverse's
+  /// canonical form: th1 in [-pi, pi], th2 = th1 + rel2, th3 = th2 + rel3 with the relative
+  /// angles in [-pi, pi]. Continuous along a dig, but it may be 2 pi from what a link's IMU
+  /// reports (the shipped model's bucket ends its dig near -3.5 rad, which an IMU reporting in
+  /// (-pi, pi] reads as +2.8): a joint controller compares target and measurement modulo
+  /// 2 pi. The inputs may use any 2 pi representative (CheckInput wraps the relative angles).
+  Vec3 theta_target = Vec3::Zero();
+  /// theta_target is a pose this planner commanded (a Begin's start pose, a dig's target or a
+  /// held pose inside the joint limits), kept through Reset, faults and later Inits. False
+  /// from the first Init until a Begin succeeds: theta_target is then zero, outside the
+  /// joint limits, and must not be commanded (hold the machine where it is).
+  bool has_target = false;
   /// Rate of theta_target [rad/s]: its change over the last DMP step / dt while digging, zero
   /// whenever the target is held (done, retreat, fault, idle). A joint-rate feed-forward for a
-  /// machine controller that takes velocity references.
+  /// machine controller that takes velocity references; the shipped calibration was measured
+  /// on position targets alone, and with this feed-forward the simulator's modulated peaks
+  /// rise to 1.15-1.27 F_th on six of the nine clean cases (`xcv-eval --feedforward`, session
+  /// 21): re-validate before using it.
   Vec3 theta_d_target = Vec3::Zero();
   Vec2 tip_target = Vec2::Zero();  ///< tooth target, frame O [m]
   double phi = 0.0;                ///< bucket angle of the target [rad]
@@ -257,9 +282,9 @@ class Planner {
   // `p` of step `step` deepened below the scanned ground for planner.min_cut_area.
   double DeepenRamp(int step) const noexcept;  // the offset's ramp-in, 0 to 1 over u = 0.2-0.35
   Vec2 Deepened(const Vec2& p, int step) const noexcept;
-  // d(Deepened(p).y) / d(p.y) at p and step: 1 + ramp * min_cut_depth_factor where the depth
-  // term of the offset binds, else 1.
-  double DeepenedGain(const Vec2& p, int step) const noexcept;
+  // The deepening of the nominal plan at step `step` (clamped to the plan): plan_ - plain_,
+  // zero if the plan is not deepened.
+  Vec2 PlanOffset(int step) const noexcept;
 
   bool ready_ = false;
   Model model_;
@@ -270,7 +295,9 @@ class Planner {
   std::unique_ptr<MomentumObserver> observer_;
   std::unique_ptr<DigTaskExtractor> extractor_;
   std::unique_ptr<NominalPlan> plan_;
-  std::unique_ptr<NominalPlan> deepened_;  // Begin's scratch for planner.min_cut_area
+  // The network's plan before planner.min_cut_area's deepening (Begin's scratch while it
+  // bisects for the offset); read only if deepen_ > 0.
+  std::unique_ptr<NominalPlan> plain_;
   std::unique_ptr<TerrainProfile> profile_;
   std::unique_ptr<TerrainProfile> ground_;  // the scanned profile, never carved
   std::vector<double> profile_x_, profile_y_;  // trench bins for SetFromSamples, sized by Init

@@ -5,7 +5,7 @@
 // JSON form (payload.planner of "xcv-model" v2):
 //   {"modulation": true,        // force-feedback modulation (eq. 12-13) on by default
 //    "retreat_factor": 2.0,     // retreat when F > retreat_factor * F_th(T)
-//    "max_sensor_age": 0.05,    // [s] sensor input older than this is stale
+//    "max_sensor_age": 0.05,    // [s] a sample this long after the previous one is stale
 //    "max_bucket_rate": 0.7,    // [rad/s] limit of the commanded bucket angle, 0: none
 //    "force_lead": 0.1,         // [s] the modulation acts on F + force_lead * rising dF/dt
 //    "force_lead_filter": 0.05, // [s] time constant of that dF/dt's low-pass
@@ -35,8 +35,10 @@ struct PlannerParams {
   /// Force above retreat_factor * F_th(T) (the expert force threshold of the task) makes the
   /// planner retreat [-]; > 1.
   double retreat_factor = 2.0;
-  /// Largest accepted age of a sensor sample (joint angles, rates, pressures) [s]; older input is
-  /// stale and puts the planner in its fault state. In (0, 1].
+  /// Largest accepted time between consecutive sensor samples' time stamps (one stamp for the
+  /// joint angles, rates and pressures) [s]; a later sample is stale and puts the planner in
+  /// its fault state. Not an age: a frozen sensor whose samples carry fresh stamps passes. In
+  /// (0, 1].
   double max_sensor_age = 0.05;
   /// Largest change of the commanded bucket angle [rad/s]; 0: unlimited. At the turn from drag
   /// to lift the Sec. III-C angle follows the path heading, which turns at up to 200 deg/s; the
