@@ -61,26 +61,39 @@ TEST(Excitation, StartsAndEndsAtRest) {
 }
 
 TEST(Excitation, IsBandLimited) {
-  // The joint acceleration is bounded by sum (2 pi f)^2 * amplitude: compare the largest
-  // finite-difference acceleration with that bound for max_frequency.
+  // Ten harmonics of 0.05 Hz asked for, up to 0.5 Hz, with max_frequency 0.3 Hz: the six up
+  // to 0.3 Hz are kept and the rest dropped. Each relative angle is projected onto sin and
+  // cos at every multiple of the base frequency up to 0.6 Hz (a discrete Fourier transform
+  // over two whole periods of the base, without the fade, so the projections are exact):
+  // nothing above max_frequency, every harmonic below it present.
   const Kinematics kin = Kin();
   ExcitationSpec spec;
   spec.fade = 0.0;
   spec.duration = 40.0;
+  spec.harmonics = 10;
   ExcitationTrajectory e;
   ASSERT_TRUE(ExcitationTrajectory::Make(spec, kin, &e).ok());
-  const double w = 2 * kPi * spec.max_frequency;
-  const double h = 1e-3;
+  const int n = 4000;  // samples, 0.01 s apart
+  const double dt = spec.duration / n;
+  const Vec3 centre = 0.5 * (spec.rel_min + spec.rel_max);
   for (int j = 0; j < 3; ++j) {
-    const double half = 0.5 * 0.95 * (spec.rel_max[j] - spec.rel_min[j]);
-    double amax = 0.0;
-    for (double t = 0.01; t < spec.duration - 0.01; t += 0.01) {
-      const Vec3 a =
-          (kin.Relative(e.At(t + h)) - 2 * kin.Relative(e.At(t)) + kin.Relative(e.At(t - h))) /
-          (h * h);
-      amax = std::max(amax, std::abs(a[j]));
+    const double half = 0.5 * (spec.rel_max[j] - spec.rel_min[j]);
+    for (int k = 1; k <= 12; ++k) {
+      const double w = 2 * kPi * spec.base_frequency * k;
+      double s_sum = 0.0, c_sum = 0.0;
+      for (int i = 0; i < n; ++i) {
+        const double t = i * dt;
+        const double v = kin.Relative(e.At(t))[j] - centre[j];
+        s_sum += v * std::sin(w * t);
+        c_sum += v * std::cos(w * t);
+      }
+      const double amplitude = 2.0 / n * std::hypot(s_sum, c_sum);
+      if (spec.base_frequency * k > spec.max_frequency + 1e-12) {
+        EXPECT_LT(amplitude, 1e-9 * half) << "joint " << j << ", harmonic " << k;
+      } else {
+        EXPECT_GT(amplitude, 1e-3 * half) << "joint " << j << ", harmonic " << k;
+      }
     }
-    EXPECT_LE(amax, w * w * half * 1.01) << "joint " << j;
   }
 }
 

@@ -59,7 +59,9 @@ Status ExcitationTrajectory::Make(const ExcitationSpec& spec, const Kinematics& 
   std::mt19937_64 rng(spec.seed);
   for (int k = 0; k < spec.harmonics; ++k) {
     const double f = spec.base_frequency * (k + 1);
-    if (f > spec.max_frequency) break;
+    // Relative slack: 6 x 0.05 Hz is 0.30000000000000004 in doubles, and a harmonic at
+    // max_frequency is kept.
+    if (f > spec.max_frequency * (1.0 + 1e-12)) break;
     e.omega_[static_cast<std::size_t>(k)] = kTwoPi * f;
     e.harmonics_ = k + 1;
   }
