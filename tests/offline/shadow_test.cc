@@ -28,6 +28,8 @@
 #include "xcv/offline/force_trace.h"
 #include "xcv/offline/log.h"
 
+#include "support/h5_edit.h"
+#include "support/h5_read.h"
 #include "support/shipped_machine.h"
 #include "support/temp_dir.h"
 
@@ -365,7 +367,44 @@ TEST(Shadow, RunWritesTheReportAndTracesAndRefusesOutputsOverInputs) {
   EXPECT_EQ(report.at("cycles")[0].at("name"), "dig_flat_s1.h5:flat_s1_r1");
   EXPECT_EQ(report.at("cycles")[0].at("end").at("state"), "done");
   EXPECT_EQ(report.at("summary").at("done"), 3);
-  EXPECT_TRUE(fs::exists(req.traces));
+  // The traces, read back with the raw HDF5 API: the format, one group per cycle, and the
+  // first cycle's samples as the run holds them.
+  {
+    testing::H5Id f(H5Fopen(req.traces.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    ASSERT_GE(f.id, 0) << req.traces;
+    EXPECT_EQ(testing::RawStringAttr(f.id, "format"), "xcv-shadow-traces");
+    for (std::size_t i = 0; i < res.cycles.size(); ++i) {
+      char group[32];
+      std::snprintf(group, sizeof group, "cycles/%03zu", i);
+      EXPECT_GT(H5Lexists(f.id, group, H5P_DEFAULT), 0) << group;
+    }
+    const ShadowCycle& c0 = res.cycles[0];
+    const std::size_t n = c0.time.size();
+    const auto read = [&](const std::string& name, std::size_t cols) {
+      const std::string path = "cycles/000/" + name;
+      const std::vector<hsize_t> dims = testing::RawDims(f.id, path.c_str());
+      const std::vector<hsize_t> want = cols == 1 ? std::vector<hsize_t>{n}
+                                                  : std::vector<hsize_t>{n, cols};
+      EXPECT_EQ(dims, want) << name;
+      return testing::RawValues<double>(f.id, path.c_str(), H5T_NATIVE_DOUBLE, n * cols);
+    };
+    ASSERT_GT(c0.time.size(), 100u);
+    const std::vector<double> time = read("time", 1);
+    const std::vector<double> f_xcv = read("f_xcv", 1);
+    const std::vector<double> tip = read("tip_target", 2);  // row-major [n, 2]
+    EXPECT_EQ(time, c0.time);
+    EXPECT_EQ(f_xcv, c0.f_xcv);
+    for (std::size_t k = 0; k < c0.time.size(); k += 50) {
+      EXPECT_EQ(tip[2 * k], c0.tip_target(static_cast<Eigen::Index>(k), 0)) << k;
+      EXPECT_EQ(tip[2 * k + 1], c0.tip_target(static_cast<Eigen::Index>(k), 1)) << k;
+    }
+    // The report's peak is the traces' largest force while digging.
+    double peak = 0.0;
+    for (std::size_t k = 0; k < f_xcv.size(); ++k) {
+      if (time[k] >= c0.begin_time && time[k] <= c0.end_time) peak = std::max(peak, f_xcv[k]);
+    }
+    EXPECT_NEAR(peak, c0.f_peak, 1e-12);
+  }
   // An output that names an input: refused before any work, nothing written.
   ShadowRequest over = req;
   over.report = dir + "/new.json";
