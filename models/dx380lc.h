@@ -994,7 +994,7 @@ inline constexpr double kObserverVectors[] = {
 
 inline constexpr xcv::ModelData kModelData = {
     3,  // format_version
-    "out/model.h",  // source
+    "models/dx380lc.h",  // source
     "1b873c06b4bf65d4901c92490da525635454b90fdabf0e5a2279d952f63b7eac",  // payload_digest
     "Doosan DX380LC (xcv reference front: 6.45 m boom, 3.2 m arm, 1.9 m3 bucket)",  // machine_name
     {kMachine, sizeof(kMachine) / sizeof(kMachine[0])},

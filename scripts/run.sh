@@ -82,7 +82,11 @@ echo "== 7/7 plots"
 /usr/bin/python3 scripts/plot_shadow.py "$out"/shadow_traces.h5 -o "$out"/shadow
 if [[ $ship == 1 ]]; then
   cp "$out"/model.json models/dx380lc.json
-  cp "$out"/model.h models/dx380lc.h
+  # The header names itself in the loader's messages: its shipped name, not out/model.h.
+  sed 's|^    "'"$out"'/model.h",  // source$|    "models/dx380lc.h",  // source|' "$out"/model.h \
+    > models/dx380lc.h
+  grep -q '^    "models/dx380lc.h",  // source$' models/dx380lc.h ||
+    { echo "run.sh: models/dx380lc.h: the source line was not renamed" >&2; exit 1; }
   echo "shipped models/dx380lc.json and models/dx380lc.h"
 fi
 echo "== done: reports and plots in $out/"
