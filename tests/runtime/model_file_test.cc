@@ -130,6 +130,29 @@ TEST_F(ModelFileTest, TestVectorsCoverEverySection) {
   }
   EXPECT_EQ(high.threshold, 6.0e4);  // 1.5e5 - 1.8e5 + 7e4 < floor
   EXPECT_GT(low.threshold, 6.0e4);
+  // The MLP vectors: the 3 x 3 x 3 grid over s in [0, 1] and the fixture's task range (slope
+  // 0-0.5 rad, depth 0.5-1.5 m), each point once (written out, not from ComputeTestVectors).
+  ASSERT_EQ(model_.mlp_vectors.size(), 27u);
+  for (double s : {0.0, 0.5, 1.0}) {
+    for (double slope : {0.0, 0.25, 0.5}) {
+      for (double depth : {0.5, 1.0, 1.5}) {
+        int found = 0;
+        for (const MlpTestVector& v : model_.mlp_vectors) {
+          found += (v.input - Vec3(s, slope, depth)).norm() < 1e-12;
+        }
+        EXPECT_EQ(found, 1) << s << " " << slope << " " << depth;
+      }
+    }
+  }
+  // The rollout vector: at the range's centre (0.25 rad, 1.0 m), from the start model's point
+  // there by hand, (8.8 + 0.25 + 0.2, 2.5 x 0.25 - 1.0), every `every` steps of the 800.
+  const RolloutTestVector& r = model_.rollout_vector;
+  EXPECT_NEAR(r.task.slope, 0.25, 1e-15);
+  EXPECT_NEAR(r.task.depth, 1.0, 1e-15);
+  EXPECT_LT((r.start - Vec2(9.25, -0.375)).norm(), 1e-12);
+  ASSERT_GT(r.every, 0);
+  ASSERT_EQ(r.positions.size(), static_cast<std::size_t>(800 / r.every + 1));
+  EXPECT_LT((r.positions.front() - r.start).norm(), 1e-12);
 }
 
 TEST(ForceThresholdModel, DefaultIsThePapersFlatGroundConstantWithAFloor) {
