@@ -16,7 +16,9 @@
 
 #include "xcv/dmp.h"
 #include "xcv/json_io.h"
+#include "xcv/kinematics.h"
 #include "xcv/model_file.h"
+#include "xcv/offline/log.h"
 #include "xcv/sim/expert.h"
 #include "xcv/types.h"
 
@@ -276,6 +278,77 @@ TEST_F(ShippedTraining, ReproducesTheExpertsWithinTheIssueTargets) {
   EXPECT_LE(o.train.mean_rms_tip_error, 0.10);
   // The network learnt something: 15x below the loss of its initial weights.
   EXPECT_LT(o.network.best_train_loss, o.network.initial_train_loss / 15.0);
+}
+
+// The demos the accuracy figures are measured against are the logged digs: each demo's dig
+// phase, segmented and normalised by the trainer, against the log re-read here and taken
+// apart by brute force (the swing's start as the first raw sample 0.005 rad off the first
+// swing angle; the entry as the first raw sample whose tooth, by forward kinematics of the
+// logged angles, is at or below the demo's profile; the path as those raw teeth linearly
+// interpolated at 801 evenly spaced times between entry and swing). The trainer smooths the
+// angles (3 Hz, forward and backward) and finds the entry on the smoothed path, so entry and
+// path agree to a few samples and centimetres, not exactly.
+TEST_F(ShippedTraining, DemosAreTheLoggedDigPhases) {
+  ASSERT_TRUE(status_->ok()) << status_->ToString();
+  const Kinematics kin(Machine());
+  double worst_rms = 0.0, worst_max = 0.0, worst_entry = 0.0;
+  for (const Demo& d : outcome_->demos) {
+    const std::string file = d.name.substr(0, d.name.find(':'));
+    LogCycle c;
+    ASSERT_TRUE(ReadLogCycle(std::string(kLogs) + "/" + file, d.cycle_id, Machine(), &c).ok())
+        << d.name;
+    const std::size_t n = c.time.size();
+    double t_swing = -1.0;
+    for (std::size_t i = 0; i < n && t_swing < 0.0; ++i) {
+      if (std::abs(c.swing_angle[i] - c.swing_angle[0]) > 0.005) t_swing = c.time[i];
+    }
+    EXPECT_EQ(d.t_swing, t_swing) << d.name;
+    const auto profile = [&](double x) {  // linear, held at the ends
+      const std::vector<double>& px = d.profile_x;
+      const std::vector<double>& py = d.profile_y;
+      if (x <= px.front()) return py.front();
+      if (x >= px.back()) return py.back();
+      const auto hi = std::upper_bound(px.begin(), px.end(), x) - px.begin();
+      const auto lo = static_cast<std::size_t>(hi - 1);
+      const double w = (x - px[lo]) / (px[lo + 1] - px[lo]);
+      return (1.0 - w) * py[lo] + w * py[lo + 1];
+    };
+    const auto tooth_at = [&](double t) {  // raw angles, linearly interpolated
+      const auto hi = static_cast<std::size_t>(std::upper_bound(c.time.begin(), c.time.end(), t) -
+                                               c.time.begin());
+      const std::size_t i = std::clamp<std::size_t>(hi, 1, n - 1);
+      const double w = (t - c.time[i - 1]) / (c.time[i] - c.time[i - 1]);
+      const Vec3 theta =
+          (1.0 - w) * c.joint_angle.row(static_cast<Eigen::Index>(i - 1)).transpose() +
+          w * c.joint_angle.row(static_cast<Eigen::Index>(i)).transpose();
+      return Vec2(kin.Forward(theta).head<2>());
+    };
+    double t_entry = -1.0;
+    for (std::size_t i = 0; i < n && c.time[i] < t_swing && t_entry < 0.0; ++i) {
+      const Vec2 p = tooth_at(c.time[i]);
+      if (p.y() <= profile(p.x())) t_entry = c.time[i];
+    }
+    ASSERT_GT(t_entry, 0.0) << d.name;
+    worst_entry = std::max(worst_entry, std::abs(d.t_entry - t_entry));
+    ASSERT_EQ(d.tip.rows(), 801) << d.name;
+    double sum = 0.0, max = 0.0;
+    for (int k = 0; k <= 800; ++k) {
+      const double t = d.t_entry + k * (d.t_swing - d.t_entry) / 800.0;
+      const double e = (Vec2(d.tip.row(k).transpose()) - tooth_at(t)).norm();
+      sum += e * e;
+      max = std::max(max, e);
+    }
+    worst_rms = std::max(worst_rms, std::sqrt(sum / 801.0));
+    worst_max = std::max(worst_max, max);
+  }
+  std::printf("demos against the logs: entry within %.3f s, path RMS %.4f m, max %.4f m\n",
+              worst_entry, worst_rms, worst_max);
+  // Measured: entry within 0.087 s (the smoothed tooth crosses the profile up to 9 samples
+  // from the raw one where it grazes it), path RMS 6.2 mm, max 24 mm; a path 20 ms late gives
+  // RMS 27 mm, max 67 mm.
+  EXPECT_LE(worst_entry, 0.1);
+  EXPECT_LE(worst_rms, 0.01);
+  EXPECT_LE(worst_max, 0.03);
 }
 
 // The bucket schedule recovers the scripted expert's lever (xcv/sim/expert.h, ExpertParams: phi
