@@ -79,7 +79,7 @@ xcv_add_lib_test(terrain_features_test xcv::sim runtime/terrain_features_test.cc
 xcv_add_lib_test(common_goal_test xcv::offline offline/common_goal_test.cc)
 xcv_add_lib_test(mlp_trainer_test xcv::offline offline/mlp_trainer_test.cc)
 xcv_add_lib_test(dig_task_test xcv::sim runtime/dig_task_test.cc)
-# ShippedTraining trains on the whole shipped data set once for its five tests (6 s in release,
+# ShippedTraining trains on the whole shipped data set once for its six tests (6 s in release,
 # about 30 s under the sanitizers).
 xcv_add_lib_test(train_test xcv::offline ONE_PROCESS ShippedTraining offline/train_test.cc)
 # The bucket schedule is checked against the scripted expert's lever settings (xcv/sim/expert.h).

@@ -1,5 +1,6 @@
-# xcv::runtime - the on-board library. Depends on Eigen and nlohmann-json only, builds with
-# -fno-exceptions, and can be added on its own with add_subdirectory(libxcv/runtime).
+# xcv::runtime - the on-board library. Depends on Eigen and nlohmann-json only (and POSIX file
+# calls unless XCV_RUNTIME_FILE_IO=OFF), builds with -fno-exceptions, and can be added on its
+# own with add_subdirectory(libxcv/runtime).
 cmake_minimum_required(VERSION 3.16)
 if(NOT DEFINED PROJECT_NAME)
   project(xcv_runtime LANGUAGES CXX)
@@ -9,6 +10,9 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3.2 REQUIRED)
 
 option(XCV_RUNTIME_NO_EXCEPTIONS "Build the runtime with -fno-exceptions" OFF)
+option(XCV_RUNTIME_FILE_IO
+  "Build the runtime's file functions (src/files.cc: POSIX file calls; ReadModel, WriteModel, LoadMachineConfig, Read/WriteDynamicsParams, ReadTextFile, WriteFileAtomic); OFF for firmware without a filesystem, which loads the model from the constexpr header"
+  ON)
 
 if(NOT TARGET xcv_warnings)
   add_library(xcv_warnings INTERFACE)
@@ -40,6 +44,9 @@ add_library(xcv_runtime
   src/momentum_observer.cc
   src/bucket_angle.cc
 )
+if(XCV_RUNTIME_FILE_IO)
+  target_sources(xcv_runtime PRIVATE src/files.cc)
+endif()
 add_library(xcv::runtime ALIAS xcv_runtime)
 set_target_properties(xcv_runtime PROPERTIES OUTPUT_NAME xcv EXPORT_NAME runtime
   POSITION_INDEPENDENT_CODE ON)

@@ -10,8 +10,15 @@ add_test(NAME consumer_add_subdirectory_no_exceptions
           ${CMAKE_CURRENT_BINARY_DIR}/subdirectory
           -DCMAKE_CXX_FLAGS=-fno-exceptions -DXCV_RUNTIME_NO_EXCEPTIONS=ON
           -DXCV_WERROR=${XCV_WERROR})
+# Firmware without a filesystem: the runtime without its file functions, the model from the
+# shipped constexpr header, no exceptions.
+add_test(NAME consumer_header_no_file_io
+  COMMAND bash ${_run} header ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}
+          ${CMAKE_CURRENT_BINARY_DIR}/header
+          -DCMAKE_CXX_FLAGS=-fno-exceptions -DXCV_RUNTIME_NO_EXCEPTIONS=ON
+          -DXCV_WERROR=${XCV_WERROR})
 set_tests_properties(consumer_find_package consumer_add_subdirectory_no_exceptions
-  PROPERTIES LABELS consumer TIMEOUT 300)
+  consumer_header_no_file_io PROPERTIES LABELS consumer TIMEOUT 300)
 # The firmware build again with clang (scripts/install-deps.sh installs it), whatever compiler
 # this tree uses: clang's -Wconversion includes -Wsign-conversion, GCC's does not, so a runtime
 # that GCC builds with -Werror could still fail a firmware tree built with clang.

@@ -12,7 +12,6 @@
 namespace xcv {
 namespace {
 
-
 std::string Num(double v, const char* format = "%.17g") {
   char buf[32];
   std::snprintf(buf, sizeof(buf), format, v);
@@ -219,15 +218,6 @@ Status ParseDynamicsParams(const Json& j, const std::string& source, DynamicsPar
   return st.WithContext(source);
 }
 
-Status ReadDynamicsParams(const std::string& path, DynamicsParams* out,
-                          std::optional<MachineConfig>* machine) {
-  std::string text;
-  XCV_RETURN_IF_ERROR(ReadTextFile(path, &text));
-  Json j;
-  XCV_RETURN_IF_ERROR(ParseJson(text, path, &j));
-  return ParseDynamicsParams(j, path, out, machine);
-}
-
 Status CheckDynamicsMachine(const std::optional<MachineConfig>& identified_on,
                             const MachineConfig& config) {
   if (!identified_on) return Status::Ok();
@@ -260,13 +250,6 @@ Status DynamicsParamsText(const std::string& path, const DynamicsParams& params,
   }
   *text = DumpJson(j, 1) + "\n";
   return Status::Ok();
-}
-
-Status WriteDynamicsParams(const std::string& path, const DynamicsParams& params,
-                           const MachineConfig* machine) {
-  std::string text;
-  XCV_RETURN_IF_ERROR(DynamicsParamsText(path, params, &text, machine));
-  return WriteFileAtomic(path, text);
 }
 
 // --- Dynamics ---------------------------------------------------------------------------------

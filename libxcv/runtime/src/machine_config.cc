@@ -424,14 +424,6 @@ Status ParseMachineConfig(const Json& j, const std::string& source, MachineConfi
   return Status::Ok();
 }
 
-Status LoadMachineConfig(const std::string& path, MachineConfig* out) {
-  std::string text;
-  XCV_RETURN_IF_ERROR(ReadTextFile(path, &text));
-  Json j;
-  XCV_RETURN_IF_ERROR(ParseJson(text, path, &j));
-  return ParseMachineConfig(j, path, out);
-}
-
 Json MachineConfigToJson(const MachineConfig& c) {
   Json j = Json::object();
   j["name"] = c.name;

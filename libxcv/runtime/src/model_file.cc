@@ -435,19 +435,6 @@ std::string SerializeModel(const Model& model) {
   return DumpJson(file, 1) + "\n";
 }
 
-Status WriteModel(const std::string& path, const Model& model) {
-  if (model.mlp_vectors.empty() || model.rollout_vector.positions.empty() ||
-      model.force_threshold_vectors.empty() || model.observer_vector.empty()) {
-    return Status::Error(StatusCode::kInvalidArgument,
-                         path + ": model has no test vectors (call ComputeTestVectors first)");
-  }
-  // The text must pass every check of the loader before it may replace an existing file.
-  const std::string text = SerializeModel(model);
-  Model check;
-  XCV_RETURN_IF_ERROR(ParseModel(text, path + " (not written)", &check));
-  return WriteFileAtomic(path, text);
-}
-
 Status ParseModel(const std::string& text, const std::string& source, Model* out) {
   Json file;
   XCV_RETURN_IF_ERROR(ParseJson(text, source, &file));
@@ -535,12 +522,6 @@ Status ParseModel(const std::string& text, const std::string& source, Model* out
     return Status::Ok();
   }();
   return st.WithContext(source);
-}
-
-Status ReadModel(const std::string& path, Model* out) {
-  std::string text;
-  XCV_RETURN_IF_ERROR(ReadTextFile(path, &text));
-  return ParseModel(text, path, out);
 }
 
 }  // namespace xcv

@@ -13,5 +13,14 @@ else()
   message(FATAL_ERROR "XCV_CONSUMER_MODE must be package or subdirectory")
 endif()
 
-add_executable(consumer main.cc)
-target_link_libraries(consumer PRIVATE xcv::runtime)
+# XCV_CONSUMER_HEADER_DIR: the directory of a model header (dx380lc.h) to build
+# consumer_header, the firmware path without a filesystem, instead of consumer.
+set(XCV_CONSUMER_HEADER_DIR "" CACHE PATH "directory of dx380lc.h (builds consumer_header)")
+if(XCV_CONSUMER_HEADER_DIR)
+  add_executable(consumer_header header_main.cc)
+  target_include_directories(consumer_header PRIVATE ${XCV_CONSUMER_HEADER_DIR})
+  target_link_libraries(consumer_header PRIVATE xcv::runtime)
+else()
+  add_executable(consumer main.cc)
+  target_link_libraries(consumer PRIVATE xcv::runtime)
+endif()

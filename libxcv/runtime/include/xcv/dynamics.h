@@ -171,7 +171,8 @@ Json DynamicsParamsToJson(const DynamicsParams& params);
 Status ParseDynamicsParams(const Json& j, const std::string& source, DynamicsParams* out,
                            std::optional<MachineConfig>* machine = nullptr);
 
-/// Reads a file written by WriteDynamicsParams. Errors name the file.
+/// Reads a file written by WriteDynamicsParams. Errors name the file. Not in a runtime built
+/// with XCV_RUNTIME_FILE_IO=OFF, nor is WriteDynamicsParams.
 Status ReadDynamicsParams(const std::string& path, DynamicsParams* out,
                           std::optional<MachineConfig>* machine = nullptr);
 

@@ -23,6 +23,9 @@ using Json = nlohmann::json;
 /// wrong path (a device, a huge file) fails at once instead of exhausting memory.
 inline constexpr std::size_t kMaxTextFileBytes = std::size_t{64} << 20;
 
+// The file functions below (ReadTextFile to WriteFilesAtomic) are defined in src/files.cc,
+// which a runtime built with XCV_RUNTIME_FILE_IO=OFF leaves out (no POSIX file calls).
+
 /// Reads a whole regular file into `out`; larger than `max_bytes` is refused before it is
 /// read. Never blocks on a FIFO or reads a device: kIoError "path: is a directory", "path: not
 /// a regular file", "path: 70000000 bytes, larger than the limit of 64 MiB"; kNotFound "path:

@@ -158,7 +158,8 @@ inline bool operator!=(const MachineConfig& a, const MachineConfig& b) noexcept 
 /// On error `*out` is unspecified.
 Status ParseMachineConfig(const Json& j, const std::string& source, MachineConfig* out);
 
-/// Reads the JSON file at `path` and calls ParseMachineConfig; errors name the file.
+/// Reads the JSON file at `path` and calls ParseMachineConfig; errors name the file. Not in a
+/// runtime built with XCV_RUNTIME_FILE_IO=OFF.
 Status LoadMachineConfig(const std::string& path, MachineConfig* out);
 
 /// Serialises `c` in the format ParseMachineConfig reads; ParseMachineConfig of the result

@@ -130,13 +130,14 @@ std::string ModelPayloadDigest(const Model& model);
 std::string SerializeModel(const Model& model);
 
 /// Writes the model atomically (temporary file, then rename), and only after the text passed
-/// every check of the loader.
+/// every check of the loader. Not in a runtime built with XCV_RUNTIME_FILE_IO=OFF.
 Status WriteModel(const std::string& path, const Model& model);
 
 /// Parses file text; `source` names the file in messages.
 Status ParseModel(const std::string& text, const std::string& source, Model* out);
 
-/// Reads and fully checks a model file.
+/// Reads and fully checks a model file. Not in a runtime built with XCV_RUNTIME_FILE_IO=OFF
+/// (ParseModel of text read otherwise, or ModelFromData of the constexpr header).
 Status ReadModel(const std::string& path, Model* out);
 
 }  // namespace xcv
