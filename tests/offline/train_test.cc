@@ -22,6 +22,8 @@
 #include "xcv/sim/expert.h"
 #include "xcv/types.h"
 
+#include "support/h5_edit.h"
+#include "support/h5_read.h"
 #include "support/shipped_machine.h"
 #include "support/temp_dir.h"
 
@@ -487,7 +489,30 @@ TEST(TrainRun, SameSeedSameModelAndNothingWrittenOnFailure) {
   ASSERT_TRUE(ParseJson(text, req.report_out, &report).ok());
   EXPECT_EQ(report["format"], "xcv-train-report");
   EXPECT_EQ(report["demos"].size(), 9u);
-  EXPECT_TRUE(fs::exists(req.training_set_out));
+  // The training set, read back with the raw HDF5 API: format, the goal, and the first demo's
+  // name and tooth path as the run holds them.
+  {
+    testing::H5Id f(H5Fopen(req.training_set_out.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose);
+    ASSERT_GE(f.id, 0) << req.training_set_out;
+    EXPECT_EQ(testing::RawStringAttr(f.id, "format"), "xcv-training-set");
+    EXPECT_EQ(testing::RawDims(f.id, "goal"), (std::vector<hsize_t>{1, 2}));
+    const std::vector<double> goal = testing::RawValues<double>(f.id, "goal", H5T_NATIVE_DOUBLE, 2);
+    EXPECT_EQ(goal[0], first.trajectory.goal.x());
+    EXPECT_EQ(goal[1], first.trajectory.goal.y());
+    ASSERT_FALSE(first.demos.empty());
+    const Demo& d = first.demos[0];
+    testing::H5Id g(H5Gopen2(f.id, "demos/000", H5P_DEFAULT), H5Gclose);
+    ASSERT_GE(g.id, 0);
+    EXPECT_EQ(testing::RawStringAttr(g.id, "cycle"), d.name);
+    const auto n = static_cast<std::size_t>(d.tip.rows());
+    EXPECT_EQ(testing::RawDims(g.id, "tip"), (std::vector<hsize_t>{n, 2}));
+    const std::vector<double> tip =
+        testing::RawValues<double>(g.id, "tip", H5T_NATIVE_DOUBLE, 2 * n);
+    for (std::size_t k = 0; k < n; k += 100) {  // row-major [n, 2]
+      EXPECT_EQ(tip[2 * k], d.tip(static_cast<Eigen::Index>(k), 0)) << k;
+      EXPECT_EQ(tip[2 * k + 1], d.tip(static_cast<Eigen::Index>(k), 1)) << k;
+    }
+  }
 
   // A failing run (no dig cycles: only the excitation log) leaves the model in place.
   std::string before;
