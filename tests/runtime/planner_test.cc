@@ -875,6 +875,36 @@ TEST(PlannerModel, NoTargetToCommandUntilABeginSucceeds) {
   EXPECT_EQ(p.output().theta_target, p.start_pose());
 }
 
+// PlannerOptions::max_start_error: a Begin away from the start pose faults not_at_start with
+// the start pose set, and the same scan begins once the machine stands there (the documented
+// procedure); off (infinity) by default. Not a number is refused.
+TEST(PlannerModel, BeginAwayFromTheStartPoseFaultsWhenAsked) {
+  const Model m = ExampleModel();
+  Planner p;
+  ASSERT_TRUE(p.Init(m).ok());
+  const Vec3 away(0.3, -1.5, -3.0);
+  EXPECT_EQ(p.Begin(FlatScan(), Sensors(m, 0.0, away, Vec3::Zero()), 1),
+            PlannerState::kDigging);  // unchecked by default
+  const Vec3 start = p.start_pose();
+  const Kinematics kin(m.machine);
+  const double error = WrapAngles(kin.Relative(away) - kin.Relative(start)).cwiseAbs().maxCoeff();
+  ASSERT_GT(error, 0.1);  // the test's premise: `away` is far from the start
+  p.Reset();
+  p.options().max_start_error = 0.05;
+  EXPECT_EQ(p.Begin(FlatScan(), Sensors(m, 1.0, away, Vec3::Zero()), 1), PlannerState::kFault);
+  EXPECT_EQ(p.output().reason, PlannerReason::kNotAtStart);
+  EXPECT_STREQ(PlannerReasonName(p.output().reason), "not_at_start");
+  EXPECT_EQ(p.start_pose(), start);
+  // Within the tolerance on every joint (relative angles 0.03 / -0.03 / 0.03 rad off), in
+  // another 2 pi representative: digging.
+  const Vec3 near = start + Vec3(0.03, 0.0, 0.03) + Vec3(0.0, 0.0, 2.0 * kPi);
+  EXPECT_EQ(p.Begin(FlatScan(), Sensors(m, 2.0, near, Vec3::Zero()), 1), PlannerState::kDigging);
+  p.Reset();
+  p.options().max_start_error = std::nan("");
+  EXPECT_EQ(p.Begin(FlatScan(), Sensors(m, 3.0, start, Vec3::Zero()), 1), PlannerState::kFault);
+  EXPECT_EQ(p.output().reason, PlannerReason::kInvalidOptions);
+}
+
 // A force threshold the model's fit makes infinite for this scan's T would switch the retreat
 // and the modulation off (f > inf never holds): Begin refuses the dig.
 TEST(PlannerModel, AnInfiniteThresholdFailsTheBegin) {

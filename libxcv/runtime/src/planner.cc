@@ -107,6 +107,8 @@ const char* PlannerReasonName(PlannerReason reason) noexcept {
       return "steps_too_fast";
     case PlannerReason::kInvalidOptions:
       return "invalid_options";
+    case PlannerReason::kNotAtStart:
+      return "not_at_start";
   }
   return "unknown";
 }
@@ -124,6 +126,7 @@ const char* PlannerOptions::Error() const noexcept {
     return "min_cut_depth_factor must be in [1, 100]";
   }
   if (!(max_plan_lead >= 1.0)) return "max_plan_lead must be >= 1 DMP step";
+  if (!(max_start_error > 0.0)) return "max_start_error must be > 0 [rad] (infinity: off)";
   return nullptr;
 }
 
@@ -291,6 +294,11 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   if (!NearestReachablePhi(*kin_, start_, b.phi, ReachablePhiSearch{}, &phi0, &pose)) {
     return Fail(PlannerState::kFault, PlannerReason::kStartUnreachable);
   }
+  start_pose_ = pose;
+  const Vec3 start_error = WrapAngles(kin_->Relative(now.theta) - kin_->Relative(pose));
+  if (!(start_error.cwiseAbs().maxCoeff() <= dig_options_.max_start_error)) {
+    return Fail(PlannerState::kFault, PlannerReason::kNotAtStart);
+  }
   if (dmp_.Reset(tm.dmp, start_, tm.goal) != DmpStatus::kOk) {
     return Fail(PlannerState::kFault, PlannerReason::kPlanFailed);
   }
@@ -298,7 +306,6 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   if (os != ObserverStatus::kOk && os != ObserverStatus::kStarted) {
     return Fail(PlannerState::kFault, ObserverReason(os));
   }
-  start_pose_ = pose;
   lead_.Reset(params_.force_lead, params_.force_lead_filter, tm.dmp.dt);
   last_tip_ = start_;
   last_time_ = now.time;

@@ -34,12 +34,15 @@
 //
 // Runtime contract: Begin and Step are noexcept and allocation-free after Init; every size is
 // fixed (NominalPlan, TerrainProfile). The start pose (Begin's p0 with the first bucket angle,
-// start_pose()) must be reached by the machine before the dig: Begin neither checks the
-// machine's pose against it nor approaches it, so a first target far from the machine is the
-// caller's to avoid (Begin, read start_pose(), Reset, move there, Begin again on the same
-// scan). max_sensor_age bounds the time between consecutive samples (sample time stamps, not
-// the loop's clock: a frozen sensor with fresh stamps is not seen, and one stamp covers all
+// start_pose()) must be reached by the machine before the dig: Begin does not approach it, and
+// checks the machine's pose against it only with PlannerOptions::max_start_error set (off by
+// default), so a first target far from the machine is the caller's to avoid (Begin, read
+// start_pose(), Reset, move there, Begin again on the same scan).
+//
+// max_sensor_age bounds the time between consecutive samples (sample time stamps, not the
+// loop's clock: a frozen sensor with fresh stamps is not seen, and one stamp covers all
 // channels), so the first Step must come within it of Begin's sample.
+//
 // Not thread-safe: one thread calls Init, Begin, Step and Reset. Init replaces the planner's
 // parts: pointers from nominal(), profile(), observer() and kinematics() are invalid after it.
 // Keep the Planner (15.6 kB) and the Model (14.3 kB; sizes of this build, x86-64) as members
@@ -48,6 +51,7 @@
 #pragma once
 
 #include <array>
+#include <limits>
 #include <memory>
 #include <vector>
 
@@ -94,6 +98,10 @@ enum class PlannerReason {
   /// Begin: PlannerOptions (options() may be changed after Init) fail PlannerOptions::Error or
   /// BucketAngleOptions::IsValid
   kInvalidOptions,
+  /// Begin: the machine's pose (the Begin sample's angles) is more than
+  /// PlannerOptions::max_start_error from the dig's start pose on some joint; start_pose() is
+  /// set: move the machine there, then Begin again
+  kNotAtStart,
 };
 const char* PlannerReasonName(PlannerReason reason) noexcept;
 
@@ -188,6 +196,13 @@ struct PlannerOptions {
   /// cut"); not the default: at the experts' 8 s it met the buried rock harder.
   double min_cut_depth_factor = 1.0;
   static constexpr double kMaxMinCutDepthFactor = 100.0;  ///< Init refuses a larger factor
+  /// Begin faults with kNotAtStart when any joint of the Begin sample's pose is more than this
+  /// from the dig's start pose (relative angles, modulo 2 pi) [rad]: the first targets would
+  /// otherwise pull the machine there at its joint controllers' full rate. > 0; infinity (the
+  /// default): not checked, for callers that begin away from the start on purpose (shadow
+  /// mode begins where the expert's tooth enters the ground). On a machine, set it (e.g. 0.05
+  /// rad) and Begin, move to start_pose(), Begin again on the same scan.
+  double max_start_error = std::numeric_limits<double>::infinity();
   BucketAngleOptions bucket;
 
   /// What is wrong with the numbers above ("max_plan_lead must be >= 1 DMP step"), nullptr if
