@@ -107,8 +107,8 @@ const char* PlannerReasonName(PlannerReason reason) noexcept;
 
 /// One 100 Hz sensor sample.
 struct PlannerInput {
-  double time = 0.0;                 ///< [s], strictly increasing
-  Vec3 theta = Vec3::Zero();         ///< absolute joint angles boom, arm, bucket [rad]
+  double time = 0.0;          ///< [s], strictly increasing
+  Vec3 theta = Vec3::Zero();  ///< absolute joint angles boom, arm, bucket [rad]
   /// Their rates [rad/s], from the IMUs' gyros: raw differenced angle readings are too noisy
   /// for the observer (every shipped dig retreats with them); without gyros, an
   /// AngleRateFilter at its default 0.5 Hz (xcv/angle_rates.h, docs/shadow_mode.md).
