@@ -26,6 +26,12 @@ endif()
 # The runtime carries its own warnings target so that it also builds when a firmware tree adds
 # only libxcv/runtime.
 add_subdirectory(libxcv/runtime)
+if(NOT XCV_RUNTIME_FILE_IO AND (XCV_BUILD_TOOLS OR XCV_BUILD_TESTS OR XCV_BUILD_BENCHMARKS))
+  message(FATAL_ERROR "XCV_RUNTIME_FILE_IO=OFF leaves out the runtime's file functions, which "
+                      "the tools, tests and benchmarks read their inputs with: turn them off "
+                      "(XCV_BUILD_TOOLS, XCV_BUILD_TESTS, XCV_BUILD_BENCHMARKS) or add only "
+                      "libxcv/runtime to the firmware's build")
+endif()
 
 if(XCV_BUILD_TOOLS OR XCV_BUILD_TESTS)
   add_subdirectory(libxcv/offline)

@@ -81,12 +81,16 @@ echo "== 7/7 plots"
 /usr/bin/python3 scripts/plot_eval.py "$out"/eval_traces.h5 -o "$out"/eval
 /usr/bin/python3 scripts/plot_shadow.py "$out"/shadow_traces.h5 -o "$out"/shadow
 if [[ $ship == 1 ]]; then
+  # The header names itself in the loader's messages: its shipped name, not out/model.h (the
+  # source line is the one ending in '// source'). Both files are replaced only if that worked.
+  awk '/^    ".*",  \/\/ source$/ { print "    \"models/dx380lc.h\",  // source"; next } { print }' \
+    "$out"/model.h > "$out"/dx380lc.h
+  if [[ $(grep -c '^    "models/dx380lc.h",  // source$' "$out"/dx380lc.h) != 1 ]]; then
+    echo "run.sh: $out/model.h: no single source line to rename; nothing shipped" >&2
+    exit 1
+  fi
   cp "$out"/model.json models/dx380lc.json
-  # The header names itself in the loader's messages: its shipped name, not out/model.h.
-  sed 's|^    "'"$out"'/model.h",  // source$|    "models/dx380lc.h",  // source|' "$out"/model.h \
-    > models/dx380lc.h
-  grep -q '^    "models/dx380lc.h",  // source$' models/dx380lc.h ||
-    { echo "run.sh: models/dx380lc.h: the source line was not renamed" >&2; exit 1; }
+  mv "$out"/dx380lc.h models/dx380lc.h
   echo "shipped models/dx380lc.json and models/dx380lc.h"
 fi
 echo "== done: reports and plots in $out/"

@@ -11,7 +11,7 @@ find_package(nlohmann_json 3.2 REQUIRED)
 
 option(XCV_RUNTIME_NO_EXCEPTIONS "Build the runtime with -fno-exceptions" OFF)
 option(XCV_RUNTIME_FILE_IO
-  "Build the runtime's file functions (src/files.cc: POSIX file calls; ReadModel, WriteModel, LoadMachineConfig, Read/WriteDynamicsParams, ReadTextFile, WriteFileAtomic); OFF for firmware without a filesystem, which loads the model from the constexpr header"
+  "Build the runtime's file functions (src/files.cc: POSIX file calls; ReadModel, WriteModel, LoadMachineConfig, Read/WriteDynamicsParams and json_io.h's file functions); OFF for firmware without a filesystem, which loads the model from the constexpr header"
   ON)
 
 if(NOT TARGET xcv_warnings)

@@ -1,6 +1,7 @@
 # A firmware project can use the runtime through find_package(xcv) or add_subdirectory; these
 # tests build a tiny consumer both ways (the second with -fno-exceptions, as firmware would, and
-# -Werror when this tree has it: CI's check that the runtime builds without exceptions).
+# -Werror when this tree has it: CI's check that the runtime builds without exceptions), and a
+# third way without the runtime's file functions, on the constexpr model header.
 set(_run ${CMAKE_CURRENT_SOURCE_DIR}/run_consumer.sh)
 add_test(NAME consumer_find_package
   COMMAND bash ${_run} package ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}

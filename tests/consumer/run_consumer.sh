@@ -26,9 +26,11 @@ cmake -S "$src/tests/consumer/project" -B "$work/build" "${args[@]}" "$@" > "$wo
 cmake --build "$work/build" > "$work/build.log"
 if [[ $mode == header ]]; then
   lib=$(find "$work/build" -name libxcv.a | head -n 1)
-  posix=$(nm -u "$lib" | awk '{print $2}' |
-    grep -E '^(open|open64|openat|fstat|fstat64|stat|stat64|read|fsync|rename|unlink|getpid)$' |
-    sort -u || true)
+  [[ -f $lib ]] || { echo "run_consumer.sh: no libxcv.a under $work/build" >&2; exit 1; }
+  undefined=$(nm -u "$lib" | awk '{print $2}')
+  [[ -n $undefined ]] || { echo "run_consumer.sh: nm lists nothing for $lib" >&2; exit 1; }
+  posix=$(grep -E '^(open|open64|openat|close|read|write|fsync|fdatasync|rename|remove|unlink|getpid|fopen|fopen64|fclose|fread|fwrite|fileno|(__)?(f|l)?x?stat(64)?)$' \
+    <<< "$undefined" | sort -u || true)
   if [[ -n $posix ]]; then
     echo "run_consumer.sh: $lib without file functions still calls:" $posix >&2
     exit 1

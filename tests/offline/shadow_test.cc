@@ -398,10 +398,11 @@ TEST(Shadow, RunWritesTheReportAndTracesAndRefusesOutputsOverInputs) {
       EXPECT_EQ(tip[2 * k], c0.tip_target(static_cast<Eigen::Index>(k), 0)) << k;
       EXPECT_EQ(tip[2 * k + 1], c0.tip_target(static_cast<Eigen::Index>(k), 1)) << k;
     }
-    // The report's peak is the traces' largest force while digging.
+    // The report's peak is the traces' largest force while digging (the step that ended the
+    // dig not counted).
     double peak = 0.0;
     for (std::size_t k = 0; k < f_xcv.size(); ++k) {
-      if (time[k] >= c0.begin_time && time[k] <= c0.end_time) peak = std::max(peak, f_xcv[k]);
+      if (time[k] >= c0.begin_time && time[k] < c0.end_time) peak = std::max(peak, f_xcv[k]);
     }
     EXPECT_NEAR(peak, c0.f_peak, 1e-12);
   }

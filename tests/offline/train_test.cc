@@ -330,7 +330,7 @@ TEST_F(ShippedTraining, DemosAreTheLoggedDigPhases) {
       const Vec2 p = tooth_at(c.time[i]);
       if (p.y() <= profile(p.x())) t_entry = c.time[i];
     }
-    ASSERT_GT(t_entry, 0.0) << d.name;
+    ASSERT_GE(t_entry, c.time.front()) << d.name << ": no entry";
     worst_entry = std::max(worst_entry, std::abs(d.t_entry - t_entry));
     ASSERT_EQ(d.tip.rows(), 801) << d.name;
     double sum = 0.0, max = 0.0;

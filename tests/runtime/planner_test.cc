@@ -789,15 +789,19 @@ TEST(PlannerModel, TheObserversTimeGapIsStaleInput) {
 // the deepened target moves as the plain one to rounding. Until session 20 the deepening was
 // applied to the DMP's position and, where its depth term binds, moved the target 1 + ramp
 // times as far as the DMP vertically (1.48 here); session 20 divided the coupling by that gain
-// at each step, which left 1.10 as the ramp grew. The recovery is on (it compares the target
-// with the plan, both deepened alike); the tracking relief is off (it compares the target with
-// the measured tooth, the same pose for all four).
+// at each step, which left 1.10 as the ramp grew. The recovery is on and acts after the force
+// (it compares the target with the plan, both deepened alike; the task range is widened so that
+// the flat ground's T is near it); the tracking relief is off (it compares the target with the
+// measured tooth, the same pose for all four).
 TEST(PlannerModel, TheMinimumCutDoesNotScaleTheModulation) {
   Model plain = ExampleModel();
   plain.trajectory.dmp.c1 = 3.0;
   plain.trajectory.dmp.c2 = 0.0;
   plain.planner.tracking_relief = 0.0;
   plain.planner.min_cut_area = 0.0;
+  plain.planner.recovery_time = 0.5;  // the shipped recovery, for a T the range holds
+  plain.planner.recovery_band = 0.6;
+  plain.trajectory.task_range.depth_min = -0.5;
   Model deep = plain;
   deep.planner.min_cut_area = 5.0;  // more than the plan cuts: the largest offset
   Planner p[4];                     // plain / deep, without / with the force
@@ -824,6 +828,7 @@ TEST(PlannerModel, TheMinimumCutDoesNotScaleTheModulation) {
   };
   int k = 1, start = 0;
   double largest = 0.0;  // of the lift
+  bool recovered = false;  // the recovery acted on the deepened planner after the force
   for (; k < 800 && (start == 0 || k < start + 61); ++k) {
     const bool force = start > 0 && k <= start + 40;
     const PlannerInput none = Sensors(plain, 0.01 * k, pose, Vec3::Zero());
@@ -832,6 +837,9 @@ TEST(PlannerModel, TheMinimumCutDoesNotScaleTheModulation) {
       ASSERT_EQ(p[i].Step(i % 2 == 1 && force ? pushed : none).state, PlannerState::kDigging) << k;
     }
     if (start == 0 && binds(k)) start = k;
+    const PlannerOutput& o3 = p[3].output();
+    recovered = recovered || (start > 0 && k > start + 40 && o3.coupling.norm() > 0.0 &&
+                              o3.f_modulation < deep.planner.recovery_band * o3.f_threshold);
     const Vec2 moved_plain = p[1].output().tip_target - p[0].output().tip_target;
     const Vec2 moved_deep = p[3].output().tip_target - p[2].output().tip_target;
     largest = std::max(largest, moved_plain.y());
@@ -843,6 +851,7 @@ TEST(PlannerModel, TheMinimumCutDoesNotScaleTheModulation) {
   ASSERT_GT(start, 0) << "no step of the ramp where the depth term binds";
   ASSERT_TRUE(binds(k - 1));  // still at the end
   EXPECT_GT(largest, 0.01);   // the modulation lifted the target
+  EXPECT_TRUE(recovered);
 }
 
 // Until a Begin succeeds there is no target to command: the default theta_target (zero) is

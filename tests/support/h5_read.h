@@ -54,13 +54,20 @@ inline std::vector<hsize_t> RawDims(hid_t loc, const char* name) {
   return dims;
 }
 
+// The n values of dataset `name`; a dataset of another size fails the test and reads nothing.
 template <typename T>
 std::vector<T> RawValues(hid_t loc, const char* name, hid_t mem, std::size_t n) {
   std::vector<T> v(n);
   const hid_t d = H5Dopen2(loc, name, H5P_DEFAULT);
   EXPECT_GE(d, 0) << name;
   if (d < 0) return v;
-  EXPECT_GE(H5Dread(d, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
+  const hid_t s = H5Dget_space(d);
+  const hssize_t points = H5Sget_simple_extent_npoints(s);
+  H5Sclose(s);
+  EXPECT_EQ(points, static_cast<hssize_t>(n)) << name;
+  if (points == static_cast<hssize_t>(n)) {
+    EXPECT_GE(H5Dread(d, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()), 0);
+  }
   H5Dclose(d);
   return v;
 }

@@ -173,7 +173,7 @@ Status Planner::Init(const Model& model, std::size_t max_scan_points) {
   out_ = PlannerOutput{};
   out_.reason = PlannerReason::kNone;
   out_.theta_target = held.theta_target;
-  out_.has_target = held.has_target;
+  out_.has_target = held.has_target && kin_->WithinJointLimits(held.theta_target);
   out_.tip_target = held.tip_target;
   out_.phi = held.phi;
   ready_ = true;
@@ -246,6 +246,7 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   start_ = tm.start_model.Predict(task_.task);
   const double surface = profile_->Height(start_.x());  // NaN off the profile: kept
   if (dig_options_.start_on_surface && std::isfinite(surface)) start_.y() = surface;
+  deepen_ = 0.0;  // plan_ is about to be replaced: plain_ no longer its twin
   if (tm.Rollout(task_.task, start_, plan_.get()) != DmpStatus::kOk) {
     return Fail(PlannerState::kFault, PlannerReason::kPlanFailed);
   }
@@ -253,7 +254,6 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   // preview too, so the recovery and the evaluation see the plan the dig follows).
   const auto points = static_cast<std::size_t>(plan_->steps) + 1;
   cut_area_ = CutArea(*ground_, plan_->position.data(), points);
-  deepen_ = 0.0;
   if (params_.min_cut_area > 0.0 && cut_area_ > 0.0 && cut_area_ < params_.min_cut_area) {
     // The network's plan deepened by deepen_ into `scratch` (each point reads only its own),
     // which becomes the plan; plain_ then keeps the network's.

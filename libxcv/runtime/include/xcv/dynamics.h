@@ -172,7 +172,7 @@ Status ParseDynamicsParams(const Json& j, const std::string& source, DynamicsPar
                            std::optional<MachineConfig>* machine = nullptr);
 
 /// Reads a file written by WriteDynamicsParams. Errors name the file. Not in a runtime built
-/// with XCV_RUNTIME_FILE_IO=OFF, nor is WriteDynamicsParams.
+/// with XCV_RUNTIME_FILE_IO=OFF.
 Status ReadDynamicsParams(const std::string& path, DynamicsParams* out,
                           std::optional<MachineConfig>* machine = nullptr);
 
@@ -185,7 +185,8 @@ Status CheckDynamicsMachine(const std::optional<MachineConfig>& identified_on,
                             const MachineConfig& config);
 
 /// Validates `params` and writes it atomically (temporary file, then rename), with `machine`
-/// (optional) as the file's "machine" section.
+/// (optional) as the file's "machine" section. Not in a runtime built with
+/// XCV_RUNTIME_FILE_IO=OFF.
 Status WriteDynamicsParams(const std::string& path, const DynamicsParams& params,
                            const MachineConfig* machine = nullptr);
 /// The text WriteDynamicsParams writes (validated; `path` names the file in the message), for

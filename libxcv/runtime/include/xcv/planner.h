@@ -130,9 +130,10 @@ struct PlannerOutput {
   /// 2 pi. The inputs may use any 2 pi representative (CheckInput wraps the relative angles).
   Vec3 theta_target = Vec3::Zero();
   /// theta_target is a pose this planner commanded (a Begin's start pose, a dig's target or a
-  /// held pose inside the joint limits), kept through Reset, faults and later Inits. False
-  /// from the first Init until a Begin succeeds: theta_target is then zero, outside the
-  /// joint limits, and must not be commanded (hold the machine where it is).
+  /// held pose inside the joint limits), kept through Reset and faults, and through a later
+  /// Init if it lies inside the new model's joint limits. False from the first Init until a
+  /// Begin succeeds: theta_target is then zero, outside the joint limits, and must not be
+  /// commanded (hold the machine where it is).
   bool has_target = false;
   /// Rate of theta_target [rad/s]: its change over the last DMP step / dt while digging, zero
   /// whenever the target is held (done, retreat, fault, idle). A joint-rate feed-forward for a
@@ -265,7 +266,8 @@ class Planner {
   const PlannerOutput& output() const noexcept { return out_; }
   PlannerState state() const noexcept { return out_.state; }
   /// After a successful Begin: T, its extraction, p0, the start pose's joint angles and the
-  /// nominal plan (preview, for display and the evaluation).
+  /// nominal plan (preview, for display and the evaluation). start_pose() is also set by a
+  /// Begin that faults not_at_start (or fails after that check).
   const TaskParams& task() const noexcept { return task_.task; }
   const DigTask& dig_task() const noexcept { return task_; }
   bool task_in_range() const noexcept { return in_range_; }
