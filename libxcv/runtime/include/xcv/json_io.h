@@ -59,7 +59,8 @@ using FileContent = std::pair<std::string, std::string>;
 /// WriteFileAtomic for files that belong together (a model and its header): every temporary is
 /// written and synced before the first rename, so a failed write (a full disk) leaves every file
 /// as it was and no temporary. Only a failing rename (rare: the directory changed meanwhile) can
-/// leave the files before it renamed; it is named.
+/// leave the files before it renamed; it is named. A process killed between two renames (a
+/// window of microseconds) leaves the files before it renamed too.
 Status WriteFilesAtomic(const std::vector<FileContent>& files);
 
 /// Deepest nesting of objects and arrays ParseJson accepts (the model file's deepest value, an
