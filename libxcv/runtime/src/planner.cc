@@ -403,14 +403,10 @@ void Planner::HoldPose(const Vec3& theta) noexcept {
   last_tip_ = out_.tip_target;
 }
 
-double Planner::DeepenRamp(int step) const noexcept {
-  const double u = static_cast<double>(step) / model_.trajectory.dmp.NominalSteps();
-  return std::clamp((u - kDeepenStart) / (kDeepenFull - kDeepenStart), 0.0, 1.0);
-}
-
 Vec2 Planner::Deepened(const Vec2& p, int step) const noexcept {
   if (!(deepen_ > 0.0)) return p;
-  const double ramp = DeepenRamp(step);
+  const double u = static_cast<double>(step) / model_.trajectory.dmp.NominalSteps();
+  const double ramp = std::clamp((u - kDeepenStart) / (kDeepenFull - kDeepenStart), 0.0, 1.0);
   const double h = ground_->Height(p.x());
   if (!(h > p.y())) return p;  // above the ground or off the profile (NaN)
   return Vec2(p.x(),
@@ -550,9 +546,8 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
   out_.phase = dmp_.phase();
   // planner.min_cut_area: the target is the DMP's plus the deepening of the nominal plan at
   // this step, so eq. (10)-(11)'s coupling moves it as on the network's plan.
-  const double inv_dt = 1.0 / model_.trajectory.dmp.dt;
   const Vec2 offset = PlanOffset(steps_);
-  const Vec2 offset_rate = (offset - PlanOffset(steps_ - 1)) * inv_dt;
+  const Vec2 offset_rate = (offset - PlanOffset(steps_ - 1)) / model_.trajectory.dmp.dt;
   if (!Target(dmp_.position() + offset, dmp_.velocity() + offset_rate, true)) {
     Fail(PlannerState::kFault, PlannerReason::kTargetUnreachable);
     return out_;

@@ -296,8 +296,8 @@ class Planner {
   // The bucket angle the dig asks for at `tip` moving with `velocity` after `steps_` steps: the
   // schedule's (kOk; kNoReachableAngle with last_phi if it has no solution) or the rule's.
   BucketAngleResult WantedPhi(const Vec2& tip, const Vec2& velocity, double last_phi) noexcept;
-  // `p` of step `step` deepened below the scanned ground for planner.min_cut_area.
-  double DeepenRamp(int step) const noexcept;  // the offset's ramp-in, 0 to 1 over u = 0.2-0.35
+  // `p` of step `step` deepened below the scanned ground for planner.min_cut_area (the offset
+  // ramped in from 0 to 1 over u = 0.2-0.35); Begin builds the deepened plan with it.
   Vec2 Deepened(const Vec2& p, int step) const noexcept;
   // The deepening of the nominal plan at step `step` (clamped to the plan): plan_ - plain_,
   // zero if the plan is not deepened.
