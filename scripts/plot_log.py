@@ -107,13 +107,12 @@ def main():
                     machine = json.load(m)
             except (OSError, ValueError) as e:
                 sys.exit("plot_log: %s: %s" % (machine_path, e))
-            if recorded is not None:
-                geometry(machine, machine_path)
-                d = first_difference(recorded, machine)
-                if d is not None:
-                    sys.exit("plot_log: %s: machine_config: %s: the log was recorded with "
-                             "%s, %s has %s" % (args.log, d[0], d[1], machine_path, d[2]))
         geometry(machine, machine_path or args.log + ": machine_config")
+        if recorded is not None and machine_path is not None:
+            d = first_difference(recorded, machine)
+            if d is not None:
+                sys.exit("plot_log: %s: machine_config: %s: the log was recorded with "
+                         "%s, %s has %s" % (args.log, d[0], d[1], machine_path, d[2]))
         ids = list(f["cycles"].keys())
         cid = args.cycle or ids[0]
         if cid not in f["cycles"]:
