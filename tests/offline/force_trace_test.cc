@@ -364,6 +364,58 @@ TEST(ForceTraceReplay, ShippedDigsAgreeWithTheTrueSoilForce) {
 // The same with ObserverDiscretisation::kPeriodMean (the pressures of the shipped logs are
 // means over each 10 ms period; docs/identification.md "Observer accuracy: what limits it"),
 // at 3 Hz (same bandwidth as the default) and at 5 Hz (the shipped setting).
+// CompareWithTruth's figures on a made cycle whose answers are known by hand: the dig phase
+// (from |F| > 10 % of the peak to the last sample where F is not the held soil's weight), a
+// rejected sample skipped, the estimate 10 % long and turned by 2 deg where |F| > peak / 2, and
+// wrong estimates outside the phase that must not count.
+TEST(ForceTraceCompare, FiguresOfAMadeCycleByHand) {
+  constexpr int kN = 100;
+  LogCycle cycle;
+  cycle.id = "made";
+  ForceTrace trace;
+  trace.f_ext = LogMatrixX3::Zero(kN, 3);
+  cycle.truth.soil_force = LogMatrixX2::Zero(kN, 2);
+  cycle.truth.bucket_soil_mass.assign(kN, 0.0);
+  const Vec2 dir(-0.6, 0.8);
+  const double turn = 2.0 * kPi / 180.0;
+  const Mat2 rot = Rot2(turn);
+  for (int k = 0; k < kN; ++k) {
+    cycle.time.push_back(0.01 * k);
+    trace.time.push_back(0.01 * k);
+    trace.status.push_back(ObserverStatus::kOk);
+    Vec2 f = Vec2::Zero(), est(3e4, 0.0);  // wrong outside the dig phase
+    if (k >= 20 && k < 80) {
+      const bool high = k >= 30 && k < 70;
+      f = (high ? 1e5 : 0.3e5) * dir;
+      est = high ? Vec2(1.1 * (rot * f)) : Vec2(1.1 * f);
+    } else if (k >= 80) {  // the filled bucket held: the soil's weight only
+      cycle.truth.bucket_soil_mass[static_cast<std::size_t>(k)] = 2000.0;
+      f = Vec2(0.0, -2000.0 * kGravity);
+    }
+    cycle.truth.soil_force.row(k) = f.transpose();
+    trace.f_ext.row(k).head<2>() = est.transpose();
+  }
+  trace.status[50] = ObserverStatus::kPressureOutOfRange;  // rejected: skipped
+  trace.f_ext.row(50).head<2>() = Eigen::RowVector2d(1e9, 0.0);
+  trace.payload.weighed = true;
+  trace.payload.mass = 2100.0;
+  ForceTraceErrors e;
+  ASSERT_TRUE(CompareWithTruth(Machine(), trace, cycle, &e).ok());
+  EXPECT_DOUBLE_EQ(e.peak_force, 1e5);
+  EXPECT_EQ(e.dig_samples, 59);        // 20..79 without 50
+  EXPECT_EQ(e.direction_samples, 39);  // 30..69 without 50
+  // |1.1 R f| - |f| = 0.1 |f|: 39 samples at 1e5 N, 20 at 0.3e5 N.
+  const double rms = 0.1 * std::sqrt((39.0 * 1e10 + 20.0 * 0.09e10) / 59.0);
+  EXPECT_NEAR(e.magnitude_rms, rms, 1e-6 * rms);
+  EXPECT_NEAR(e.magnitude_percent, 100.0 * rms / 1e5, 1e-9);
+  EXPECT_NEAR(e.direction_rms_deg, 2.0, 1e-9);
+  EXPECT_NEAR(e.direction_max_deg, 2.0, 1e-9);
+  ASSERT_TRUE(e.has_payload_truth);
+  EXPECT_EQ(e.payload_true, 2000.0);
+  EXPECT_NEAR(e.payload_error, 100.0, 1e-9);
+  EXPECT_NEAR(e.payload_percent, 100.0 * 100.0 / Machine().bucket.rated_payload, 1e-9);
+}
+
 TEST(ForceTraceReplay, PeriodMeanDiscretisationOnTheShippedDigs) {
   ReplayOptions o;
   o.observer.discretisation = ObserverDiscretisation::kPeriodMean;

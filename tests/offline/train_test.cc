@@ -280,6 +280,29 @@ TEST_F(ShippedTraining, ReproducesTheExpertsWithinTheIssueTargets) {
   EXPECT_LE(o.train.mean_rms_tip_error, 0.10);
   // The network learnt something: 15x below the loss of its initial weights.
   EXPECT_LT(o.network.best_train_loss, o.network.initial_train_loss / 15.0);
+  // The figures, re-derived here from each demo's re-planned path (which ModelFileRoundTrips-
+  // AndReplansTheSame checks against the model) and its normalised expert path (DemosAreThe-
+  // LoggedDigPhases checks against the logs): RMS tooth distance over the 801 samples, mean
+  // over the role.
+  const auto recomputed = [&o](DemoRole role, double* tip, double* start) {
+    int n = 0;
+    *tip = *start = 0.0;
+    for (const Demo& d : o.demos) {
+      if (d.role != role) continue;
+      ++n;
+      *tip += std::sqrt((d.reproduced - d.tip).rowwise().squaredNorm().mean());
+      *start += (o.trajectory.start_model.Predict(d.task) - d.tip.row(0).transpose()).norm();
+    }
+    *tip /= n;
+    *start /= n;
+  };
+  double tip = 0.0, start = 0.0;
+  recomputed(DemoRole::kTrain, &tip, &start);
+  EXPECT_NEAR(tip, o.train.mean_rms_tip_error, 1e-12);
+  EXPECT_NEAR(start, o.train.mean_start_error, 1e-12);
+  recomputed(DemoRole::kHeldOut, &tip, &start);
+  EXPECT_NEAR(tip, o.held_out.mean_rms_tip_error, 1e-12);
+  EXPECT_NEAR(start, o.held_out.mean_start_error, 1e-12);
 }
 
 // The demos the accuracy figures are measured against are the logged digs: each demo's dig
@@ -703,6 +726,34 @@ TEST(TrainBadInput, UnusableCyclesAreSkippedWithTheirReason) {
   EXPECT_NE(reason("frozen.h5:slope20_s1_r2").find("the tooth moves 0.000 m in the dig phase"),
             std::string::npos)
       << reason("frozen.h5:slope20_s1_r2");
+}
+
+// Time stamps relative to a trigger, negative before it: the same demos, their times shifted.
+// The swing's start at a negative time read as "no swing" (the CLI audit of session 22: every
+// cycle skipped, "no dig phase").
+TEST(TrainBadInput, NegativeTimeStampsAreTimes) {
+  const fs::path dir = TempDir("negative_time");
+  const std::string shifted = EditedLog(dir, "shifted.h5", [](LogCycle* c) {
+    for (double& t : c->time) t -= 20.0;
+  });
+  TrainOptions o;
+  o.trainer.max_epochs = 2;
+  TrainOutcome before, after;
+  ASSERT_TRUE(
+      TrainTrajectoryModel({std::string(kLogs) + "/dig_slope20_s1.h5"}, Machine(), o, {}, &before)
+          .ok());
+  const Status st = TrainTrajectoryModel({shifted}, Machine(), o, {}, &after);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  EXPECT_TRUE(after.skipped.empty()) << after.skipped.front().reason;
+  ASSERT_EQ(after.demos.size(), before.demos.size());
+  for (std::size_t i = 0; i < after.demos.size(); ++i) {
+    const Demo& a = after.demos[i];
+    const Demo& b = before.demos[i];
+    EXPECT_LT(a.t_swing, 0.0) << a.name;  // the case: every swing starts before the trigger
+    EXPECT_NEAR(a.t_swing, b.t_swing - 20.0, 1e-9) << a.name;
+    EXPECT_NEAR(a.t_entry, b.t_entry - 20.0, 1e-9) << a.name;
+    EXPECT_LT((a.tip - b.tip).cwiseAbs().maxCoeff(), 1e-9) << a.name;
+  }
 }
 
 // --holdout / --validation names that name no usable dig cycle, and a validation cycle that is

@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <limits>
+#include <map>
 #include <memory>
 #include <string>
 #include <utility>
@@ -378,6 +379,75 @@ TEST(EvaluationTest, AggregatesOverTheRoundsThatBeganAndWereWeighed) {
         "|       12        - |", "|      0.200      0.300 |", "\nall        |"}) {
     EXPECT_NE(table.find(want), std::string::npos) << want << "\n" << table;
   }
+}
+
+// The verdict behind xcv-eval's "targets: N missed": each target at its bound passes and just
+// past it fails, by hand-made rounds whose aggregates are known; checks apply where the issue
+// says (fill on training-like cases, faults on clean ones).
+TEST(EvaluationTest, CheckTargetsFailsEachTargetJustPastItsBound) {
+  const auto round = [](double peak, double excess, double fill, bool fault) {
+    EvalRound r;
+    r.begun = true;
+    r.f_threshold = 2.0;  // a power of two: the ratios are the numbers given, exactly
+    r.peak_true = peak * 2.0;
+    r.excess_true = excess;
+    r.fill = fill;
+    r.fault = fault;
+    return r;
+  };
+  const auto made = [&](const std::string& name, double peak, double nominal_excess, double excess,
+                        double fill, bool fault) {
+    EvalComparison c;
+    c.case_name = name;
+    c.training_like = true;
+    c.clean = true;
+    c.nominal.rounds = {round(2.0, nominal_excess, 0.95, false)};
+    c.modulated.modulation = true;
+    // Two rounds: the peak is the larger, the excess the sum.
+    c.modulated.rounds = {round(peak, 0.5 * excess, fill, fault),
+                          round(0.5 * peak, 0.5 * excess, fill, false)};
+    return c;
+  };
+  const EvalTargets t;  // 1.15, 4, 0.90
+  const std::vector<EvalComparison> cases = {
+      made("at_bounds", 1.15, 4.0, 1.0, 0.90, false),
+      made("peak", 1.151, 4.0, 1.0, 0.95, false),
+      made("excess", 1.0, 3.99, 1.0, 0.95, false),
+      made("fill", 1.0, 4.0, 1.0, 0.95, false),
+      made("fault", 1.0, 4.0, 1.0, 0.95, true),
+      made("no_excess", 1.0, 0.0, 0.0, 0.95, false),     // neither run exceeds: met
+      made("nominal_none", 1.0, 0.0, 0.1, 0.95, false),  // only the modulated: ratio 0
+  };
+  std::vector<EvalComparison> with_fill = cases;
+  with_fill[3].modulated.rounds[1].fill = 0.848;  // the mean, 0.899, fails; the first round not
+  const std::vector<EvalCheck> checks = CheckTargets(with_fill, t);
+  ASSERT_EQ(checks.size(), 4 * cases.size());
+  const std::map<std::string, std::string> fails = {{"peak", "modulated peak / F_th"},
+                                                    {"excess", "excess nominal / modulated"},
+                                                    {"fill", "modulated mean fill"},
+                                                    {"fault", "faults (both modes)"},
+                                                    {"nominal_none", "excess nominal / modulated"}};
+  for (const EvalCheck& c : checks) {
+    const auto it = fails.find(c.case_name);
+    const bool want = it == fails.end() || it->second != c.target;
+    EXPECT_EQ(c.pass, want) << c.case_name << ": " << c.target << " " << c.value;
+  }
+  EXPECT_NEAR(checks[0].value, 1.15, 1e-12);           // the larger round's peak
+  EXPECT_NEAR(checks[1].value, 4.0, 1e-12);            // nominal / the sum of the modulated rounds
+  EXPECT_NEAR(checks[4 * 3 + 2].value, 0.899, 1e-12);  // the mean over the rounds
+  EXPECT_EQ(checks[3].value, 0.0);
+  // A nominal fault fails a clean case too; neither fill nor faults apply off their kinds.
+  EvalComparison nominal_fault = cases[0];
+  nominal_fault.nominal.rounds[0].fault = true;
+  EvalComparison obstacle = cases[3];  // its fill would fail
+  obstacle.training_like = false;
+  obstacle.clean = false;
+  obstacle.modulated.rounds[0].fault = true;
+  const std::vector<EvalCheck> more = CheckTargets({nominal_fault, obstacle}, t);
+  ASSERT_EQ(more.size(), 6u);
+  EXPECT_FALSE(more[3].pass);
+  EXPECT_EQ(more[3].value, 1.0);
+  for (std::size_t k = 4; k < more.size(); ++k) EXPECT_TRUE(more[k].pass) << more[k].target;
 }
 
 TEST(EvaluationTest, FlatTrainingTerrain) {

@@ -32,10 +32,12 @@ TEST(Expert, PlansAreReachableAndDigToTheIntendedDepth) {
   const Kinematics kin(Machine());
   for (double slope : {0.0, 20.0, 28.0}) {
     for (double pit : {0.3, 0.8}) {
-      for (std::uint64_t seed : {1u, 2u, 3u}) {
+      // Seed 0 here: an operator without scatter, who digs to the intended depth exactly.
+      for (std::uint64_t seed : {0u, 1u, 2u, 3u}) {
         const Terrain terrain = MakeTerrain(slope, pit);
         ExpertParams p;
         p.seed = seed;
+        if (seed == 0) p.scatter = 0.0;
         ExpertOperator op(kin, p);
         const Status st = op.Begin(terrain, slope * kDeg, pit);
         ASSERT_TRUE(st.ok()) << st.ToString();
@@ -46,6 +48,11 @@ TEST(Expert, PlansAreReachableAndDigToTheIntendedDepth) {
         for (; !c.done && t < 30.0; t += 0.01) {
           c = op.Step(t, 0.0, 0.01);
           unreachable += c.ik == IkStatus::kOk ? 0 : 1;
+          // The command sent to the machine reaches the plan's pose (forward kinematics of the
+          // joint targets, not the pose the expert meant).
+          const Vec3 commanded = kin.Forward(c.theta_target);
+          ASSERT_LT((commanded.head<2>() - c.pose_target.head<2>()).norm(), 1e-9) << t;
+          ASSERT_NEAR(WrapAngle(commanded.z() - c.pose_target.z()), 0.0, 1e-9) << t;
           const Vec2 tip = c.pose_target.head<2>();
           deepest = std::max(deepest, terrain.Height(tip.x()) - tip.y());
         }
@@ -53,8 +60,12 @@ TEST(Expert, PlansAreReachableAndDigToTheIntendedDepth) {
         EXPECT_NEAR(t, op.duration(), 0.02);
         EXPECT_EQ(unreachable, 0) << "slope " << slope << " pit " << pit << " seed " << seed;
         const double intended = (p.dig_depth + p.depth_per_pit * pit);
-        EXPECT_GT(deepest, 0.75 * intended);
-        EXPECT_LT(deepest, 1.25 * intended);
+        if (seed == 0) {
+          EXPECT_NEAR(deepest, intended, 1e-9);
+        } else {  // the depth's scatter is 5 % (1 sigma)
+          EXPECT_GT(deepest, 0.75 * intended);
+          EXPECT_LT(deepest, 1.25 * intended);
+        }
         EXPECT_LT((c.pose_target.head<2>() - p.pre_swing).norm(), 1e-9);
         EXPECT_NEAR(c.swing_angle, p.swing_angle, 1e-12);
       }

@@ -507,6 +507,34 @@ TEST(MachineSim, ExternalWrenchActsAtItsPoint) {
     EXPECT_NEAR(got(i), expected(i), 0.01 * std::abs(expected(i))) << "joint " << i;
   }
   EXPECT_EQ(sim->external_wrench().force, f);
+  // The period means the logger records as truth: at rest they are the instantaneous values.
+  EXPECT_LT((sim->mean_external_force() - f).norm(), 1e-9);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(sim->mean_external_torque()(i), tau_ext(i), 1e-6 * tau_ext.norm()) << i;
+    EXPECT_NEAR(sim->mean_actuation_torque()(i), got(i), 1e-3 * got.norm()) << i;
+  }
+}
+
+// The external torques by finite differences of the force's point of action, carried rigidly
+// with the bucket: tau_j = F . d point / d theta_j.
+TEST(MachineSim, BucketForceTorquesAreTheVirtualWorkOfTheForce) {
+  const Vec3 th = ThetaAt(0.3, 0.6, 0.2);
+  const Vec2 force(-35e3, 72e3);
+  const FrontPoints p0 = Kin().Pivots(th);
+  const Vec2 local = Rot2(-th.z()) * (Vec2(0.4, -0.3) + p0.tooth - p0.bucket_pivot);
+  const auto point = [&](const Vec3& q) {
+    const FrontPoints p = Kin().Pivots(q);
+    return Vec2(p.bucket_pivot + Rot2(q.z()) * local);
+  };
+  const Vec3 tau = BucketForceTorques(Kin(), th, force, point(th));
+  const double h = 1e-6;
+  for (int j = 0; j < 3; ++j) {
+    Vec3 a = th, b = th;
+    a(j) += h;
+    b(j) -= h;
+    const double fd = force.dot((point(a) - point(b)) / (2.0 * h));
+    EXPECT_NEAR(tau(j), fd, 1e-6 * std::abs(fd) + 1e-3) << "joint " << j;
+  }
 }
 
 // The bucket state handed to the contact model is consistent: its velocities are the time

@@ -135,14 +135,15 @@ std::string PrepareDemo(const Kinematics& kin, const LogCycle& c, const TrainOpt
     tip.row(i) = Eigen::RowVector3d(q.x(), q.y(), rel);
   }
   // Start of the swing, on the raw time stamps.
-  double t_swing = -1.0;
+  // (Time stamps may be negative, relative to a trigger: "not found" is NaN, not -1.)
+  double t_swing = std::numeric_limits<double>::quiet_NaN();
   for (std::size_t i = 0; i < c.size(); ++i) {
     if (std::abs(c.swing_angle[i] - c.swing_angle[0]) > o.swing_threshold) {
       t_swing = c.time[i];
       break;
     }
   }
-  if (t_swing < 0.0) return "no dig phase: the swing angle never leaves its initial value";
+  if (std::isnan(t_swing)) return "no dig phase: the swing angle never leaves its initial value";
   const double dt = 1.0 / o.sample_rate;
   const auto swing_index = static_cast<Eigen::Index>(std::floor((t_swing - grid[0]) / dt));
   Eigen::Index entry = -1;

@@ -82,9 +82,12 @@ Status ExpertOperator::Begin(const Terrain& terrain, double slope, double pit_de
 }
 
 IkStatus ExpertOperator::Solve(const Vec2& tip, double bucket_rel, Vec3* theta, Vec3* pose) const {
-  // phi = th2 + bucket_rel, and th2 depends on phi only weakly (through the bucket pivot), so
-  // a fixed-point iteration on phi converges in a few steps.
+  // phi = th2 + bucket_rel, and th2 depends on phi through the bucket pivot: a fixed-point
+  // iteration on phi. It contracts by about half a step on this machine, so the 12 steps leave
+  // the tooth's angle up to 3e-4 rad from the plan's bucket angle (a person's hand is coarser;
+  // more steps would change the shipped logs). *pose is the pose *theta reaches.
   double phi = -1.5707963267948966;  // tooth straight down: the bucket pivot is reachable
+  double reached = phi;
   IkStatus st = IkStatus::kUnreachable;
   for (int i = 0; i < 12; ++i) {
     Vec3 th;
@@ -92,10 +95,11 @@ IkStatus ExpertOperator::Solve(const Vec2& tip, double bucket_rel, Vec3* theta, 
     if (st == IkStatus::kUnreachable || st == IkStatus::kNotFinite) break;
     const double next = th.y() + bucket_rel;
     *theta = th;
+    reached = phi;
     if (std::abs(next - phi) < 1e-10) break;
     phi = next;
   }
-  *pose = Vec3(tip.x(), tip.y(), phi);
+  *pose = Vec3(tip.x(), tip.y(), reached);
   return st;
 }
 

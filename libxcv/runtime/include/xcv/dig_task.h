@@ -26,7 +26,7 @@ namespace xcv {
 struct DigTaskParams {
   /// Extractor settings for both bands; their z_min / z_max are replaced by the bands below.
   /// depth_prior is raised from 0.1 to 0.3: on the 18 shipped scans the ground fit then gives
-  /// the terrain's slope within 1.5 deg on every cycle (with 0.1 one flat-ground scan read a
+  /// the terrain's slope within 1.9 deg on every cycle (with 0.1 one flat-ground scan read a
   /// 14.7 deg ramp through the pit).
   TerrainFeatureParams extractor = DefaultExtractor();
   static TerrainFeatureParams DefaultExtractor() {

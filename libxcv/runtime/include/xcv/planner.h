@@ -71,14 +71,17 @@ const char* PlannerStateName(PlannerState state) noexcept;
 /// Why the planner is where it is (kNone while all is well).
 enum class PlannerReason {
   kNone = 0,
-  kNotInitialised,      ///< Init did not succeed
-  kNotDigging,          ///< Step in kIdle (the output holds; done and retreat keep observing)
-  kAlreadyDigging,      ///< Begin while digging: the dig is stopped (fault), Begin again
-  kScanUnusable,        ///< Begin: no task parameters from the scan
-  kStartUnreachable,    ///< Begin: p0(T) has no inverse in the limits with any bucket angle
-                        ///< near the first one (NearestReachablePhi)
-  kPlanFailed,          ///< Begin: the nominal rollout failed, or F_th(T) is not finite and > 0
-  kNotFinite,           ///< a sensor value is NaN or infinite
+  kNotInitialised,    ///< Init did not succeed
+  kNotDigging,        ///< Step in kIdle (the output holds; done and retreat keep observing)
+  kAlreadyDigging,    ///< Begin while digging: the dig is stopped (fault), Begin again
+  kScanUnusable,      ///< Begin: no task parameters from the scan
+  kStartUnreachable,  ///< Begin: p0(T) has no inverse in the limits with any bucket angle
+                      ///< near the first one (NearestReachablePhi)
+  kPlanFailed,        ///< Begin: the nominal rollout failed, or F_th(T) is not finite and > 0
+  /// a sensor value is NaN or infinite; also the DMP's step giving a non-finite state, which
+  /// no input reaches after a Begin whose nominal rollout succeeded (the shaping is the
+  /// rollout's, the coupling comes from range-checked sensor values): a defensive check
+  kNotFinite,
   kTimeWentBackwards,   ///< sensor time not after the previous sample's
   kStaleInput,          ///< sensor time more than max_sensor_age (or the observer's max_dt)
                         ///< after the previous sample
