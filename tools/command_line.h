@@ -191,9 +191,29 @@ inline int OptionError(const char* tool, const std::string& message) {
 /// Parses the command line. Returns -1 when the tool should run, otherwise the code main
 /// returns after CLI11 printed what it had to: 0 after --help or --version, kUsageError (the
 /// message on stderr) for a bad command line.
+///
+/// `--name=` is the empty value, as `--name ""` is: CLI11 took the next argument for it
+/// (`--report= -q` wrote the report to a file named -q, the flag lost). Arguments after `--`
+/// are left as they are.
 inline int ParseCommandLine(CLI::App& app, int argc, char** argv) {
+  std::vector<std::string> args;
+  bool options = true;
+  for (int i = 0; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--") options = false;
+    const bool empty_value = options && i > 0 && a.size() > 3 && a.compare(0, 2, "--") == 0 &&
+                             a.back() == '=' && a.find('=') == a.size() - 1;
+    if (empty_value) {
+      args.push_back(a.substr(0, a.size() - 1));
+      args.emplace_back();
+    } else {
+      args.push_back(a);
+    }
+  }
+  std::vector<char*> ptrs;
+  for (std::string& a : args) ptrs.push_back(a.data());
   try {
-    app.parse(argc, argv);
+    app.parse(static_cast<int>(ptrs.size()), ptrs.data());
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : kUsageError;
   }

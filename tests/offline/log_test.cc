@@ -861,6 +861,27 @@ TEST_F(LogTest, AnInspectedLogIsReadFromTheBytesItHashed) {
   ExpectSameCycle(from_image.cycles[0], original.cycles[0]);  // unchanged on error
 }
 
+// A log directory's *.h5 entries: a broken link is an error naming it (the log behind it
+// dropped out of the set without a word), .H5 counts, other files and sub-directories do not.
+TEST_F(LogTest, ALogDirectoryWithABrokenLinkIsRefused) {
+  const fs::path dir = fs::path(path_).parent_path() / "dir";
+  fs::create_directories(dir / "sub");
+  ASSERT_TRUE(WriteLog((dir / "a.h5").string(), MakeLog(true)).ok());
+  LogFile other = MakeLog(true);
+  other.cycles[0].round = 7;
+  ASSERT_TRUE(WriteLog((dir / "B.H5").string(), other).ok());
+  std::ofstream((dir / "notes.txt").string()) << "not a log";
+  std::ofstream((dir / "sub" / "c.h5").string()) << "not read";
+  std::vector<std::string> files;
+  ASSERT_TRUE(ExpandLogInputs({dir.string()}, &files).ok());
+  EXPECT_EQ(files, (std::vector<std::string>{(dir / "B.H5").string(), (dir / "a.h5").string()}));
+  fs::create_symlink(dir / "unmounted" / "d.h5", dir / "d.h5");
+  const Status st = ExpandLogInputs({dir.string()}, &files);
+  EXPECT_EQ(st.code(), StatusCode::kNotFound);
+  EXPECT_EQ(st.message().rfind((dir / "d.h5").string() + ": not a regular file", 0), 0u)
+      << st.message();
+}
+
 // A log given twice is refused, named, however it is spelt (a directory and a file in it, a
 // "dir/../" spelling, a link), and so is a copy under another name (by content): xcv-train
 // trained on a cycle it also held out.

@@ -263,6 +263,11 @@ TEST(Shadow, WithoutGyrosOrAtAnotherRateItSaysWhatItRanOn) {
   no_gyro.joint_velocity.resize(0, 3);
   const ShadowCycle diff = Shadow(no_gyro);
   EXPECT_EQ(diff.rates, RateSource::kAngleDifferences);
+  // Said in the cycle's warning (the console line), not only in the report's rates field.
+  EXPECT_NE(diff.warning.find("no joint_velocity in the log: joint rates from unfiltered angle "
+                              "differences"),
+            std::string::npos)
+      << diff.warning;
   ReplayOptions ro;
   ro.observer = ShippedModel().observer;
   ForceTrace trace;
@@ -289,6 +294,7 @@ TEST(Shadow, WithoutGyrosOrAtAnotherRateItSaysWhatItRanOn) {
   filtered.rate_filter = 1.0;
   const ShadowCycle low = Shadow(c, filtered);
   EXPECT_EQ(low.rate_filter, 1.0);
+  EXPECT_TRUE(low.warning.empty()) << low.warning;
   EXPECT_EQ(low.end_state, PlannerState::kDone) << PlannerReasonName(low.end_reason);
   EXPECT_LT(low.truth_rms_percent, 2.5 * gyro.truth_rms_percent);
   std::printf("shadow: slope28_s1_r1 force vs truth %.2f %% from differences through 1 Hz\n",

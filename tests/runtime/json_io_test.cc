@@ -2,6 +2,7 @@
 #include "xcv/json_io.h"
 
 #include <algorithm>
+#include <cerrno>
 #include <atomic>
 #include <chrono>
 #include <cstdio>
@@ -10,10 +11,27 @@
 #include <string>
 #include <thread>
 
+#include <dlfcn.h>
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <sys/stat.h>
 #include <unistd.h>
+
+// Fault injection for the atomic writers: rename() onto g_fail_rename_to fails (EPERM, as an
+// immutable file's would); every other rename is libc's. The writers' std::rename resolves to
+// this definition in the test executable.
+namespace {
+std::string g_fail_rename_to;  // NOLINT: test-only global
+}  // namespace
+extern "C" int rename(const char* from, const char* to) noexcept {
+  if (!g_fail_rename_to.empty() && g_fail_rename_to == to) {
+    errno = EPERM;
+    return -1;
+  }
+  using Fn = int (*)(const char*, const char*);
+  static const Fn real = reinterpret_cast<Fn>(::dlsym(RTLD_NEXT, "rename"));
+  return real(from, to);
+}
 
 namespace xcv {
 namespace {
@@ -176,6 +194,46 @@ TEST(JsonIo, FilesWrittenTogetherAreReplacedTogetherOrNotAtAll) {
   for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
   std::sort(names.begin(), names.end());
   EXPECT_EQ(names, (std::vector<std::string>{"m.h", "m.json"}));
+  fs::remove_all(dir);
+}
+
+// A rename that fails after others succeeded puts those back: the set stays the old one, a
+// file that was new is gone, no temporary or second name is left (xcv-train replaced the
+// report and the training set, then said "nothing written" when the model's rename failed).
+TEST(JsonIo, AFailedRenamePutsTheEarlierFilesBack) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("xcv_json_io_rollback_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string a = (dir / "a.json").string(), b = (dir / "b.h5").string(),
+                    c = (dir / "c.json").string();
+  ASSERT_TRUE(WriteFilesAtomic({{a, "a 1"}, {c, "c 1"}}).ok());
+  const auto text = [](const std::string& path) {
+    std::string t;
+    return ReadTextFile(path, &t).ok() ? t : std::string("<none>");
+  };
+  const auto names = [&dir] {
+    std::vector<std::string> n;
+    for (const auto& e : fs::directory_iterator(dir)) n.push_back(e.path().filename().string());
+    std::sort(n.begin(), n.end());
+    return n;
+  };
+  g_fail_rename_to = c;  // the last of three: a replaced and b created before it fails
+  Status st = WriteFilesAtomic({{a, "a 2"}, {b, "b 2"}, {c, "c 2"}});
+  EXPECT_EQ(st.code(), StatusCode::kIoError);
+  EXPECT_EQ(st.message(), c + ": cannot rename temporary file into place (the outputs renamed "
+                              "before it were put back as they were)");
+  EXPECT_EQ(text(a), "a 1");
+  EXPECT_EQ(text(c), "c 1");
+  EXPECT_EQ(names(), (std::vector<std::string>{"a.json", "c.json"}));
+  g_fail_rename_to = a;  // the first: nothing to put back
+  st = WriteFilesAtomic({{a, "a 3"}, {c, "c 3"}});
+  EXPECT_EQ(st.message(), a + ": cannot rename temporary file into place");
+  EXPECT_EQ(text(c), "c 1");
+  g_fail_rename_to.clear();
+  ASSERT_TRUE(WriteFilesAtomic({{a, "a 4"}, {b, "b 4"}, {c, "c 4"}}).ok());
+  EXPECT_EQ(text(a) + text(b) + text(c), "a 4b 4c 4");
+  EXPECT_EQ(names(), (std::vector<std::string>{"a.json", "b.h5", "c.json"}));
   fs::remove_all(dir);
 }
 

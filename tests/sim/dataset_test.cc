@@ -114,6 +114,22 @@ TEST_F(DatasetTest, ABadSpecIsRefusedBeforeAnythingIsWritten) {
   EXPECT_EQ(std::distance(fs::directory_iterator(dir_), fs::directory_iterator()), 1);
 }
 
+// Logs of another set in the directory (a second session before) are refused, not left
+// beside the new set for the trainer to read with it; other files do not matter.
+TEST_F(DatasetTest, LogsOfAnotherSetInTheDirectoryAreRefused) {
+  DatasetSpec spec = DatasetSpec::Default();
+  spec.sessions = 1;
+  const std::string stale = (dir_ / DigFileName(spec.terrains[0], 2)).string();
+  std::ofstream(stale) << "an older log";
+  std::ofstream((dir_ / "notes.txt").string()) << "not a log";
+  const Status st = GenerateDataset(Machine(), spec, dir_.string());
+  EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << st.ToString();
+  EXPECT_NE(st.message().find("would not replace (dig_flat_s2.h5)"), std::string::npos)
+      << st.message();
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir_), fs::directory_iterator()), 2);
+  EXPECT_EQ(Bytes(stale), "an older log");
+}
+
 TEST_F(DatasetTest, SameSeedGivesTheIdenticalFile) {
   const MachineConfig machine = Machine();
   DatasetSpec spec = DatasetSpec::Default();

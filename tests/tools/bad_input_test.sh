@@ -57,6 +57,8 @@ long_bucket="machine_config: bucket.length: the log was recorded with 1.85, the 
 if [[ $group == eval ]]; then
   mkdir wrong
   cp "$src/data/logs/dig_slope20_s1.h5" wrong/dig_flat_s1.h5
+  mkdir only_flat  # the flat case's expert log, none for slope20
+  cp "$src/data/logs/dig_flat_s1.h5" only_flat/
 fi
 [[ $group == identify ]] && ln -s /dev/null null.json
 # Dynamics identified on the shipped machine (the file records it).
@@ -67,6 +69,8 @@ fi
 if [[ $group == sim ]]; then
   mkdir ds
   cp "$src/data/logs/dig_flat_s1.h5" ds/  # an older data set in the output directory
+  mkdir ds2  # a log that a one-session set would leave beside its own
+  cp "$src/data/logs/dig_flat_s1.h5" ds2/dig_flat_s2.h5
 fi
 find . -type f | sort | xargs md5sum > "$sums"
 dirs_before=$(find . -type d | sort)
@@ -83,6 +87,10 @@ case $group in
       --model model.json --expert-terrains logs -o new/r.json --traces logs/dig_flat_s1.h5 "${run[@]}"
     expect 1 'wrong/dig_flat_s1.h5: cycle slope20_s1_r1: terrain "slope20", not the case'"'"'s "flat"' \
       xcv-eval --model model.json --expert-terrains wrong -o new/r.json "${run[@]}"
+    # Every case's expert log is read before the first case runs (the flat case ran, then
+    # slope20's was missing).
+    expect 1 "expert_terrains: only_flat/dig_slope20_s1.h5: cannot open" xcv-eval --model \
+      model.json --expert-terrains only_flat -o new/r.json --suite quick --cases flat,slope20 -q
     expect 1 "--expert-terrains: not_found: nosuch: no such file or directory" xcv-eval \
       --model model.json --expert-terrains nosuch -o new/r.json "${run[@]}"  # an input: 1
     # Each message starts with the option and the value: "--c1: -60: dmp.c1: must be in [0, 1000]",
@@ -186,8 +194,12 @@ case $group in
     expect 1 "-o: model.json is an input (model)" xcv-model shadow model.json logs -o model.json
     expect 1 "--traces: logs/dig_flat_s1.h5 is an input (logs)" xcv-model shadow model.json \
       logs -o new/r.json --traces logs/dig_flat_s1.h5
-    expect 1 "machine.json" xcv-model shadow model.json machine.json -o new/r.json
-    expect 1 "draft.json" xcv-model shadow draft.json logs -o new/r.json
+    expect 1 "machine.json: not an HDF5 file" xcv-model shadow model.json machine.json -o new/r.json
+    expect 1 'draft.json: format: "xcv-model-draft" is not xcv-model' xcv-model shadow draft.json \
+      logs -o new/r.json
+    # --name= is the empty value (CLI11 took the next argument for it: -o was "--machine", and
+    # machine.json an extra argument).
+    expect 1 "empty output path" xcv-model build --draft draft.json --out= --machine machine.json
     # --list shows the cases --cases picks, with --rounds (it listed the whole suite).
     listed=$(timeout 60 "$tools/xcv-eval" --list --cases rock --rounds 2)
     if [[ $listed != "rock       2 rounds, loam soil: "* || $(wc -l <<< "$listed") -ne 1 ]]; then
@@ -273,6 +285,12 @@ case $group in
     expect 1 "--report: logs/dig_flat_s1.h5 is an input (logs)" xcv-train "${tr[@]}" \
       -o new/t.json --training-set '' --report logs/dig_flat_s1.h5
     expect 1 "-o: machine.json is an input (--machine)" xcv-train "${tr[@]}" -o machine.json
+    # Force traces that cannot be read fail before the training (they failed after its epochs:
+    # these would take minutes, past the time-out).
+    expect 1 "nosuch.h5: cannot open" xcv-train "${tr[@]}" -o new/t.json --forces nosuch.h5 \
+      --epochs 100000 --patience 100000
+    expect 1 "machine.json: not an HDF5 file" xcv-train "${tr[@]}" -o new/t.json \
+      --forces machine.json --epochs 100000 --patience 100000
     expect 1 "--report: new/x is the same file as -o" xcv-train "${tr[@]}" -o new/x \
       --report new/x
     expect 2 "--no-holdout: conflicts with --holdout" xcv-train "${tr[@]}" -o new/t.json \
@@ -347,6 +365,8 @@ case $group in
     expect 2 '--rock: "7, -1,0.3" is not X,Y,RADIUS' "${sim[@]}" dig --rock "7, -1,0.3" \
       -o new/d.h5
     expect 2 "--excitation-cycles: must be >= 1" "${sim[@]}" dataset -o ds --excitation-cycles 0
+    expect 1 "ds2: holds logs this data set would not replace (dig_flat_s2.h5)" "${sim[@]}" \
+      dataset -o ds2 --sessions 1
     expect 2 "--rounds: must be >= 1" "${sim[@]}" dig --rounds 0 -o new/d.h5
     expect 2 "--cycles: must be >= 1" "${sim[@]}" excitation --cycles 0 -o new/e.h5
     expect 2 "--seed: -1 is not a seed" "${sim[@]}" dig --seed -1 -o new/d.h5

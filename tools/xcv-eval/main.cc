@@ -38,7 +38,8 @@ int main(int argc, char** argv) {
       "time, tracking and faults (docs/evaluation.md). Exit 0 if every case ran (targets missed\n"
       "are reported, not errors), 1 on errors, 2 on a bad command line."};
   app.set_version_flag("--version", std::string("xcv-eval ") + XCV_VERSION);
-  std::string model_path = "out/model.json", suite_name = "default", cases_arg,
+  const std::string kDefaultModel = "out/model.json";
+  std::string model_path = kDefaultModel, suite_name = "default", cases_arg,
               report_path = "out/eval_report.json", traces_path;
   int rounds = 0;
   bool quiet = false, list = false;
@@ -266,13 +267,24 @@ int main(int argc, char** argv) {
   }
 
   xcv::Model model;
-  if (xcv::Status st = xcv::ReadModel(model_path, &model); !st.ok()) return Fail(st.ToString());
+  if (xcv::Status st = xcv::ReadModel(model_path, &model); !st.ok()) {
+    // The default is the main job's output: on a fresh checkout, say where a model is.
+    const bool default_missing =
+        model_path == kDefaultModel && st.code() == xcv::StatusCode::kNotFound;
+    return Fail(st.ToString() + (default_missing ? " (scripts/run.sh writes it; the shipped "
+                                                   "model: --model models/dx380lc.json)"
+                                                 : ""));
+  }
   std::vector<xcv::sim::ModelOverride> given;
   for (const Override& o : overrides) {
     if (o.given()) given.push_back({o.flag, o.field, o.value});
   }
   if (xcv::Status st = xcv::sim::ApplyModelOverrides(given, &model); !st.ok()) {
     return xcv::tools::OptionError("xcv-eval", st.message());
+  }
+  // Every expert log the suite will read, before the first case runs.
+  if (xcv::Status st = xcv::sim::CheckExpertTerrains(model.machine, suite, options); !st.ok()) {
+    return Fail(st.ToString());
   }
   const bool coupling_overridden = overridden({"dmp.c1", "dmp.c2"});
   const bool planner_overridden =

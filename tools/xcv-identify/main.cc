@@ -90,7 +90,7 @@ int main(int argc, char** argv) {
   xcv::offline::IdentifyRequest req;
   req.logs = {"data/logs/excitation.h5"};
   req.machine_path = "data/machine_dx380lc.json";
-  req.params_out = "models/dynamics.json";
+  req.params_out = "out/dynamics.json";
   req.report_out = "out/identify_report.json";
   xcv::offline::IdentifyOptions& o = req.options;
   std::string loss = xcv::offline::RobustLossName(o.loss);
@@ -161,7 +161,7 @@ int main(int argc, char** argv) {
       "On any failure nothing is written and the exit code is 1.");
   xcv::offline::ReplayRequest rr;
   rr.machine_path = "data/machine_dx380lc.json";
-  rr.dynamics_path = "models/dynamics.json";
+  rr.dynamics_path = "out/dynamics.json";
   rr.output = "out/forces.h5";
   xcv::offline::ReplayOptions& ro = rr.options;
   double bandwidth = ro.observer.gain(0) / (2.0 * xcv::kPi);

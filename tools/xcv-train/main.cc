@@ -195,6 +195,11 @@ int main(int argc, char** argv) {
     req.callbacks.epoch = [tty](const xcv::offline::EpochStats& e) { PrintEpoch(e, tty); };
   }
   const xcv::Status st = xcv::offline::RunTrain(req, nullptr);
-  if (!st.ok()) return Fail(st.ToString() + " (nothing written)");
+  if (!st.ok()) {
+    // Outputs are replaced together or not at all (WriteFilesAtomic), unless putting one back
+    // failed too: then the message names it.
+    const bool partial = st.message().find("replaced and not put back") != std::string::npos;
+    return Fail(st.ToString() + (partial ? "" : " (nothing written)"));
+  }
   return 0;
 }

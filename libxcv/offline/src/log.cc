@@ -1,6 +1,7 @@
 #include "xcv/offline/log.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <climits>
 #include <cmath>
@@ -600,7 +601,17 @@ Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::
     if (fs::is_directory(in, ec)) {
       std::vector<std::string> found;
       for (const fs::directory_entry& e : fs::directory_iterator(in, ec)) {
-        if (e.is_regular_file(ec) && e.path().extension() == ".h5") found.push_back(e.path());
+        std::string ext = e.path().extension().string();
+        for (char& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+        if (ext != ".h5") continue;
+        std::error_code entry_ec;
+        // A log that vanished behind a broken link (an unmounted share) must not drop out
+        // of the set without a word.
+        if (!e.is_regular_file(entry_ec)) {
+          return NotFound(e.path().string() + ": not a regular file (a broken link?); a log " +
+                          "directory holds only logs");
+        }
+        found.push_back(e.path());
       }
       if (ec) return IoError(in + ": cannot list the directory");
       std::sort(found.begin(), found.end());

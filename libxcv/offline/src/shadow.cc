@@ -171,6 +171,14 @@ Status ShadowCycleRun(const ShadowOptions& options, const LogCycle& cycle, Plann
         "ends in steps_too_fast)",
         s.sample_period, step, step / s.sample_period, step);
   }
+  // Unfiltered differences make every shipped dig retreat (docs/shadow_mode.md): said on the
+  // console too, not only in the report's rates field.
+  if (s.rates == RateSource::kAngleDifferences && !(options.rate_filter > 0.0)) {
+    s.warning += std::string(s.warning.empty() ? "" : "; ") +
+                 (cycle.joint_velocity.rows() > 0 ? "" : "no joint_velocity in the log: ") +
+                 "joint rates from unfiltered angle differences, noise the observer reads as "
+                 "force (all 18 shipped digs retreat so); --rate-filter 0.5 filters them";
+  }
   const int modulation = options.modulation ? 1 : 0;
   const Kinematics& kin = *planner->kinematics();
   // The logged tooth of every sample (forward kinematics), once.

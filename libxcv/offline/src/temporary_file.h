@@ -12,7 +12,7 @@ namespace xcv::offline {
 /// called, the handler removes them.
 class ScopedTemporaryFile {
  public:
-  static constexpr int kSlots = 8;
+  static constexpr int kSlots = 16;
   explicit ScopedTemporaryFile(const std::string& path) noexcept;
   ~ScopedTemporaryFile();
   ScopedTemporaryFile(const ScopedTemporaryFile&) = delete;

@@ -91,7 +91,10 @@ Status PrepareOutputFile(const std::string& path) {
 
 Status WriteOutputFiles(const std::vector<FileContent>& files) {
   std::list<ScopedTemporaryFile> registered;  // not movable: a list constructs in place
-  for (const FileContent& file : files) registered.emplace_back(TemporaryFileName(file.first));
+  for (const FileContent& file : files) {
+    registered.emplace_back(TemporaryFileName(file.first));
+    registered.emplace_back(BackupFileName(file.first));  // a link: the file itself stays
+  }
   return WriteFilesAtomic(files);
 }
 

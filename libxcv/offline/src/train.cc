@@ -1056,12 +1056,16 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
   }
   MachineConfig machine;
   XCV_RETURN_IF_ERROR(LoadMachineConfig(req.machine_path, &machine));
+  // The force traces are read before the training: a file that is not one fails now, not
+  // after the network's epochs. Whether they match the demos is known only after.
+  std::vector<ForceTrace> traces;
+  ForceTraceProvenance prov;
+  if (!req.force_traces.empty()) {
+    XCV_RETURN_IF_ERROR(ReadForceTraces(req.force_traces, &traces, &prov));
+  }
   TrainOutcome o;
   XCV_RETURN_IF_ERROR(TrainTrajectoryModel(req.logs, machine, req.options, req.callbacks, &o));
   if (!req.force_traces.empty()) {
-    std::vector<ForceTrace> traces;
-    ForceTraceProvenance prov;
-    XCV_RETURN_IF_ERROR(ReadForceTraces(req.force_traces, &traces, &prov));
     XCV_RETURN_IF_ERROR(FitForceThreshold(traces, req.force_traces, 0.7, &o));
     o.observer = prov.options.observer;
     say(Format("observer of the model: the force traces' (%s, gain %.3g %.3g %.3g 1/s)",

@@ -97,6 +97,8 @@ std::string TemporaryFileName(const std::string& path) {
   return path.substr(0, end) + tag + suffix;
 }
 
+std::string BackupFileName(const std::string& path) { return TemporaryFileName(path + ".old"); }
+
 Status CheckReplaceable(const std::string& path) {
   struct stat st {};
   // Absent, or unreachable (the write says why).
@@ -142,13 +144,44 @@ Status WriteFilesAtomic(const std::vector<FileContent>& files) {
     }
     tmps.push_back(tmp);
   }
+  // A second name for each file about to be replaced (a hard link beside it: no copy): a
+  // rename that fails after others succeeded puts those back, so the set stays the old one.
+  std::vector<std::string> backups(files.size());
+  for (std::size_t i = 0; i + 1 < files.size(); ++i) {  // the last rename has none to undo
+    struct stat st {};
+    if (::stat(files[i].first.c_str(), &st) != 0) continue;  // new: undone by removing it
+    const std::string b = BackupFileName(files[i].first);
+    std::remove(b.c_str());
+    if (::link(files[i].first.c_str(), b.c_str()) == 0) backups[i] = b;
+    else backups[i] = "-";  // no hard links here: cannot be put back
+  }
+  const auto drop_backups = [&backups] {
+    for (const std::string& b : backups) {
+      if (!b.empty() && b != "-") std::remove(b.c_str());
+    }
+  };
   for (std::size_t i = 0; i < files.size(); ++i) {
     if (std::rename(tmps[i].c_str(), files[i].first.c_str()) != 0) {
       remove_from(i);
-      return Status::Error(StatusCode::kIoError,
-                           files[i].first + ": cannot rename temporary file into place");
+      std::string kept;
+      for (std::size_t j = 0; j < i; ++j) {
+        const bool restored = backups[j].empty()
+                                  ? std::remove(files[j].first.c_str()) == 0
+                                  : backups[j] != "-" && std::rename(backups[j].c_str(),
+                                                                     files[j].first.c_str()) == 0;
+        if (!restored) kept += (kept.empty() ? "" : ", ") + files[j].first;
+      }
+      drop_backups();
+      return Status::Error(
+          StatusCode::kIoError,
+          files[i].first + ": cannot rename temporary file into place" +
+              (i == 0 ? std::string()
+               : kept.empty()
+                   ? std::string(" (the outputs renamed before it were put back as they were)")
+                   : "; replaced and not put back: " + kept));
     }
   }
+  drop_backups();
   return Status::Ok();
 }
 

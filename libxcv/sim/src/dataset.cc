@@ -1,10 +1,12 @@
 #include "xcv/sim/dataset.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
@@ -232,12 +234,34 @@ Status GenerateDataset(const MachineConfig& machine, const DatasetSpec& spec,
   };
   const std::string excitation = dir + "/excitation.h5";
   // Every file writable before the first is replaced.
+  std::vector<std::string> names = {"excitation.h5"};
   for (std::size_t t = 0; t < spec.terrains.size(); ++t) {
     for (int s = 1; s <= spec.sessions; ++s) {
       XCV_RETURN_IF_ERROR(offline::PrepareOutputFile(dig_path(t, s)));
+      names.push_back(DigFileName(spec.terrains[t], s));
     }
   }
   XCV_RETURN_IF_ERROR(offline::PrepareOutputFile(excitation));
+  // Logs of another set left beside this one (more sessions before) would be read with it by
+  // every tool that takes the directory.
+  std::vector<std::string> others;
+  for (const auto& e : std::filesystem::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    if (e.path().extension() == ".h5" &&
+        std::find(names.begin(), names.end(), name) == names.end()) {
+      others.push_back(name);
+    }
+  }
+  if (ec) return Status::Error(StatusCode::kIoError, dir + ": " + ec.message());
+  std::sort(others.begin(), others.end());
+  std::string stale;
+  for (const std::string& name : others) stale += (stale.empty() ? "" : ", ") + name;
+  if (!stale.empty()) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         dir + ": holds logs this data set would not replace (" + stale +
+                             "): the tools that read the directory would take both sets; "
+                             "write into an empty directory or remove them");
+  }
   for (std::size_t t = 0; t < spec.terrains.size(); ++t) {
     for (int s = 1; s <= spec.sessions; ++s) {
       XCV_RETURN_IF_ERROR(GenerateDigSession(machine, spec, t, s, dig_path(t, s), progress));

@@ -410,6 +410,62 @@ double EvalComparison::excess_ratio() const noexcept {
   return a > 0.0 ? std::numeric_limits<double>::infinity() : 1.0;
 }
 
+namespace {
+
+// The expert's log of a training-like case in `dir` (EvalOptions::expert_terrains), checked
+// against the case: enough rounds, in order, its terrain and soil.
+Status ReadExpertTerrain(const MachineConfig& machine, const EvalCase& eval_case,
+                         const std::string& dir, offline::LogFile* expert_log) {
+  TerrainCase tc;
+  tc.label = eval_case.name;
+  const std::string path = dir + "/" + DigFileName(tc, 1);
+  XCV_RETURN_IF_ERROR(offline::ReadLog(path, machine, expert_log).WithContext("expert_terrains"));
+  if (expert_log->cycles.size() < static_cast<std::size_t>(eval_case.rounds)) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "expert_terrains: " + path + " has " +
+                             std::to_string(expert_log->cycles.size()) + " cycles, the case " +
+                             std::to_string(eval_case.rounds) + " rounds");
+  }
+  // The file's name picks it; its cycles say what ground they are (a slope20 log copied
+  // under the flat name ran the flat case on slope20 ground).
+  for (int k = 0; k < eval_case.rounds; ++k) {
+    const offline::LogCycle& c = expert_log->cycles[static_cast<std::size_t>(k)];
+    if (c.terrain != eval_case.name) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           "expert_terrains: " + path + ": cycle " + c.id + ": terrain \"" +
+                               c.terrain + "\", not the case's \"" + eval_case.name + "\"");
+    }
+    // Round k digs the ground the expert's round k had (a file with its rounds reordered
+    // gave round 1 the trench of round 2).
+    if (c.round != k + 1) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           "expert_terrains: " + path + ": cycle " + c.id + " is round " +
+                               std::to_string(c.round) + ", not the case's round " +
+                               std::to_string(k + 1));
+    }
+    // The expert's peak and fill are compared with the case's: the same soil.
+    if (c.soil.has_value() && *c.soil != eval_case.soil) {
+      return Status::Error(StatusCode::kInvalidArgument,
+                           "expert_terrains: " + path + ": cycle " + c.id + ": soil \"" +
+                               *c.soil + "\", not the case's \"" + eval_case.soil + "\"");
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status CheckExpertTerrains(const MachineConfig& machine, const std::vector<EvalCase>& cases,
+                           const EvalOptions& options) {
+  if (options.expert_terrains.empty()) return Status::Ok();
+  for (const EvalCase& c : cases) {
+    if (!c.training_like) continue;
+    offline::LogFile log;
+    XCV_RETURN_IF_ERROR(ReadExpertTerrain(machine, c, options.expert_terrains, &log));
+  }
+  return Status::Ok();
+}
+
 Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulation,
                    const EvalOptions& options, EvalRun* out, const EvalProgressFn& progress) {
   std::string why;
@@ -459,41 +515,7 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
   offline::LogFile expert_log;
   const bool expert_terrain = !options.expert_terrains.empty() && eval_case.training_like;
   if (expert_terrain) {
-    TerrainCase tc;
-    tc.label = eval_case.name;
-    const std::string path = options.expert_terrains + "/" + DigFileName(tc, 1);
-    XCV_RETURN_IF_ERROR(
-        offline::ReadLog(path, machine, &expert_log).WithContext("expert_terrains"));
-    if (expert_log.cycles.size() < static_cast<std::size_t>(eval_case.rounds)) {
-      return Status::Error(StatusCode::kInvalidArgument,
-                           "expert_terrains: " + path + " has " +
-                               std::to_string(expert_log.cycles.size()) + " cycles, the case " +
-                               std::to_string(eval_case.rounds) + " rounds");
-    }
-    // The file's name picks it; its cycles say what ground they are (a slope20 log copied
-    // under the flat name ran the flat case on slope20 ground).
-    for (int k = 0; k < eval_case.rounds; ++k) {
-      const offline::LogCycle& c = expert_log.cycles[static_cast<std::size_t>(k)];
-      if (c.terrain != eval_case.name) {
-        return Status::Error(StatusCode::kInvalidArgument,
-                             "expert_terrains: " + path + ": cycle " + c.id + ": terrain \"" +
-                                 c.terrain + "\", not the case's \"" + eval_case.name + "\"");
-      }
-      // Round k digs the ground the expert's round k had (a file with its rounds reordered
-      // gave round 1 the trench of round 2).
-      if (c.round != k + 1) {
-        return Status::Error(StatusCode::kInvalidArgument,
-                             "expert_terrains: " + path + ": cycle " + c.id + " is round " +
-                                 std::to_string(c.round) + ", not the case's round " +
-                                 std::to_string(k + 1));
-      }
-      // The expert's peak and fill are compared with the case's: the same soil.
-      if (c.soil.has_value() && *c.soil != eval_case.soil) {
-        return Status::Error(StatusCode::kInvalidArgument,
-                             "expert_terrains: " + path + ": cycle " + c.id + ": soil \"" +
-                                 *c.soil + "\", not the case's \"" + eval_case.soil + "\"");
-      }
-    }
+    XCV_RETURN_IF_ERROR(ReadExpertTerrain(machine, eval_case, options.expert_terrains, &expert_log));
   }
   LidarScan scan, kept;
   for (int k = 1; k <= eval_case.rounds; ++k) {

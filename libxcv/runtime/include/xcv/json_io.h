@@ -58,10 +58,17 @@ using FileContent = std::pair<std::string, std::string>;
 
 /// WriteFileAtomic for files that belong together (a model and its header): every temporary is
 /// written and synced before the first rename, so a failed write (a full disk) leaves every file
-/// as it was and no temporary. Only a failing rename (rare: the directory changed meanwhile) can
-/// leave the files before it renamed; it is named. A process killed between two renames (a
-/// window of microseconds) leaves the files before it renamed too.
+/// as it was and no temporary. A rename that fails after others succeeded (rare: the directory
+/// changed meanwhile, an immutable file) puts those back: each file but the last that existed
+/// got a second name (BackupFileName, a hard link) before the first rename; new ones are
+/// removed. Only where that fails (no hard links on the file system) are files left replaced;
+/// the message names them. A process killed between two renames (a window of microseconds)
+/// leaves the files before it renamed.
 Status WriteFilesAtomic(const std::vector<FileContent>& files);
+
+/// The second name WriteFilesAtomic gives a file it is about to replace, until the set is in
+/// place: TemporaryFileName(path + ".old").
+std::string BackupFileName(const std::string& path);
 
 /// Deepest nesting of objects and arrays ParseJson accepts (the model file's deepest value, an
 /// MLP weight, sits in 8 nested objects and arrays).

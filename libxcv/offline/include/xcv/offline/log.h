@@ -174,9 +174,11 @@ Status ReadLogCycle(const std::string& path, const std::string& id, const Machin
 Status ListLogCycles(const std::string& path, std::vector<LogCycleInfo>* cycles,
                      std::string* machine = nullptr);
 
-/// Expands log inputs: each entry is a log file, or a directory whose *.h5 files are taken in
-/// name order. Errors: no input (kNotFound), a missing path (kNotFound, naming it), a directory
-/// without .h5 files (kNotFound), a directory that cannot be listed (kIoError), a file given
+/// Expands log inputs: each entry is a log file, or a directory whose *.h5 files (.H5 too; not
+/// its sub-directories) are taken in name order. Errors: no input (kNotFound), a missing path
+/// (kNotFound, naming it), a directory without .h5 files (kNotFound), a *.h5 entry that is not
+/// a regular file (kNotFound: a broken link, a directory), a directory that cannot be listed
+/// (kIoError), a file given
 /// twice (kInvalidArgument naming both: a directory and a file in it, two spellings, a link).
 Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::string>* files);
 

@@ -245,6 +245,12 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
                    const EvalOptions& options, EvalRun* out,
                    const EvalProgressFn& progress = nullptr);
 
+/// With EvalOptions::expert_terrains set, reads and checks every training-like case's expert
+/// log as RunEvalCase will (a missing or wrong file is found before the suite runs, not at the
+/// case that needs it); Ok without it.
+Status CheckExpertTerrains(const MachineConfig& machine, const std::vector<EvalCase>& cases,
+                           const EvalOptions& options);
+
 /// Nominal and modulated runs of one case, and their comparison.
 struct EvalComparison {
   std::string case_name;
