@@ -152,8 +152,10 @@ Status WriteFilesAtomic(const std::vector<FileContent>& files) {
     if (::stat(files[i].first.c_str(), &st) != 0) continue;  // new: undone by removing it
     const std::string b = BackupFileName(files[i].first);
     std::remove(b.c_str());
-    if (::link(files[i].first.c_str(), b.c_str()) == 0) backups[i] = b;
-    else backups[i] = "-";  // no hard links here: cannot be put back
+    if (::link(files[i].first.c_str(), b.c_str()) == 0)
+      backups[i] = b;
+    else
+      backups[i] = "-";  // no hard links here: cannot be put back
   }
   const auto drop_backups = [&backups] {
     for (const std::string& b : backups) {
@@ -165,10 +167,10 @@ Status WriteFilesAtomic(const std::vector<FileContent>& files) {
       remove_from(i);
       std::string kept;
       for (std::size_t j = 0; j < i; ++j) {
-        const bool restored = backups[j].empty()
-                                  ? std::remove(files[j].first.c_str()) == 0
-                                  : backups[j] != "-" && std::rename(backups[j].c_str(),
-                                                                     files[j].first.c_str()) == 0;
+        const bool restored =
+            backups[j].empty()
+                ? std::remove(files[j].first.c_str()) == 0
+                : backups[j] != "-" && std::rename(backups[j].c_str(), files[j].first.c_str()) == 0;
         if (!restored) kept += (kept.empty() ? "" : ", ") + files[j].first;
       }
       drop_backups();

@@ -446,8 +446,8 @@ Status ReadExpertTerrain(const MachineConfig& machine, const EvalCase& eval_case
     // The expert's peak and fill are compared with the case's: the same soil.
     if (c.soil.has_value() && *c.soil != eval_case.soil) {
       return Status::Error(StatusCode::kInvalidArgument,
-                           "expert_terrains: " + path + ": cycle " + c.id + ": soil \"" +
-                               *c.soil + "\", not the case's \"" + eval_case.soil + "\"");
+                           "expert_terrains: " + path + ": cycle " + c.id + ": soil \"" + *c.soil +
+                               "\", not the case's \"" + eval_case.soil + "\"");
     }
   }
   return Status::Ok();
@@ -515,7 +515,8 @@ Status RunEvalCase(const Model& model, const EvalCase& eval_case, bool modulatio
   offline::LogFile expert_log;
   const bool expert_terrain = !options.expert_terrains.empty() && eval_case.training_like;
   if (expert_terrain) {
-    XCV_RETURN_IF_ERROR(ReadExpertTerrain(machine, eval_case, options.expert_terrains, &expert_log));
+    XCV_RETURN_IF_ERROR(
+        ReadExpertTerrain(machine, eval_case, options.expert_terrains, &expert_log));
   }
   LidarScan scan, kept;
   for (int k = 1; k <= eval_case.rounds; ++k) {
