@@ -146,42 +146,41 @@ Status WriteFilesAtomic(const std::vector<FileContent>& files) {
   }
   // A second name for each file about to be replaced (a hard link beside it: no copy): a
   // rename that fails after others succeeded puts those back, so the set stays the old one.
-  std::vector<std::string> backups(files.size());
+  enum class Before { kAbsent, kLinked, kUnlinkable };
+  std::vector<Before> before(files.size(), Before::kAbsent);
   for (std::size_t i = 0; i + 1 < files.size(); ++i) {  // the last rename has none to undo
     struct stat st {};
     if (::stat(files[i].first.c_str(), &st) != 0) continue;  // new: undone by removing it
     const std::string b = BackupFileName(files[i].first);
     std::remove(b.c_str());
-    if (::link(files[i].first.c_str(), b.c_str()) == 0)
-      backups[i] = b;
-    else
-      backups[i] = "-";  // no hard links here: cannot be put back
+    // No hard links on this file system: that file cannot be put back.
+    before[i] =
+        ::link(files[i].first.c_str(), b.c_str()) == 0 ? Before::kLinked : Before::kUnlinkable;
   }
-  const auto drop_backups = [&backups] {
-    for (const std::string& b : backups) {
-      if (!b.empty() && b != "-") std::remove(b.c_str());
+  const auto drop_backups = [&] {
+    for (std::size_t i = 0; i < files.size(); ++i) {
+      if (before[i] == Before::kLinked) std::remove(BackupFileName(files[i].first).c_str());
     }
   };
   for (std::size_t i = 0; i < files.size(); ++i) {
-    if (std::rename(tmps[i].c_str(), files[i].first.c_str()) != 0) {
-      remove_from(i);
-      std::string kept;
-      for (std::size_t j = 0; j < i; ++j) {
-        const bool restored =
-            backups[j].empty()
-                ? std::remove(files[j].first.c_str()) == 0
-                : backups[j] != "-" && std::rename(backups[j].c_str(), files[j].first.c_str()) == 0;
-        if (!restored) kept += (kept.empty() ? "" : ", ") + files[j].first;
-      }
-      drop_backups();
-      return Status::Error(
-          StatusCode::kIoError,
-          files[i].first + ": cannot rename temporary file into place" +
-              (i == 0 ? std::string()
-               : kept.empty()
-                   ? std::string(" (the outputs renamed before it were put back as they were)")
-                   : "; replaced and not put back: " + kept));
+    if (std::rename(tmps[i].c_str(), files[i].first.c_str()) == 0) continue;
+    remove_from(i);
+    std::string kept;
+    for (std::size_t j = 0; j < i; ++j) {
+      const char* path = files[j].first.c_str();
+      const bool undone = before[j] == Before::kAbsent
+                              ? std::remove(path) == 0
+                              : before[j] == Before::kLinked &&
+                                    std::rename(BackupFileName(files[j].first).c_str(), path) == 0;
+      if (!undone) kept += (kept.empty() ? "" : ", ") + files[j].first;
     }
+    drop_backups();
+    std::string what = files[i].first + ": cannot rename temporary file into place";
+    if (i > 0) {
+      what += kept.empty() ? " (the outputs renamed before it were put back as they were)"
+                           : "; replaced and not put back: " + kept;
+    }
+    return Status::Error(StatusCode::kIoError, what);
   }
   drop_backups();
   return Status::Ok();
