@@ -663,6 +663,26 @@ TEST(IdentifyShipped, IdentifiesTheShippedExcitationLogs) {
   EXPECT_EQ(report.value("format", ""), "xcv-identify-report");
   EXPECT_TRUE(report.contains("torque_errors") && report["torque_errors"].contains("holdout"));
   EXPECT_TRUE(report.contains("ceres") && report.contains("conditioning"));
+  // Each figure under its own name: the held-out errors of the Ceres fit, not the OLS ones;
+  // each parameter's value and its OLS estimate.
+  for (const auto& [key, e] : {std::pair<const char*, const TorqueErrors*>{"train", &r.train},
+                               {"holdout", &r.holdout},
+                               {"holdout_unfiltered", &r.holdout_raw},
+                               {"holdout_ols", &r.holdout_ols}}) {
+    const Json& j = report["torque_errors"][key];
+    EXPECT_EQ(j["samples"].get<int>(), e->samples) << key;
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_EQ(j["rmse"][i].get<double>(), e->rmse(i)) << key << " " << i;
+      EXPECT_EQ(j["percent_of_range"][i].get<double>(), e->percent(i)) << key << " " << i;
+    }
+  }
+  EXPECT_TRUE(r.holdout.rmse != r.holdout_ols.rmse);  // the fits differ: a swap would show
+  for (int k = 0; k < kNumDynamicsParams; ++k) {
+    const Json& p = report["parameters"][kDynamicsParamNames[static_cast<std::size_t>(k)]];
+    EXPECT_EQ(p["value"].get<double>(), r.params.p[static_cast<std::size_t>(k)]) << k;
+    EXPECT_EQ(p["ols"].get<double>(), r.ols(k)) << k;
+  }
+  EXPECT_EQ(report["conditioning"]["condition_number"].get<double>(), r.condition_number);
 
   std::printf(
       "identify: shipped: %zu train + %zu held-out cycles, %d + %d samples; condition "

@@ -1,5 +1,6 @@
-// Building a model from a trajectory-model draft (xcv-model build): the shipped draft builds,
-// and the draft's own fields (dmp.steps, start_model.rms_residual_m) are checked.
+// Building a model from a trajectory-model draft (xcv-model build): the shipped draft builds with
+// its numbers and the paper's defaults, and the draft's own fields (dmp.steps,
+// start_model.rms_residual_m) are checked.
 #include "xcv/offline/model_draft.h"
 
 #include <string>
@@ -37,9 +38,46 @@ class ModelDraftTest : public ::testing::Test {
   Json draft_;
 };
 
-TEST_F(ModelDraftTest, ShippedDraftBuilds) {
-  const Status st = Build(draft_);
-  EXPECT_TRUE(st.ok()) << st.ToString();
+// The built model carries the draft's numbers (read here from its JSON), and where the draft
+// is silent the paper's: c1 = 0.03, c2 = 0.008 (Sec. III-D) and F_th = 1.5e5 N (Sec. IV-A,
+// flat ground).
+TEST_F(ModelDraftTest, ShippedDraftBuildsWithItsNumbersAndThePapersDefaults) {
+  Model m;
+  const Status st = ModelFromDraft(DumpJson(draft_), "draft.json", machine_, &m);
+  ASSERT_TRUE(st.ok()) << st.ToString();
+  ASSERT_FALSE(draft_["dmp"].contains("c1"));
+  ASSERT_FALSE(draft_.contains("force_threshold"));
+  const TrajectoryModel& t = m.trajectory;
+  EXPECT_EQ(t.dmp.tau, draft_["dmp"]["tau"].get<double>());
+  EXPECT_EQ(t.dmp.dt, draft_["dmp"]["dt"].get<double>());
+  EXPECT_EQ(t.dmp.alpha_y, draft_["dmp"]["alpha_y"].get<double>());
+  EXPECT_EQ(t.dmp.beta_y, draft_["dmp"]["beta_y"].get<double>());
+  EXPECT_EQ(t.dmp.alpha_s, draft_["dmp"]["alpha_s"].get<double>());
+  EXPECT_EQ(t.dmp.c1, 0.03);
+  EXPECT_EQ(t.dmp.c2, 0.008);
+  EXPECT_EQ(t.force_threshold.coefficients(0), 1.5e5);
+  EXPECT_EQ(t.force_threshold.coefficients(1), 0.0);
+  EXPECT_EQ(t.force_threshold.coefficients(2), 0.0);
+  EXPECT_EQ(t.goal.x(), draft_["goal"]["position"][0].get<double>());
+  EXPECT_EQ(t.goal.y(), draft_["goal"]["position"][1].get<double>());
+  EXPECT_EQ(t.goal_radius, draft_["goal"]["radius"].get<double>());
+  EXPECT_EQ(t.task_range.slope_max, draft_["task_range"]["slope"][1].get<double>());
+  EXPECT_EQ(t.task_range.depth_min, draft_["task_range"]["depth"][0].get<double>());
+  for (int r = 0; r < 2; ++r) {
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_EQ(t.start_model.coefficients(r, c),
+                draft_["start_model"]["coefficients"][r][c].get<double>());
+    }
+  }
+  const Json& layers = draft_["mlp"]["layers"];
+  EXPECT_EQ(t.mlp.w1(5, 2), layers[0]["weight"][5][2].get<double>());
+  EXPECT_EQ(t.mlp.b1(63), layers[0]["bias"][63].get<double>());
+  EXPECT_EQ(t.mlp.w2(15, 63), layers[1]["weight"][15][63].get<double>());
+  EXPECT_EQ(t.mlp.w3(1, 0), layers[2]["weight"][1][0].get<double>());
+  EXPECT_EQ(t.mlp.b3(1), layers[2]["bias"][1].get<double>());
+  EXPECT_EQ(t.mlp.output_std(0), draft_["mlp"]["output_std"][0].get<double>());
+  EXPECT_EQ(t.mlp.input_mean(2), draft_["mlp"]["input_mean"][2].get<double>());
+  EXPECT_EQ(m.machine.name, machine_.name);
 }
 
 // The format is checked first: a machine config given as the draft was refused for its first

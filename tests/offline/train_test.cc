@@ -512,6 +512,32 @@ TEST(TrainRun, SameSeedSameModelAndNothingWrittenOnFailure) {
   ASSERT_TRUE(ParseJson(text, req.report_out, &report).ok());
   EXPECT_EQ(report["format"], "xcv-train-report");
   EXPECT_EQ(report["demos"].size(), 9u);
+  // The report's figures are the run's, each under its own name (a figure written under
+  // another's key, or another role's, would pass the shape checks).
+  for (const auto& [role, e] : {std::pair<const char*, const RoleErrors*>{"train", &first.train},
+                                {"validation", &first.validation},
+                                {"held_out", &first.held_out}}) {
+    const Json& r = report["errors"][role];
+    EXPECT_EQ(r["cycles"].get<int>(), e->cycles) << role;
+    EXPECT_EQ(r["mean_rms_tip_error_m"].get<double>(), e->mean_rms_tip_error) << role;
+    EXPECT_EQ(r["max_rms_tip_error_m"].get<double>(), e->max_rms_tip_error) << role;
+    EXPECT_EQ(r["mean_start_error_m"].get<double>(), e->mean_start_error) << role;
+    EXPECT_EQ(r["max_start_error_m"].get<double>(), e->max_start_error) << role;
+  }
+  for (std::size_t i = 0; i < first.demos.size(); ++i) {
+    const Json& r = report["demos"][i];
+    const Demo& d = first.demos[i];
+    EXPECT_EQ(r["cycle"].get<std::string>(), d.name);
+    EXPECT_EQ(r["role"].get<std::string>(), DemoRoleName(d.role));
+    EXPECT_EQ(r["rms_tip_error_m"].get<double>(), d.rms_tip_error) << d.name;
+    EXPECT_EQ(r["start_error_m"].get<double>(), d.start_error) << d.name;
+    EXPECT_EQ(r["t_entry_s"].get<double>(), d.t_entry) << d.name;
+    EXPECT_EQ(r["t_swing_s"].get<double>(), d.t_swing) << d.name;
+    EXPECT_EQ(r["depth_m"].get<double>(), d.task.depth) << d.name;
+  }
+  EXPECT_EQ(report["goal"]["position"][0].get<double>(), first.trajectory.goal.x());
+  EXPECT_EQ(report["goal"]["position"][1].get<double>(), first.trajectory.goal.y());
+  EXPECT_EQ(report["network"]["best_train_loss"].get<double>(), first.network.best_train_loss);
   // The training set, read back with the raw HDF5 API: format, the goal, and the first demo's
   // name and tooth path as the run holds them.
   {

@@ -271,8 +271,10 @@ void MetricsMatchTraces([[maybe_unused]] const Model* model, const EvalCompariso
     EXPECT_NEAR(r.peak_observed, r.peak_true, 0.1 * r.peak_true);
     EXPECT_EQ(r.f_threshold,
               model->trajectory.force_threshold.Predict(TaskParams{r.slope, r.depth}) / 1e5);
-    // The true payload at the end is the bucket's soil: rated capacity times density.
+    // The true payload at the end is the bucket's soil: its volume times loam's density, and
+    // the fill that volume over the rated capacity.
     EXPECT_NEAR(r.payload_true, r.fill_volume * 1850.0, 1e-6);
+    EXPECT_NEAR(r.fill, r.fill_volume / model->machine.bucket.rated_capacity, 1e-12);
   }
 }
 

@@ -293,9 +293,21 @@ TEST(TerrainTest, DepositConservesArea) {
   const double area0 = ProfileArea(t);
   const double removed = t.CutToSegment(Vec2(5.0, -0.4), Vec2(8.0, 0.2));
   ASSERT_GT(removed, 0.3);
+  const std::vector<double> cut = t.profile();
   t.Deposit(9.0, 11.0, removed);
   EXPECT_NEAR(t.removed_area(), 0.0, 1e-12);
   EXPECT_NEAR(ProfileArea(t), area0, 1e-9);
+  // Where it lands: an even layer on the grid nodes in [9, 11] m (101 of them), nothing
+  // outside.
+  int inside = 0;
+  for (std::size_t i = 0; i < cut.size(); ++i) {
+    const double x = t.GridX(i);
+    const bool in = x >= 9.0 - 1e-9 && x <= 11.0 + 1e-9;
+    inside += in ? 1 : 0;
+    const double rise = in ? removed / (101 * s.dx) : 0.0;
+    EXPECT_NEAR(t.profile()[i] - cut[i], rise, 1e-12) << "x = " << x;
+  }
+  EXPECT_EQ(inside, 101);
   // A deposit that runs off the end of the profile is kept on the part inside it.
   t.Deposit(15.0, 25.0, 0.3);
   EXPECT_NEAR(t.removed_area(), -0.3, 1e-12);
