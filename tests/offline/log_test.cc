@@ -626,6 +626,23 @@ TEST_F(LogTest, ValidateCycleNamesCycleAndField) {
   EXPECT_EQ(r.code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(r.message().rfind("cycle 004: joint_angle[42]: boom relative angle", 0), 0u)
       << r.message();
+  // Pressures in bar or kPa (read as Pa: 1e5, 1e3 times too small) are refused; just above the
+  // threshold, 2 % of relief, they pass.
+  for (const double unit : {1e5, 1e3}) {
+    c = MakeCycle("004", 100, false);
+    c.cylinder_pressure /= unit;
+    EXPECT_TRUE(ValidateCycle(c).ok());
+    const Status p = ValidateCycle(c, machine_);
+    EXPECT_EQ(p.code(), StatusCode::kInvalidArgument) << unit;
+    EXPECT_NE(p.message().find("cycle 004: cylinder_pressure: the largest reading of the cycle"),
+              std::string::npos)
+        << p.message();
+    EXPECT_NE(p.message().find("(bar or kPa?)"), std::string::npos) << p.message();
+  }
+  c = MakeCycle("004", 100, false);
+  c.cylinder_pressure *= (1.0 + 1e-9) * kLogMinPeakPressureFraction *
+                         machine_.hydraulics.main_relief_pressure / c.cylinder_pressure.maxCoeff();
+  EXPECT_TRUE(ValidateCycle(c, machine_).ok());
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -443,9 +443,11 @@ Status ValidateRanges(const LogCycle& c, const MachineConfig& machine,
   }
   const double relief = machine.hydraulics.main_relief_pressure;
   const double p_max = relief * (1.0 + options.pressure_margin);
+  double largest = 0.0;
   for (Eigen::Index i = 0; i < c.cylinder_pressure.rows(); ++i) {
     for (Eigen::Index j = 0; j < 6; ++j) {
       const double p = c.cylinder_pressure(i, j);
+      largest = std::max(largest, p);
       if (p > p_max) {
         return Invalid(ctx + "cylinder_pressure[" + std::to_string(i) + "][" + std::to_string(j) +
                        "] (" + kLogPressureChannels[std::size_t(j)] + "): " + Num(p) +
@@ -453,6 +455,17 @@ Status ValidateRanges(const LogCycle& c, const MachineConfig& machine,
                        " x main relief pressure " + Num(relief) + " Pa = " + Num(p_max) + " Pa");
       }
     }
+  }
+  // Pressures in bar or kPa read as Pa are 1e5 or 1e3 times too small, and the observer makes a
+  // plausible-looking force of them. Holding the front up takes megapascals (the shipped
+  // excitation cycles' boom heads 5-17 MPa, the digs reach relief), so a cycle whose largest
+  // reading is below kLogMinPeakPressureFraction x relief is not in Pa.
+  const double p_low = kLogMinPeakPressureFraction * relief;
+  if (c.cylinder_pressure.rows() > 0 && largest < p_low) {
+    return Invalid(ctx + "cylinder_pressure: the largest reading of the cycle, " + Num(largest) +
+                   " Pa, is below " + Num(kLogMinPeakPressureFraction) +
+                   " x main relief pressure = " + Num(p_low) +
+                   " Pa: holding the front up takes more; pressures are in Pa (bar or kPa?)");
   }
   return Status::Ok();
 }

@@ -44,6 +44,10 @@ inline constexpr std::array<const char*, 6> kLogPressureChannels = {
     "boom_head", "boom_rod", "arm_head", "arm_rod", "bucket_head", "bucket_rod"};
 /// Largest value of terrain_scan_ring (a 16-ring LiDAR).
 inline constexpr int kLogMaxScanRing = 15;
+/// A cycle's largest cylinder_pressure must reach this fraction of the main relief pressure
+/// (0.69 MPa on the DX380LC): holding the front up takes megapascals; readings in bar or kPa
+/// (1e5, 1e3 times too small) are refused. The shipped cycles peak at 16-35 MPa.
+inline constexpr double kLogMinPeakPressureFraction = 0.02;
 /// Highest rate of the uniform grids that identification and training resample logs onto
 /// (IdentifyOptions, TrainOptions::sample_rate) [Hz]: ten times the logs' 100 Hz. A finer grid
 /// adds nothing but memory (a grid of 1e9 Hz does not fit it).
@@ -150,7 +154,8 @@ Status ValidateCycle(const LogCycle& cycle);
 /// ValidateCycle(cycle) and, if options.check_machine_ranges, the machine ranges: relative
 /// angles (Kinematics::Relative of joint_angle) inside machine.joint_limits widened by
 /// options.angle_margin, pressures <= machine.hydraulics.main_relief_pressure *
-/// (1 + options.pressure_margin). kInvalidArgument if `options` is not valid.
+/// (1 + options.pressure_margin), the cycle's largest pressure >= kLogMinPeakPressureFraction x
+/// main_relief_pressure. kInvalidArgument if `options` is not valid.
 Status ValidateCycle(const LogCycle& cycle, const MachineConfig& machine,
                      const LogReadOptions& options = {});
 
