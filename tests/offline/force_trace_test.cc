@@ -812,6 +812,20 @@ TEST(ForceTraceFile, ReadErrorsNameFileCycleAndField) {
   ExpectContains(ReadForceTraces(status, &out),
                  {status, "cycle " + id, "status[5]", "42 is not an observer status"});
 
+  // f_xcv scaled (x 1000) while f_ext is not: the two disagree (it fitted F_th = 4e7 N).
+  const std::string scaled = EditedCopy("scaled_f_xcv", [](hid_t f) {
+    const hid_t d = H5Dopen2(f, "cycles/001/f_xcv", H5P_DEFAULT);
+    const hid_t sp = H5Dget_space(d);
+    std::vector<double> v(static_cast<std::size_t>(H5Sget_simple_extent_npoints(sp)));
+    H5Dread(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
+    for (double& x : v) x *= 1000.0;
+    H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
+    H5Sclose(sp);
+    H5Dclose(d);
+  });
+  ExpectContains(ReadForceTraces(scaled, &out),
+                 {scaled, "cycle " + id, "f_xcv[", "not |(Fx, Fy)| / 1e5 N of f_ext["});
+
   const std::string attr = EditedCopy(
       "missing_attr", [](hid_t f) { H5Adelete_by_name(f, "cycles/001", "terrain", H5P_DEFAULT); });
   ExpectContains(ReadForceTraces(attr, &out), {attr, "cycle " + id, "terrain", "missing"});

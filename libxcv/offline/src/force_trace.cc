@@ -100,6 +100,14 @@ Status ValidateTrace(const ForceTrace& t, const std::string& ctx) {
     }
     // A magnitude (|(Fx, Fy)| / 1e5 N): negative traces crashed xcv-train --forces.
     if (t.f_xcv[k] < 0.0) return Invalid(ctx + "f_xcv[" + Str(k) + "]: negative (a magnitude)");
+    // The magnitude of the same sample's f_ext (ForceXcv): a trace scaled or edited in one of
+    // them (f_xcv x 1000 fitted F_th = 4e7 N, which no modulation or retreat would ever reach).
+    const double expected = ForceXcv(Vec3(t.f_ext.row(r).transpose()));
+    if (!(std::abs(t.f_xcv[k] - expected) <= 1e-9 * expected + 1e-12)) {
+      return Invalid(ctx + "f_xcv[" + Str(k) + "]: " + Format("%.6g", t.f_xcv[k]) +
+                     ", not |(Fx, Fy)| / 1e5 N of f_ext[" + Str(k) +
+                     "] = " + Format("%.6g", expected));
+    }
   }
   if (t.payload.weighed) {
     const PayloadEstimate& p = t.payload;
