@@ -91,6 +91,8 @@ case $group in
     # slope20's was missing).
     expect 1 "expert_terrains: only_flat/dig_slope20_s1.h5: cannot open" xcv-eval --model \
       model.json --expert-terrains only_flat -o new/r.json --suite quick --cases flat,slope20 -q
+    expect 1 "expert_terrains: logs/dig_flat_s1.h5: not a directory" xcv-eval --model \
+      model.json --expert-terrains logs/dig_flat_s1.h5 -o new/r.json "${run[@]}"
     expect 1 "--expert-terrains: not_found: nosuch: no such file or directory" xcv-eval \
       --model model.json --expert-terrains nosuch -o new/r.json "${run[@]}"  # an input: 1
     # Each message starts with the option and the value: "--c1: -60: dmp.c1: must be in [0, 1000]",

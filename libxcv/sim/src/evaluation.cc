@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <cstdio>
 #include <deque>
 #include <limits>
@@ -458,6 +459,12 @@ Status ReadExpertTerrain(const MachineConfig& machine, const EvalCase& eval_case
 Status CheckExpertTerrains(const MachineConfig& machine, const std::vector<EvalCase>& cases,
                            const EvalOptions& options) {
   if (options.expert_terrains.empty()) return Status::Ok();
+  std::error_code ec;
+  if (!std::filesystem::is_directory(options.expert_terrains, ec)) {
+    return Status::Error(StatusCode::kInvalidArgument,
+                         "expert_terrains: " + options.expert_terrains +
+                             ": not a directory (the data set's log directory, e.g. data/logs)");
+  }
   for (const EvalCase& c : cases) {
     if (!c.training_like) continue;
     offline::LogFile log;
