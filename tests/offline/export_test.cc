@@ -105,6 +105,21 @@ TEST_F(ExportTest, WritesAModelWithTheIdentifiedDynamicsAndAHeader) {
   EXPECT_EQ(CountFiles(dir_ / "out"), 2);
 }
 
+// --created: the same inputs export byte-identical files (the time stamp is the only part of
+// the provenance that changes from run to run).
+TEST_F(ExportTest, AGivenTimeStampMakesTheExportReproducible) {
+  options_.created = "2026-01-01T00:00:00Z";
+  ASSERT_TRUE(ExportModel(options_, nullptr).ok());
+  const std::string json = Slurp(options_.output_path), header = Slurp(options_.header_path);
+  ASSERT_TRUE(ExportModel(options_, nullptr).ok());  // over the first (the header names its path)
+  EXPECT_TRUE(Slurp(options_.output_path) == json);
+  EXPECT_TRUE(Slurp(options_.header_path) == header);
+  Model back;
+  ASSERT_TRUE(ReadModel(options_.output_path, &back).ok());
+  EXPECT_EQ(back.provenance.created, "2026-01-01T00:00:00Z");
+  EXPECT_NE(header.find("created 2026-01-01T00:00:00Z"), std::string::npos);
+}
+
 // --observer-discretisation / --observer-bandwidth: the exported observer and its recomputed
 // test vectors; without them the trajectory model's observer is kept.
 TEST_F(ExportTest, ObserverDiscretisationAndBandwidthOptions) {

@@ -499,6 +499,7 @@ TEST(TrainRun, SameSeedSameModelAndNothingWrittenOnFailure) {
   req.model_out = (dir / "a.json").string();
   req.report_out = (dir / "a_report.json").string();
   req.training_set_out = (dir / "a.h5").string();
+  req.created = "2026-01-01T00:00:00Z";
   TrainOutcome first, second;
   ASSERT_TRUE(RunTrain(req, &first).ok());
   EXPECT_EQ(first.held_out.cycles, 3);
@@ -607,6 +608,16 @@ TEST(TrainRun, SameSeedSameModelAndNothingWrittenOnFailure) {
   for (const auto& e : fs::directory_iterator(dir)) {
     EXPECT_EQ(e.path().string().find(".tmp."), std::string::npos) << e.path();
   }
+  // The same request with the same --created: the same model, byte for byte.
+  TrainRequest again = req;
+  again.model_out = (dir / "again.json").string();
+  again.report_out.clear();
+  again.training_set_out.clear();
+  ASSERT_TRUE(RunTrain(again, nullptr).ok());
+  std::string again_text;
+  ASSERT_TRUE(ReadTextFile(again.model_out, &again_text).ok());
+  EXPECT_TRUE(again_text == before);
+  EXPECT_NE(before.find("\"created\": \"2026-01-01T00:00:00Z\""), std::string::npos);
   // Unblocked, the same run writes all three.
   other.callbacks.message = nullptr;
   ASSERT_TRUE(RunTrain(other, nullptr).ok());

@@ -333,6 +333,12 @@ case $group in
   export)
     ex=(--trajectory model.json --dynamics dynamics.json)
     expect 1 "-o: model.json is an input (--trajectory)" xcv-export "${ex[@]}" -o model.json
+    expect 2 "--created: garbage is not a UTC time stamp" xcv-export "${ex[@]}" -o new/m.json \
+      --created garbage
+    expect 2 "--created: 2026-1-01T00:00:00Z is not a UTC time stamp" xcv-model build \
+      --draft draft.json --machine machine.json -o new/m.json --created 2026-1-01T00:00:00Z
+    expect 2 "--created: now is not a UTC time stamp" xcv-train logs --machine machine.json -q \
+      -o new/t.json --created now
     expect 1 "--header: dynamics.json is an input (--dynamics)" xcv-export "${ex[@]}" \
       -o new/m.json --header dynamics.json
     expect 1 "--header: new/m.json is the same file as -o" xcv-export "${ex[@]}" -o new/m.json \

@@ -59,6 +59,10 @@ int main(int argc, char** argv) {
                  "force traces'); tustin allows at most "
                  "1 / (2 pi max_dt)")
       ->check(xcv::tools::ObserverBandwidth(true));
+  app.add_option("--created", o.created,
+                 "provenance time stamp (ISO 8601 UTC; default: now): the same inputs then "
+                 "give byte-identical files")
+      ->check(xcv::tools::kUtcTimestamp);
   app.add_option("--tau", o.tau,
                  "duration of the dig [s] (0: the trajectory model's, the experts' pace): the "
                  "same path slower, e.g. 12 for a machine with more delay than the simulator's "

@@ -105,6 +105,12 @@ int main(int argc, char** argv) {
       ->required();
   build->add_option("--machine", machine_path, "machine config JSON")->capture_default_str();
   build->add_option("-o,--out", out_path, "model file to write")->required();
+  std::string created;
+  build
+      ->add_option("--created", created,
+                   "provenance time stamp (ISO 8601 UTC; default: now): the same inputs then "
+                   "give byte-identical files")
+      ->check(xcv::tools::kUtcTimestamp);
 
   xcv::offline::ShadowRequest shadow_req;
   shadow_req.report = "out/shadow_report.json";
@@ -201,6 +207,7 @@ int main(int argc, char** argv) {
   xcv::Model model;
   st = xcv::offline::ModelFromDraft(draft_text, draft_path, machine, &model);
   if (!st.ok()) return Fail(st);
+  if (!created.empty()) model.provenance.created = created;
   st = xcv::WriteModel(out_path, model);
   if (!st.ok()) return Fail(st);
   std::printf("xcv-model: wrote %s\n", out_path.c_str());

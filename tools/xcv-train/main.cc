@@ -150,6 +150,9 @@ int main(int argc, char** argv) {
   app.add_option("--seed", o.trainer.seed, "seed of the initial weights and shuffles")
       ->capture_default_str()
       ->check(xcv::tools::kSeed);
+  app.add_option("--created", req.created,
+                 "provenance time stamp of the model (ISO 8601 UTC; default: now)")
+      ->check(xcv::tools::kUtcTimestamp);
   app.add_flag("-q,--quiet", quiet, "no progress output");
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 

@@ -489,6 +489,7 @@ Status ExportModel(const ExportOptions& o, Model* exported) {
   Model model;
   XCV_RETURN_IF_ERROR(
       CombineModel(traj, dynamics, o.dynamics_path, &model).WithContext("nothing written"));
+  if (!o.created.empty()) model.provenance.created = o.created;
   // Self-check of the JSON text: it must pass every check of the loader.
   const std::string text = SerializeModel(model);
   Model check;

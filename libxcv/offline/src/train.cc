@@ -1118,6 +1118,7 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
   }
   Model model;
   XCV_RETURN_IF_ERROR(ModelFromOutcome(o, machine, description, &model));
+  if (!req.created.empty()) model.provenance.created = req.created;
   std::string model_text = SerializeModel(model);
   Model check;
   XCV_RETURN_IF_ERROR(ParseModel(model_text, req.model_out, &check).WithContext("self-check"));

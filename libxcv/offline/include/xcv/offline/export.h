@@ -34,6 +34,9 @@ struct ExportOptions {
   /// on a machine with more delay than the simulator's (docs/evaluation.md, "A slower dig").
   /// At most the planner's kMaxPlanSteps DMP steps.
   double tau = 0.0;
+  /// Provenance time stamp of the model ("YYYY-MM-DDTHH:MM:SSZ"); "" = now. Given, the same
+  /// inputs export byte-identical files.
+  std::string created;
 
   /// True if the required paths are set, the outputs name no input and not each other
   /// (CheckOutputPaths), and the namespace is valid; otherwise `why` (optional) names the

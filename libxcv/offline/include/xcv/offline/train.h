@@ -272,6 +272,7 @@ struct TrainRequest {
   /// threshold; "" keeps the default threshold (the paper's 1.5e5 N) and says so.
   std::string force_traces;
   std::string description;  ///< provenance text; "" = a summary of the inputs
+  std::string created;      ///< provenance time stamp ("YYYY-MM-DDTHH:MM:SSZ"); "" = now
   TrainOptions options;
   TrainCallbacks callbacks;
 };
