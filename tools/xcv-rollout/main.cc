@@ -70,7 +70,9 @@ int main(int argc, char** argv) {
   app.add_option("--every", every, "print every N-th step")
       ->capture_default_str()
       ->check(xcv::tools::kPositive);
-  app.add_option("-o,--csv", csv_path, "CSV output (one row per 10 ms step)")
+  app.add_option("-o,--csv", csv_path,
+                 "CSV output, one row per 10 ms step, SI units: t [s], s [-], positions px, py, "
+                 "p1..p3 and cylinder lengths [m], phi and joint angles [rad] (the table: deg)")
       ->capture_default_str()
       ->check(xcv::tools::kOutputPath);
   app.add_flag("--allow-extrapolation", allow_extrapolation,
