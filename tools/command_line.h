@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -192,17 +193,27 @@ inline int OptionError(const char* tool, const std::string& message) {
 /// returns after CLI11 printed what it had to: 0 after --help or --version, kUsageError (the
 /// message on stderr) for a bad command line.
 ///
-/// `--name=` is the empty value, as `--name ""` is: CLI11 took the next argument for it
-/// (`--report= -q` wrote the report to a file named -q, the flag lost). Arguments after `--`
-/// are left as they are.
+/// `--name=` of an option that takes a value is the empty value, as `--name ""` is: CLI11 took
+/// the next argument for it (`--report= -q` wrote the report to a file named -q, the flag
+/// lost). Flags (`--quiet=`) and arguments after `--` are left to CLI11.
 inline int ParseCommandLine(CLI::App& app, int argc, char** argv) {
+  // The option `name` ("--report") of the app or of any of its subcommands takes a value.
+  const std::function<bool(CLI::App&, const std::string&)> takes_value =
+      [&takes_value](CLI::App& a, const std::string& name) {
+        if (const CLI::Option* o = a.get_option_no_throw(name)) return o->get_type_size_max() > 0;
+        for (CLI::App* sub : a.get_subcommands([](CLI::App*) { return true; })) {
+          if (takes_value(*sub, name)) return true;
+        }
+        return false;
+      };
   std::vector<std::string> args;
   bool options = true;
   for (int i = 0; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--") options = false;
     const bool empty_value = options && i > 0 && a.size() > 3 && a.compare(0, 2, "--") == 0 &&
-                             a.back() == '=' && a.find('=') == a.size() - 1;
+                             a.back() == '=' && a.find('=') == a.size() - 1 &&
+                             takes_value(app, a.substr(0, a.size() - 1));
     if (empty_value) {
       args.push_back(a.substr(0, a.size() - 1));
       args.emplace_back();

@@ -361,9 +361,6 @@ TEST(ForceTraceReplay, ShippedDigsAgreeWithTheTrueSoilForce) {
   EXPECT_GT(f.swapped, 20.0);
 }
 
-// The same with ObserverDiscretisation::kPeriodMean (the pressures of the shipped logs are
-// means over each 10 ms period; docs/identification.md "Observer accuracy: what limits it"),
-// at 3 Hz (same bandwidth as the default) and at 5 Hz (the shipped setting).
 // CompareWithTruth's figures on a made cycle whose answers are known by hand: the dig phase
 // (from |F| > 10 % of the peak to the last sample where F is not the held soil's weight), a
 // rejected sample skipped, the estimate 10 % long and turned by 2 deg where |F| > peak / 2, and
@@ -416,6 +413,9 @@ TEST(ForceTraceCompare, FiguresOfAMadeCycleByHand) {
   EXPECT_NEAR(e.payload_percent, 100.0 * 100.0 / Machine().bucket.rated_payload, 1e-9);
 }
 
+// The same with ObserverDiscretisation::kPeriodMean (the pressures of the shipped logs are
+// means over each 10 ms period; docs/identification.md "Observer accuracy: what limits it"),
+// at 3 Hz (same bandwidth as the default) and at 5 Hz (the shipped setting).
 TEST(ForceTraceReplay, PeriodMeanDiscretisationOnTheShippedDigs) {
   ReplayOptions o;
   o.observer.discretisation = ObserverDiscretisation::kPeriodMean;

@@ -627,7 +627,7 @@ TEST_F(LogTest, ValidateCycleNamesCycleAndField) {
   EXPECT_EQ(r.message().rfind("cycle 004: joint_angle[42]: boom relative angle", 0), 0u)
       << r.message();
   // Pressures in bar or kPa (read as Pa: 1e5, 1e3 times too small) are refused; just above the
-  // threshold, 2 % of relief, they pass.
+  // threshold, 0.1 MPa, they pass.
   for (const double unit : {1e5, 1e3}) {
     c = MakeCycle("004", 100, false);
     c.cylinder_pressure /= unit;
@@ -640,8 +640,7 @@ TEST_F(LogTest, ValidateCycleNamesCycleAndField) {
     EXPECT_NE(p.message().find("(bar or kPa?)"), std::string::npos) << p.message();
   }
   c = MakeCycle("004", 100, false);
-  c.cylinder_pressure *= (1.0 + 1e-9) * kLogMinPeakPressureFraction *
-                         machine_.hydraulics.main_relief_pressure / c.cylinder_pressure.maxCoeff();
+  c.cylinder_pressure *= (1.0 + 1e-9) * kLogMinPeakPressure / c.cylinder_pressure.maxCoeff();
   EXPECT_TRUE(ValidateCycle(c, machine_).ok());
 }
 
@@ -879,7 +878,8 @@ TEST_F(LogTest, AnInspectedLogIsReadFromTheBytesItHashed) {
 }
 
 // A log directory's *.h5 entries: a broken link is an error naming it (the log behind it
-// dropped out of the set without a word), .H5 counts, other files and sub-directories do not.
+// dropped out of the set without a word), .H5 counts, other files, hidden files and
+// sub-directories do not.
 TEST_F(LogTest, ALogDirectoryWithABrokenLinkIsRefused) {
   const fs::path dir = fs::path(path_).parent_path() / "dir";
   fs::create_directories(dir / "sub");
@@ -889,6 +889,7 @@ TEST_F(LogTest, ALogDirectoryWithABrokenLinkIsRefused) {
   ASSERT_TRUE(WriteLog((dir / "B.H5").string(), other).ok());
   std::ofstream((dir / "notes.txt").string()) << "not a log";
   std::ofstream((dir / "sub" / "c.h5").string()) << "not read";
+  fs::create_symlink("user@host.1234", dir / ".#a.h5");  // an editor's lock file: not a log
   std::vector<std::string> files;
   ASSERT_TRUE(ExpandLogInputs({dir.string()}, &files).ok());
   EXPECT_EQ(files, (std::vector<std::string>{(dir / "B.H5").string(), (dir / "a.h5").string()}));

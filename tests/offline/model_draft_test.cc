@@ -9,6 +9,7 @@
 
 #include "xcv/json_io.h"
 #include "xcv/machine_config.h"
+#include "xcv/model_file.h"
 
 namespace xcv::offline {
 namespace {
@@ -78,6 +79,16 @@ TEST_F(ModelDraftTest, ShippedDraftBuildsWithItsNumbersAndThePapersDefaults) {
   EXPECT_EQ(t.mlp.output_std(0), draft_["mlp"]["output_std"][0].get<double>());
   EXPECT_EQ(t.mlp.input_mean(2), draft_["mlp"]["input_mean"][2].get<double>());
   EXPECT_EQ(m.machine.name, machine_.name);
+  // A given time stamp (xcv-model build --created) is the model's and its prior dynamics':
+  // the same draft then gives the same file.
+  Model a, b;
+  ASSERT_TRUE(
+      ModelFromDraft(DumpJson(draft_), "draft.json", machine_, &a, "2026-01-01T00:00:00Z").ok());
+  ASSERT_TRUE(
+      ModelFromDraft(DumpJson(draft_), "draft.json", machine_, &b, "2026-01-01T00:00:00Z").ok());
+  EXPECT_EQ(a.provenance.created, "2026-01-01T00:00:00Z");
+  EXPECT_EQ(a.dynamics.provenance.created, "2026-01-01T00:00:00Z");
+  EXPECT_EQ(SerializeModel(a), SerializeModel(b));
 }
 
 // The format is checked first: a machine config given as the draft was refused for its first

@@ -294,7 +294,10 @@ TEST(Shadow, WithoutGyrosOrAtAnotherRateItSaysWhatItRanOn) {
   filtered.rate_filter = 1.0;
   const ShadowCycle low = Shadow(c, filtered);
   EXPECT_EQ(low.rate_filter, 1.0);
-  EXPECT_TRUE(low.warning.empty()) << low.warning;
+  // Filtered differences are what a machine without gyros is to run: no warning then.
+  const ShadowCycle low_no_gyro = Shadow(no_gyro, filtered);
+  EXPECT_EQ(low_no_gyro.rates, RateSource::kAngleDifferences);
+  EXPECT_TRUE(low_no_gyro.warning.empty()) << low_no_gyro.warning;
   EXPECT_EQ(low.end_state, PlannerState::kDone) << PlannerReasonName(low.end_reason);
   EXPECT_LT(low.truth_rms_percent, 2.5 * gyro.truth_rms_percent);
   std::printf("shadow: slope28_s1_r1 force vs truth %.2f %% from differences through 1 Hz\n",

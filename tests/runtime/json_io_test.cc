@@ -21,10 +21,11 @@
 // immutable file's would); every other rename is libc's. The writers' std::rename resolves to
 // this definition in the test executable.
 namespace {
-std::string g_fail_rename_to;  // NOLINT: test-only global
+std::string g_fail_rename_to, g_fail_rename_from;  // NOLINT: test-only globals
 }  // namespace
 extern "C" int rename(const char* from, const char* to) noexcept {
-  if (!g_fail_rename_to.empty() && g_fail_rename_to == to) {
+  if ((!g_fail_rename_to.empty() && g_fail_rename_to == to) ||
+      (!g_fail_rename_from.empty() && g_fail_rename_from == from)) {
     errno = EPERM;
     return -1;
   }
@@ -234,6 +235,40 @@ TEST(JsonIo, AFailedRenamePutsTheEarlierFilesBack) {
   ASSERT_TRUE(WriteFilesAtomic({{a, "a 4"}, {b, "b 4"}, {c, "c 4"}}).ok());
   EXPECT_EQ(text(a) + text(b) + text(c), "a 4b 4c 4");
   EXPECT_EQ(names(), (std::vector<std::string>{"a.json", "b.h5", "c.json"}));
+  // Putting a back fails too: it is named, and its previous content kept under its second
+  // name (not removed with the others).
+  g_fail_rename_to = c;
+  g_fail_rename_from = BackupFileName(a);
+  st = WriteFilesAtomic({{a, "a 5"}, {c, "c 5"}});
+  g_fail_rename_to.clear();
+  g_fail_rename_from.clear();
+  EXPECT_EQ(st.message(), c + ": cannot rename temporary file into place; " + kFilesNotPutBack +
+                              ": " + a + " (the previous one is " + BackupFileName(a) + ")");
+  EXPECT_EQ(text(a), "a 5");
+  EXPECT_EQ(text(BackupFileName(a)), "a 4");
+  EXPECT_EQ(text(c), "c 4");
+  fs::remove(BackupFileName(a));
+  // A symbolic link (here dangling) is put back as the link it was, not removed.
+  const std::string link = (dir / "link.json").string();
+  fs::create_symlink("nowhere.json", link);
+  g_fail_rename_to = c;
+  st = WriteFilesAtomic({{link, "l 6"}, {c, "c 6"}});
+  g_fail_rename_to.clear();
+  EXPECT_EQ(st.code(), StatusCode::kIoError);
+  EXPECT_TRUE(fs::is_symlink(link));
+  EXPECT_EQ(fs::read_symlink(link), "nowhere.json");
+  EXPECT_EQ(names(), (std::vector<std::string>{"a.json", "b.h5", "c.json", "link.json"}));
+  // Outputs that are one file are refused before anything is written: X and X.old (X's
+  // second name is X.old's temporary), and two spellings of an existing file.
+  for (const std::vector<FileContent>& twice :
+       {std::vector<FileContent>{{a, "x"}, {a + ".old", "y"}},
+        std::vector<FileContent>{{a, "x"}, {(dir / "." / "a.json").string(), "y"}}}) {
+    st = WriteFilesAtomic(twice);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << twice[1].first;
+    EXPECT_NE(st.message().find("written twice in one run"), std::string::npos) << st.message();
+    EXPECT_EQ(text(a), "a 5");
+  }
+  EXPECT_EQ(names(), (std::vector<std::string>{"a.json", "b.h5", "c.json", "link.json"}));
   fs::remove_all(dir);
 }
 

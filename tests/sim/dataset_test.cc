@@ -122,11 +122,12 @@ TEST_F(DatasetTest, LogsOfAnotherSetInTheDirectoryAreRefused) {
   const std::string stale = (dir_ / DigFileName(spec.terrains[0], 2)).string();
   std::ofstream(stale) << "an older log";
   std::ofstream((dir_ / "notes.txt").string()) << "not a log";
+  std::ofstream((dir_ / "OLD.H5").string()) << "a log, as the readers take it";
   const Status st = GenerateDataset(Machine(), spec, dir_.string());
   EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << st.ToString();
-  EXPECT_NE(st.message().find("would not replace (dig_flat_s2.h5)"), std::string::npos)
+  EXPECT_NE(st.message().find("would not replace (OLD.H5, dig_flat_s2.h5)"), std::string::npos)
       << st.message();
-  EXPECT_EQ(std::distance(fs::directory_iterator(dir_), fs::directory_iterator()), 2);
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir_), fs::directory_iterator()), 3);
   EXPECT_EQ(Bytes(stale), "an older log");
 }
 

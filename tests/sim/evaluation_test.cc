@@ -441,7 +441,7 @@ TEST(EvaluationTest, CheckTargetsFailsEachTargetJustPastItsBound) {
   // A nominal fault fails a clean case too; neither fill nor faults apply off their kinds.
   EvalComparison nominal_fault = cases[0];
   nominal_fault.nominal.rounds[0].fault = true;
-  EvalComparison obstacle = cases[3];  // its fill would fail
+  EvalComparison obstacle = with_fill[3];  // its fill would fail on a training terrain
   obstacle.training_like = false;
   obstacle.clean = false;
   obstacle.modulated.rounds[0].fault = true;

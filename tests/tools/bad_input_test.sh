@@ -88,9 +88,15 @@ case $group in
     expect 1 'wrong/dig_flat_s1.h5: cycle slope20_s1_r1: terrain "slope20", not the case'"'"'s "flat"' \
       xcv-eval --model model.json --expert-terrains wrong -o new/r.json "${run[@]}"
     # Every case's expert log is read before the first case runs (the flat case ran, then
-    # slope20's was missing).
+    # slope20's was missing): no case's progress line.
     expect 1 "expert_terrains: only_flat/dig_slope20_s1.h5: cannot open" xcv-eval --model \
-      model.json --expert-terrains only_flat -o new/r.json --suite quick --cases flat,slope20 -q
+      model.json --expert-terrains only_flat -o new/r.json --suite quick --cases flat,slope20
+    early=$(timeout 60 "$tools/xcv-eval" --model model.json --expert-terrains only_flat \
+      -o new/r.json --suite quick --cases flat,slope20 2>&1)
+    if [[ $early == *"[1/2]"* ]]; then
+      printf 'FAIL: xcv-eval ran a case before it found the missing expert log:\n%s\n' "$early"
+      failures=$((failures + 1))
+    fi
     expect 1 "expert_terrains: logs/dig_flat_s1.h5: not a directory" xcv-eval --model \
       model.json --expert-terrains logs/dig_flat_s1.h5 -o new/r.json "${run[@]}"
     expect 1 "--expert-terrains: not_found: nosuch: no such file or directory" xcv-eval \

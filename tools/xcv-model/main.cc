@@ -205,9 +205,8 @@ int main(int argc, char** argv) {
   st = xcv::ReadTextFile(draft_path, &draft_text);
   if (!st.ok()) return Fail(st);
   xcv::Model model;
-  st = xcv::offline::ModelFromDraft(draft_text, draft_path, machine, &model);
+  st = xcv::offline::ModelFromDraft(draft_text, draft_path, machine, &model, created);
   if (!st.ok()) return Fail(st);
-  if (!created.empty()) model.provenance.created = created;
   st = xcv::WriteModel(out_path, model);
   if (!st.ok()) return Fail(st);
   std::printf("xcv-model: wrote %s\n", out_path.c_str());

@@ -201,7 +201,7 @@ int main(int argc, char** argv) {
   if (!st.ok()) {
     // Outputs are replaced together or not at all (WriteFilesAtomic), unless putting one back
     // failed too: then the message names it.
-    const bool partial = st.message().find("replaced and not put back") != std::string::npos;
+    const bool partial = st.message().find(xcv::kFilesNotPutBack) != std::string::npos;
     return Fail(st.ToString() + (partial ? "" : " (nothing written)"));
   }
   return 0;

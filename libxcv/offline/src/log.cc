@@ -457,15 +457,12 @@ Status ValidateRanges(const LogCycle& c, const MachineConfig& machine,
     }
   }
   // Pressures in bar or kPa read as Pa are 1e5 or 1e3 times too small, and the observer makes a
-  // plausible-looking force of them. Holding the front up takes megapascals (the shipped
-  // excitation cycles' boom heads 5-17 MPa, the digs reach relief), so a cycle whose largest
-  // reading is below kLogMinPeakPressureFraction x relief is not in Pa.
-  const double p_low = kLogMinPeakPressureFraction * relief;
-  if (c.cylinder_pressure.rows() > 0 && largest < p_low) {
+  // plausible-looking force of them (kLogMinPeakPressure).
+  if (c.cylinder_pressure.rows() > 0 && largest < kLogMinPeakPressure) {
     return Invalid(ctx + "cylinder_pressure: the largest reading of the cycle, " + Num(largest) +
-                   " Pa, is below " + Num(kLogMinPeakPressureFraction) +
-                   " x main relief pressure = " + Num(p_low) +
-                   " Pa: holding the front up takes more; pressures are in Pa (bar or kPa?)");
+                   " Pa, is below " + Num(kLogMinPeakPressure) +
+                   " Pa, less than any hydraulic return line holds: pressures are in Pa (bar "
+                   "or kPa?)");
   }
   return Status::Ok();
 }
@@ -605,6 +602,13 @@ Status CheckRecordedMachine(const std::string& recorded_name,
                  " (a log belongs to the machine it was recorded on: use that machine's config)");
 }
 
+bool IsLogFileName(const std::string& name) {
+  if (name.size() < 4 || name[0] == '.') return false;
+  std::string ext = name.substr(name.size() - 3);
+  for (char& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+  return ext == ".h5";
+}
+
 Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::string>* files) {
   namespace fs = std::filesystem;
   if (inputs.empty()) return NotFound("no log file given");
@@ -614,9 +618,7 @@ Status ExpandLogInputs(const std::vector<std::string>& inputs, std::vector<std::
     if (fs::is_directory(in, ec)) {
       std::vector<std::string> found;
       for (const fs::directory_entry& e : fs::directory_iterator(in, ec)) {
-        std::string ext = e.path().extension().string();
-        for (char& ch : ext) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-        if (ext != ".h5") continue;
+        if (!IsLogFileName(e.path().filename().string())) continue;
         std::error_code entry_ec;
         // A log that vanished behind a broken link (an unmounted share) must not drop out
         // of the set without a word.

@@ -31,7 +31,7 @@ void SetPriorDynamics(const MachineConfig& machine, Model* model) {
 }
 
 Status ModelFromDraft(const std::string& draft_text, const std::string& source,
-                      const MachineConfig& machine, Model* out) {
+                      const MachineConfig& machine, Model* out, const std::string& created) {
   Json draft;
   XCV_RETURN_IF_ERROR(ParseJson(draft_text, source, &draft));
   Status st = [&]() -> Status {
@@ -105,7 +105,7 @@ Status ModelFromDraft(const std::string& draft_text, const std::string& source,
     m.machine = machine;
     m.provenance.tool = "xcv-model build";
     m.provenance.tool_version = XCV_VERSION;
-    m.provenance.created = UtcNow();
+    m.provenance.created = created.empty() ? UtcNow() : created;
     m.provenance.description =
         description + " Force threshold: " +
         (has_force ? std::string("from the draft.")

@@ -851,7 +851,7 @@ Status FitForceThreshold(const std::vector<ForceTrace>& traces, const std::strin
 }
 
 Status ModelFromOutcome(const TrainOutcome& outcome, const MachineConfig& machine,
-                        const std::string& description, Model* model) {
+                        const std::string& description, Model* model, const std::string& created) {
   Model m;
   m.machine = machine;
   m.trajectory = outcome.trajectory;
@@ -861,7 +861,7 @@ Status ModelFromOutcome(const TrainOutcome& outcome, const MachineConfig& machin
 #ifdef XCV_VERSION
   m.provenance.tool_version = XCV_VERSION;
 #endif
-  m.provenance.created = UtcNow();
+  m.provenance.created = created.empty() ? UtcNow() : created;
   m.provenance.description = description;
   m.provenance.training_data_digest = outcome.data_digest;
   // Not identified here: the mass priors; xcv-export puts in what xcv-identify found.
@@ -1117,8 +1117,7 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
                          o.skipped.size());
   }
   Model model;
-  XCV_RETURN_IF_ERROR(ModelFromOutcome(o, machine, description, &model));
-  if (!req.created.empty()) model.provenance.created = req.created;
+  XCV_RETURN_IF_ERROR(ModelFromOutcome(o, machine, description, &model, req.created));
   std::string model_text = SerializeModel(model);
   Model check;
   XCV_RETURN_IF_ERROR(ParseModel(model_text, req.model_out, &check).WithContext("self-check"));

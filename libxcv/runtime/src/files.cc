@@ -121,10 +121,18 @@ Status WriteFileAtomic(const std::string& path, const std::string& content) {
 }
 
 Status WriteFilesAtomic(const std::vector<FileContent>& files) {
-  std::set<std::string> temporaries;
+  // Every temporary and second name (below) is this run's own: one output's must not be
+  // another's (outputs {X, X.old} share X's second name and X.old's temporary).
+  std::set<std::string> names;
+  std::set<std::pair<dev_t, ino_t>> existing;  // two spellings of one file
   for (const FileContent& file : files) {
     XCV_RETURN_IF_ERROR(CheckReplaceable(file.first));
-    if (!temporaries.insert(TemporaryFileName(file.first)).second) {
+    struct stat st {};
+    const bool twice =
+        !names.insert(TemporaryFileName(file.first)).second ||
+        !names.insert(BackupFileName(file.first)).second ||
+        (::lstat(file.first.c_str(), &st) == 0 && !existing.emplace(st.st_dev, st.st_ino).second);
+    if (twice) {
       return Status::Error(StatusCode::kInvalidArgument,
                            file.first +
                                ": written twice in one run (or its temporary name is "
@@ -144,45 +152,51 @@ Status WriteFilesAtomic(const std::vector<FileContent>& files) {
     }
     tmps.push_back(tmp);
   }
-  // A second name for each file about to be replaced (a hard link beside it: no copy): a
-  // rename that fails after others succeeded puts those back, so the set stays the old one.
+  // A second name for each file about to be replaced (a hard link beside it, to the link
+  // itself where the path is a symbolic link: no copy): a rename that fails after others
+  // succeeded puts those back, so the set stays the old one.
   enum class Before { kAbsent, kLinked, kUnlinkable };
   std::vector<Before> before(files.size(), Before::kAbsent);
   for (std::size_t i = 0; i + 1 < files.size(); ++i) {  // the last rename has none to undo
     struct stat st {};
-    if (::stat(files[i].first.c_str(), &st) != 0) continue;  // new: undone by removing it
+    if (::lstat(files[i].first.c_str(), &st) != 0) continue;  // new: undone by removing it
     const std::string b = BackupFileName(files[i].first);
     std::remove(b.c_str());
     // No hard links on this file system: that file cannot be put back.
-    before[i] =
-        ::link(files[i].first.c_str(), b.c_str()) == 0 ? Before::kLinked : Before::kUnlinkable;
+    before[i] = ::linkat(AT_FDCWD, files[i].first.c_str(), AT_FDCWD, b.c_str(), 0) == 0
+                    ? Before::kLinked
+                    : Before::kUnlinkable;
   }
-  const auto drop_backups = [&] {
-    for (std::size_t i = 0; i < files.size(); ++i) {
-      if (before[i] == Before::kLinked) std::remove(BackupFileName(files[i].first).c_str());
-    }
+  const auto drop_backup = [&](std::size_t i) {
+    if (before[i] == Before::kLinked) std::remove(BackupFileName(files[i].first).c_str());
   };
   for (std::size_t i = 0; i < files.size(); ++i) {
     if (std::rename(tmps[i].c_str(), files[i].first.c_str()) == 0) continue;
     remove_from(i);
     std::string kept;
-    for (std::size_t j = 0; j < i; ++j) {
+    for (std::size_t j = 0; j < files.size(); ++j) {
+      if (j >= i) {
+        drop_backup(j);  // not replaced: its second name is not needed
+        continue;
+      }
       const char* path = files[j].first.c_str();
-      const bool undone = before[j] == Before::kAbsent
-                              ? std::remove(path) == 0
-                              : before[j] == Before::kLinked &&
-                                    std::rename(BackupFileName(files[j].first).c_str(), path) == 0;
-      if (!undone) kept += (kept.empty() ? "" : ", ") + files[j].first;
+      const std::string b = BackupFileName(files[j].first);
+      const bool undone = before[j] == Before::kAbsent   ? std::remove(path) == 0
+                          : before[j] == Before::kLinked ? std::rename(b.c_str(), path) == 0
+                                                         : false;
+      if (undone) continue;
+      // Replaced and not put back: the old content stays under its second name, if it has one.
+      kept += (kept.empty() ? "" : ", ") + files[j].first +
+              (before[j] == Before::kLinked ? " (the previous one is " + b + ")" : "");
     }
-    drop_backups();
     std::string what = files[i].first + ": cannot rename temporary file into place";
     if (i > 0) {
       what += kept.empty() ? " (the outputs renamed before it were put back as they were)"
-                           : "; replaced and not put back: " + kept;
+                           : std::string("; ") + kFilesNotPutBack + ": " + kept;
     }
     return Status::Error(StatusCode::kIoError, what);
   }
-  drop_backups();
+  for (std::size_t i = 0; i < files.size(); ++i) drop_backup(i);
   return Status::Ok();
 }
 

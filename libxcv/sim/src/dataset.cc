@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "xcv/offline/log.h"
 #include "xcv/offline/tool_checks.h"
 #include "xcv/types.h"
 
@@ -247,7 +248,7 @@ Status GenerateDataset(const MachineConfig& machine, const DatasetSpec& spec,
   std::vector<std::string> others;
   for (const auto& e : std::filesystem::directory_iterator(dir, ec)) {
     const std::string name = e.path().filename().string();
-    if (e.path().extension() == ".h5" &&
+    if (offline::IsLogFileName(name) &&
         std::find(names.begin(), names.end(), name) == names.end()) {
       others.push_back(name);
     }

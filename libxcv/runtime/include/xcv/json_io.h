@@ -60,15 +60,22 @@ using FileContent = std::pair<std::string, std::string>;
 /// written and synced before the first rename, so a failed write (a full disk) leaves every file
 /// as it was and no temporary. A rename that fails after others succeeded (rare: the directory
 /// changed meanwhile, an immutable file) puts those back: each file but the last that existed
-/// got a second name (BackupFileName, a hard link) before the first rename; new ones are
-/// removed. Only where that fails (no hard links on the file system) are files left replaced;
-/// the message names them. A process killed between two renames (a window of microseconds)
-/// leaves the files before it renamed.
+/// got a second name (BackupFileName, a hard link; to the link itself for a symbolic link)
+/// before the first rename; new ones are removed. Only where that fails (no hard links on the
+/// file system, a rename back refused) are files left replaced; the message names them and
+/// keeps each one's previous content under its second name. Outputs that are one file (by
+/// name, by the temporary or second names, by inode) are refused. A process killed between two
+/// renames (a window of microseconds) leaves the files before it renamed.
 Status WriteFilesAtomic(const std::vector<FileContent>& files);
 
 /// The second name WriteFilesAtomic gives a file it is about to replace, until the set is in
 /// place: TemporaryFileName(path + ".old").
 std::string BackupFileName(const std::string& path);
+
+/// WriteFilesAtomic's message, when a file it replaced could not be put back, says this (and
+/// names each such file and where its previous content is): callers that say "nothing
+/// written" must not then.
+inline constexpr const char* kFilesNotPutBack = "replaced and not put back";
 
 /// Deepest nesting of objects and arrays ParseJson accepts (the model file's deepest value, an
 /// MLP weight, sits in 8 nested objects and arrays).

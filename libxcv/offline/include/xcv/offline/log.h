@@ -44,10 +44,11 @@ inline constexpr std::array<const char*, 6> kLogPressureChannels = {
     "boom_head", "boom_rod", "arm_head", "arm_rod", "bucket_head", "bucket_rod"};
 /// Largest value of terrain_scan_ring (a 16-ring LiDAR).
 inline constexpr int kLogMaxScanRing = 15;
-/// A cycle's largest cylinder_pressure must reach this fraction of the main relief pressure
-/// (0.69 MPa on the DX380LC): holding the front up takes megapascals; readings in bar or kPa
-/// (1e5, 1e3 times too small) are refused. The shipped cycles peak at 16-35 MPa.
-inline constexpr double kLogMinPeakPressureFraction = 0.02;
+/// A cycle's largest cylinder_pressure must reach this [Pa]: readings in bar or kPa read as Pa
+/// are 1e5 or 1e3 times too small (at most 0.5 kPa / 50 kPa below 1.1 x 45 MPa, a relief
+/// above any excavator's) and are refused. The return side alone is at tank pressure (0.5 MPa
+/// on the DX380LC); the shipped cycles peak at 16-35 MPa.
+inline constexpr double kLogMinPeakPressure = 1e5;
 /// Highest rate of the uniform grids that identification and training resample logs onto
 /// (IdentifyOptions, TrainOptions::sample_rate) [Hz]: ten times the logs' 100 Hz. A finer grid
 /// adds nothing but memory (a grid of 1e9 Hz does not fit it).
@@ -154,8 +155,8 @@ Status ValidateCycle(const LogCycle& cycle);
 /// ValidateCycle(cycle) and, if options.check_machine_ranges, the machine ranges: relative
 /// angles (Kinematics::Relative of joint_angle) inside machine.joint_limits widened by
 /// options.angle_margin, pressures <= machine.hydraulics.main_relief_pressure *
-/// (1 + options.pressure_margin), the cycle's largest pressure >= kLogMinPeakPressureFraction x
-/// main_relief_pressure. kInvalidArgument if `options` is not valid.
+/// (1 + options.pressure_margin), the cycle's largest pressure >= kLogMinPeakPressure.
+/// kInvalidArgument if `options` is not valid.
 Status ValidateCycle(const LogCycle& cycle, const MachineConfig& machine,
                      const LogReadOptions& options = {});
 
@@ -179,8 +180,12 @@ Status ReadLogCycle(const std::string& path, const std::string& id, const Machin
 Status ListLogCycles(const std::string& path, std::vector<LogCycleInfo>* cycles,
                      std::string* machine = nullptr);
 
-/// Expands log inputs: each entry is a log file, or a directory whose *.h5 files (.H5 too; not
-/// its sub-directories) are taken in name order. Errors: no input (kNotFound), a missing path
+/// A file name a log directory's logs have: "*.h5" in any case, not a hidden file (an editor's
+/// lock file ".#dig.h5" is not a log).
+bool IsLogFileName(const std::string& name);
+
+/// Expands log inputs: each entry is a log file, or a directory whose IsLogFileName entries
+/// (not its sub-directories) are taken in name order. Errors: no input (kNotFound), a missing path
 /// (kNotFound, naming it), a directory without .h5 files (kNotFound), a *.h5 entry that is not
 /// a regular file (kNotFound: a broken link, a directory), a directory that cannot be listed
 /// (kIoError), a file given

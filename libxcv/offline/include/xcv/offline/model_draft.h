@@ -27,9 +27,10 @@ namespace xcv::offline {
 /// model gets DynamicsParamsFromPriors(machine) (mass priors, no friction) and the default
 /// observer options, and its provenance description says so; xcv-export replaces them with
 /// identified parameters.
-/// `draft_text` is hashed into provenance.training_data_digest; `source` names it in messages.
+/// `draft_text` is hashed into provenance.training_data_digest; `source` names it in messages;
+/// `created` is the provenance time stamp, the prior dynamics' too ("" = now).
 Status ModelFromDraft(const std::string& draft_text, const std::string& source,
-                      const MachineConfig& machine, Model* out);
+                      const MachineConfig& machine, Model* out, const std::string& created = "");
 
 /// The sentence SetPriorDynamics appends to a model's provenance description (xcv-export removes
 /// it when it puts identified parameters in).

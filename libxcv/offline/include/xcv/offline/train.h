@@ -229,10 +229,12 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
                             const TrainOptions& options, const TrainCallbacks& callbacks,
                             TrainOutcome* out);
 
-/// The model file content for `outcome` (provenance from the inputs; dig_task = the settings T
-/// was extracted with; test vectors computed).
+/// The model file content for `outcome` (provenance from the inputs, created at `created`, ""
+/// = now, its prior dynamics' too; dig_task = the settings T was extracted with; test vectors
+/// computed).
 Status ModelFromOutcome(const TrainOutcome& outcome, const MachineConfig& machine,
-                        const std::string& description, Model* model);
+                        const std::string& description, Model* model,
+                        const std::string& created = "");
 
 /// Report "xcv-train-report" v1: inputs, skipped cycles, per-demo task, segment and errors,
 /// goal, network losses and timings.
