@@ -817,6 +817,19 @@ TEST(PlannerModel, TheMinimumCutDoesNotScaleTheModulation) {
   for (Planner& q : p) ASSERT_EQ(q.Begin(shallow, now, 1), PlannerState::kDigging);
   const double d = p[2].plan_deepening();
   ASSERT_GT(d, 0.0);
+  // The deepened preview's velocities are the network's plus the offset's rate.
+  const NominalPlan& net = *p[0].nominal();
+  const NominalPlan& deepened = *p[2].nominal();
+  double offset_rate_max = 0.0;
+  for (int j = 1; j <= net.steps; ++j) {
+    const auto i = static_cast<std::size_t>(j);
+    const Vec2 rate = ((deepened.position[i] - net.position[i]) -
+                       (deepened.position[i - 1] - net.position[i - 1])) /
+                      plain.trajectory.dmp.dt;
+    offset_rate_max = std::max(offset_rate_max, rate.norm());
+    ASSERT_LT((deepened.velocity[i] - net.velocity[i] - rate).norm(), 1e-9) << j;
+  }
+  EXPECT_GT(offset_rate_max, 0.01);  // the offset does move
   const Vec3 pose = p[0].start_pose();
   const double f = 1.5 * p[0].output().f_threshold * kForceScale;
   // Unforced, the plain planner's target is its plan and the deepened one's lies ramp * min(d,

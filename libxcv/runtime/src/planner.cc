@@ -277,6 +277,14 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
     }
     deepen_ = hi;
     deepen();
+    // Its velocities: the network's plus the offset's rate, as Step's targets have them.
+    const double inv_dt = 1.0 / model_.trajectory.dmp.dt;
+    for (std::size_t k = 1; k < points; ++k) {
+      const Vec2 rate = ((scratch.position[k] - plan_->position[k]) -
+                         (scratch.position[k - 1] - plan_->position[k - 1])) *
+                        inv_dt;
+      scratch.velocity[k] = plan_->velocity[k] + rate;
+    }
     plan_.swap(plain_);
   }
   // First bucket angle: the schedule's at u = 0, or the rule's for the plan's early heading;

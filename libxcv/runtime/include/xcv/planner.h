@@ -281,7 +281,8 @@ class Planner {
   const TerrainProfile* profile() const noexcept { return ready_ ? profile_.get() : nullptr; }
   /// The network's plan's cut of the scanned ground [m^2] (CutArea) and the offset [m] by which
   /// the plan was deepened below it for planner.min_cut_area (0: not deepened; nominal()'s
-  /// positions and the targets include it, its velocities are the undeepened plan's).
+  /// positions and velocities and the targets include it, the velocities as the network's plus
+  /// the offset's backward difference over dmp.dt, as Step's target rates).
   double plan_cut_area() const noexcept { return cut_area_; }
   double plan_deepening() const noexcept { return deepen_; }
   const MomentumObserver* observer() const noexcept { return ready_ ? observer_.get() : nullptr; }
