@@ -126,6 +126,10 @@ int main(int argc, char** argv) {
                  "directory of the data set's dig logs (e.g. data/logs): each round of a "
                  "training terrain starts from the terrain its expert had that round (session "
                  "1), so planner and expert dig the same ground");  // a missing one: exit 1
+  app.footer(
+      "The \"override the model's\" options take the model file's ranges (docs/model_format.md: "
+      "c1, c2 in [0, 1000], force_lead and force_lead_filter in [0, 1] s, ...); a value outside "
+      "one is refused with the range named.");
   for (Override& o : overrides) {
     o.option = app.add_option(o.flag, o.value,
                               std::string("override the model's ") + o.field + ": " + o.help)
