@@ -277,15 +277,12 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
     }
     deepen_ = hi;
     deepen();
-    // Its velocities: the network's plus the offset's rate, as Step's targets have them.
-    const double inv_dt = 1.0 / model_.trajectory.dmp.dt;
-    for (std::size_t k = 1; k < points; ++k) {
-      const Vec2 rate = ((scratch.position[k] - plan_->position[k]) -
-                         (scratch.position[k - 1] - plan_->position[k - 1])) *
-                        inv_dt;
-      scratch.velocity[k] = plan_->velocity[k] + rate;
-    }
     plan_.swap(plain_);
+    // Its velocities: the network's plus the offset's rate, as Step's targets have them.
+    for (std::size_t k = 1; k < points; ++k) {
+      const int step = static_cast<int>(k);
+      plan_->velocity[k] = plain_->velocity[k] + PlanOffsetRate(step, PlanOffset(step));
+    }
   }
   // First bucket angle: the schedule's at u = 0, or the rule's for the plan's early heading;
   // the start pose must be reachable.
@@ -427,6 +424,10 @@ Vec2 Planner::PlanOffset(int step) const noexcept {
   return plan_->position[k] - plain_->position[k];
 }
 
+Vec2 Planner::PlanOffsetRate(int step, const Vec2& offset) const noexcept {
+  return (offset - PlanOffset(step - 1)) / model_.trajectory.dmp.dt;
+}
+
 bool Planner::Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept {
   // The carved profile is the rule's terrain; the schedule does not read it.
   if (carve && !scheduled_) profile_->Carve(last_tip_, tip);
@@ -555,8 +556,7 @@ const PlannerOutput& Planner::Step(const PlannerInput& in) noexcept {
   // planner.min_cut_area: the target is the DMP's plus the deepening of the nominal plan at
   // this step, so eq. (10)-(11)'s coupling moves it as on the network's plan.
   const Vec2 offset = PlanOffset(steps_);
-  const Vec2 offset_rate = (offset - PlanOffset(steps_ - 1)) / model_.trajectory.dmp.dt;
-  if (!Target(dmp_.position() + offset, dmp_.velocity() + offset_rate, true)) {
+  if (!Target(dmp_.position() + offset, dmp_.velocity() + PlanOffsetRate(steps_, offset), true)) {
     Fail(PlannerState::kFault, PlannerReason::kTargetUnreachable);
     return out_;
   }

@@ -306,6 +306,9 @@ class Planner {
   // The deepening of the nominal plan at step `step` (clamped to the plan): plan_ - plain_,
   // zero if the plan is not deepened.
   Vec2 PlanOffset(int step) const noexcept;
+  // Its rate at step `step` given `offset` = PlanOffset(step) (Step has it already), the
+  // backward difference over dmp.dt: in Step's target rates and the deepened plan's velocities.
+  Vec2 PlanOffsetRate(int step, const Vec2& offset) const noexcept;
 
   bool ready_ = false;
   Model model_;
