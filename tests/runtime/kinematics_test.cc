@@ -436,5 +436,55 @@ TEST(JointPlan, AnglesGiveBackThePosesAndBadStepCountsAreRefused) {
   }
 }
 
+// The joint plan with a learnt bucket schedule (xcv-rollout's default): a two-knot schedule
+// made from two poses chosen by their joint angles, so its ends must give back those poses'
+// bucket angles; in between every point's tooth points at the schedule's attitude from the
+// arm (checked through the inverse kinematics of the written pose); a tooth out of reach is
+// reported as unreachable, an empty schedule refused, and nothing is allocated.
+TEST(JointPlan, LearntScheduleGivesItsAttitudeFromTheArm) {
+  const Kinematics& kin = Kin();
+  const Vec3 ta = kin.Absolute(Vec3(0.3, -1.6, -1.0)), tb = kin.Absolute(Vec3(0.1, -1.2, -1.4));
+  const Vec3 a = kin.Forward(ta), b = kin.Forward(tb);
+  const TaskParams task{0.3, 1.2};
+  BucketSchedule schedule;
+  schedule.knots = 2;
+  // Row k: c0 + c_slope slope + c_depth depth = the pose's phi - th2.
+  schedule.coefficients.row(0) << a.z() - ta.y() - (0.2 * 0.3 - 0.1 * 1.2), 0.2, -0.1;
+  schedule.coefficients.row(1) << b.z() - tb.y() - (-0.4 * 0.3 + 0.3 * 1.2), -0.4, 0.3;
+  auto plan = std::make_unique<NominalPlan>();
+  plan->steps = 20;
+  for (int k = 0; k <= 20; ++k) {
+    plan->position[static_cast<std::size_t>(k)] = (a + (b - a) * (k / 20.0)).head<2>();
+  }
+  auto joints = std::make_unique<JointPlan>();
+  {
+    xcv::testing::AllocationGuard guard;
+    ASSERT_EQ(PlanJointAngles(kin, *plan, schedule, task, joints.get()), IkStatus::kOk);
+    EXPECT_EQ(guard.allocations(), 0u);
+  }
+  EXPECT_NEAR(WrapAngle(joints->pose[0].z() - a.z()), 0.0, 1e-9);
+  EXPECT_NEAR(WrapAngle(joints->pose[20].z() - b.z()), 0.0, 1e-9);
+  EXPECT_LT((joints->theta[0] - ta).cwiseAbs().maxCoeff(), 1e-8);
+  EXPECT_LT((joints->theta[20] - tb).cwiseAbs().maxCoeff(), 1e-8);
+  for (int k = 0; k <= 20; ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    const double u = k / 20.0;
+    const double wanted = (1.0 - u) * (a.z() - ta.y()) + u * (b.z() - tb.y());
+    Vec3 th;
+    ASSERT_EQ(kin.Inverse(joints->pose[i], &th), IkStatus::kOk) << k;
+    EXPECT_NEAR(WrapAngle(joints->pose[i].z() - th.y() - wanted), 0.0, 1e-9) << k;
+    EXPECT_LT((kin.Forward(joints->theta[i]) - joints->pose[i]).norm(), 1e-9) << k;
+    EXPECT_EQ(joints->pose[i].head<2>(), plan->position[i]) << k;
+  }
+  plan->position[7] = Vec2(40.0, 0.0);
+  EXPECT_EQ(PlanJointAngles(kin, *plan, schedule, task, joints.get()), IkStatus::kUnreachable);
+  EXPECT_EQ(joints->first_failure, 7);
+  EXPECT_EQ(joints->failures, 1);
+  EXPECT_EQ(joints->status[8], IkStatus::kOk);  // the search went on from point 6's answer
+  EXPECT_EQ(PlanJointAngles(kin, *plan, BucketSchedule{}, task, joints.get()),
+            IkStatus::kNotFinite);
+  EXPECT_EQ(joints->steps, 0);
+}
+
 }  // namespace
 }  // namespace xcv

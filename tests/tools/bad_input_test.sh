@@ -10,7 +10,8 @@ set -u
 tools=$1 src=$2 group=$3
 work=$(mktemp -d "${TMPDIR:-/tmp}/xcv_bad_input_${group}.XXXXXX")
 sums=$(mktemp)
-trap 'rm -rf "$work" "$sums"' EXIT
+good=$(mktemp -d)  # outputs of the few runs that must succeed, outside the work directory
+trap 'rm -rf "$work" "$sums" "$good"' EXIT
 cd "$work" || exit 1
 failures=0
 
@@ -175,6 +176,11 @@ case $group in
     expect 2 "--start: 1e300 is not in [-1000, 1000]" xcv-rollout -m model.json -o new/r.csv \
       --start 1e300,0
     expect 0 "model file (xcv-model v3; v2 files are read)" xcv-rollout --help
+    # The bucket angle: the model's schedule unless a ramp's end is given.
+    expect 0 "bucket angle: the model's bucket schedule (" xcv-rollout -m model.json \
+      -o "$good/r.csv"
+    expect 0 "bucket angle: ramp -100.0 -> -200.0 deg" xcv-rollout -m model.json \
+      -o "$good/r.csv" --phi-start -100
     ;;
   model)
     expect 1 "-o: draft.json is an input (--draft)" xcv-model build --draft draft.json \

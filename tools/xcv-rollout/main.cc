@@ -37,10 +37,12 @@ int main(int argc, char** argv) {
       "lengths by inverse kinematics. Prints the plan and writes a CSV for\n"
       "scripts/plot_rollout.py. Points the machine cannot reach within its joint limits are\n"
       "reported, never clamped; the exit code is then 3.\n"
-      "The bucket angle follows a smooth schedule from --phi-start to --phi-end (a stand-in\n"
-      "for the terrain-aware bucket-angle algorithm of Sec. III-C)."};
+      "The bucket angle follows the model's learnt bucket schedule (the experts' attitude,\n"
+      "which the planner commands), or, for a model without one or when --phi-start or\n"
+      "--phi-end is given, a smooth ramp from --phi-start to --phi-end. Neither is the\n"
+      "terrain-aware rule of Sec. III-C, which needs the scan and is chosen on the machine."};
   app.set_version_flag("--version", std::string("xcv-rollout ") + XCV_VERSION);
-  std::string model_path = "models/example.json", csv_path = "out/rollout.csv";
+  std::string model_path = "models/dx380lc.json", csv_path = "out/rollout.csv";
   double slope_deg = 20.0, depth = 1.0, phi_start_deg = -100.0, phi_end_deg = -200.0;
   std::vector<double> start;
   int every = 50;
@@ -61,12 +63,16 @@ int main(int argc, char** argv) {
       ->expected(2)
       ->delimiter(',')
       ->check(xcv::tools::InRange(-1000.0, 1000.0));
-  app.add_option("--phi-start", phi_start_deg, "bucket angle at the start [deg]")
-      ->capture_default_str()
-      ->check(xcv::tools::InRange(-720.0, 720.0));
-  app.add_option("--phi-end", phi_end_deg, "bucket angle at the goal [deg]")
-      ->capture_default_str()
-      ->check(xcv::tools::InRange(-720.0, 720.0));
+  CLI::Option* phi_start_option =
+      app.add_option("--phi-start", phi_start_deg,
+                     "bucket angle at the start [deg], absolute (a ramp instead of the schedule)")
+          ->capture_default_str()
+          ->check(xcv::tools::InRange(-720.0, 720.0));
+  CLI::Option* phi_end_option =
+      app.add_option("--phi-end", phi_end_deg,
+                     "bucket angle at the goal [deg], absolute (a ramp instead of the schedule)")
+          ->capture_default_str()
+          ->check(xcv::tools::InRange(-720.0, 720.0));
   app.add_option("--every", every, "print every N-th step")
       ->capture_default_str()
       ->check(xcv::tools::kPositive);
@@ -112,14 +118,27 @@ int main(int argc, char** argv) {
   }
   const xcv::Kinematics kin(model.machine);
   auto joints = std::make_unique<xcv::JointPlan>();
-  const xcv::BucketAngleSchedule schedule{phi_start_deg * kDeg, phi_end_deg * kDeg};
-  const xcv::IkStatus ik = xcv::PlanJointAngles(kin, *plan, schedule, joints.get());
+  const bool ramp = model.trajectory.bucket_schedule.empty() || phi_start_option->count() > 0 ||
+                    phi_end_option->count() > 0;
+  const xcv::IkStatus ik =
+      ramp ? xcv::PlanJointAngles(
+                 kin, *plan, xcv::BucketAngleSchedule{phi_start_deg * kDeg, phi_end_deg * kDeg},
+                 joints.get())
+           : xcv::PlanJointAngles(kin, *plan, model.trajectory.bucket_schedule, task, joints.get());
 
   std::printf(
       "xcv-rollout: %s, T = (%.1f deg, %.2f m), start (%.3f, %.3f) m -> goal (%.3f, "
       "%.3f) m, %d steps of %.0f ms\n",
       model_path.c_str(), slope_deg, depth, p0.x(), p0.y(), model.trajectory.goal.x(),
       model.trajectory.goal.y(), plan->steps, model.trajectory.dmp.dt * 1e3);
+  if (ramp) {
+    std::printf(
+        "xcv-rollout: bucket angle: ramp %.1f -> %.1f deg%s\n", phi_start_deg, phi_end_deg,
+        model.trajectory.bucket_schedule.empty() ? " (the model has no bucket schedule)" : "");
+  } else {
+    std::printf("xcv-rollout: bucket angle: the model's bucket schedule (%d knots)\n",
+                model.trajectory.bucket_schedule.knots);
+  }
   std::printf("%6s %6s %6s %8s %8s %8s %8s %8s %8s %7s %7s %7s  %s\n", "step", "t[s]", "s", "px[m]",
               "py[m]", "phi[deg]", "boom", "arm", "bucket", "Lboom", "Larm", "Lbuck", "ik");
   for (int k = 0; k <= plan->steps; ++k) {

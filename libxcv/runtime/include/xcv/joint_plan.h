@@ -1,11 +1,11 @@
 // Joint-space version of a nominal plan: bucket angle phi for every tip position, then inverse
 // kinematics and cylinder lengths, with every point that the machine cannot reach reported.
 //
-// The bucket angle here comes from a fixed schedule (phi moves smoothly from phi_start to
-// phi_end over the plan), for the offline rollout (xcv-rollout): the bucket angle of Sec.
-// III-C needs the terrain and the travelled path and is chosen online by the planner
-// (xcv/bucket_angle.h, xcv/planner.h); this keeps the rollout honest about reachability
-// without pretending to choose phi from the soil.
+// For the offline rollout (xcv-rollout), the bucket angle comes from the model's learnt bucket
+// schedule (the attitude the planner commands when the model has one) or from a smooth ramp
+// between two angles: the bucket angle of Sec. III-C needs the terrain and the travelled path
+// and is chosen online by the planner (xcv/bucket_angle.h, xcv/planner.h). Either keeps the
+// rollout honest about reachability without pretending to choose phi from the soil.
 #pragma once
 
 #include <array>
@@ -42,5 +42,16 @@ struct JointPlan {
 /// refused with kNotFinite (out->steps = 0, nothing else filled). noexcept, no allocation.
 IkStatus PlanJointAngles(const Kinematics& kin, const NominalPlan& plan,
                          const BucketAngleSchedule& schedule, JointPlan* out) noexcept;
+
+/// The same with the attitude of a learnt BucketSchedule for task `task` (not empty): at point
+/// k the bucket angle at which the tooth points at schedule.Predict(k / steps, task) from the
+/// arm (ArmRelativePhi, each point's search starting from the previous point's answer, the first
+/// from -pi/2), as the planner's schedule steers it, but without its search for the nearest
+/// angle within the joint limits: such points are reported, not moved. A point where no angle
+/// has that attitude (the tooth out of reach) is kUnreachable. An empty schedule is refused with
+/// kNotFinite (out->steps = 0). noexcept, no allocation.
+IkStatus PlanJointAngles(const Kinematics& kin, const NominalPlan& plan,
+                         const BucketSchedule& schedule, const TaskParams& task,
+                         JointPlan* out) noexcept;
 
 }  // namespace xcv
