@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <functional>
 #include <string>
 #include <utility>
@@ -195,22 +196,32 @@ inline int OptionError(const char* tool, const std::string& message) {
 ///
 /// `--name=` of an option that takes a value is the empty value, as `--name ""` is: CLI11 took
 /// the next argument for it (`--report= -q` wrote the report to a file named -q, the flag
-/// lost). Flags (`--quiet=`) and arguments after `--` are left to CLI11.
+/// lost). Flags (`--quiet=`) and arguments after `--` are left to CLI11. `-o=x` (a short option
+/// with '=') is refused: CLI11, like getopt, reads the value "=x". A misspelt subcommand is named
+/// with the choices ("unknown subcommand frob (one of: check, build, shadow)").
 inline int ParseCommandLine(CLI::App& app, int argc, char** argv) {
   // The option `name` ("--report") of the app or of any of its subcommands takes a value.
   const std::function<bool(CLI::App&, const std::string&)> takes_value =
       [&takes_value](CLI::App& a, const std::string& name) {
-        if (const CLI::Option* o = a.get_option_no_throw(name)) return o->get_type_size_max() > 0;
+        if (const CLI::Option* o = a.get_option_no_throw(name)) return o->get_expected_max() > 0;
         for (CLI::App* sub : a.get_subcommands([](CLI::App*) { return true; })) {
           if (takes_value(*sub, name)) return true;
         }
         return false;
       };
+  const std::string tool = argc > 0 ? std::filesystem::path(argv[0]).filename().string() : "";
   std::vector<std::string> args;
   bool options = true;
   for (int i = 0; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--") options = false;
+    // "-o=x" is the value "=x" to CLI11 (as to getopt); nobody means a file named "=x".
+    if (options && i > 0 && a.size() >= 3 && a[0] == '-' && a[1] != '-' && a[2] == '=' &&
+        takes_value(app, a.substr(0, 2))) {
+      return OptionError(tool.c_str(), a + ": write " + a.substr(0, 2) +
+                                           " VALUE (a short "
+                                           "option takes no '=')");
+    }
     const bool empty_value = options && i > 0 && a.size() > 3 && a.compare(0, 2, "--") == 0 &&
                              a.back() == '=' && a.find('=') == a.size() - 1 &&
                              takes_value(app, a.substr(0, a.size() - 1));
@@ -226,6 +237,21 @@ inline int ParseCommandLine(CLI::App& app, int argc, char** argv) {
   try {
     app.parse(static_cast<int>(ptrs.size()), ptrs.data());
   } catch (const CLI::ParseError& e) {
+    // A misspelt subcommand is "A subcommand is required" to CLI11: name it and the choices.
+    const std::vector<CLI::App*> subs = app.get_subcommands([](CLI::App*) { return true; });
+    if (dynamic_cast<const CLI::RequiredError*>(&e) != nullptr && !subs.empty() &&
+        app.get_require_subcommand_min() > 0 && app.get_subcommands().empty()) {
+      for (std::size_t i = 1; i < args.size(); ++i) {
+        if (args[i].empty() || args[i][0] == '-') continue;
+        if (args[i - 1].size() > 1 && args[i - 1][0] == '-' && takes_value(app, args[i - 1])) {
+          continue;  // an option's value
+        }
+        std::string names;
+        for (const CLI::App* sub : subs) names += (names.empty() ? "" : ", ") + sub->get_name();
+        return OptionError(tool.c_str(),
+                           "unknown subcommand " + args[i] + " (one of: " + names + ")");
+      }
+    }
     return app.exit(e) == 0 ? 0 : kUsageError;
   }
   return -1;

@@ -161,6 +161,9 @@ case $group in
     ;;
   rollout)
     expect 1 "-o: model.json is an input (-m)" xcv-rollout -m model.json -o model.json
+    # "-o=x" is refused, not written to a file named "=x".
+    expect 2 "-o=new/r.csv: write -o VALUE (a short option takes no '=')" xcv-rollout \
+      -m model.json -o=new/r.csv
     expect 2 "--phi-start: nan is not a finite number" xcv-rollout -m model.json -o new/r.csv \
       --phi-start nan
     expect 2 "--slope: nan is not a finite number" xcv-rollout -m model.json -o new/r.csv \
@@ -183,6 +186,8 @@ case $group in
       -o "$good/r.csv" --phi-start -100
     ;;
   model)
+    # A misspelt subcommand is named, with the choices (it was "A subcommand is required").
+    expect 2 "unknown subcommand frob (one of: check, build, shadow)" xcv-model frob model.json
     expect 1 "-o: draft.json is an input (--draft)" xcv-model build --draft draft.json \
       --machine machine.json -o draft.json
     expect 2 "--angle-rates excludes --rate-filter" xcv-model shadow model.json logs \
@@ -279,6 +284,9 @@ case $group in
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o dynamics.json -q
     expect 1 "-o: logs/f.h5 is inside the log directory logs (logs)" xcv-identify replay \
       --dynamics dynamics.json --machine machine.json logs -o logs/f.h5 -q
+    # A directory for the dynamics file is named as one (it was "-o ... inside the log directory").
+    expect 1 "logs: is a directory" xcv-identify replay --dynamics logs --machine machine.json \
+      logs/dig_flat_s1.h5 -o logs/f.h5 -q
     expect 1 "bad_dynamics.json: parameters.boom.j: 1e+300 is not within +-1e+09" xcv-identify \
       replay --dynamics bad_dynamics.json --machine machine.json logs/dig_flat_s1.h5 \
       -o new/f.h5 -q

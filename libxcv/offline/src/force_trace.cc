@@ -608,12 +608,8 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
   if (!req.options.IsValid(&why)) return Invalid("replay options: " + why);
   std::vector<std::string> files;
   XCV_RETURN_IF_ERROR(ExpandLogInputs(req.logs, &files));
-  std::vector<ToolFile> inputs = {{"--machine", req.machine_path},
-                                  {"--dynamics", req.dynamics_path}};
-  for (const std::string& log : files) inputs.push_back({"logs", log});
-  for (const std::string& log : req.logs) inputs.push_back({"logs", log});  // directories
-  XCV_RETURN_IF_ERROR(CheckOutputPaths(inputs, {{"-o", req.output}}));
-  if (!req.output.empty()) XCV_RETURN_IF_ERROR(PrepareOutputFile(req.output));
+  // The two files first: a directory given for one is named as such (read after the output
+  // check, --dynamics DIR was "-o: DIR/forces.h5 is inside the log directory DIR").
   MachineConfig machine;
   XCV_RETURN_IF_ERROR(LoadMachineConfig(req.machine_path, &machine));
   DynamicsParams params;
@@ -621,6 +617,12 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
   XCV_RETURN_IF_ERROR(ReadDynamicsParams(req.dynamics_path, &params, &identified_on));
   XCV_RETURN_IF_ERROR(CheckDynamicsMachine(identified_on, machine).WithContext(req.dynamics_path));
   XCV_RETURN_IF_ERROR(CheckDynamicsParams(params, machine).WithContext(req.dynamics_path));
+  std::vector<ToolFile> inputs = {{"--machine", req.machine_path},
+                                  {"--dynamics", req.dynamics_path}};
+  for (const std::string& log : files) inputs.push_back({"logs", log});
+  for (const std::string& log : req.logs) inputs.push_back({"logs", log});  // directories
+  XCV_RETURN_IF_ERROR(CheckOutputPaths(inputs, {{"-o", req.output}}));
+  if (!req.output.empty()) XCV_RETURN_IF_ERROR(PrepareOutputFile(req.output));
   std::string dyn_bytes;
   XCV_RETURN_IF_ERROR(ReadTextFile(req.dynamics_path, &dyn_bytes));
 
