@@ -141,6 +141,18 @@ TEST(JsonIo, ParseErrorsSayWhere) {
   }
 }
 
+// Bytes that are not printable ASCII (a damaged or binary file) are shown as \xNN in the
+// message, not written raw to the user's terminal.
+TEST(JsonIo, ParseErrorsShowUnprintableBytesEscaped) {
+  Json j;
+  const Status st = ParseJson("{\"a\": \"b\xfe\xff\"}", "m.json", &j);
+  ASSERT_EQ(st.code(), StatusCode::kParseError);
+  for (const char c : st.message()) {
+    EXPECT_TRUE(c >= 0x20 && c < 0x7f) << static_cast<int>(static_cast<unsigned char>(c));
+  }
+  EXPECT_NE(st.message().find("'\"b\\xfe"), std::string::npos) << st.message();
+}
+
 TEST(JsonIo, StatusFormatting) {
   const Status st = Status::Error(StatusCode::kCorrupt, "digest mismatch").WithContext("m.json");
   EXPECT_EQ(st.ToString(), "corrupt: m.json: digest mismatch");

@@ -128,7 +128,21 @@ Status ParseJson(const std::string& text, const std::string& source, Json* out) 
     if (where.empty()) where = "truncated or malformed";
     constexpr std::size_t kMaxMessage = 240;  // the last token read can be a whole long string
     if (where.size() > kMaxMessage) where = where.substr(0, kMaxMessage) + "...";
-    return Status::Error(StatusCode::kParseError, source + ": not valid JSON: " + where);
+    // The last token read is quoted in the message: bytes outside printable ASCII (a damaged
+    // file, a binary one) as \xNN, not raw on the user's terminal.
+    std::string shown;
+    for (const char c : where) {
+      const auto b = static_cast<unsigned char>(c);
+      if (b >= 0x20 && b < 0x7f) {
+        shown += c;
+      } else {
+        static constexpr char kHex[] = "0123456789abcdef";
+        shown += "\\x";
+        shown += kHex[b >> 4];
+        shown += kHex[b & 0xf];
+      }
+    }
+    return Status::Error(StatusCode::kParseError, source + ": not valid JSON: " + shown);
   }
   if (finder.too_deep()) {
     *out = Json();
