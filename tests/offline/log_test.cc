@@ -644,6 +644,44 @@ TEST_F(LogTest, ValidateCycleNamesCycleAndField) {
   EXPECT_TRUE(ValidateCycle(c, machine_).ok());
 }
 
+// Rates in other units than rad/s of the logged angles are refused against the angles
+// themselves: the test cycle's rates are the angles' exact derivatives (gain 1); in deg/s
+// (57.3x), of the wrong sign, or just past the factor 2 either way they fail, naming the
+// joint; just inside it they pass, and so does a joint that hardly moves, whatever its rates.
+TEST_F(LogTest, RatesInOtherUnitsThanTheAnglesAreRefused) {
+  const LogCycle good = MakeCycle("004", 1000, true);  // 10 s: every joint travels > 0.2 rad
+  ASSERT_TRUE(ValidateCycle(good, machine_).ok());
+  const double deg = 180.0 / kPi;
+  for (const double scale : {deg, -1.0, 2.0 * 1.02, 0.5 / 1.02}) {
+    LogCycle c = good;
+    c.joint_velocity.col(1) *= scale;
+    EXPECT_TRUE(ValidateCycle(c).ok());  // no machine: the structure only
+    const Status st = ValidateCycle(c, machine_);
+    EXPECT_EQ(st.code(), StatusCode::kInvalidArgument) << scale;
+    EXPECT_EQ(
+        st.message().rfind("cycle 004: joint_velocity[:][1] (arm): the rates integrate to ", 0), 0u)
+        << st.message();
+    EXPECT_NE(st.message().find("(deg/s? the sign?)"), std::string::npos) << st.message();
+  }
+  LogCycle c = good;
+  c.joint_velocity.col(1) *= deg;
+  EXPECT_NE(ValidateCycle(c, machine_).message().find("integrate to 57."), std::string::npos);
+  for (const double scale : {2.0 / 1.02, 0.5 * 1.02}) {
+    c = good;
+    c.joint_velocity.col(2) *= scale;
+    EXPECT_TRUE(ValidateCycle(c, machine_).ok()) << scale;
+  }
+  // A joint at rest (the boom's angle held) is not judged: any rates pass for it.
+  c = good;
+  c.joint_angle.col(0).setConstant(good.joint_angle(0, 0));
+  c.joint_velocity.col(0) *= deg;
+  EXPECT_TRUE(ValidateCycle(c, machine_).ok()) << ValidateCycle(c, machine_).message();
+  // Without rates (they are optional) nothing is compared.
+  c = good;
+  c.joint_velocity.resize(0, 3);
+  EXPECT_TRUE(ValidateCycle(c, machine_).ok());
+}
+
 // ---------------------------------------------------------------------------------------------
 // Rejections: one test each; the message names the file, the cycle and the field.
 

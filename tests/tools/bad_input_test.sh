@@ -62,6 +62,21 @@ if [[ $group == eval ]]; then
   cp "$src/data/logs/dig_flat_s1.h5" only_flat/
 fi
 [[ $group == identify ]] && ln -s /dev/null null.json
+# The flat log with its pressures in bar and with its rates in deg/s (model: shadow mode ran
+# both to "done"; identify: replay made a force trace of the rates).
+if [[ $group == model || $group == identify ]]; then
+  mkdir units
+  /usr/bin/python3 - "$src/data/logs/dig_flat_s1.h5" <<'PY' || echo "FAIL: set-up of units/"
+import math, shutil, sys
+import h5py
+for name, field, factor in (("bar", "cylinder_pressure", 1e-5),
+                            ("degs", "joint_velocity", 180 / math.pi)):
+    shutil.copy(sys.argv[1], f"units/{name}.h5")
+    with h5py.File(f"units/{name}.h5", "r+") as f:
+        for cycle in f["cycles"].values():
+            cycle[field][...] = cycle[field][...] * factor
+PY
+fi
 # Dynamics identified on the shipped machine (the file records it).
 if [[ $group == identify ]]; then
   "$tools/xcv-identify" --logs logs/excitation.h5 --machine machine.json -q -o identified.json \
@@ -211,6 +226,10 @@ case $group in
       build --draft draft.json --machine bad_relief.json -o new/m.json
     # Shadow mode: outputs that name an input, a log that is not one, a bad entry height.
     expect 1 "-o: model.json is an input (model)" xcv-model shadow model.json logs -o model.json
+    expect 1 "cylinder_pressure: the largest reading of the cycle, 3" xcv-model shadow model.json \
+      units/bar.h5 -o new/r.json -q
+    expect 1 "joint_velocity[:][0] (boom): the rates integrate to 57." xcv-model shadow \
+      model.json units/degs.h5 -o new/r.json -q
     expect 1 "--traces: logs/dig_flat_s1.h5 is an input (logs)" xcv-model shadow model.json \
       logs -o new/r.json --traces logs/dig_flat_s1.h5
     expect 1 "machine.json: not an HDF5 file" xcv-model shadow model.json machine.json -o new/r.json
@@ -284,6 +303,8 @@ case $group in
       --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o dynamics.json -q
     expect 1 "-o: logs/f.h5 is inside the log directory logs (logs)" xcv-identify replay \
       --dynamics dynamics.json --machine machine.json logs -o logs/f.h5 -q
+    expect 1 "joint_velocity[:][0] (boom): the rates integrate to 57." xcv-identify replay \
+      --dynamics dynamics.json --machine machine.json units/degs.h5 -o new/f.h5 -q
     # A directory for the dynamics file is named as one (it was "-o ... inside the log directory").
     expect 1 "logs: is a directory" xcv-identify replay --dynamics logs --machine machine.json \
       logs/dig_flat_s1.h5 -o logs/f.h5 -q

@@ -443,11 +443,9 @@ Status ValidateRanges(const LogCycle& c, const MachineConfig& machine,
   }
   const double relief = machine.hydraulics.main_relief_pressure;
   const double p_max = relief * (1.0 + options.pressure_margin);
-  double largest = 0.0;
   for (Eigen::Index i = 0; i < c.cylinder_pressure.rows(); ++i) {
     for (Eigen::Index j = 0; j < 6; ++j) {
       const double p = c.cylinder_pressure(i, j);
-      largest = std::max(largest, p);
       if (p > p_max) {
         return Invalid(ctx + "cylinder_pressure[" + std::to_string(i) + "][" + std::to_string(j) +
                        "] (" + kLogPressureChannels[std::size_t(j)] + "): " + Num(p) +
@@ -456,13 +454,56 @@ Status ValidateRanges(const LogCycle& c, const MachineConfig& machine,
       }
     }
   }
-  // Pressures in bar or kPa read as Pa are 1e5 or 1e3 times too small, and the observer makes a
-  // plausible-looking force of them (kLogMinPeakPressure).
+  return Status::Ok();
+}
+
+// The units, which no machine is needed for and no use of a log can do without: pressures in
+// bar or kPa read as Pa are 1e5 or 1e3 times too small, rates in deg/s 57 times too large, and
+// the observer makes a plausible-looking force of either (shadow mode ran such logs "done").
+Status ValidateUnits(const LogCycle& c) {
+  const std::string ctx = CycleContext(c.id);
+  double largest = 0.0;
+  for (Eigen::Index i = 0; i < c.cylinder_pressure.rows(); ++i) {
+    largest = std::max(largest, c.cylinder_pressure.row(i).maxCoeff());
+  }
   if (c.cylinder_pressure.rows() > 0 && largest < kLogMinPeakPressure) {
     return Invalid(ctx + "cylinder_pressure: the largest reading of the cycle, " + Num(largest) +
                    " Pa, is below " + Num(kLogMinPeakPressure) +
                    " Pa, less than any hydraulic return line holds: pressures are in Pa (bar "
                    "or kPa?)");
+  }
+  if (c.joint_velocity.rows() == 0) return Status::Ok();
+  // Over windows of kLogRateWindow: the angle's change a and the rate's integral b
+  // (trapezoids); per joint the least-squares gain sum(a b) / sum(a^2), which angle noise
+  // does not bias as a gain on differenced angles would (0.43-0.73 on the boom of the
+  // shipped logs).
+  Vec3 aa = Vec3::Zero(), ab = Vec3::Zero(), travel = Vec3::Zero(), integral = Vec3::Zero();
+  std::size_t start = 0;
+  const std::size_t n = c.size();
+  for (std::size_t i = 1; i < n; ++i) {
+    const auto r = static_cast<Eigen::Index>(i);
+    integral += 0.5 * (c.joint_velocity.row(r) + c.joint_velocity.row(r - 1)).transpose() *
+                (c.time[i] - c.time[i - 1]);
+    if (c.time[i] - c.time[start] < kLogRateWindow) continue;
+    const Vec3 a =
+        (c.joint_angle.row(r) - c.joint_angle.row(static_cast<Eigen::Index>(start))).transpose();
+    aa += a.cwiseProduct(a);
+    ab += a.cwiseProduct(integral);
+    travel += a.cwiseAbs();
+    integral.setZero();
+    start = i;
+  }
+  for (int j = 0; j < 3; ++j) {
+    if (travel(j) < kLogRateMinTravel) continue;
+    const double gain = ab(j) / aa(j);
+    if (!(gain >= 1.0 / kLogRateGainFactor && gain <= kLogRateGainFactor)) {
+      return Invalid(ctx + "joint_velocity[:][" + Str(static_cast<std::size_t>(j)) + "] (" +
+                     kLogJointNames[static_cast<std::size_t>(j)] + "): the rates integrate to " +
+                     Num(gain) + " x the change of joint_angle over " + Num(kLogRateWindow) +
+                     " s windows (allowed " + Num(1.0 / kLogRateGainFactor) + " to " +
+                     Num(kLogRateGainFactor) +
+                     "): rates are in rad/s, of the absolute angles (deg/s? the sign?)");
+    }
   }
   return Status::Ok();
 }
@@ -697,6 +738,7 @@ Status ValidateCycle(const LogCycle& cycle, const MachineConfig& machine,
   std::string why;
   if (!options.IsValid(&why)) return Invalid("options: " + why);
   XCV_RETURN_IF_ERROR(ValidateStructure(cycle));
+  XCV_RETURN_IF_ERROR(ValidateUnits(cycle));
   if (options.check_machine_ranges) XCV_RETURN_IF_ERROR(ValidateRanges(cycle, machine, options));
   return Status::Ok();
 }

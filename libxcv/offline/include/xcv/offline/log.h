@@ -49,6 +49,14 @@ inline constexpr int kLogMaxScanRing = 15;
 /// above any excavator's) and are refused. The return side alone is at tank pressure (0.5 MPa
 /// on the DX380LC); the shipped cycles peak at 16-35 MPa.
 inline constexpr double kLogMinPeakPressure = 1e5;
+/// The logged joint_velocity, integrated over windows of kLogRateWindow, must give the change
+/// of joint_angle over the same windows within this factor (a least-squares gain in [1 /
+/// factor, factor]), for every joint that moves at least kLogRateMinTravel in those windows:
+/// rates in deg/s read as rad/s (57x), of the wrong sign (-1x) or of the relative angles are
+/// refused. The shipped logs give 0.89-1.10 on the digs, 0.999-1.003 on the excitation.
+inline constexpr double kLogRateGainFactor = 2.0;
+inline constexpr double kLogRateWindow = 0.5;     ///< [s]
+inline constexpr double kLogRateMinTravel = 0.2;  ///< sum of |angle change| per window [rad]
 /// Highest rate of the uniform grids that identification and training resample logs onto
 /// (IdentifyOptions, TrainOptions::sample_rate) [Hz]: ten times the logs' 100 Hz. A finer grid
 /// adds nothing but memory (a grid of 1e9 Hz does not fit it).
@@ -134,8 +142,8 @@ struct LogCycleInfo {
 /// Checks applied to every cycle (by ReadLog, and by WriteLog when given a machine).
 struct LogReadOptions {
   /// Check joint angles against the machine's joint limits and pressures against its relief
-  /// pressure. Shapes, dtypes, finiteness, time order and non-negative pressures are always
-  /// checked.
+  /// pressure. Shapes, dtypes, finiteness, time order, non-negative pressures and the units
+  /// (pressures in Pa, rates in rad/s of the logged angles) are always checked.
   bool check_machine_ranges = true;
   /// Widening of every relative joint limit on both sides [rad] (IMU noise, calibration).
   double angle_margin = 0.05;
@@ -152,10 +160,11 @@ struct LogReadOptions {
 /// increasing). Errors read "cycle <id>: <field>: <problem>".
 Status ValidateCycle(const LogCycle& cycle);
 
-/// ValidateCycle(cycle) and, if options.check_machine_ranges, the machine ranges: relative
-/// angles (Kinematics::Relative of joint_angle) inside machine.joint_limits widened by
-/// options.angle_margin, pressures <= machine.hydraulics.main_relief_pressure *
-/// (1 + options.pressure_margin), the cycle's largest pressure >= kLogMinPeakPressure.
+/// ValidateCycle(cycle), the units (the cycle's largest pressure >= kLogMinPeakPressure, the
+/// rates against the angles: kLogRateGainFactor) and, if options.check_machine_ranges, the
+/// machine ranges: relative angles (Kinematics::Relative of joint_angle) inside
+/// machine.joint_limits widened by options.angle_margin, pressures <=
+/// machine.hydraulics.main_relief_pressure * (1 + options.pressure_margin).
 /// kInvalidArgument if `options` is not valid.
 Status ValidateCycle(const LogCycle& cycle, const MachineConfig& machine,
                      const LogReadOptions& options = {});
