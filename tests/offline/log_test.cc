@@ -706,6 +706,17 @@ TEST_F(LogTest, RejectsWrongSchemaName) {
   ExpectRejected(Read(), StatusCode::kUnsupported, {"schema", "xcv-model"});
 }
 
+// Another xcv file among the logs (a force trace, an eval's traces: HDF5 with a `format` and no
+// `schema`) says what it is; it was "schema: missing attribute" (not_found).
+TEST_F(LogTest, RejectsOtherXcvFileByItsFormat) {
+  WriteValid();
+  RemoveAttribute(path_, "/", "schema");
+  ExpectRejected(Read(), StatusCode::kNotFound, {"schema: missing attribute"});
+  SetStringAttribute(path_, "/", "format", "xcv-force-trace");
+  ExpectRejected(Read(), StatusCode::kUnsupported,
+                 {"schema: missing attribute: this is an 'xcv-force-trace' file, not an xcv-log"});
+}
+
 TEST_F(LogTest, RejectsWrongVersion) {
   WriteValid();
   SetIntAttribute(path_, "/", "version", 2);

@@ -167,7 +167,18 @@ constexpr const char* kMachineConfig = "machine_config";
 // Checks the root attributes and opens /cycles. Messages carry no file prefix.
 Status OpenRoot(hid_t file, LogRoot* root, H5Handle* cycles) {
   std::optional<std::string> schema;
-  XCV_RETURN_IF_ERROR(ReadStringAttribute(file, "schema", "schema", true, &schema));
+  XCV_RETURN_IF_ERROR(ReadStringAttribute(file, "schema", "schema", false, &schema));
+  if (!schema) {
+    // Another xcv file (a force trace, an eval's traces) left among the logs says what it is.
+    std::optional<std::string> format;
+    XCV_RETURN_IF_ERROR(ReadStringAttribute(file, "format", "format", false, &format));
+    if (format) {
+      return Status::Error(StatusCode::kUnsupported, "schema: missing attribute: this is an '" +
+                                                         *format + "' file, not an " + kLogSchema +
+                                                         " log (format attribute)");
+    }
+    return NotFound("schema: missing attribute");
+  }
   if (*schema != kLogSchema) {
     return Status::Error(StatusCode::kUnsupported,
                          "schema: '" + *schema + "' is not '" + kLogSchema + "'");
