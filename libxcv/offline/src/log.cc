@@ -175,7 +175,7 @@ Status OpenRoot(hid_t file, LogRoot* root, H5Handle* cycles) {
     if (format) {
       return Status::Error(StatusCode::kUnsupported, "schema: missing attribute: this is an '" +
                                                          *format + "' file, not an " + kLogSchema +
-                                                         " log (format attribute)");
+                                                         " file (format attribute)");
     }
     return NotFound("schema: missing attribute");
   }
