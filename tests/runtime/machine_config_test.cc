@@ -236,6 +236,13 @@ TEST(MachineConfig, RejectsBadInputNamingTheField) {
        [](Json* j) { (*j)["swing"] = Json::object(); },
        StatusCode::kInvalidArgument,
        {"swing: unknown field"}},
+      {"another xcv file (a model given for the machine config)",
+       [](Json* j) {
+         (*j)["format"] = "xcv-model";
+         (*j)["digest"] = "0";
+       },
+       StatusCode::kInvalidArgument,
+       {"format: \"xcv-model\": this is an xcv-model file, not a machine config"}},
       {"rod end on the bucket cylinder",
        [](Json* j) {
          (*j)["bucket_cylinder"]["rod_end"] = {0.0, 0.0};

@@ -271,6 +271,13 @@ Status CheckConsistency(const MachineConfig& c) {
 
 Status ParseImpl(const Json& j, MachineConfig* c) {
   if (!j.is_object()) return Invalid("root", "expected an object");
+  // Another xcv file given for the machine config (a model, a dynamics file) says what it is;
+  // it was "digest: unknown field" or "arm_length: unknown field".
+  if (const auto f = j.find("format"); f != j.end() && f->is_string()) {
+    const std::string format = f->get<std::string>();
+    return Invalid("format", "\"" + format + "\": this is an " + format +
+                                 " file, not a machine config");
+  }
   XCV_RETURN_IF_ERROR(CheckKnownKeys(
       j, "",
       {"name", "boom", "arm", "bucket", "joint_limits", "boom_cylinder", "arm_cylinder",
