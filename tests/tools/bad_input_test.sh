@@ -305,6 +305,9 @@ case $group in
       --dynamics dynamics.json --machine machine.json logs -o logs/f.h5 -q
     expect 1 "joint_velocity[:][0] (boom): the rates integrate to 57." xcv-identify replay \
       --dynamics dynamics.json --machine machine.json units/degs.h5 -o new/f.h5 -q
+    # An unconverged refinement is written with a warning, even with -q (it was silent).
+    expect 0 "warning: the Ceres refinement stopped with NO_CONVERGENCE" xcv-identify \
+      "${id[@]}" -o "$good/d.json" --report '' --base-parameters --max-iterations 1
     # A directory for the dynamics file is named as one (it was "-o ... inside the log directory").
     expect 1 "logs: is a directory" xcv-identify replay --dynamics logs --machine machine.json \
       logs/dig_flat_s1.h5 -o logs/f.h5 -q

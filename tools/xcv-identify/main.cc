@@ -264,7 +264,16 @@ int main(int argc, char** argv) {
   if (!quiet) {
     req.progress = [](const std::string& line) { std::printf("xcv-identify: %s\n", line.c_str()); };
   }
-  const xcv::Status st = xcv::offline::RunIdentify(req, nullptr);
+  xcv::offline::IdentifyResult result;
+  const xcv::Status st = xcv::offline::RunIdentify(req, &result);
   if (!st.ok()) return Fail(st.ToString() + " (no parameter file written)");
+  // A usable but unconverged refinement is written (the report records its termination); say
+  // so even with -q: it was silent.
+  if (result.ceres.termination != "CONVERGENCE") {
+    std::fprintf(stderr,
+                 "xcv-identify: warning: the Ceres refinement stopped with %s after %d iterations "
+                 "(--max-iterations %d): the parameters written are its last iterate\n",
+                 result.ceres.termination.c_str(), result.ceres.iterations, o.max_iterations);
+  }
   return 0;
 }
