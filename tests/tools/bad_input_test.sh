@@ -76,6 +76,7 @@ for name, field, factor in (("bar", "cylinder_pressure", 1e-5),
         for cycle in f["cycles"].values():
             cycle[field][...] = cycle[field][...] * factor
 PY
+  cp "$src/data/logs/excitation.h5" units/  # no dig cycle at all
 fi
 # Dynamics identified on the shipped machine (the file records it).
 if [[ $group == identify ]]; then
@@ -105,7 +106,7 @@ case $group in
       xcv-eval --model model.json --expert-terrains wrong -o new/r.json "${run[@]}"
     # Every case's expert log is read before the first case runs (the flat case ran, then
     # slope20's was missing): no case's progress line.
-    expect 1 "expert_terrains: only_flat/dig_slope20_s1.h5: cannot open" xcv-eval --model \
+    expect 1 "--expert-terrains: only_flat/dig_slope20_s1.h5: cannot open" xcv-eval --model \
       model.json --expert-terrains only_flat -o new/r.json --suite quick --cases flat,slope20
     early=$(timeout 60 "$tools/xcv-eval" --model model.json --expert-terrains only_flat \
       -o new/r.json --suite quick --cases flat,slope20 2>&1)
@@ -113,7 +114,7 @@ case $group in
       printf 'FAIL: xcv-eval ran a case before it found the missing expert log:\n%s\n' "$early"
       failures=$((failures + 1))
     fi
-    expect 1 "expert_terrains: logs/dig_flat_s1.h5: not a directory" xcv-eval --model \
+    expect 1 "--expert-terrains: logs/dig_flat_s1.h5: not a directory" xcv-eval --model \
       model.json --expert-terrains logs/dig_flat_s1.h5 -o new/r.json "${run[@]}"
     expect 1 "--expert-terrains: not_found: nosuch: no such file or directory" xcv-eval \
       --model model.json --expert-terrains nosuch -o new/r.json "${run[@]}"  # an input: 1
@@ -226,6 +227,8 @@ case $group in
       build --draft draft.json --machine bad_relief.json -o new/m.json
     # Shadow mode: outputs that name an input, a log that is not one, a bad entry height.
     expect 1 "-o: model.json is an input (model)" xcv-model shadow model.json logs -o model.json
+    expect 1 'no dig cycles (kind "dig") in the logs given (excitation.h5:excitation_1 (excitation), ' \
+      xcv-model shadow model.json units/excitation.h5 -o new/r.json -q
     expect 1 "cylinder_pressure: the largest reading of the cycle, 3" xcv-model shadow model.json \
       units/bar.h5 -o new/r.json -q
     expect 1 "joint_velocity[:][0] (boom): the rates integrate to 57." xcv-model shadow \

@@ -287,8 +287,16 @@ int main(int argc, char** argv) {
     return xcv::tools::OptionError("xcv-eval", st.message());
   }
   // Every expert log the suite will read, before the first case runs.
+  // The library names EvalOptions' field; the user gave the option.
+  const auto name_option = [](std::string message) {
+    const std::string field = "expert_terrains: ";
+    if (const std::size_t at = message.find(field); at != std::string::npos) {
+      message.replace(at, field.size(), "--expert-terrains: ");
+    }
+    return message;
+  };
   if (xcv::Status st = xcv::sim::CheckExpertTerrains(model.machine, suite, options); !st.ok()) {
-    return Fail(st.ToString());
+    return Fail(name_option(st.ToString()));
   }
   const bool coupling_overridden = overridden({"dmp.c1", "dmp.c2"});
   const bool planner_overridden =
@@ -330,7 +338,7 @@ int main(int argc, char** argv) {
     cmp.clean = c.clean();
     xcv::Status st = xcv::sim::RunEvalCase(model, c, false, options, &cmp.nominal, progress);
     if (st.ok()) st = xcv::sim::RunEvalCase(model, c, true, options, &cmp.modulated, progress);
-    if (!st.ok()) return Fail(st.ToString());
+    if (!st.ok()) return Fail(name_option(st.ToString()));
     results.push_back(std::move(cmp));
   }
 

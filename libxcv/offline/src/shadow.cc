@@ -461,7 +461,10 @@ Status RunShadow(const ShadowRequest& req, ShadowResult* result) {
     }
   }
   if (res.cycles.empty()) {
-    return NotFound("no dig cycles (kind \"dig\") in the logs given: the planner digs");
+    std::string skipped;  // what the files held: "excitation.h5:excitation_1 (excitation), ..."
+    for (const std::string& name : res.skipped) skipped += (skipped.empty() ? "" : ", ") + name;
+    return NotFound("no dig cycles (kind \"dig\") in the logs given (" + skipped +
+                    "): the planner digs");
   }
   // The report and the traces together, or neither.
   std::vector<FileContent> outputs;
