@@ -223,7 +223,12 @@ TEST(Dmp, SetTauKeepsVelocityContinuous) {
   EXPECT_LT((d.velocity() - v).norm(), 1e-12);
   EXPECT_LT((d.position() - p).norm(), 1e-12);
   EXPECT_EQ(d.SetTau(-1.0), DmpStatus::kInvalidParams);
+  // Below kMinTau (which Reset refuses) but above dt: refused too (0.02 was taken).
+  EXPECT_EQ(d.SetTau(0.02), DmpStatus::kInvalidParams);
+  EXPECT_EQ(d.SetTau(DmpParams::kMinTau - 1e-9), DmpStatus::kInvalidParams);
   EXPECT_EQ(d.SetTau(std::nan("")), DmpStatus::kNotFinite);
+  EXPECT_LT((d.velocity() - v).norm(), 1e-12);  // the refusals changed nothing
+  EXPECT_EQ(d.params().tau, 12.0);
 }
 
 TEST(Dmp, GoalChangeWhileRunning) {

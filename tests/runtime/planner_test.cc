@@ -705,6 +705,7 @@ TEST_F(PlannerTest, BadOptionsAreRefusedAtInitAndAtBegin) {
   const Bad cases[] = {
       {"angle_margin", [](PlannerOptions* o) { o->angle_margin = std::nan(""); }},
       {"angle_margin", [](PlannerOptions* o) { o->angle_margin = -0.1; }},
+      {"angle_margin", [](PlannerOptions* o) { o->angle_margin = 0.5 + 1e-9; }},  // 1e3: no check
       {"max_joint_rate", [](PlannerOptions* o) { o->max_joint_rate = std::nan(""); }},
       {"max_joint_rate", [](PlannerOptions* o) { o->max_joint_rate = 0.0; }},
       {"retreat_lift", [inf](PlannerOptions* o) { o->retreat_lift = inf; }},
@@ -732,6 +733,62 @@ TEST_F(PlannerTest, BadOptionsAreRefusedAtInitAndAtBegin) {
   infinite.max_joint_rate = inf;  // no rate check: allowed
   infinite.max_plan_lead = inf;
   EXPECT_EQ(infinite.Error(), nullptr);
+  PlannerOptions widest;
+  widest.angle_margin = PlannerOptions::kMaxAngleMargin;
+  EXPECT_EQ(widest.Error(), nullptr);
+}
+
+// Begin checks its sample as Step checks each of its samples, each bad input with its reason,
+// and a failed Begin gives no target: a boom 1 mrad past its widened limit (it began, and the
+// first Step faulted), a straight arm (outside its limits; it was observer_fault), a rate just
+// past max_joint_rate, a pressure past the observer's range, a time that is not finite. At the
+// bound itself (1 mrad inside) the angle passes.
+TEST(PlannerModel, BadInputAtBeginFaultsWithItsReason) {
+  const Model m = ExampleModel();
+  const Vec3 start(0.3, -1.5, -3.0);
+  struct Bad {
+    const char* what;
+    PlannerReason reason;
+    std::function<void(const Kinematics&, PlannerInput*)> edit;
+  };
+  const auto boom_past = [&m](double past) {
+    return [&m, past](const Kinematics& kin, PlannerInput* in) {
+      Vec3 rel = kin.Relative(in->theta);
+      rel(0) = m.machine.joint_limits.boom.max + PlannerOptions{}.angle_margin + past;
+      in->theta = kin.Absolute(rel);
+    };
+  };
+  const Bad cases[] = {
+      {"boom past its limit", PlannerReason::kAngleOutOfRange, boom_past(1e-3)},
+      {"straight arm", PlannerReason::kAngleOutOfRange,
+       [](const Kinematics& kin, PlannerInput* in) {
+         Vec3 rel = kin.Relative(in->theta);
+         rel(1) = 0.0;
+         in->theta = kin.Absolute(rel);
+       }},
+      {"rate", PlannerReason::kRateOutOfRange,
+       [](const Kinematics&, PlannerInput* in) { in->theta_d(1) = 5.01; }},
+      {"pressure", PlannerReason::kPressureOutOfRange,
+       [](const Kinematics&, PlannerInput* in) { in->pressure[2] = 1e9; }},
+      {"time", PlannerReason::kNotFinite,
+       [](const Kinematics&, PlannerInput* in) { in->time = std::nan(""); }},
+  };
+  for (const Bad& b : cases) {
+    Planner p;
+    ASSERT_TRUE(p.Init(m).ok());
+    PlannerInput in = Sensors(m, 0.0, start, Vec3::Zero());
+    b.edit(*p.kinematics(), &in);
+    EXPECT_EQ(p.Begin(FlatScan(), in, 1), PlannerState::kFault) << b.what;
+    EXPECT_EQ(p.output().reason, b.reason)
+        << b.what << ": " << PlannerReasonName(p.output().reason);
+    EXPECT_FALSE(p.output().has_target) << b.what;
+  }
+  Planner p;
+  ASSERT_TRUE(p.Init(m).ok());
+  PlannerInput in = Sensors(m, 0.0, start, Vec3::Zero());
+  boom_past(-1e-3)(*p.kinematics(), &in);
+  p.Begin(FlatScan(), in, 1);
+  EXPECT_NE(p.output().reason, PlannerReason::kAngleOutOfRange);
 }
 
 // The sensor checks at their bounds, 1 ms / 1 mrad either side: a gap of max_sensor_age

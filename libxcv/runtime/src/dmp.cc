@@ -171,9 +171,9 @@ DmpStatus Dmp2::SetGoal(const Vec2& goal) noexcept {
 
 DmpStatus Dmp2::SetTau(double tau) noexcept {
   if (!std::isfinite(tau)) return DmpStatus::kNotFinite;
-  if (!(tau > 0.0) || params_.dt > tau) return DmpStatus::kInvalidParams;
   DmpParams p = params_;
   p.tau = tau;
+  if (!p.IsValid(nullptr)) return DmpStatus::kInvalidParams;  // as Reset: tau >= kMinTau
   Discretisation disc;
   if (!disc.Set(p)) return DmpStatus::kInvalidParams;
   // Keep the world velocity (z + c1 C) / tau continuous.

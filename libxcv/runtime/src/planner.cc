@@ -114,9 +114,10 @@ const char* PlannerReasonName(PlannerReason reason) noexcept {
 }
 
 const char* PlannerOptions::Error() const noexcept {
-  static_assert(kMaxMinCutDepthFactor == 100.0, "the message below names the bound");
-  if (!(std::isfinite(angle_margin) && angle_margin >= 0.0)) {
-    return "angle_margin must be finite and >= 0 [rad]";
+  static_assert(kMaxMinCutDepthFactor == 100.0 && kMaxAngleMargin == 0.5,
+                "the messages below name the bounds");
+  if (!(angle_margin >= 0.0 && angle_margin <= kMaxAngleMargin)) {
+    return "angle_margin must be in [0, 0.5] [rad]";
   }
   if (!(max_joint_rate > 0.0)) return "max_joint_rate must be > 0 [rad/s]";
   if (!(std::isfinite(retreat_lift) && retreat_lift >= 0.0)) {
@@ -215,6 +216,8 @@ PlannerState Planner::Begin(const Eigen::Ref<const TerrainPoints>& scan, const P
   if (now.theta_d.cwiseAbs().maxCoeff() > dig_options_.max_joint_rate) {
     return Fail(PlannerState::kFault, PlannerReason::kRateOutOfRange);
   }
+  // As Step checks it (a boom 0.49 rad past its limit began, and the first Step faulted).
+  if (!AnglesInRange(now.theta)) return Fail(PlannerState::kFault, PlannerReason::kAngleOutOfRange);
   if (extractor_->Extract(scan, &task_) != TerrainFeatureStatus::kOk) {
     return Fail(PlannerState::kFault, PlannerReason::kScanUnusable);
   }
@@ -339,19 +342,24 @@ PlannerReason Planner::CheckInput(const PlannerInput& in) const noexcept {
   }
   if (!(in.time > last_time_)) return PlannerReason::kTimeWentBackwards;
   if (in.time - last_time_ > params_.max_sensor_age) return PlannerReason::kStaleInput;
-  const Vec3 rel = kin_->Relative(in.theta);
-  const JointLimits& lim = model_.machine.joint_limits;
-  const JointRange ranges[3] = {lim.boom, lim.arm, lim.bucket};
-  for (int j = 0; j < 3; ++j) {
-    if (rel(j) < ranges[j].min - dig_options_.angle_margin ||
-        rel(j) > ranges[j].max + dig_options_.angle_margin) {
-      return PlannerReason::kAngleOutOfRange;
-    }
-  }
+  if (!AnglesInRange(in.theta)) return PlannerReason::kAngleOutOfRange;
   if (in.theta_d.cwiseAbs().maxCoeff() > dig_options_.max_joint_rate) {
     return PlannerReason::kRateOutOfRange;
   }
   return PlannerReason::kNone;
+}
+
+bool Planner::AnglesInRange(const Vec3& theta) const noexcept {
+  const Vec3 rel = kin_->Relative(theta);
+  const JointLimits& lim = model_.machine.joint_limits;
+  const JointRange ranges[3] = {lim.boom, lim.arm, lim.bucket};
+  for (int j = 0; j < 3; ++j) {
+    if (!(rel(j) >= ranges[j].min - dig_options_.angle_margin &&
+          rel(j) <= ranges[j].max + dig_options_.angle_margin)) {
+      return false;
+    }
+  }
+  return true;
 }
 
 BucketAngleResult Planner::WantedPhi(const Vec2& tip, const Vec2& velocity,

@@ -68,7 +68,8 @@ class Dmp2 {
   DmpStatus SetGoal(const Vec2& goal) noexcept;
 
   /// Temporal scaling while running: a larger tau slows the movement; the world velocity stays
-  /// continuous.
+  /// continuous. A tau DmpParams::IsValid refuses (below kMinTau, below dt) is kInvalidParams,
+  /// the DMP unchanged.
   DmpStatus SetTau(double tau) noexcept;
 
   /// Phase s at the middle of the next step, where the shaping term h should be evaluated.

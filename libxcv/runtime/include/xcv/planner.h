@@ -162,8 +162,10 @@ struct PlannerOutput {
 struct PlannerOptions {
   /// Modulation on (eq. 12-13); default from the model's PlannerParams.
   bool modulation = true;
-  /// Relative joint angles may exceed the limits by this before a fault [rad].
+  /// Relative joint angles may exceed the limits by this before a fault, at Begin and at every
+  /// Step [rad], in [0, kMaxAngleMargin] (a margin of 1e3 switched the check off).
   double angle_margin = 0.05;
+  static constexpr double kMaxAngleMargin = 0.5;  ///< about 29 deg
   /// A measured absolute joint rate above this is a sensor fault [rad/s]. The cylinders' flow
   /// limits keep the front slow: every shipped log (digs and excitation) stays below 1.1 rad/s.
   /// Without the check a finite but absurd gyro reading (1e300 rad/s) reached the observer,
@@ -294,6 +296,8 @@ class Planner {
  private:
   PlannerState Fail(PlannerState state, PlannerReason reason) noexcept;
   PlannerReason CheckInput(const PlannerInput& in) const noexcept;
+  // The relative angles of `theta` inside the joint limits widened by the dig's angle_margin.
+  bool AnglesInRange(const Vec3& theta) const noexcept;
   bool Target(const Vec2& tip, const Vec2& velocity, bool carve) noexcept;
   // Holds the measured pose `theta` (clamped into the joint limits) as the target.
   void HoldPose(const Vec3& theta) noexcept;
