@@ -1440,6 +1440,70 @@ std::array<Model, 4> PlannerVariants() {
   return m;
 }
 
+// The Sec. III-C rule as the planner wires it, replayed step by step from public parts: the
+// profile carved from each target to the next (a copy carved here must equal the planner's
+// node for node), the heading of the deepened plan's velocity (the network's plus the
+// deepening offset's rate: nominal()->velocity, since nothing modulates), the last angle
+// commanded. Without the bucket-rate limit every step whose angle the rule found reachable
+// commands exactly BucketAngle's answer. A planner that did not carve, did not move its last
+// tip or headed along the network's plan alone fails (the runtime audit: each changed phi by
+// 0.17-0.71 rad and no test saw it); the network's heading (a second planner's, not deepened)
+// is checked to give other angles on some of these steps.
+TEST(PlannerRule, CommandsTheRulesAngleOnTheCarvedProfileAlongTheDeepenedPlan) {
+  Model m = ExampleModel();
+  m.planner.max_bucket_rate = 0.0;
+  Model deep = m;
+  deep.planner.min_cut_area = 5.0;  // more than the plan cuts: deepened, the offset has a rate
+  m.planner.min_cut_area = 0.0;
+  const PlannerInput begin = Sensors(m, 0.0, Vec3(0.3, -1.5, -3.0), Vec3::Zero());
+  Planner network;  // the same dig not deepened: the network's velocities
+  network.options().bucket_rule = true;
+  ASSERT_TRUE(network.Init(m).ok());
+  ASSERT_EQ(network.Begin(FlatScan(), begin, 0), PlannerState::kDigging);
+  ASSERT_EQ(network.plan_deepening(), 0.0);
+  Planner p;
+  p.options().bucket_rule = true;
+  ASSERT_TRUE(p.Init(deep).ok());
+  ASSERT_EQ(p.Begin(FlatScan(), begin, 0), PlannerState::kDigging);
+  ASSERT_FALSE(p.bucket_scheduled());
+  ASSERT_GT(p.plan_deepening(), 0.0);
+  const Kinematics& kin = *p.kinematics();
+  const CollisionTriangle triangle = CollisionTriangle::FromBucket(m.machine.bucket);
+  auto carved = std::make_unique<TerrainProfile>(*p.profile());
+  Vec2 last_tip = p.output().tip_target;
+  double last_phi = p.output().phi;
+  Vec3 pose = p.start_pose();
+  int compared = 0, heading_matters = 0;
+  for (int k = 1; k <= 800; ++k) {
+    const PlannerOutput& out = p.Step(Sensors(m, 0.01 * k, pose, Vec3::Zero()));
+    ASSERT_TRUE(out.state == PlannerState::kDigging || out.state == PlannerState::kDone)
+        << k << ": " << PlannerReasonName(out.reason);
+    ASSERT_TRUE(carved->Carve(last_tip, out.tip_target)) << k;
+    for (int i = 0; i < carved->nodes(); ++i) {
+      ASSERT_EQ(carved->node_height(i), p.profile()->node_height(i)) << k << " node " << i;
+    }
+    const auto step = static_cast<std::size_t>(k);
+    const BucketAngleResult want =
+        BucketAngle(out.tip_target, p.nominal()->velocity[step], last_phi, *carved, triangle,
+                    p.options().bucket, &kin);
+    if (out.bucket == BucketAngleStatus::kOk) {
+      ASSERT_EQ(want.status, BucketAngleStatus::kOk) << k;
+      ASSERT_EQ(out.phi, want.phi) << k;
+      ++compared;
+      const BucketAngleResult plain =
+          BucketAngle(out.tip_target, network.nominal()->velocity[step], last_phi, *carved,
+                      triangle, p.options().bucket, &kin);
+      heading_matters += plain.phi != want.phi;  // by the bisection's 1e-5 rad, mostly
+    }
+    last_tip = out.tip_target;
+    last_phi = out.phi;
+    pose = out.theta_target;
+    if (out.state == PlannerState::kDone) break;
+  }
+  EXPECT_GT(compared, 400);
+  EXPECT_GT(heading_matters, 0) << "the deepening's rate never turned the rule's answer";
+}
+
 TEST_F(PlannerTest, BeginAndStepDoNotAllocate) {
   // Every variant, modulating (the force below is 1.4 x the threshold for the first 3 s), then
   // recovering where it can (0.2 x from there on, below the shipped recovery band).
