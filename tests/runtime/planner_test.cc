@@ -448,6 +448,31 @@ TEST_F(PlannerTest, ForceFarAboveTheThresholdRetreats) {
   EXPECT_EQ(StepWith(k + 1, Vec3::Zero()).state, PlannerState::kRetreat);
 }
 
+// The retreat starts from the measured tooth, not from the target: with the tooth stalled at
+// the start while the plan ran on for 3 s at half the threshold (the target then leads it by
+// more than a metre), the retreat target is still the tooth moved retreat_lift along the force.
+TEST_F(PlannerTest, TheRetreatStartsFromTheMeasuredToothNotTheTarget) {
+  ASSERT_EQ(Begin(1), PlannerState::kDigging);
+  const double fth = planner_.output().f_threshold * kForceScale;
+  const double angle = 2.0 * kPi / 3.0;
+  const Vec2 dir(std::cos(angle), std::sin(angle));
+  int k = 1;
+  for (; k <= 300; ++k) {
+    ASSERT_EQ(StepWith(k, Vec3(0.5 * fth * dir.x(), 0.5 * fth * dir.y(), 0)).state,
+              PlannerState::kDigging);
+  }
+  const Vec2 tooth = planner_.kinematics()->Forward(pose_).head<2>();
+  ASSERT_GT((planner_.output().tip_target - tooth).norm(), 1.0);
+  for (; k < 500 && planner_.state() == PlannerState::kDigging; ++k) {
+    StepWith(k, Vec3(3.0 * fth * dir.x(), 3.0 * fth * dir.y(), 0));
+  }
+  ASSERT_EQ(planner_.state(), PlannerState::kRetreat);
+  const Vec2 expected = tooth + planner_.options().retreat_lift * dir;
+  EXPECT_LT((planner_.output().tip_target - expected).norm(),
+            planner_.options().retreat_lift * std::sin(5.0 * kPi / 180.0))
+      << planner_.output().tip_target.transpose() << " vs " << expected.transpose();
+}
+
 TEST_F(PlannerTest, BadSensorInputFaultsWithItsReasonAndHolds) {
   struct Bad {
     const char* what;
@@ -542,6 +567,44 @@ TEST_F(PlannerTest, SteppingFasterThanThePlanFaultsUnlessTheCheckIsOff) {
     EXPECT_FALSE(st.ok()) << bad;
     EXPECT_NE(st.message().find("max_plan_lead"), std::string::npos) << st.message();
   }
+}
+
+// After a dig ends (done) and during a retreat the planner holds its target and keeps
+// observing, but still checks every sample: a bad one faults with its reason, the target held;
+// and a new Begin needs no Reset from done, retreat or fault (the fixture's Begin always
+// resets, so neither was tested: the randomised test accepts either outcome).
+TEST_F(PlannerTest, DoneAndRetreatStillCheckTheirInputAndBeginAgain) {
+  const Vec3 start(0.3, -1.5, -3.0);
+  for (const bool retreat : {false, true}) {
+    ASSERT_EQ(Begin(retreat ? 1 : 0), PlannerState::kDigging);
+    const double fth = planner_.output().f_threshold * kForceScale;
+    const Vec3 f = retreat ? Vec3(-3.0 * fth, 1.5 * fth, 0.0) : Vec3::Zero();
+    int k = 1;
+    for (; k <= 900 && planner_.state() == PlannerState::kDigging; ++k) StepWith(k, f);
+    const PlannerState ended = retreat ? PlannerState::kRetreat : PlannerState::kDone;
+    ASSERT_EQ(planner_.state(), ended) << retreat;
+    EXPECT_EQ(StepWith(k++, f).state, ended) << retreat;  // a good sample: held there
+    const Vec3 held = planner_.output().theta_target;
+    PlannerInput bad = Sensors(ExampleModel(), 0.01 * k, pose_, f);
+    bad.theta(2) = std::nan("");
+    const PlannerOutput& out = planner_.Step(bad);
+    EXPECT_EQ(out.state, PlannerState::kFault) << retreat;
+    EXPECT_EQ(out.reason, PlannerReason::kNotFinite) << retreat;
+    EXPECT_EQ(out.theta_target, held) << retreat;
+    EXPECT_TRUE(out.has_target) << retreat;
+    // From the fault, and before it from done or retreat, Begin without a Reset.
+    EXPECT_EQ(
+        planner_.Begin(FlatScan(), Sensors(ExampleModel(), 0.01 * (k + 1), start, Vec3::Zero()), 0),
+        PlannerState::kDigging)
+        << retreat << ": " << PlannerReasonName(planner_.output().reason);
+  }
+  ASSERT_EQ(Begin(0), PlannerState::kDigging);
+  for (int k = 1; k <= 900 && planner_.state() == PlannerState::kDigging; ++k) {
+    StepWith(k, Vec3::Zero());
+  }
+  ASSERT_EQ(planner_.state(), PlannerState::kDone);
+  EXPECT_EQ(planner_.Begin(FlatScan(), Sensors(ExampleModel(), 10.0, start, Vec3::Zero()), 0),
+            PlannerState::kDigging);
 }
 
 TEST_F(PlannerTest, DefinedBehaviourOutsideADig) {
