@@ -6,6 +6,7 @@
 #include "xcv/bucket_angle.h"
 #include "xcv/dig_task.h"
 #include "xcv/dmp.h"
+#include "xcv/dynamics.h"
 #include "xcv/force_lead.h"
 #include "xcv/kinematics.h"
 #include "xcv/mlp.h"
@@ -56,6 +57,21 @@ static_assert(noexcept(CRef<Kinematics>().Jacobian(CRef<Vec3>())));
 static_assert(noexcept(CRef<Kinematics>().CylinderLengths(CRef<Vec3>())));
 static_assert(noexcept(TaskWrenchFromJointTorque(CRef<Kinematics>(), CRef<Vec3>(), CRef<Vec3>(),
                                                  static_cast<Vec3*>(nullptr))));
+static_assert(
+    noexcept(NearestReachablePhi(CRef<Kinematics>(), CRef<Vec2>(), 0.0, CRef<ReachablePhiSearch>(),
+                                 static_cast<double*>(nullptr), static_cast<Vec3*>(nullptr))));
+static_assert(noexcept(ArmRelativePhi(CRef<Kinematics>(), CRef<Vec2>(), 0.0, 0.0,
+                                      static_cast<double*>(nullptr))));
+static_assert(noexcept(CRef<BucketSchedule>().Predict(0.0, CRef<TaskParams>())));
+// The coupling terms of Step, and the dynamics the observer evaluates
+static_assert(noexcept(ModulationDirection(CRef<Vec2>(), CRef<Vec2>(), 0.0)));
+static_assert(noexcept(ModulationTerm(0.0, 0.0, CRef<Mat2>(), CRef<Vec2>())));
+static_assert(noexcept(RecoveryTerm(CRef<Vec2>(), CRef<Mat2>(), CRef<DmpParams>(), 0.0)));
+static_assert(noexcept(TrackingReliefTerm(CRef<Vec2>(), CRef<Vec2>(), CRef<Vec2>(), CRef<Mat2>(),
+                                          CRef<DmpParams>(), 0.0)));
+static_assert(noexcept(CRef<Dynamics>().MassMatrix(CRef<Vec3>())));
+static_assert(noexcept(CRef<Dynamics>().Coriolis(CRef<Vec3>(), CRef<Vec3>())));
+static_assert(noexcept(CRef<Dynamics>().Gravity(CRef<Vec3>())));
 
 }  // namespace
 }  // namespace xcv
