@@ -426,6 +426,22 @@ TEST_F(ModelFileTest, TestVectorsThatNoLongerMatch) {
   j = AsJson(text_);
   j["payload"]["trajectory"]["dmp"]["alpha_y"] = 24.0;  // the rollout vector catches DMP edits
   ExpectRejected(Resign(j), StatusCode::kCorrupt, "payload.test_vectors.rollout.positions[1]");
+  // The rollout vector's sampling: a point short of steps / every + 1, or an `every` the
+  // reader refuses (outside [1, kMaxPlanSteps]).
+  j = AsJson(text_);
+  Json& rollout = j["payload"]["test_vectors"]["rollout"];
+  const std::size_t points = rollout["positions"].size();
+  rollout["positions"].erase(points - 1);
+  ExpectRejected(Resign(j), StatusCode::kCorrupt,
+                 "payload.test_vectors.rollout.positions: expected " + std::to_string(points) +
+                     " points for ");
+  for (const long long every : {0LL, static_cast<long long>(kMaxPlanSteps) + 1}) {
+    j = AsJson(text_);
+    j["payload"]["test_vectors"]["rollout"]["every"] = every;
+    ExpectRejected(Resign(j), StatusCode::kInvalidArgument,
+                   "payload.test_vectors.rollout.every: must be in [1, " +
+                       std::to_string(kMaxPlanSteps) + "]");
+  }
 }
 
 TEST_F(ModelFileTest, BadForceThreshold) {
