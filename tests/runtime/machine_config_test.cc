@@ -302,6 +302,31 @@ TEST(MachineConfig, RejectsBadInputNamingTheField) {
        [](Json* j) { (*j)["hydraulics"]["main_relief_pressure"] = 3.43e15; },
        StatusCode::kInvalidArgument,
        {"hydraulics.main_relief_pressure: must be < 1e+08 Pa"}},
+      // Unit mistakes: the relief in bar (and the tank left in Pa: the relief is named, not the
+      // tank), a bore in cm, a payload in tonnes, a capacity in litres or too small for the
+      // payload.
+      {"relief pressure in bar",
+       [](Json* j) { (*j)["hydraulics"]["main_relief_pressure"] = 343.0; },
+       StatusCode::kInvalidArgument,
+       {"hydraulics.main_relief_pressure: must be >= 1e+06 Pa (plausibility bound: in Pa, not "
+        "bar, kPa or MPa), got 343"}},
+      {"bore in cm",
+       [](Json* j) { (*j)["boom_cylinder"]["bore"] = 15.0; },
+       StatusCode::kInvalidArgument,
+       {"boom_cylinder.bore: must be < 1 m (plausibility bound: in m, not cm or mm), got 15"}},
+      {"payload in tonnes",
+       [](Json* j) { (*j)["bucket"]["rated_payload"] = 3.4; },
+       StatusCode::kInvalidArgument,
+       {"bucket.rated_payload: 3.4 kg in 1.9 m^3 is 1.78947 kg/m^3, no soil's density (500 to "
+        "4000 kg/m^3"}},
+      {"capacity in litres",
+       [](Json* j) { (*j)["bucket"]["rated_capacity"] = 1900.0; },
+       StatusCode::kInvalidArgument,
+       {"bucket.rated_capacity: must be < 100 m^3"}},
+      {"capacity too small for the payload",
+       [](Json* j) { (*j)["bucket"]["rated_capacity"] = 0.5; },
+       StatusCode::kInvalidArgument,
+       {"bucket.rated_payload: 3400 kg in 0.5 m^3 is 6800 kg/m^3"}},
       {"huge boom",
        [](Json* j) { (*j)["boom"]["length"] = 645.0; },
        StatusCode::kInvalidArgument,
@@ -430,6 +455,14 @@ TEST(MachineConfig, ShippedValuesAreWellInsideThePlausibilityBounds) {
   }
   EXPECT_EQ(longest, 6.45);  // the boom
   EXPECT_LT(longest, kMachineMaxLength / 10.0);
+  // The lower bounds (unit mistakes) as far from it.
+  EXPECT_GT(c.hydraulics.main_relief_pressure, 10.0 * kMachineMinReliefPressure);
+  for (const CylinderSpec* cyl : {&c.boom_cylinder, &c.arm_cylinder, &c.bucket_cylinder}) {
+    EXPECT_LT(cyl->bore, kMachineMaxBore / 5.0);
+  }
+  const double density = c.bucket.rated_payload / c.bucket.rated_capacity;
+  EXPECT_GT(density, 3.0 * kMachineMinPayloadDensity);
+  EXPECT_LT(density, kMachineMaxPayloadDensity / 2.0);
   for (const LinkMass* m : {&c.mass_priors.boom, &c.mass_priors.arm, &c.mass_priors.bucket}) {
     EXPECT_LT(m->mass, kMachineMaxMass / 100.0);
     EXPECT_LT(m->inertia, kMachineMaxInertia / 1000.0);

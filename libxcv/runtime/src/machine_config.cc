@@ -102,6 +102,12 @@ Status ParseCylinder(const Json& j, const std::string& path, bool has_rod_end, C
   if (count < 1 || count > 8) return Invalid(FieldPath(path, "count"), "must be in [1, 8]");
   c->count = static_cast<int>(count);
   XCV_RETURN_IF_ERROR(GetLength(j, path, "bore", &c->bore));
+  if (!(c->bore < kMachineMaxBore)) {
+    return Invalid(FieldPath(path, "bore"), "must be < " + Fmt("%g", kMachineMaxBore) +
+                                                " m (plausibility bound: in m, not cm or mm), "
+                                                "got " +
+                                                Fmt("%g", c->bore));
+  }
   XCV_RETURN_IF_ERROR(GetLength(j, path, "rod", &c->rod));
   if (!(c->rod < c->bore)) return Invalid(FieldPath(path, "rod"), "must be < bore");
   XCV_RETURN_IF_ERROR(GetLength(j, path, "min_length", &c->min_length));
@@ -135,7 +141,18 @@ Status ParseBucket(const Json& j, const std::string& path, BucketSpec* b) {
   XCV_RETURN_IF_ERROR(GetLength(j, path, "width", &b->width));
   XCV_RETURN_IF_ERROR(
       GetBounded(j, path, "rated_capacity", kMachineMaxVolume, "m^3", &b->rated_capacity));
-  return GetBounded(j, path, "rated_payload", kMachineMaxMass, "kg", &b->rated_payload);
+  XCV_RETURN_IF_ERROR(
+      GetBounded(j, path, "rated_payload", kMachineMaxMass, "kg", &b->rated_payload));
+  const double density = b->rated_payload / b->rated_capacity;
+  if (!(density >= kMachineMinPayloadDensity && density <= kMachineMaxPayloadDensity)) {
+    return Invalid(FieldPath(path, "rated_payload"),
+                   Fmt("%g", b->rated_payload) + " kg in " + Fmt("%g", b->rated_capacity) +
+                       " m^3 is " + Fmt("%g", density) + " kg/m^3, no soil's density (" +
+                       Fmt("%g", kMachineMinPayloadDensity) + " to " +
+                       Fmt("%g", kMachineMaxPayloadDensity) +
+                       " kg/m^3; plausibility bound: rated_payload in kg, rated_capacity in m^3)");
+  }
+  return Status::Ok();
 }
 
 Status ParseLinkage(const Json& j, const std::string& path, BucketLinkage* l) {
@@ -328,6 +345,12 @@ Status ParseImpl(const Json& j, MachineConfig* c) {
   Hydraulics& h = c->hydraulics;
   XCV_RETURN_IF_ERROR(GetBounded(*o, "hydraulics", "main_relief_pressure", kMachineMaxPressure,
                                  "Pa", &h.main_relief_pressure));
+  if (!(h.main_relief_pressure >= kMachineMinReliefPressure)) {
+    return Invalid("hydraulics.main_relief_pressure",
+                   "must be >= " + Fmt("%g", kMachineMinReliefPressure) +
+                       " Pa (plausibility bound: in Pa, not bar, kPa or MPa), got " +
+                       Fmt("%g", h.main_relief_pressure));
+  }
   XCV_RETURN_IF_ERROR(GetNumber(*o, "hydraulics", "tank_pressure", &h.tank_pressure));
   if (!(h.tank_pressure >= 0.0)) return Invalid("hydraulics.tank_pressure", "must be >= 0");
   if (!(h.tank_pressure < h.main_relief_pressure)) {

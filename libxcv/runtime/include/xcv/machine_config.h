@@ -40,6 +40,15 @@ inline constexpr double kMachineMaxVolume = 100.0;  ///< [m^3] rated bucket capa
 /// model file's observer test vectors (up to 0.54 x the relief) inside the default observer's
 /// 6e7 Pa.
 inline constexpr double kMachineMaxPressure = 1e8;
+/// Lower plausibility bounds, against unit mistakes rather than absurd magnitudes: a main relief
+/// pressure below 1 MPa (it is in bar, kPa or MPa: 343 read as Pa simulated a whole dig that
+/// then failed on its own log), a cylinder bore of 1 m or more (in cm or mm: 15 m passed), and
+/// a bucket whose rated payload over its rated capacity is no soil's density (in tonnes: 3.4 kg
+/// for 1.9 m^3 passed). The shipped machine: 34.3 MPa, bores 0.15-0.19 m, 1789 kg/m^3.
+inline constexpr double kMachineMinReliefPressure = 1e6;     ///< [Pa]
+inline constexpr double kMachineMaxBore = 1.0;               ///< [m]
+inline constexpr double kMachineMinPayloadDensity = 500.0;   ///< [kg/m^3]
+inline constexpr double kMachineMaxPayloadDensity = 4000.0;  ///< [kg/m^3]
 
 /// Range of one relative joint angle [rad].
 struct JointRange {
