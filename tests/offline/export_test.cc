@@ -313,8 +313,19 @@ TEST_F(ExportTest, DynamicsIdentifiedOnAnotherBucketAreRejectedWithNothingWritte
   MachineConfig heavier = machine_;
   heavier.mass_priors.bucket.mass += 550.0;
   ASSERT_TRUE(WriteDynamicsParams(dynamics_path_, dynamics_, &heavier).ok());
-  const Status ok = ExportModel(options_, nullptr);
+  std::vector<std::string> notes;
+  const Status ok = ExportModel(options_, nullptr, &notes);
   EXPECT_TRUE(ok.ok()) << ok.ToString();
+  EXPECT_TRUE(notes.empty());  // the record was compared
+}
+
+// A dynamics file without a machine record (older, or hand-made) exports, and the user is told
+// that only its link lengths were compared (it was silent).
+TEST_F(ExportTest, DynamicsWithoutAMachineRecordExportWithANote) {
+  std::vector<std::string> notes;
+  ASSERT_TRUE(ExportModel(options_, nullptr, &notes).ok());  // the fixture writes none
+  ASSERT_EQ(notes.size(), 1u);
+  EXPECT_EQ(notes[0], dynamics_path_ + ": " + kDynamicsNoMachineNote);
 }
 
 TEST_F(ExportTest, AFailedRunLeavesThePreviousModelInPlace) {

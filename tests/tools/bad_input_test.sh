@@ -311,6 +311,9 @@ case $group in
     # An unconverged refinement is written with a warning, even with -q (it was silent).
     expect 0 "warning: the Ceres refinement stopped with NO_CONVERGENCE" xcv-identify \
       "${id[@]}" -o "$good/d.json" --report '' --base-parameters --max-iterations 1
+    # A dynamics file without a machine record is used, and the user told so.
+    expect 0 "dynamics.json: records no machine (an older or hand-made file)" xcv-identify \
+      replay --dynamics dynamics.json --machine machine.json logs/dig_flat_s1.h5 -o "$good/f.h5"
     # A directory for the dynamics file is named as one (it was "-o ... inside the log directory").
     expect 1 "logs: is a directory" xcv-identify replay --dynamics logs --machine machine.json \
       logs/dig_flat_s1.h5 -o logs/f.h5 -q

@@ -2,6 +2,7 @@
 // machine loads, and optionally the same model as a constexpr C++ header.
 #include <cstdio>
 #include <string>
+#include <vector>
 
 #include <CLI/CLI.hpp>
 
@@ -81,11 +82,13 @@ int main(int argc, char** argv) {
   if (const int rc = xcv::tools::ParseCommandLine(app, argc, argv); rc >= 0) return rc;
 
   xcv::Model model;
-  const xcv::Status st = xcv::offline::ExportModel(o, &model);
+  std::vector<std::string> notes;
+  const xcv::Status st = xcv::offline::ExportModel(o, &model, &notes);
   if (!st.ok()) {
     std::fprintf(stderr, "xcv-export: error: %s\n", st.ToString().c_str());
     return 1;
   }
+  for (const std::string& note : notes) std::printf("xcv-export: note: %s\n", note.c_str());
   std::printf("xcv-export: wrote %s (xcv-model %d, payload sha256 %s)\n", o.output_path.c_str(),
               xcv::kModelVersion, xcv::ModelPayloadDigest(model).c_str());
   if (!o.header_path.empty()) {

@@ -455,7 +455,7 @@ Status ModelHeader(const Model& model, const std::string& ns, const std::string&
   return Status::Ok();
 }
 
-Status ExportModel(const ExportOptions& o, Model* exported) {
+Status ExportModel(const ExportOptions& o, Model* exported, std::vector<std::string>* notes) {
   std::string why;
   if (!o.IsValid(&why)) return Status::Error(StatusCode::kInvalidArgument, why);
   Model traj;
@@ -486,6 +486,9 @@ Status ExportModel(const ExportOptions& o, Model* exported) {
   XCV_RETURN_IF_ERROR(ReadDynamicsParams(o.dynamics_path, &dynamics, &identified_on));
   XCV_RETURN_IF_ERROR(CheckDynamicsMachine(identified_on, traj.machine)
                           .WithContext(o.dynamics_path + " (nothing written)"));
+  if (!identified_on && notes != nullptr) {
+    notes->push_back(o.dynamics_path + ": " + kDynamicsNoMachineNote);
+  }
   Model model;
   XCV_RETURN_IF_ERROR(
       CombineModel(traj, dynamics, o.dynamics_path, &model).WithContext("nothing written"));

@@ -616,6 +616,7 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
   std::optional<MachineConfig> identified_on;
   XCV_RETURN_IF_ERROR(ReadDynamicsParams(req.dynamics_path, &params, &identified_on));
   XCV_RETURN_IF_ERROR(CheckDynamicsMachine(identified_on, machine).WithContext(req.dynamics_path));
+  if (!identified_on) say(req.dynamics_path + ": " + kDynamicsNoMachineNote);
   XCV_RETURN_IF_ERROR(CheckDynamicsParams(params, machine).WithContext(req.dynamics_path));
   std::vector<ToolFile> inputs = {{"--machine", req.machine_path},
                                   {"--dynamics", req.dynamics_path}};

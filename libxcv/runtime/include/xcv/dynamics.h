@@ -183,6 +183,11 @@ Status ReadDynamicsParams(const std::string& path, DynamicsParams* out,
 /// without a record (older files): CheckDynamicsParams' link lengths are all there is.
 Status CheckDynamicsMachine(const std::optional<MachineConfig>& identified_on,
                             const MachineConfig& config);
+/// What the tools say of a dynamics file without a machine record (as kMachineNameOnlyNote of
+/// a log without machine_config): it passed on its link lengths alone.
+inline constexpr const char* kDynamicsNoMachineNote =
+    "records no machine (an older or hand-made file): matched to the machine config by the "
+    "link lengths it was folded with alone";
 
 /// Validates `params` and writes it atomically (temporary file, then rename), with `machine`
 /// (optional) as the file's "machine" section. Not in a runtime built with

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "xcv/dynamics.h"
 #include "xcv/machine_config.h"
@@ -85,7 +86,10 @@ Status ModelHeader(const Model& model, const std::string& ns, const std::string&
 /// machine's link lengths), combines, recomputes the test vectors, self-checks the JSON text by
 /// parsing it like the loader and the header by ModelFromData, and only then writes the model
 /// file and the header, each atomically (temporary file, then rename). On any error nothing is
-/// written and existing outputs stay as they were. `exported` (optional) receives the model.
-Status ExportModel(const ExportOptions& options, Model* exported);
+/// written and existing outputs stay as they were. `exported` (optional) receives the model,
+/// `notes` (optional) what the tool should tell the user (a dynamics file without a machine
+/// record: kDynamicsNoMachineNote).
+Status ExportModel(const ExportOptions& options, Model* exported,
+                   std::vector<std::string>* notes = nullptr);
 
 }  // namespace xcv::offline
