@@ -93,7 +93,8 @@ def summarise(report):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--model", default="models/dx380lc.json", help="model file to evaluate")
     ap.add_argument("--out", default="out/robustness", help="directory for reports and logs")
     ap.add_argument("--sweep", action="append", default=[],

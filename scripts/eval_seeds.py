@@ -37,7 +37,8 @@ def run(cmd, log, cwd):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("--seeds", default="1,2,3", help="comma-separated network seeds")
     ap.add_argument("--c1", default="60", help="coupling gain of the models (the main job's)")
     ap.add_argument("--out", default="out/seeds", help="directory for models, reports, logs")

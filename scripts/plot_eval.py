@@ -119,7 +119,8 @@ def plot_force(name, case, path):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("traces", help="HDF5 file from xcv-eval --traces")
     ap.add_argument("-o", "--out", default="out/eval", help="prefix of the PNG files")
     ap.add_argument("--cases", default="", help="comma-separated case names (default: all)")

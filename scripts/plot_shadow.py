@@ -34,7 +34,8 @@ def text(value):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("traces", help="HDF5 file from xcv-model shadow --traces")
     ap.add_argument("-o", "--out", default="out/shadow", help="prefix of the PNG files")
     args = ap.parse_args()

@@ -69,7 +69,8 @@ def project(d, p):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     ap.add_argument("training_set", nargs="?", default="out/training_set.h5")
     args = ap.parse_args()
     if not os.path.isfile(args.training_set):

@@ -62,21 +62,22 @@ inline CLI::Validator FiniteAtLeastZero(bool strict) {
       strict ? "> 0" : ">= 0", strict ? "POSITIVE" : "NONNEGATIVE");
 }
 
-/// A finite number in [lo, hi] ("--valve-lag: 2 is not in [0, 1]"). CLI::Range let NaN through
-/// (its comparisons are false): "--valve-lag nan" reached the simulator, which named its field
-/// valve_time_constant, after the run had begun.
-inline CLI::Validator InRange(double lo, double hi) {
+/// A finite number in [lo, hi] ("--valve-lag: 2 is not in [0, 1]"), or in (lo, hi] with
+/// `lo_open` (the help then says so: "--lr" read [0, 1] and refused 0 after parsing). CLI::Range
+/// let NaN through (its comparisons are false): "--valve-lag nan" reached the simulator, which
+/// named its field valve_time_constant, after the run had begun.
+inline CLI::Validator InRange(double lo, double hi, bool lo_open = false) {
   const auto num = [](double x) {
     char buf[32];
     std::snprintf(buf, sizeof buf, "%g", x);
     return std::string(buf);
   };
-  const std::string range = "[" + num(lo) + ", " + num(hi) + "]";
+  const std::string range = (lo_open ? "(" : "[") + num(lo) + ", " + num(hi) + "]";
   return CLI::Validator(
-      [lo, hi, range](std::string& value) -> std::string {
+      [lo, hi, lo_open, range](std::string& value) -> std::string {
         double v = 0.0;
         if (std::string why = ReadFinite(value, &v); !why.empty()) return why;
-        if (!(v >= lo && v <= hi)) return value + " is not in " + range;
+        if (!((lo_open ? v > lo : v >= lo) && v <= hi)) return value + " is not in " + range;
         return std::string();
       },
       range, "NUMBER");

@@ -358,10 +358,10 @@ case $group in
     expect 2 "--seed: 99999999999999999999999 is not a seed" xcv-train "${tr[@]}" \
       "${out[@]}" --seed 99999999999999999999999
     expect 2 "--seed: 010 is not a seed" xcv-train "${tr[@]}" "${out[@]}" --seed 010  # octal 8
+    # The help's range is the one refused ("--lr FLOAT:[0, 1]" refused 0 after parsing).
+    expect 2 "--lr: 0 is not in (0, 1]" xcv-train "${tr[@]}" "${out[@]}" --lr 0
     # The options' own checks name the option, not the field ("options:
     # trainer.adam.learning_rate: ..."), and exit 2 like CLI11's refusals.
-    expect 2 "xcv-train: error: --lr: must be finite and > 0" xcv-train "${tr[@]}" "${out[@]}" \
-      --lr 0
     expect 2 "--lr: nan is not a finite number" xcv-train "${tr[@]}" "${out[@]}" --lr nan
     expect 2 "xcv-train: error: --epochs: 0 < 1" xcv-train "${tr[@]}" "${out[@]}" --epochs 0
     expect 2 "xcv-train: error: --tau: must be >= 1 s" xcv-train "${tr[@]}" "${out[@]}" --tau 0.5
@@ -370,7 +370,7 @@ case $group in
     expect 2 "--c2: nan is not a finite number" xcv-train "${tr[@]}" "${out[@]}" --c2 nan
     expect 2 '--epochs: "0x10" is not a whole number' xcv-train "${tr[@]}" "${out[@]}" \
       --epochs 0x10
-    expect 2 "--lr: 10 is not in [0, 1]" xcv-train "${tr[@]}" "${out[@]}" --lr 10
+    expect 2 "--lr: 10 is not in (0, 1]" xcv-train "${tr[@]}" "${out[@]}" --lr 10
     expect 2 "--output: empty output path" xcv-train "${tr[@]}" -o ''
     # A log given twice (its cycles trained on and held out at once) or a copy of one.
     expect 1 "logs/dig_flat_s1.h5: the same file as logs/dig_flat_s1.h5" xcv-train \

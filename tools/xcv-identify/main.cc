@@ -99,7 +99,7 @@ int main(int argc, char** argv) {
                  "excitation log files (xcv-log v1) or directories of *.h5 logs")
       ->capture_default_str();
   app.add_option("--machine", req.machine_path, "machine config (JSON)")->capture_default_str();
-  app.add_option("-o,--output", req.params_out, "dynamics-parameter file to write")
+  app.add_option("-o,--output", req.params_out, "dynamics-parameter file to write (\"\" for none)")
       ->capture_default_str();
   app.add_option("--report", req.report_out, "JSON report to write (\"\" for none)")
       ->capture_default_str();

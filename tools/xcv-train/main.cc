@@ -141,7 +141,7 @@ int main(int argc, char** argv) {
       ->check(xcv::tools::kInteger);
   app.add_option("--lr", o.trainer.adam.learning_rate, "Adam learning rate")
       ->capture_default_str()
-      ->check(xcv::tools::InRange(0.0, 1.0));  // 10 trained a 0.63 m model, 1e300 "diverged"
+      ->check(xcv::tools::InRange(0.0, 1.0, true));  // 10 trained a 0.63 m model, 1e300 "diverged"
   app.add_option("--weight-average", o.trainer.weight_average_decay,
                  "decay of the moving average of the weights that validation, early stopping "
                  "and the model use (per Adam step); 0: the live weights")
