@@ -86,22 +86,30 @@ def open_traces(path, fmt, script):
     except OSError as e:
         sys.exit(f"{script}: {path}: {e}")
     found = f.attrs.get("format", "")
-    if (found.decode() if isinstance(found, bytes) else str(found)) != fmt:
+    found = found.decode(errors="replace") if isinstance(found, bytes) else str(found)
+    if found != fmt:
         f.close()
         sys.exit(f"{script}: {path}: not an {fmt} file (format {found!r})")
     return f
 
 
-def save_figure(fig, path, dpi=110):
-    """Writes the matplotlib figure `fig` to `path` as PNG atomically, closes it, says so."""
+def save_figure(fig, path, dpi=110, script=None, note=""):
+    """Writes the matplotlib figure `fig` to `path` as PNG atomically, closes it, says so
+    ("wrote PATH" + note). A path that cannot be written exits naming `script` (default: the
+    running script) and the file, not with a traceback."""
     import io
+    import sys
 
     import matplotlib.pyplot as plt
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
-    print("wrote", path)
+    try:
+        atomic_write_bytes(path, buf.getvalue())
+    except OSError as e:
+        name = script or os.path.basename(sys.argv[0])
+        sys.exit(f"{name}: {path}: cannot write: {e.strerror or e} (nothing written)")
+    print("wrote", path + note)
 
 
 def atomic_write_text(path, text):

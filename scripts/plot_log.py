@@ -23,6 +23,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _xcv_py import save_figure  # noqa: E402
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CHANNELS = ["boom head", "boom rod", "arm head", "arm rod", "bucket head", "bucket rod"]
 
@@ -169,13 +172,8 @@ def main():
     ax4.legend(fontsize=8)
     ax4.grid(alpha=0.3)
     out = args.out or os.path.splitext(args.log)[0] + "_" + cid + ".png"
-    if os.path.dirname(out):
-        os.makedirs(os.path.dirname(out), exist_ok=True)
-    tmp = out + ".tmp.png"
     fig.tight_layout()
-    fig.savefig(tmp, dpi=90)
-    os.replace(tmp, out)
-    print("wrote %s" % out)
+    save_figure(fig, out, dpi=90)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ pivot columns are there, the linkage polyline P1 (--boom-pivot) -> P2 -> P3 -> t
 
 import argparse
 import csv
-import io
 import os
 import sys
 
@@ -172,12 +171,8 @@ def main():
 
     fig.suptitle(args.title or os.path.basename(args.csv), fontsize=11)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=args.dpi)
-    plt.close(fig)
-    xp.atomic_write_bytes(out, buf.getvalue())
-    print("wrote %s (%d rows, %s)" % (xp.rel_to_root(out), n,
-                                      "with linkage" if have_links else "no linkage columns"))
+    xp.save_figure(fig, out, dpi=args.dpi,
+                   note=" (%d rows, %s)" % (n, "with linkage" if have_links else "no linkage columns"))
 
 
 if __name__ == "__main__":
