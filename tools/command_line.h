@@ -191,6 +191,52 @@ inline int OptionError(const char* tool, const std::string& message) {
   return kUsageError;
 }
 
+/// The app ParseCommandLine parsed last: RunError reads its options' defaults.
+inline const CLI::App*& ParsedApp() {
+  static const CLI::App* app = nullptr;
+  return app;
+}
+
+/// " (PATH is the default of --opt, ...)" if `message` reports a file that cannot be opened or
+/// does not exist under the relative default path of an option (of `app` or of the subcommand
+/// run) that the command line did not give, "" otherwise: run from another directory,
+/// "data/logs/excitation.h5: no such file or directory" did not say whose path it was.
+inline std::string DefaultPathHint(const CLI::App& app, const std::string& message) {
+  if (message.find("no such file") == std::string::npos &&
+      message.find("cannot open") == std::string::npos) {
+    return "";
+  }
+  // The subcommand's options first (xcv-identify replay's --dynamics, not the app's --output).
+  std::vector<const CLI::App*> apps;
+  for (const CLI::App* sub : app.get_subcommands()) apps.push_back(sub);
+  apps.push_back(&app);
+  for (const CLI::App* a : apps) {
+    for (const CLI::Option* o : a->get_options()) {
+      std::string d = o->get_default_str();  // a one-path list prints as "[path]"
+      if (d.size() > 2 && d.front() == '[' && d.back() == ']' && d.find(',') == std::string::npos) {
+        d = d.substr(1, d.size() - 2);
+      }
+      if (o->count() > 0 || d.empty() || d[0] == '/' ||
+          message.find(d + ":") == std::string::npos) {
+        continue;
+      }
+      std::error_code ec;
+      const std::string cwd = std::filesystem::current_path(ec).string();
+      return " (" + d + " is the default of " + o->get_name() +
+             ", a path from the working directory" + (cwd.empty() ? "" : " " + cwd) +
+             ": run from the repository's root or give " + o->get_name() + ")";
+    }
+  }
+  return "";
+}
+
+/// An error of the run: "<tool>: error: <message>" (with DefaultPathHint) on stderr; returns 1.
+inline int RunError(const char* tool, const std::string& message) {
+  const std::string hint = ParsedApp() != nullptr ? DefaultPathHint(*ParsedApp(), message) : "";
+  std::fprintf(stderr, "%s: error: %s%s\n", tool, message.c_str(), hint.c_str());
+  return 1;
+}
+
 /// Parses the command line. Returns -1 when the tool should run, otherwise the code main
 /// returns after CLI11 printed what it had to: 0 after --help or --version, kUsageError (the
 /// message on stderr) for a bad command line.
@@ -235,6 +281,7 @@ inline int ParseCommandLine(CLI::App& app, int argc, char** argv) {
   }
   std::vector<char*> ptrs;
   for (std::string& a : args) ptrs.push_back(a.data());
+  ParsedApp() = &app;
   try {
     app.parse(static_cast<int>(ptrs.size()), ptrs.data());
   } catch (const CLI::ParseError& e) {

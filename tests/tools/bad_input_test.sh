@@ -177,6 +177,9 @@ case $group in
     ;;
   rollout)
     expect 1 "-o: model.json is an input (-m)" xcv-rollout -m model.json -o model.json
+    # A default path that is not there from the working directory says whose default it is.
+    expect 1 "models/dx380lc.json is the default of --model, a path from the working directory" \
+      xcv-rollout -o new/r.csv
     # "-o=x" is refused, not written to a file named "=x".
     expect 2 "-o=new/r.csv: write -o VALUE (a short option takes no '=')" xcv-rollout \
       -m model.json -o=new/r.csv

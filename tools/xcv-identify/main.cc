@@ -20,10 +20,7 @@
 
 namespace {
 
-int Fail(const std::string& msg) {
-  std::fprintf(stderr, "xcv-identify: error: %s\n", msg.c_str());
-  return 1;
-}
+int Fail(const std::string& msg) { return xcv::tools::RunError("xcv-identify", msg); }
 
 // Per-cycle table of a replay, and the means over the cycles with truth.
 void PrintReplaySummary(const xcv::offline::ReplayResult& r) {

@@ -17,10 +17,7 @@
 
 namespace {
 
-int Fail(const xcv::Status& st) {
-  std::fprintf(stderr, "xcv-model: error: %s\n", st.ToString().c_str());
-  return 1;
-}
+int Fail(const xcv::Status& st) { return xcv::tools::RunError("xcv-model", st.ToString()); }
 
 void PrintSummary(const std::string& path, const xcv::Model& m) {
   const auto& t = m.trajectory;

@@ -21,10 +21,7 @@ namespace {
 
 constexpr double kDeg = xcv::kPi / 180.0;
 
-int Fail(const std::string& msg) {
-  std::fprintf(stderr, "xcv-rollout: error: %s\n", msg.c_str());
-  return 1;
-}
+int Fail(const std::string& msg) { return xcv::tools::RunError("xcv-rollout", msg); }
 
 }  // namespace
 

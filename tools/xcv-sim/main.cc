@@ -25,10 +25,7 @@ constexpr double kDeg = xcv::kPi / 180.0;
 constexpr double kMaxObstacleRadius = 1.0;
 constexpr double kMaxObstacleOffset = 50.0;
 
-int Fail(const xcv::Status& st) {
-  std::fprintf(stderr, "xcv-sim: error: %s\n", st.ToString().c_str());
-  return 1;
-}
+int Fail(const xcv::Status& st) { return xcv::tools::RunError("xcv-sim", st.ToString()); }
 
 void Progress(const std::string& line) {
   std::printf("xcv-sim: %s\n", line.c_str());

@@ -15,10 +15,7 @@
 
 namespace {
 
-int Fail(const std::string& msg) {
-  std::fprintf(stderr, "xcv-train: error: %s\n", msg.c_str());
-  return 1;
-}
+int Fail(const std::string& msg) { return xcv::tools::RunError("xcv-train", msg); }
 
 // One-line progress bar on a terminal, a line every 100 epochs otherwise.
 void PrintEpoch(const xcv::offline::EpochStats& e, bool tty) {
