@@ -892,7 +892,9 @@ TEST(ForceTraceRun, WritesWhatItReplayed) {
   ASSERT_TRUE(s.ok()) << s.ToString();
   ASSERT_EQ(r.traces.size(), 3u);
   EXPECT_EQ(r.skipped.size(), 4u);  // the excitation cycles
-  EXPECT_EQ(lines.size(), 4u);      // 3 cycles + "wrote"
+  ASSERT_EQ(lines.size(), 5u);      // the dynamics' note, 3 cycles, "wrote"
+  // The fixture's dynamics file has no machine record: said once, before the cycles.
+  EXPECT_EQ(lines[0], req.dynamics_path + ": " + kDynamicsNoMachineNote);
   std::vector<ForceTrace> read;
   ForceTraceProvenance prov;
   ASSERT_TRUE(ReadForceTraces(out, &read, &prov).ok());

@@ -616,7 +616,6 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
   std::optional<MachineConfig> identified_on;
   XCV_RETURN_IF_ERROR(ReadDynamicsParams(req.dynamics_path, &params, &identified_on));
   XCV_RETURN_IF_ERROR(CheckDynamicsMachine(identified_on, machine).WithContext(req.dynamics_path));
-  if (!identified_on) say(req.dynamics_path + ": " + kDynamicsNoMachineNote);
   XCV_RETURN_IF_ERROR(CheckDynamicsParams(params, machine).WithContext(req.dynamics_path));
   std::vector<ToolFile> inputs = {{"--machine", req.machine_path},
                                   {"--dynamics", req.dynamics_path}};
@@ -624,6 +623,7 @@ Status RunReplay(const ReplayRequest& req, ReplayResult* result) {
   for (const std::string& log : req.logs) inputs.push_back({"logs", log});  // directories
   XCV_RETURN_IF_ERROR(CheckOutputPaths(inputs, {{"-o", req.output}}));
   if (!req.output.empty()) XCV_RETURN_IF_ERROR(PrepareOutputFile(req.output));
+  if (!identified_on) say(req.dynamics_path + ": " + kDynamicsNoMachineNote);  // once accepted
   std::string dyn_bytes;
   XCV_RETURN_IF_ERROR(ReadTextFile(req.dynamics_path, &dyn_bytes));
 
