@@ -376,6 +376,14 @@ TEST(Shadow, RunWritesTheReportAndTracesAndRefusesOutputsOverInputs) {
   EXPECT_EQ(report.at("cycles")[0].at("name"), "dig_flat_s1.h5:flat_s1_r1");
   EXPECT_EQ(report.at("cycles")[0].at("end").at("state"), "done");
   EXPECT_EQ(report.at("summary").at("done"), 3);
+  // The units are stated (they were implicit: the terminal prints the slope in degrees); the
+  // slope is the planner's task in radians, the force in 1e5 N as the planner's F_th.
+  const Json& units = report.at("units");
+  EXPECT_EQ(units.at("slope"), "rad");
+  EXPECT_EQ(units.at("threshold, peak, retreat_level"), "|F| / 1e5 N");
+  EXPECT_EQ(report.at("cycles")[0].at("begin").at("slope").get<double>(), res.cycles[0].task.slope);
+  EXPECT_EQ(report.at("cycles")[0].at("force").at("threshold").get<double>(),
+            res.cycles[0].f_threshold);
   // The traces, read back with the raw HDF5 API: the format, one group per cycle, and the
   // first cycle's samples as the run holds them.
   {
