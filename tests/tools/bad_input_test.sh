@@ -333,6 +333,9 @@ case $group in
     ;;
   train)
     tr=(logs --machine machine.json -q)
+    # Too few demos says how many the held-out cycles took.
+    expect 1 "fewer than 2 demos to train on (3 usable dig cycles, 0 skipped, 2 of them held out" \
+      xcv-train "${tr[@]}" -o new/t.json --holdout flat_s1_r1 flat_s1_r2
     expect 1 "-o: logs/dig_flat_s1.h5 is an input (logs)" xcv-train "${tr[@]}" \
       -o logs/dig_flat_s1.h5
     expect 1 "--training-set: logs/dig_flat_s1.h5 is an input (logs)" xcv-train "${tr[@]}" \

@@ -585,6 +585,9 @@ Status TrainTrajectoryModel(const std::vector<std::string>& inputs, const Machin
   if (fit.size() < 2) {
     std::string detail =
         Format("%zu usable dig cycles, %zu skipped", out.demos.size(), out.skipped.size());
+    // Held-out cycles (--holdout, or the one per terrain chosen by default) are not fitted.
+    const std::size_t held = out.demos.size() - fit.size();
+    if (held > 0) detail += Format(", %zu of them held out (--holdout)", held);
     for (const SkippedCycle& s : out.skipped) detail += "; " + s.name + ": " + s.reason;
     return Status::Error(StatusCode::kNotFound, "fewer than 2 demos to train on (" + detail + ")");
   }
