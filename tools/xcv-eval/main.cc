@@ -214,6 +214,17 @@ int main(int argc, char** argv) {
                                                  {"angle_offset", "--angle-offset"},
                                                  {"valve_time_constant", "--valve-lag"}}));
   }
+  // Pa, not MPa or bar: "--pressure-offset 0.1" (the docs' "sigma 0.1 MPa") ran as 0.1 Pa.
+  for (const auto& [flag, value] :
+       {std::pair{"--pressure-noise", options.machine.pressure_noise},
+        std::pair{"--pressure-offset", options.machine.pressure_offset}}) {
+    if (value > 0.0 && value < 1e3) {
+      std::fprintf(stderr,
+                   "xcv-eval: warning: %s %g is %g Pa, less than a pressure sensor resolves (in "
+                   "Pa: 0.1 MPa is 1e5)\n",
+                   flag, value, value);
+    }
+  }
 
   std::vector<xcv::sim::EvalCase> suite;
   if (suite_name == "default") {
