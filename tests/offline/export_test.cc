@@ -84,6 +84,11 @@ TEST_F(ExportTest, WritesAModelWithTheIdentifiedDynamicsAndAHeader) {
   // The trajectory model's note about prior dynamics is gone; the dynamics source is named.
   EXPECT_EQ(back.provenance.description.find(kPriorDynamicsNote), std::string::npos);
   EXPECT_NE(back.provenance.description.find(dynamics_path_), std::string::npos);
+  // Sentences, not run together ("... 0 skipped Dynamics from ..." in the shipped model).
+  EXPECT_NE(back.provenance.description.find(". Dynamics from " + dynamics_path_),
+            std::string::npos)
+      << back.provenance.description;
+  EXPECT_EQ(back.provenance.description.find("  "), std::string::npos);
   EXPECT_NE(back.provenance.description.find("DEMO ONLY"), std::string::npos);
   Model example;
   ASSERT_TRUE(ReadModel(kExample, &example).ok());

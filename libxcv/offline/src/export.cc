@@ -426,6 +426,10 @@ Status CombineModel(const Model& trajectory_model, const DynamicsParams& dynamic
     description.erase(at, note.size());
   }
   const DynamicsProvenance& dp = dynamics.provenance;
+  // Two sentences (an older trajectory model's ends without a full stop: "... 0 skipped
+  // Dynamics from ...").
+  while (!description.empty() && description.back() == ' ') description.pop_back();
+  if (!description.empty() && description.back() != '.') description += '.';
   description += " Dynamics from " + dynamics_source + " (" +
                  (dp.tool.empty() ? std::string("unknown tool") : dp.tool) + ", " +
                  (dp.method.empty() ? std::string("unknown method") : dp.method) + ").";

@@ -1115,7 +1115,7 @@ Status RunTrain(const TrainRequest& req, TrainOutcome* outcome) {
   if (description.empty()) {
     int fit = 0;
     for (const Demo& d : o.demos) fit += d.role != DemoRole::kHeldOut ? 1 : 0;
-    description = Format("xcv-train on %zu log files: %d demos fitted, %zu held out, %zu skipped",
+    description = Format("xcv-train on %zu log files: %d demos fitted, %zu held out, %zu skipped.",
                          o.files.size(), fit, o.demos.size() - static_cast<std::size_t>(fit),
                          o.skipped.size());
   }
