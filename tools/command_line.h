@@ -187,6 +187,7 @@ inline constexpr int kUsageError = 2;
 /// kUsageError (the same option refused by CLI11 for one value and by a range check for
 /// another exited 2 and 1).
 inline int OptionError(const char* tool, const std::string& message) {
+  std::fflush(stdout);  // after the progress lines, also when both go to one file
   std::fprintf(stderr, "%s: error: %s\n", tool, message.c_str());
   return kUsageError;
 }
@@ -233,6 +234,7 @@ inline std::string DefaultPathHint(const CLI::App& app, const std::string& messa
 /// An error of the run: "<tool>: error: <message>" (with DefaultPathHint) on stderr; returns 1.
 inline int RunError(const char* tool, const std::string& message) {
   const std::string hint = ParsedApp() != nullptr ? DefaultPathHint(*ParsedApp(), message) : "";
+  std::fflush(stdout);  // after the progress lines, also when both go to one file
   std::fprintf(stderr, "%s: error: %s%s\n", tool, message.c_str(), hint.c_str());
   return 1;
 }

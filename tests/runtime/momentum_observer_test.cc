@@ -626,6 +626,11 @@ TEST(MomentumObserver, BadInputIsReportedAndLeavesTheStateUnchanged) {
       EXPECT_EQ(obs->UpdateWithTorque(t_next, plant.theta, plant.theta_d, Vec3(nan, 0, 0)),
                 ObserverStatus::kNotFinite);
       EXPECT_EQ(obs->Reset(t_next, plant.theta, plant.theta_d, bad_p), ObserverStatus::kNotFinite);
+      // Reset checks the pressures' range as Update does (removing its check failed no test).
+      EXPECT_EQ(obs->Reset(t_next, plant.theta, plant.theta_d, neg_p),
+                ObserverStatus::kPressureOutOfRange);
+      EXPECT_EQ(obs->Reset(t_next, plant.theta, plant.theta_d, big_p),
+                ObserverStatus::kPressureOutOfRange);
       // Straight arm: the Jacobian is singular.
       const Vec3 straight(0.3, 0.3, -1.0);
       EXPECT_EQ(obs->Update(t_next, straight, plant.theta_d, p), ObserverStatus::kSingularJacobian);

@@ -142,7 +142,12 @@ TEST_F(PlannerTest, BeginPlansFromTheScan) {
   // The start pose puts the tooth on the start point.
   const Vec3 q = planner_.kinematics()->Forward(planner_.start_pose());
   EXPECT_LT((q.head<2>() - planner_.start()).norm(), 1e-9);
-  EXPECT_GT(planner_.output().f_threshold, 0.0);
+  // F_th of the scan's task, written out: max(min, c0 + c_slope slope + c_depth depth) [N], in
+  // the planner's units of 1e5 N.
+  const ForceThresholdModel& ft = tm.force_threshold;
+  const double f = ft.coefficients(0) + ft.coefficients(1) * planner_.task().slope +
+                   ft.coefficients(2) * planner_.task().depth;
+  EXPECT_NEAR(planner_.output().f_threshold, std::max(ft.min, f) / kForceScale, 1e-12);
 }
 
 TEST_F(PlannerTest, WithoutModulationItCommandsTheNominalPlan) {
@@ -642,6 +647,9 @@ TEST_F(PlannerTest, InitDuringADigEndsIt) {
   for (int k = 1; k <= 50; ++k) ASSERT_EQ(StepWith(k, Vec3::Zero()).state, PlannerState::kDigging);
   const Vec3 held = planner_.output().theta_target;
   ASSERT_FALSE(planner_.Init(ExampleModel(), 0).ok());  // no scan points: refused
+  // Ended by the Init itself, before any Step sees it.
+  EXPECT_EQ(planner_.state(), PlannerState::kFault);
+  EXPECT_EQ(planner_.output().reason, PlannerReason::kNotInitialised);
   const PlannerOutput& out = StepWith(51, Vec3::Zero());
   EXPECT_EQ(out.state, PlannerState::kFault);
   EXPECT_EQ(out.reason, PlannerReason::kNotInitialised);
@@ -1343,12 +1351,13 @@ TEST_F(PlannerTest, BucketRateLimitBoundsTheCommandedAngle) {
         << planner_.output().step;
     return worst;
   };
-  int unreachable = 0;
-  const double free = largest_step(0.0, &unreachable);
+  int unreachable_free = 0, unreachable = 0;
+  const double free = largest_step(0.0, &unreachable_free);
   const double limit = 0.1;  // [rad/s]
   const double bounded = largest_step(limit, &unreachable);
-  EXPECT_GT(free, 2.0 * limit * 0.01);  // the rule alone turns faster than the limit
+  EXPECT_GT(free, 2.0 * limit * 0.01);  // the schedule alone turns faster than the limit
   EXPECT_LE(bounded, limit * 0.01 + 1e-12);
+  EXPECT_LT(unreachable_free, 100);
   EXPECT_LT(unreachable, 100);
 }
 
