@@ -267,9 +267,8 @@ inline int ParseCommandLine(CLI::App& app, int argc, char** argv) {
     // "-o=x" is the value "=x" to CLI11 (as to getopt); nobody means a file named "=x".
     if (options && i > 0 && a.size() >= 3 && a[0] == '-' && a[1] != '-' && a[2] == '=' &&
         takes_value(app, a.substr(0, 2))) {
-      return OptionError(tool.c_str(), a + ": write " + a.substr(0, 2) +
-                                           " VALUE (a short "
-                                           "option takes no '=')");
+      return OptionError(tool.c_str(),
+                         a + ": write " + a.substr(0, 2) + " VALUE (a short option takes no '=')");
     }
     const bool empty_value = options && i > 0 && a.size() > 3 && a.compare(0, 2, "--") == 0 &&
                              a.back() == '=' && a.find('=') == a.size() - 1 &&

@@ -676,6 +676,13 @@ TEST_F(LogTest, RatesInOtherUnitsThanTheAnglesAreRefused) {
   c.joint_angle.col(0).setConstant(good.joint_angle(0, 0));
   c.joint_velocity.col(0) *= deg;
   EXPECT_TRUE(ValidateCycle(c, machine_).ok()) << ValidateCycle(c, machine_).message();
+  // Angles reported in (-pi, pi] judge the same (the bucket's, which pass -pi, wrapped there).
+  c = good;
+  for (Eigen::Index i = 0; i < c.joint_angle.rows(); ++i) {
+    c.joint_angle(i, 2) = WrapAngle(c.joint_angle(i, 2));  // it passes -pi in this cycle
+  }
+  ASSERT_GT(c.joint_angle.col(2).maxCoeff() - c.joint_angle.col(2).minCoeff(), 5.0);
+  EXPECT_TRUE(ValidateCycle(c, machine_).ok()) << ValidateCycle(c, machine_).message();
   // Without rates (they are optional) nothing is compared.
   c = good;
   c.joint_velocity.resize(0, 3);

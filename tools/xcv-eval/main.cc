@@ -297,7 +297,6 @@ int main(int argc, char** argv) {
   if (xcv::Status st = xcv::sim::ApplyModelOverrides(given, &model); !st.ok()) {
     return xcv::tools::OptionError("xcv-eval", st.message());
   }
-  // Every expert log the suite will read, before the first case runs.
   // The library names EvalOptions' field; the user gave the option.
   const auto name_option = [](std::string message) {
     const std::string field = "expert_terrains: ";
@@ -306,6 +305,7 @@ int main(int argc, char** argv) {
     }
     return message;
   };
+  // Every expert log the suite will read, before the first case runs.
   if (xcv::Status st = xcv::sim::CheckExpertTerrains(model.machine, suite, options); !st.ok()) {
     return Fail(name_option(st.ToString()));
   }

@@ -496,8 +496,10 @@ Status ValidateUnits(const LogCycle& c) {
     integral += 0.5 * (c.joint_velocity.row(r) + c.joint_velocity.row(r - 1)).transpose() *
                 (c.time[i] - c.time[i - 1]);
     if (c.time[i] - c.time[start] < kLogRateWindow) continue;
-    const Vec3 a =
+    // Wrapped: a logger may report the angles in (-pi, pi] (the bucket's passes -pi in a dig).
+    Vec3 a =
         (c.joint_angle.row(r) - c.joint_angle.row(static_cast<Eigen::Index>(start))).transpose();
+    for (int j = 0; j < 3; ++j) a(j) = WrapAngle(a(j));
     aa += a.cwiseProduct(a);
     ab += a.cwiseProduct(integral);
     travel += a.cwiseAbs();
