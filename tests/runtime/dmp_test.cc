@@ -256,6 +256,55 @@ TEST(Dmp, GoalChangeWhileRunning) {
   EXPECT_LT((d.position() - goal2).norm(), 1e-4);
 }
 
+// A goal change under a coupling term (the planner couples every step): without shaping the
+// DMP is, in world coordinates, the linear ODE tau p' = z + c1 C, tau z' = alpha beta (g - p) -
+// alpha z + c2 dC/dt toward the current goal, whatever its frame; C is given in the world and
+// passed in the DMP's frame, dC/dt is the DMP's filtered difference (computed here in the
+// world). Integrated by RK4 at dt / 20, the goal switching at step 300, the DMP must follow it
+// to 1e-9 m: SetGoal must carry the last C and its filtered rate into the new frame (leaving
+// either in the old frame failed no test).
+TEST(Dmp, GoalChangeUnderCouplingFollowsTheWorldOde) {
+  DmpParams p;
+  p.c1 = 3.0;
+  p.c2 = 0.5;
+  p.coupling_rate_filter = 0.1;
+  const Vec2 start(8.0, 0.0), goal(5.0, 2.0), goal2(4.5, 3.5);
+  Dmp2 d;
+  ASSERT_EQ(d.Reset(p, start, goal), DmpStatus::kOk);
+  const auto coupling = [](int k) { return Vec2(0.3 * std::sin(0.02 * k), 0.2 + 0.001 * k); };
+  const double kk = p.alpha_y * p.beta_y, blend = p.dt / (p.coupling_rate_filter + p.dt);
+  Vec2 y = Vec2::Zero(), z = Vec2::Zero(), c_prev = Vec2::Zero(), rate = Vec2::Zero();
+  Vec2 g = goal - start;
+  double worst = 0.0;
+  for (int k = 1; k <= 600; ++k) {
+    if (k == 301) {
+      ASSERT_EQ(d.SetGoal(goal2), DmpStatus::kOk);
+      g = goal2 - start;
+    }
+    const Vec2 c = coupling(k);
+    ASSERT_EQ(d.Step(Vec2::Zero(), d.frame().transpose() * c), DmpStatus::kOk);
+    rate += blend * ((c - c_prev) / p.dt - rate);
+    c_prev = c;
+    const auto rhs = [&](const Vec2& yy, const Vec2& zz, Vec2* dy, Vec2* dz) {
+      *dy = (zz + p.c1 * c) / p.tau;
+      *dz = (kk * (g - yy) - p.alpha_y * zz + p.c2 * rate) / p.tau;
+    };
+    const double h = p.dt / 20.0;
+    for (int i = 0; i < 20; ++i) {
+      Vec2 k1, k1z, k2, k2z, k3, k3z, k4, k4z;
+      rhs(y, z, &k1, &k1z);
+      rhs(y + 0.5 * h * k1, z + 0.5 * h * k1z, &k2, &k2z);
+      rhs(y + 0.5 * h * k2, z + 0.5 * h * k2z, &k3, &k3z);
+      rhs(y + h * k3, z + h * k3z, &k4, &k4z);
+      y += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+      z += h / 6.0 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z);
+    }
+    worst = std::max(worst, (d.position() - start - y).norm());
+  }
+  EXPECT_LT(worst, 1e-9);
+  EXPECT_GT((goal2 - goal).norm(), 1.0);  // the frames differ (by 11 degrees)
+}
+
 // tau / dt beyond int's range saturates (the cast was undefined: tau 3 s with dt 1e-9 s wrapped
 // to -1294967296 steps, tau / dt = 2^32 to 0, and both passed the plan-size checks).
 TEST(Dmp, NominalStepsSaturatesInsteadOfWrapping) {
