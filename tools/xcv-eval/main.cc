@@ -298,16 +298,13 @@ int main(int argc, char** argv) {
     return xcv::tools::OptionError("xcv-eval", st.message());
   }
   // The library names EvalOptions' field; the user gave the option.
-  const auto name_option = [](std::string message) {
-    const std::string field = "expert_terrains: ";
-    if (const std::size_t at = message.find(field); at != std::string::npos) {
-      message.replace(at, field.size(), "--expert-terrains: ");
-    }
-    return message;
+  const auto name_option = [](const xcv::Status& st) {
+    return std::string(xcv::StatusCodeName(st.code())) + ": " +
+           xcv::tools::NameOption(st.message(), {{"expert_terrains", "--expert-terrains"}});
   };
   // Every expert log the suite will read, before the first case runs.
   if (xcv::Status st = xcv::sim::CheckExpertTerrains(model.machine, suite, options); !st.ok()) {
-    return Fail(name_option(st.ToString()));
+    return Fail(name_option(st));
   }
   const bool coupling_overridden = overridden({"dmp.c1", "dmp.c2"});
   const bool planner_overridden =
@@ -349,7 +346,7 @@ int main(int argc, char** argv) {
     cmp.clean = c.clean();
     xcv::Status st = xcv::sim::RunEvalCase(model, c, false, options, &cmp.nominal, progress);
     if (st.ok()) st = xcv::sim::RunEvalCase(model, c, true, options, &cmp.modulated, progress);
-    if (!st.ok()) return Fail(name_option(st.ToString()));
+    if (!st.ok()) return Fail(name_option(st));
     results.push_back(std::move(cmp));
   }
 

@@ -473,10 +473,7 @@ Status ValidateRanges(const LogCycle& c, const MachineConfig& machine,
 // the observer makes a plausible-looking force of either (shadow mode ran such logs "done").
 Status ValidateUnits(const LogCycle& c) {
   const std::string ctx = CycleContext(c.id);
-  double largest = 0.0;
-  for (Eigen::Index i = 0; i < c.cylinder_pressure.rows(); ++i) {
-    largest = std::max(largest, c.cylinder_pressure.row(i).maxCoeff());
-  }
+  const double largest = c.cylinder_pressure.rows() > 0 ? c.cylinder_pressure.maxCoeff() : 0.0;
   if (c.cylinder_pressure.rows() > 0 && largest < kLogMinPeakPressure) {
     return Invalid(ctx + "cylinder_pressure: the largest reading of the cycle, " + Num(largest) +
                    " Pa, is below " + Num(kLogMinPeakPressure) +

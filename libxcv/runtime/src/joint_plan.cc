@@ -9,18 +9,23 @@
 namespace xcv {
 namespace {
 
+// A plan refused whole: nothing filled.
+IkStatus Refuse(JointPlan* out) noexcept {
+  out->steps = 0;
+  out->failures = 0;
+  out->first_failure = -1;
+  return IkStatus::kNotFinite;
+}
+
 // Fills `out` from `plan` with the bucket angle phi_at(k, tip, previous phi) of each point (NaN:
 // no angle, reported as kUnreachable).
 template <typename PhiAt>
 IkStatus FillJointPlan(const Kinematics& kin, const NominalPlan& plan, PhiAt phi_at,
                        JointPlan* out) noexcept {
+  // NominalPlan is a plain struct: a steps count no Rollout gives would index past the arrays.
+  if (plan.steps < 0 || plan.steps > kMaxPlanSteps) return Refuse(out);
   out->failures = 0;
   out->first_failure = -1;
-  // NominalPlan is a plain struct: a steps count no Rollout gives would index past the arrays.
-  if (plan.steps < 0 || plan.steps > kMaxPlanSteps) {
-    out->steps = 0;
-    return IkStatus::kNotFinite;
-  }
   out->steps = plan.steps;
   IkStatus first = IkStatus::kOk;
   double phi = -kPi / 2.0;
@@ -62,12 +67,7 @@ IkStatus PlanJointAngles(const Kinematics& kin, const NominalPlan& plan,
 IkStatus PlanJointAngles(const Kinematics& kin, const NominalPlan& plan,
                          const BucketSchedule& schedule, const TaskParams& task,
                          JointPlan* out) noexcept {
-  if (schedule.empty()) {
-    out->steps = 0;
-    out->failures = 0;
-    out->first_failure = -1;
-    return IkStatus::kNotFinite;
-  }
+  if (schedule.empty()) return Refuse(out);
   const double n = plan.steps > 0 ? static_cast<double>(plan.steps) : 1.0;
   return FillJointPlan(
       kin, plan,
